@@ -1,0 +1,60 @@
+//! Typed errors of the simulator crate.
+
+use thiserror::Error;
+
+/// A configuration value the simulator cannot accept.
+///
+/// Carries the dotted key (as written in an experiment file), the offending value and what is
+/// allowed, so a user can fix the file without reading code.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A value outside its physical or numerical range.
+    #[error("invalid value for `{key}`: {value} ({allowed})")]
+    Invalid {
+        /// Dotted key of the offending value, e.g. `plant.mass`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// What would have been accepted.
+        allowed: String,
+    },
+}
+
+impl SimError {
+    /// Builds an [`SimError::Invalid`] from displayable parts.
+    pub fn invalid(key: impl Into<String>, value: impl ToString, allowed: impl Into<String>) -> Self {
+        SimError::Invalid {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub(crate) fn positive(key: &str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::invalid(key, value, "must be a finite number > 0"))
+    }
+}
+
+/// Checks that `value` is finite and not negative.
+pub(crate) fn non_negative(key: &str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::invalid(key, value, "must be a finite number >= 0"))
+    }
+}
+
+/// Checks that `value` is finite.
+pub(crate) fn finite(key: &str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(SimError::invalid(key, value, "must be a finite number"))
+    }
+}

@@ -1,0 +1,253 @@
+//! Friction between the load and its rails.
+//!
+//! Four models, chosen by `friction.model`:
+//!
+//! - `none`: only the viscous term B·ẋ (the paper's linear analysis).
+//! - `stick-slip`: Karnopp stick (velocity held at zero while the applied force stays below the
+//!   static level) with a Stribeck slip curve
+//!   `F = sgn(v)·(F_c + (F_s − F_c)·exp(−(v/v_s)²))`.
+//! - `dwell-slip` (default): Karnopp stick whose static level rises with dwell time and whose
+//!   excess over Coulomb decays with slip *distance* (frictional memory in space). While stuck
+//!   the excess is `D(t_d) = D_0 + (F_s∞ − F_c − D_0)·t_d/(t_d + γ)`; while sliding the friction
+//!   is `F_c + D` and `dD/dx = −D/D_c`. A micrometre breakaway therefore sees no drop from
+//!   static to kinetic friction, while a long move ends at the Coulomb level. This is the model
+//!   that reproduced every section-7 experiment in `friction-notes.md`.
+//! - `lugre`: the LuGre bristle model (presliding), integrated with its own fine step.
+//!
+//! The viscous term B·ẋ (`friction.viscous`, the paper's B = 760 N·s/m) is part of the linear
+//! plant for every model. A rail segment can scale the Coulomb and static levels (a damaged
+//! section of rail, the paper's section 6 example).
+//!
+//! References: Karnopp (1985), Armstrong-Hélouvry (1991) for dwell-time stiction, Ruina (1983)
+//! for slip-distance memory, Canudas de Wit et al. (1995) for LuGre.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{non_negative, positive, SimError};
+
+/// Which friction law acts on the load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrictionModel {
+    /// Viscous only.
+    None,
+    /// Karnopp stick + Stribeck slip.
+    StickSlip,
+    /// Karnopp stick with dwell-time stiction and slip-distance memory.
+    DwellSlip,
+    /// LuGre bristle model.
+    Lugre,
+}
+
+/// A segment of rail with different friction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RailSegment {
+    /// Where the segment starts, m.
+    pub start: f64,
+    /// Where it ends, m (must exceed `start`).
+    pub end: f64,
+    /// Factor on the Coulomb and static levels inside the segment (2 = twice the friction).
+    pub factor: f64,
+}
+
+/// Friction parameters. Fields a model does not use are ignored by it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FrictionParams {
+    /// The friction law. Default `dwell-slip`.
+    pub model: FrictionModel,
+    /// Viscous coefficient B, N·s/m. Default 760 (paper). Used by every model.
+    pub viscous: f64,
+    /// Coulomb (kinetic) level F_c, N. Default 11.5.
+    pub coulomb: f64,
+    /// Static level, N: F_s for `stick-slip` and `lugre`, the long-dwell limit F_s∞ for
+    /// `dwell-slip`. Default 20.5.
+    #[serde(rename = "static")]
+    pub static_level: f64,
+    /// Stribeck velocity v_s, m/s (`stick-slip`, `lugre`). Default 1e-3.
+    pub stribeck_velocity: f64,
+    /// Dwell time constant γ, s (`dwell-slip`): half of the static excess is regained after
+    /// this dwell. Default 6e-3.
+    pub dwell_time: f64,
+    /// Slip-weakening distance D_c, m (`dwell-slip`). Default 150e-6.
+    pub slip_distance: f64,
+    /// Stick-capture velocity, m/s: a sliding load slower than this whose applied force is
+    /// below the static level sticks (`stick-slip`, `dwell-slip`). A sign change of the
+    /// velocity within a step always counts as reaching zero. Default 7.5e-6.
+    pub capture_velocity: f64,
+    /// LuGre bristle stiffness σ0, N/m. Default 1e8: the deflection at stiction,
+    /// F_s/σ0 ≈ 0.2 µm, stays well under the 1 µm encoder count.
+    pub lugre_stiffness: f64,
+    /// LuGre bristle damping σ1, N·s/m. Default 9e4 (≈ critical damping of the bristle
+    /// spring with the 20 kg load, 2·√(σ0·M)).
+    pub lugre_damping: f64,
+    /// Optional rail segment with scaled friction.
+    pub segment: Option<RailSegment>,
+}
+
+impl Default for FrictionParams {
+    fn default() -> Self {
+        Self {
+            model: FrictionModel::DwellSlip,
+            viscous: 760.0,
+            coulomb: 11.5,
+            static_level: 20.5,
+            stribeck_velocity: 1e-3,
+            dwell_time: 6e-3,
+            slip_distance: 150e-6,
+            capture_velocity: 7.5e-6,
+            lugre_stiffness: 1e8,
+            lugre_damping: 9.0e4,
+            segment: None,
+        }
+    }
+}
+
+impl FrictionParams {
+    /// Checks every value; errors name the key (`friction.<field>`).
+    pub fn validate(&self) -> Result<(), SimError> {
+        non_negative("friction.viscous", self.viscous)?;
+        non_negative("friction.coulomb", self.coulomb)?;
+        non_negative("friction.static", self.static_level)?;
+        if self.model != FrictionModel::None && self.static_level < self.coulomb {
+            return Err(SimError::invalid(
+                "friction.static",
+                self.static_level,
+                format!("must be >= friction.coulomb ({})", self.coulomb),
+            ));
+        }
+        positive("friction.stribeck_velocity", self.stribeck_velocity)?;
+        positive("friction.dwell_time", self.dwell_time)?;
+        positive("friction.slip_distance", self.slip_distance)?;
+        non_negative("friction.capture_velocity", self.capture_velocity)?;
+        positive("friction.lugre_stiffness", self.lugre_stiffness)?;
+        non_negative("friction.lugre_damping", self.lugre_damping)?;
+        if let Some(s) = &self.segment {
+            crate::error::finite("friction.segment.start", s.start)?;
+            crate::error::finite("friction.segment.end", s.end)?;
+            if s.end <= s.start {
+                return Err(SimError::invalid(
+                    "friction.segment.end",
+                    s.end,
+                    format!("must exceed friction.segment.start ({})", s.start),
+                ));
+            }
+            non_negative("friction.segment.factor", s.factor)?;
+        }
+        Ok(())
+    }
+
+    /// Factor on the friction levels at position `x_m`.
+    #[inline]
+    pub fn factor_at(&self, x_m: f64) -> f64 {
+        match &self.segment {
+            Some(s) if x_m >= s.start && x_m < s.end => s.factor,
+            _ => 1.0,
+        }
+    }
+}
+
+/// The memory of the friction contact, advanced by the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionState {
+    /// True while the load is stuck (velocity held at zero).
+    pub stuck: bool,
+    /// Dwell time since the load last stuck, s.
+    pub dwell_s: f64,
+    /// Static excess over Coulomb left at the last re-stick (D_0), N.
+    pub excess_at_stick_n: f64,
+    /// Current excess over Coulomb (D), N: grows while stuck, decays with slip distance.
+    pub excess_n: f64,
+    /// LuGre bristle deflection z, m.
+    pub bristle_m: f64,
+}
+
+impl FrictionState {
+    /// The state of a load that has rested long on its rails.
+    pub fn at_rest(p: &FrictionParams) -> Self {
+        let full = (p.static_level - p.coulomb).max(0.0);
+        let stuck = matches!(p.model, FrictionModel::StickSlip | FrictionModel::DwellSlip);
+        Self {
+            stuck,
+            dwell_s: 1e9,
+            excess_at_stick_n: full,
+            excess_n: full,
+            bristle_m: 0.0,
+        }
+    }
+}
+
+/// Excess over Coulomb after dwelling `dwell_s` (dwell-slip law).
+#[inline]
+pub fn dwell_excess(p: &FrictionParams, d0: f64, dwell_s: f64) -> f64 {
+    let full = (p.static_level - p.coulomb).max(0.0);
+    d0 + (full - d0) * dwell_s / (dwell_s + p.dwell_time)
+}
+
+/// Static (breakaway) level at the current state, N, before the rail factor.
+#[inline]
+pub fn static_level(p: &FrictionParams, s: &FrictionState) -> f64 {
+    match p.model {
+        FrictionModel::None => 0.0,
+        FrictionModel::StickSlip | FrictionModel::Lugre => p.static_level,
+        FrictionModel::DwellSlip => p.coulomb + s.excess_n,
+    }
+}
+
+/// Magnitude of the sliding friction at velocity `v`, N, before the rail factor.
+#[inline]
+pub fn slip_level(p: &FrictionParams, s: &FrictionState, v: f64) -> f64 {
+    match p.model {
+        FrictionModel::None => 0.0,
+        FrictionModel::StickSlip | FrictionModel::Lugre => {
+            let r = v / p.stribeck_velocity;
+            p.coulomb + (p.static_level - p.coulomb) * (-r * r).exp()
+        }
+        FrictionModel::DwellSlip => p.coulomb + s.excess_n,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dwell_law_rises_from_d0_to_full_excess() {
+        let p = FrictionParams::default();
+        let full = p.static_level - p.coulomb;
+        assert!((dwell_excess(&p, 1.0, 0.0) - 1.0).abs() < 1e-12);
+        let half = dwell_excess(&p, 0.0, p.dwell_time);
+        assert!((half - 0.5 * full).abs() < 1e-12);
+        assert!((dwell_excess(&p, 0.0, 1e6) - full).abs() < 1e-6);
+    }
+
+    #[test]
+    fn stribeck_curve_falls_from_static_to_coulomb() {
+        let p = FrictionParams {
+            model: FrictionModel::StickSlip,
+            ..Default::default()
+        };
+        let s = FrictionState::at_rest(&p);
+        assert!((slip_level(&p, &s, 0.0) - p.static_level).abs() < 1e-12);
+        assert!((slip_level(&p, &s, 1.0) - p.coulomb).abs() < 1e-9);
+    }
+
+    #[test]
+    fn segment_factor_applies_inside_only() {
+        let p = FrictionParams {
+            segment: Some(RailSegment { start: 0.01, end: 0.02, factor: 3.0 }),
+            ..Default::default()
+        };
+        assert_eq!(p.factor_at(0.0), 1.0);
+        assert_eq!(p.factor_at(0.015), 3.0);
+        assert_eq!(p.factor_at(0.02), 1.0);
+    }
+
+    #[test]
+    fn static_below_coulomb_is_rejected() {
+        let p = FrictionParams { static_level: 5.0, ..Default::default() };
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("friction.static"), "{e}");
+    }
+}

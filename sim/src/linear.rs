@@ -1,0 +1,377 @@
+//! The paper's linear model: transfer functions, frequency response, margins, static errors.
+//!
+//! With friction `none` the plant is linear. The loop is `L(s) = C(s)·D_p·G_V(s)·G_H(s)`
+//! (Fig. 4), with `C(s) = K_p + K_i/s`. The sampled-data loop is the exact ZOH discretisation
+//! of the plant from motor voltage to position at T_s, with the backward-Euler controller
+//! `C(z) = K_p + K_i·T_s·z/(z − 1)` (and `z⁻¹` for a one-sample computation delay).
+//!
+//! References: the paper's Eqs. 2-17; Franklin, Powell & Workman, *Digital Control of Dynamic
+//! Systems*, for the ZOH equivalent.
+
+use nalgebra::{Complex, DMatrix};
+use serde::Serialize;
+
+use crate::discretize::Discrete;
+use crate::params::PlantParams;
+use crate::plant::continuous_matrices;
+
+type C64 = Complex<f64>;
+
+/// Hydraulic constants of Eq. 7.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Hydraulics {
+    /// Hydraulic gain κ_h, m/m³ (per unit volume).
+    pub kappa_h: f64,
+    /// Undamped natural frequency ω_nh, rad/s.
+    pub omega_nh_rad_s: f64,
+    /// Damping ratio ζ_h.
+    pub zeta_h: f64,
+}
+
+/// Gain and phase margins of one loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Margins {
+    /// Gain margin, dB; `None` when the phase never reaches −180° (infinite margin).
+    pub gain_margin_db: Option<f64>,
+    /// Phase margin, degrees; `None` when |L| never crosses 1.
+    pub phase_margin_deg: Option<f64>,
+    /// Frequency where |L| = 1, rad/s.
+    pub gain_crossover_rad_s: Option<f64>,
+    /// Frequency where the phase is −180°, rad/s.
+    pub phase_crossover_rad_s: Option<f64>,
+}
+
+/// Metrics of a linear step response.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepMetrics {
+    /// 10-90 % rise time, s.
+    pub rise_time_s: Option<f64>,
+    /// Time after which the response stays within ±2 % of the final value, s.
+    pub settling_time_s: Option<f64>,
+    /// Peak beyond the target as % of the step.
+    pub overshoot_pct: f64,
+}
+
+/// The linearised EHA (friction `none`, viscous B kept).
+#[derive(Debug, Clone)]
+pub struct LinearModel {
+    p: PlantParams,
+    viscous: f64,
+    ts: f64,
+    delay_samples: u32,
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    /// Φ, Γ_u of the plant from u to x at T_s.
+    disc: Discrete<5, 3>,
+}
+
+impl LinearModel {
+    /// The linear model for plant `p`, viscous coefficient `viscous` (N·s/m), sample time `ts`.
+    pub fn new(p: &PlantParams, viscous: f64, ts: f64, delay_samples: u32) -> Self {
+        let (a, b, _) = continuous_matrices(p, viscous);
+        let disc = Discrete::new(&a, &b, ts);
+        Self { p: p.clone(), viscous, ts, delay_samples, a, b, disc }
+    }
+
+    /// κ_h, ω_nh, ζ_h of Eq. 7.
+    pub fn hydraulics(&self) -> Hydraulics {
+        let p = &self.p;
+        let k2 = 2.0 * p.leakage_total(); // 2ξ + L
+        let (a, b, m, v0, be) = (p.area, self.viscous, p.mass, p.volume, p.bulk_modulus);
+        let kappa_h = 2.0 * a / (2.0 * a * a + k2 * b);
+        let w = ((2.0 * be * a * a + k2 * be * b) / (m * v0)).sqrt();
+        let zeta = b / (2.0 * m * w) + k2 * be / (2.0 * v0 * w);
+        Hydraulics { kappa_h, omega_nh_rad_s: w, zeta_h: zeta }
+    }
+
+    /// G_V(s), rad/s per V (Eq. 2).
+    pub fn g_v(&self, s: C64) -> C64 {
+        let [b1, b0] = self.p.motor_num;
+        let [a2, a1, a0] = self.p.motor_den;
+        (s * b1 + b0) / (s * s * a2 + s * a1 + a0)
+    }
+
+    /// G_H(s) = X/(D_p·ω_p + Q_dis), m per m³/s (Eq. 7).
+    pub fn g_h(&self, s: C64) -> C64 {
+        let h = self.hydraulics();
+        let w2 = h.omega_nh_rad_s * h.omega_nh_rad_s;
+        C64::from(h.kappa_h * w2) / (s * (s * s + s * (2.0 * h.zeta_h * h.omega_nh_rad_s) + w2))
+    }
+
+    /// Pressure per net flow, Pa per m³/s (Eq. 4).
+    pub fn g_pressure(&self, s: C64) -> C64 {
+        C64::from(1.0) / (s * (self.p.volume / (2.0 * self.p.bulk_modulus)) + self.p.leakage_total())
+    }
+
+    /// Load velocity per net force, m/s per N (Eq. 6).
+    pub fn g_load(&self, s: C64) -> C64 {
+        C64::from(1.0) / (s * self.p.mass + self.viscous)
+    }
+
+    /// The controller C(s) = kp + ki/s.
+    fn c_s(s: C64, kp: f64, ki: f64) -> C64 {
+        if ki > 0.0 {
+            C64::from(kp) + C64::from(ki) / s
+        } else {
+            C64::from(kp)
+        }
+    }
+
+    /// Open loop L(s) = C(s)·D_p·G_V(s)·G_H(s).
+    pub fn loop_continuous(&self, s: C64, kp: f64, ki: f64) -> C64 {
+        Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s) * self.g_h(s)
+    }
+
+    /// X/Q_dis (Eq. 9), m per m³/s.
+    pub fn x_per_flow(&self, s: C64, kp: f64, ki: f64) -> C64 {
+        self.g_h(s) / (C64::from(1.0) + self.loop_continuous(s, kp, ki))
+    }
+
+    /// X/F_dis (Eq. 13), m per N.
+    pub fn x_per_force(&self, s: C64, kp: f64, ki: f64) -> C64 {
+        let a = self.p.area;
+        let dg = Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s);
+        C64::from(1.0) / (C64::from(1.0) / (self.g_load(s) / s) + (dg + s * a) * a * self.g_pressure(s))
+    }
+
+    /// X/X_d (Eq. 17).
+    pub fn x_per_reference(&self, s: C64, kp: f64, ki: f64) -> C64 {
+        let l = self.loop_continuous(s, kp, ki);
+        l / (C64::from(1.0) + l)
+    }
+
+    /// Sampled-data open loop at frequency ω (rad/s): C(z)·P_zoh(z) (· z⁻¹ with a delay).
+    pub fn loop_sampled(&self, w: f64, kp: f64, ki: f64) -> C64 {
+        let z = C64::from_polar(1.0, w * self.ts);
+        let n = 5;
+        let mut m = DMatrix::<C64>::zeros(n, n);
+        let mut g = DMatrix::<C64>::zeros(n, 1);
+        for i in 0..n {
+            for j in 0..n {
+                m[(i, j)] = C64::from(-self.disc.phi[i][j]);
+            }
+            m[(i, i)] += z;
+            g[(i, 0)] = C64::from(self.disc.gamma[i][0]);
+        }
+        let x = m.lu().solve(&g).map(|v| v[(4, 0)]).unwrap_or(C64::new(f64::INFINITY, 0.0));
+        let c = C64::from(kp) + C64::from(ki * self.ts) * z / (z - 1.0);
+        let d = if self.delay_samples == 1 { C64::from(1.0) / z } else { C64::from(1.0) };
+        c * x * d
+    }
+
+    /// Margins of the continuous loop with gains (kp, ki).
+    pub fn margins_continuous(&self, kp: f64, ki: f64) -> Margins {
+        margins(|w| self.loop_continuous(C64::new(0.0, w), kp, ki), 1e-3, 1e5)
+    }
+
+    /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency.
+    pub fn margins_sampled(&self, kp: f64, ki: f64) -> Margins {
+        let nyq = std::f64::consts::PI / self.ts;
+        margins(|w| self.loop_sampled(w, kp, ki), 1e-3, nyq * (1.0 - 1e-9))
+    }
+
+    /// Static position error per unit step of flow disturbance, m per m³/s (Eq. 10); 0 with
+    /// integral action.
+    pub fn ess_per_unit_flow(&self, kp: f64, ki: f64) -> f64 {
+        if ki > 0.0 {
+            0.0
+        } else {
+            1.0 / (self.p.displacement * self.p.motor_gain() * kp)
+        }
+    }
+
+    /// Static position error per unit step of force disturbance, m per N (Eq. 14); 0 with
+    /// integral action.
+    pub fn ess_per_unit_force(&self, kp: f64, ki: f64) -> f64 {
+        if ki > 0.0 {
+            0.0
+        } else {
+            2.0 * self.p.leakage_total() / (2.0 * self.p.area * self.p.displacement * self.p.motor_gain() * kp)
+        }
+    }
+
+    /// Response of the continuous closed loop (gains kp, ki) to a step of `size_m`, sampled
+    /// every `dt` s for `duration_s`: positions in m.
+    pub fn step_response(&self, kp: f64, ki: f64, size_m: f64, duration_s: f64, dt: f64) -> Vec<f64> {
+        // states [z1, z2, ΔP, v, x, ∫e]; u = kp·(r − x) + ki·∫e
+        let n = 6;
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        a.view_mut((0, 0), (5, 5)).copy_from(&self.a);
+        let bu = self.b.column(0).into_owned();
+        for i in 0..5 {
+            a[(i, 4)] -= bu[i] * kp;
+            a[(i, 5)] += bu[i] * ki;
+        }
+        a[(5, 4)] = -1.0;
+        let mut b = DMatrix::<f64>::zeros(n, 1);
+        for i in 0..5 {
+            b[(i, 0)] = bu[i] * kp;
+        }
+        b[(5, 0)] = 1.0;
+        let d = Discrete::<6, 1>::new(&a, &b, dt);
+        let steps = (duration_s / dt).round() as usize;
+        let mut x = [0.0; 6];
+        let mut out = Vec::with_capacity(steps + 1);
+        out.push(0.0);
+        for _ in 0..steps {
+            x = d.apply(&x, &[size_m]);
+            out.push(x[4]);
+        }
+        out
+    }
+}
+
+/// Rise (10-90 %), 2 % settling and overshoot of a step response `y` (sampled every `dt`)
+/// towards `target`.
+pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
+    let cross = |frac: f64| y.iter().position(|&v| v / target >= frac).map(|i| i as f64 * dt);
+    let rise = match (cross(0.1), cross(0.9)) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
+    let band = 0.02 * target.abs();
+    let settle = match y.iter().rposition(|&v| (v - target).abs() > band) {
+        None => Some(0.0),
+        Some(i) if i + 1 < y.len() => Some((i + 1) as f64 * dt),
+        _ => None,
+    };
+    let peak = y.iter().map(|&v| v / target).fold(f64::NEG_INFINITY, f64::max);
+    StepMetrics { rise_time_s: rise, settling_time_s: settle, overshoot_pct: ((peak - 1.0) * 100.0).max(0.0) }
+}
+
+/// Margins of a loop given as ω → L(jω), searched on a log grid from `w0` to `w1` and refined
+/// by bisection. Where several crossings exist the smallest margin is reported.
+pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
+    const N: usize = 6000;
+    let ws: Vec<f64> = (0..N).map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64)).collect();
+    let mut ph = Vec::with_capacity(N);
+    let mut mag = Vec::with_capacity(N);
+    let mut prev = 0.0;
+    for (i, &w) in ws.iter().enumerate() {
+        let v = l(w);
+        let a = unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
+        prev = a;
+        ph.push(a);
+        mag.push(v.norm().ln());
+    }
+    let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
+    let mut out = Margins { gain_margin_db: None, phase_margin_deg: None, gain_crossover_rad_s: None, phase_crossover_rad_s: None };
+    let pi = std::f64::consts::PI;
+    for i in 1..N {
+        // gain crossover: ln|L| through 0
+        if mag[i - 1].signum() != mag[i].signum() && mag[i - 1].is_finite() && mag[i].is_finite() {
+            let w = bisect(|w| l(w).norm().ln(), ws[i - 1], ws[i]);
+            let phi = phase_at(w, ph[i - 1]);
+            let pm = (phi + pi).rem_euclid(2.0 * pi);
+            let pm = if pm > pi { pm - 2.0 * pi } else { pm }.to_degrees();
+            if out.phase_margin_deg.is_none_or(|m| pm < m) {
+                out.phase_margin_deg = Some(pm);
+                out.gain_crossover_rad_s = Some(w);
+            }
+        }
+        // phase crossover: unwrapped phase through −180° (mod 360°)
+        let k0 = ((ph[i - 1] + pi) / (2.0 * pi)).floor();
+        let k1 = ((ph[i] + pi) / (2.0 * pi)).floor();
+        if k0 != k1 {
+            let target = k0.max(k1) * 2.0 * pi - pi;
+            let near = ph[i - 1];
+            let w = bisect(|w| phase_at(w, near) - target, ws[i - 1], ws[i]);
+            let gm = -20.0 * l(w).norm().log10();
+            if out.gain_margin_db.is_none_or(|m| gm < m) {
+                out.gain_margin_db = Some(gm);
+                out.phase_crossover_rad_s = Some(w);
+            }
+        }
+    }
+    out
+}
+
+fn unwrap(a: f64, near: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    a + ((near - a) / tau).round() * tau
+}
+
+fn bisect(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+    let flo = f(lo);
+    for _ in 0..80 {
+        let mid = (lo * hi).sqrt();
+        if (f(mid) > 0.0) == (flo > 0.0) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo * hi).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> LinearModel {
+        LinearModel::new(&PlantParams::default(), 760.0, 1e-3, 0)
+    }
+
+    #[test]
+    fn paper_margins_kp_585_and_3585() {
+        let m = model();
+        let a = m.margins_continuous(585.0, 0.0);
+        let gm = a.gain_margin_db.unwrap();
+        let pm = a.phase_margin_deg.unwrap();
+        assert!((gm - 25.8).abs() < 0.3, "{gm}");
+        assert!((pm - 88.3).abs() < 0.5, "{pm}");
+        let b = m.margins_continuous(3585.0, 0.0);
+        assert!((b.gain_margin_db.unwrap() - 10.06).abs() < 0.2, "{b:?}");
+        assert!((b.phase_margin_deg.unwrap() - 75.5).abs() < 0.5, "{b:?}");
+    }
+
+    #[test]
+    fn static_errors_match_eq_11_and_15() {
+        let m = model();
+        assert!((m.ess_per_unit_flow(585.0, 0.0) * 1e-7 - 24.9e-6).abs() < 0.05e-6);
+        assert!((m.ess_per_unit_force(585.0, 0.0) * 1000.0 - 74.5e-6).abs() < 0.1e-6);
+        // and agree with the closed-loop transfer functions at s → 0
+        let s = C64::new(0.0, 1e-7);
+        assert!((m.x_per_flow(s, 585.0, 0.0).norm() / m.ess_per_unit_flow(585.0, 0.0) - 1.0).abs() < 1e-4);
+        assert!((m.x_per_force(s, 585.0, 0.0).norm() / m.ess_per_unit_force(585.0, 0.0) - 1.0).abs() < 1e-4);
+        let ratio = m.x_per_flow(s, 585.0, 500.0).norm() / m.x_per_flow(s, 585.0, 0.0).norm();
+        assert!(ratio < 1e-6, "{ratio}");
+    }
+
+    #[test]
+    fn eq7_constants_agree_with_block_diagram() {
+        let m = model();
+        let s = C64::new(0.3, 17.0);
+        let gh_blocks = m.g_pressure(s) * m.p.area * m.g_load(s) / s
+            / (C64::from(1.0) + m.g_pressure(s) * m.p.area * m.g_load(s) * m.p.area);
+        assert!((gh_blocks - m.g_h(s)).norm() / m.g_h(s).norm() < 1e-10);
+        let h = m.hydraulics();
+        assert!((h.omega_nh_rad_s - 296.3).abs() < 1.0, "{h:?}");
+    }
+
+    #[test]
+    fn linear_step_is_critically_damped_with_paper_rise() {
+        let m = model();
+        let y = m.step_response(585.0, 0.0, 0.01, 3.0, 1e-4);
+        let s = step_metrics(&y, 1e-4, 0.01);
+        assert!((s.rise_time_s.unwrap() - 0.267).abs() < 0.01, "{s:?}");
+        assert!(s.overshoot_pct < 0.1, "{s:?}");
+    }
+
+    #[test]
+    fn zoh_adds_half_a_sample_of_phase_lag() {
+        let m = model();
+        for w in [10.0, 50.0, 100.0] {
+            let c = m.loop_continuous(C64::new(0.0, w), 585.0, 0.0);
+            let d = m.loop_sampled(w, 585.0, 0.0);
+            let lag = (c / d).arg();
+            assert!((lag - w * 1e-3 / 2.0).abs() < 0.01 * w * 1e-3, "{w}: {lag}");
+            assert!((d.norm() / c.norm() - 1.0).abs() < 0.01);
+        }
+        // the lag moves the phase crossover down; |L| has a dip there, so GM barely changes
+        let c = m.margins_continuous(585.0, 0.0);
+        let d = m.margins_sampled(585.0, 0.0);
+        assert!(d.phase_crossover_rad_s.unwrap() < c.phase_crossover_rad_s.unwrap());
+        assert!((d.gain_margin_db.unwrap() - c.gain_margin_db.unwrap()).abs() < 1.0);
+    }
+}

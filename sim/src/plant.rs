@@ -1,0 +1,311 @@
+//! The nonlinear EHA plant advanced over one controller sample.
+//!
+//! State `[z1, z2, ΔP, v, x]`: the motor/pump block G_V(s) of Eq. 2 in controllable canonical
+//! form (pump speed ω_p = β0·z1 + β1·z2), the pressure differential of Eq. 3 and the load of
+//! Eq. 5. The linear part (including the viscous term B·ẋ) is discretised exactly (ZOH); the
+//! friction enters as a force held over each substep.
+//!
+//! Per sample, [`Plant::advance`] does, in order:
+//! 1. if the load is stuck and the disturbances are constant over the sample, one exact step of
+//!    the three-state stuck system (v = 0, x fixed) and a breakaway check at its end; if the
+//!    load stays stuck that is the whole sample;
+//! 2. otherwise `numerics.substeps` substeps, each either a stuck step (with breakaway check) or
+//!    a sliding step (friction held, then a stop check: a sign change of v, or |v| below the
+//!    capture velocity, with the applied force below the static level, sticks the load).
+//!
+//! LuGre has no stick phase; it runs `numerics.lugre_substeps` sliding substeps with the bristle
+//! state advanced exactly for the velocity at the start of each.
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::discretize::Discrete;
+use crate::error::SimError;
+use crate::friction::{self, FrictionModel, FrictionParams, FrictionState};
+use crate::params::PlantParams;
+use crate::signal::Signal;
+
+/// Numerical settings, separate from physics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Numerics {
+    /// Substeps per controller sample while sliding or near breakaway. Default 10 (0.1 ms).
+    pub substeps: u32,
+    /// Substeps per sample for the LuGre model. Default 100 (10 µs).
+    pub lugre_substeps: u32,
+    /// |x| beyond which an episode counts as diverged, m. Default 0.17 (the encoder's travel).
+    pub travel_limit: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Self { substeps: 10, lugre_substeps: 100, travel_limit: 0.17 }
+    }
+}
+
+impl Numerics {
+    /// Checks the values; errors name `numerics.<field>`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(1..=10_000).contains(&self.substeps) {
+            return Err(SimError::invalid("numerics.substeps", self.substeps, "must be 1..=10000"));
+        }
+        if !(1..=100_000).contains(&self.lugre_substeps) {
+            return Err(SimError::invalid("numerics.lugre_substeps", self.lugre_substeps, "must be 1..=100000"));
+        }
+        crate::error::positive("numerics.travel_limit", self.travel_limit)
+    }
+}
+
+/// Index names for the state vector.
+pub mod idx {
+    /// Motor state 1.
+    pub const Z1: usize = 0;
+    /// Motor state 2.
+    pub const Z2: usize = 1;
+    /// Pressure differential ΔP, Pa.
+    pub const DP: usize = 2;
+    /// Load velocity, m/s.
+    pub const V: usize = 3;
+    /// Load position, m.
+    pub const X: usize = 4;
+}
+
+/// The state of the plant and its friction contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState {
+    /// `[z1, z2, ΔP (Pa), v (m/s), x (m)]`.
+    pub s: [f64; 5],
+    /// Friction memory.
+    pub friction: FrictionState,
+    /// Friction force acting at the end of the last step, N (excluding viscous; while stuck,
+    /// the force that holds the load).
+    pub f_friction_n: f64,
+}
+
+/// The plant with its precomputed discretisations (immutable; share it between episodes).
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: PlantParams,
+    friction: FrictionParams,
+    numerics: Numerics,
+    ts: f64,
+    /// Motor output coefficients: ω_p = beta[0]·z1 + beta[1]·z2.
+    beta: [f64; 2],
+    slip: Discrete<5, 3>,
+    fine: Option<Discrete<5, 3>>,
+    stick_sample: Discrete<3, 2>,
+    stick_sub: Discrete<3, 2>,
+}
+
+/// Continuous matrices (A, B) of the sliding plant with inputs `[u, Q_dis, F]`, and of the
+/// stuck plant with inputs `[u, Q_dis]`.
+pub fn continuous_matrices(p: &PlantParams, viscous: f64) -> (DMatrix<f64>, DMatrix<f64>, [f64; 2]) {
+    let [a2, a1, a0] = p.motor_den;
+    let [b1, b0] = p.motor_num;
+    let (al1, al0) = (a1 / a2, a0 / a2);
+    let beta = [b0 / a2, b1 / a2];
+    let ch = 2.0 * p.bulk_modulus / p.volume;
+    let kl = p.leakage_total();
+    #[rustfmt::skip]
+    let a = DMatrix::from_row_slice(5, 5, &[
+        0.0, 1.0, 0.0, 0.0, 0.0,
+        -al0, -al1, 0.0, 0.0, 0.0,
+        ch * p.displacement * beta[0], ch * p.displacement * beta[1], -ch * kl, -ch * p.area, 0.0,
+        0.0, 0.0, p.area / p.mass, -viscous / p.mass, 0.0,
+        0.0, 0.0, 0.0, 1.0, 0.0,
+    ]);
+    #[rustfmt::skip]
+    let b = DMatrix::from_row_slice(5, 3, &[
+        0.0, 0.0, 0.0,
+        1.0, 0.0, 0.0,
+        0.0, ch, 0.0,
+        0.0, 0.0, 1.0 / p.mass,
+        0.0, 0.0, 0.0,
+    ]);
+    (a, b, beta)
+}
+
+impl Plant {
+    /// Precomputes the discretisations for sample time `ts` (validated parameters).
+    pub fn new(params: &PlantParams, friction: &FrictionParams, numerics: &Numerics, ts: f64) -> Self {
+        let (a, b, beta) = continuous_matrices(params, friction.viscous);
+        let h = ts / numerics.substeps as f64;
+        let a3 = a.view((0, 0), (3, 3)).into_owned();
+        let b3 = b.view((0, 0), (3, 2)).into_owned();
+        let fine = (friction.model == FrictionModel::Lugre)
+            .then(|| Discrete::new(&a, &b, ts / numerics.lugre_substeps as f64));
+        Self {
+            params: params.clone(),
+            friction: friction.clone(),
+            numerics: numerics.clone(),
+            ts,
+            beta,
+            slip: Discrete::new(&a, &b, h),
+            fine,
+            stick_sample: Discrete::new(&a3, &b3, ts),
+            stick_sub: Discrete::new(&a3, &b3, h),
+        }
+    }
+
+    /// Plant parameters.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// Friction parameters.
+    pub fn friction(&self) -> &FrictionParams {
+        &self.friction
+    }
+
+    /// Numerical settings.
+    pub fn numerics(&self) -> &Numerics {
+        &self.numerics
+    }
+
+    /// The load at rest at position `x0_m`, pressures balanced, friction fully aged.
+    pub fn rest_state(&self, x0_m: f64) -> PlantState {
+        PlantState {
+            s: [0.0, 0.0, 0.0, 0.0, x0_m],
+            friction: FrictionState::at_rest(&self.friction),
+            f_friction_n: 0.0,
+        }
+    }
+
+    /// Pump speed ω_p of a state, rad/s.
+    #[inline]
+    pub fn pump_speed(&self, st: &PlantState) -> f64 {
+        self.beta[0] * st.s[idx::Z1] + self.beta[1] * st.s[idx::Z2]
+    }
+
+    /// Advances the plant over one sample `[t0, t0 + T_s)` with motor voltage `u` held.
+    #[inline]
+    pub fn advance(&self, st: &mut PlantState, u: f64, t0: f64, force: &Signal, flow: &Signal) {
+        if self.friction.model == FrictionModel::Lugre {
+            self.advance_lugre(st, u, t0, force, flow);
+            return;
+        }
+        let t1 = t0 + self.ts;
+        if st.friction.stuck && force.constant_on(t0, t1) && flow.constant_on(t0, t1) {
+            let f = force.value(t0);
+            let q = flow.value(t0);
+            let mut s3 = self.stick_sample.apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+            s3[2] = self.relieve(s3[2]);
+            let dwell = st.friction.dwell_s + self.ts;
+            let excess = friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
+            let level = self.static_level(excess, st.s[idx::X]);
+            let fa = self.params.area * s3[2] + f;
+            if fa.abs() <= level {
+                st.s[..3].copy_from_slice(&s3);
+                st.friction.dwell_s = dwell;
+                st.friction.excess_n = excess;
+                st.f_friction_n = fa;
+                return;
+            }
+        }
+        let h = self.ts / self.numerics.substeps as f64;
+        for j in 0..self.numerics.substeps {
+            let tm = t0 + (j as f64 + 0.5) * h;
+            self.substep(st, u, flow.value(tm), force.value(tm), h);
+        }
+    }
+
+    #[inline]
+    fn relieve(&self, dp: f64) -> f64 {
+        match self.params.relief_pressure {
+            Some(p) => dp.clamp(-p, p),
+            None => dp,
+        }
+    }
+
+    /// Breakaway level for a given excess, with the rail factor at `x`.
+    #[inline]
+    fn static_level(&self, excess: f64, x: f64) -> f64 {
+        let base = match self.friction.model {
+            FrictionModel::DwellSlip => self.friction.coulomb + excess,
+            FrictionModel::StickSlip | FrictionModel::Lugre => self.friction.static_level,
+            FrictionModel::None => 0.0,
+        };
+        base * self.friction.factor_at(x)
+    }
+
+    #[inline]
+    fn substep(&self, st: &mut PlantState, u: f64, q: f64, f: f64, h: f64) {
+        let fp = &self.friction;
+        let area = self.params.area;
+        if fp.model == FrictionModel::None {
+            st.s = self.slip.apply(&st.s, &[u, q, f]);
+            st.s[idx::DP] = self.relieve(st.s[idx::DP]);
+            st.f_friction_n = 0.0;
+            return;
+        }
+        if st.friction.stuck {
+            let mut s3 = self.stick_sub.apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+            s3[2] = self.relieve(s3[2]);
+            st.s[..3].copy_from_slice(&s3);
+            st.friction.dwell_s += h;
+            if fp.model == FrictionModel::DwellSlip {
+                st.friction.excess_n = friction::dwell_excess(fp, st.friction.excess_at_stick_n, st.friction.dwell_s);
+            }
+            let fa = area * s3[2] + f;
+            if fa.abs() > self.static_level(st.friction.excess_n, st.s[idx::X]) {
+                st.friction.stuck = false;
+            }
+            st.f_friction_n = fa;
+            return;
+        }
+        let v0 = st.s[idx::V];
+        let x0 = st.s[idx::X];
+        let fa0 = area * st.s[idx::DP] + f;
+        let sgn = if v0 != 0.0 { v0.signum() } else { fa0.signum() };
+        let level = friction::slip_level(fp, &st.friction, v0) * fp.factor_at(x0);
+        let ff = sgn * level;
+        let mut s = self.slip.apply(&st.s, &[u, q, f - ff]);
+        s[idx::DP] = self.relieve(s[idx::DP]);
+        if fp.model == FrictionModel::DwellSlip {
+            st.friction.excess_n *= (-(s[idx::X] - x0).abs() / fp.slip_distance).exp();
+        }
+        let v1 = s[idx::V];
+        if v1 * sgn <= 0.0 || v1.abs() < fp.capture_velocity {
+            let fa1 = area * s[idx::DP] + f;
+            if fa1.abs() <= self.static_level(st.friction.excess_n, s[idx::X]) {
+                s[idx::V] = 0.0;
+                st.friction.stuck = true;
+                st.friction.dwell_s = 0.0;
+                st.friction.excess_at_stick_n = st.friction.excess_n;
+                st.s = s;
+                st.f_friction_n = fa1;
+                return;
+            }
+        }
+        st.s = s;
+        st.f_friction_n = ff;
+    }
+
+    fn advance_lugre(&self, st: &mut PlantState, u: f64, t0: f64, force: &Signal, flow: &Signal) {
+        let fp = &self.friction;
+        let Some(fine) = &self.fine else { return };
+        let n = self.numerics.lugre_substeps;
+        let h = self.ts / n as f64;
+        let (s0, s1) = (fp.lugre_stiffness, fp.lugre_damping);
+        for j in 0..n {
+            let tm = t0 + (j as f64 + 0.5) * h;
+            let v = st.s[idx::V];
+            let g = friction::slip_level(fp, &st.friction, v) * fp.factor_at(st.s[idx::X]);
+            let z = st.friction.bristle_m;
+            // dz/dt = v − (σ0|v|/g)·z, solved exactly for v held over the substep
+            let a = if g > 0.0 { s0 * v.abs() / g } else { 0.0 };
+            let z1 = if a * h > 1e-12 {
+                let zs = v / a;
+                zs + (z - zs) * (-a * h).exp()
+            } else {
+                z + v * h
+            };
+            let ff = s0 * z1 + s1 * (z1 - z) / h;
+            st.friction.bristle_m = z1;
+            st.s = fine.apply(&st.s, &[u, flow.value(tm), force.value(tm) - ff]);
+            st.s[idx::DP] = self.relieve(st.s[idx::DP]);
+            st.f_friction_n = ff;
+        }
+        st.friction.stuck = false;
+    }
+}

@@ -1,0 +1,303 @@
+//! Time signals: references, force and flow disturbances.
+//!
+//! A [`Signal`] is a sum of components: an initial value, steps, ramps, half-sine impulses and
+//! a piecewise-linear table (from CSV). Units are those of the quantity it drives: m for a
+//! reference, N for a force disturbance, m³/s for a flow disturbance.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{finite, positive, SimError};
+
+/// Times within this of a step's time count as at the step (guards `k·T_s` rounding).
+const TIME_EPS_S: f64 = 1e-12;
+
+/// A step of `size` added from `time_s` on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Step {
+    /// When the step happens, s.
+    pub time_s: f64,
+    /// How much the signal changes, in the signal's unit.
+    pub size: f64,
+}
+
+/// A ramp of slope `rate` between `start_s` and `end_s` (held afterwards).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ramp {
+    /// When the ramp starts, s.
+    pub start_s: f64,
+    /// When it stops rising, s. Absent = never.
+    #[serde(default)]
+    pub end_s: Option<f64>,
+    /// Slope, signal unit per second.
+    pub rate: f64,
+}
+
+/// A half-sine pulse `peak·sin(π(t − time_s)/duration_s)` on `[time_s, time_s + duration_s]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Impulse {
+    /// Start of the pulse, s.
+    pub time_s: f64,
+    /// Peak value, signal unit (a hammer blow: ≈ 40 N).
+    pub peak: f64,
+    /// Length of the pulse, s.
+    pub duration_s: f64,
+}
+
+/// A signal as written in an experiment file. All parts add up.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SignalConfig {
+    /// Value at t = 0 before any step.
+    pub initial: f64,
+    /// Steps (a sequence of steps is a list of them).
+    pub steps: Vec<Step>,
+    /// Ramps.
+    pub ramps: Vec<Ramp>,
+    /// Half-sine impulses.
+    pub impulses: Vec<Impulse>,
+    /// CSV file with columns `t_s,value` (header line required), interpolated linearly and held
+    /// outside its range; relative to the experiment file.
+    pub csv: Option<String>,
+}
+
+impl SignalConfig {
+    /// Checks every value; `key` is the table's dotted name (`reference`, `disturbance.force`).
+    pub fn validate(&self, key: &str) -> Result<(), SimError> {
+        finite(&format!("{key}.initial"), self.initial)?;
+        for (i, s) in self.steps.iter().enumerate() {
+            finite(&format!("{key}.steps[{i}].time_s"), s.time_s)?;
+            finite(&format!("{key}.steps[{i}].size"), s.size)?;
+        }
+        for (i, r) in self.ramps.iter().enumerate() {
+            finite(&format!("{key}.ramps[{i}].start_s"), r.start_s)?;
+            finite(&format!("{key}.ramps[{i}].rate"), r.rate)?;
+            if let Some(e) = r.end_s {
+                if !(e.is_finite() && e > r.start_s) {
+                    return Err(SimError::invalid(
+                        format!("{key}.ramps[{i}].end_s"),
+                        e,
+                        format!("must be finite and > start_s ({})", r.start_s),
+                    ));
+                }
+            }
+        }
+        for (i, p) in self.impulses.iter().enumerate() {
+            finite(&format!("{key}.impulses[{i}].time_s"), p.time_s)?;
+            finite(&format!("{key}.impulses[{i}].peak"), p.peak)?;
+            positive(&format!("{key}.impulses[{i}].duration_s"), p.duration_s)?;
+        }
+        Ok(())
+    }
+}
+
+/// A validated signal, ready to evaluate (no allocation when evaluated).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Signal {
+    initial: f64,
+    steps: Vec<Step>,
+    ramps: Vec<(f64, f64, f64)>,
+    impulses: Vec<Impulse>,
+    table: Vec<(f64, f64)>,
+}
+
+impl Signal {
+    /// A signal that is `value` forever.
+    pub fn constant(value: f64) -> Self {
+        Self { initial: value, ..Default::default() }
+    }
+
+    /// Builds a signal from its configuration and an already loaded table (`t_s`, value),
+    /// sorted by time.
+    pub fn new(cfg: &SignalConfig, table: Vec<(f64, f64)>) -> Self {
+        Self {
+            initial: cfg.initial,
+            steps: cfg.steps.clone(),
+            ramps: cfg
+                .ramps
+                .iter()
+                .map(|r| (r.start_s, r.end_s.unwrap_or(f64::INFINITY), r.rate))
+                .collect(),
+            impulses: cfg.impulses.clone(),
+            table,
+        }
+    }
+
+    /// The value before any step, ramp or impulse (the table excluded).
+    pub fn initial(&self) -> f64 {
+        self.initial
+    }
+
+    /// True when the signal is zero everywhere.
+    pub fn is_zero(&self) -> bool {
+        self.initial == 0.0
+            && self.steps.iter().all(|s| s.size == 0.0)
+            && self.ramps.iter().all(|r| r.2 == 0.0)
+            && self.impulses.iter().all(|p| p.peak == 0.0)
+            && self.table.iter().all(|p| p.1 == 0.0)
+    }
+
+    /// The value at time `t`.
+    #[inline]
+    pub fn value(&self, t: f64) -> f64 {
+        let mut v = self.initial;
+        for s in &self.steps {
+            if t >= s.time_s - TIME_EPS_S {
+                v += s.size;
+            }
+        }
+        for &(t0, t1, rate) in &self.ramps {
+            if t > t0 {
+                v += rate * (t.min(t1) - t0);
+            }
+        }
+        for p in &self.impulses {
+            let tau = t - p.time_s;
+            if tau > 0.0 && tau < p.duration_s {
+                v += p.peak * (std::f64::consts::PI * tau / p.duration_s).sin();
+            }
+        }
+        if !self.table.is_empty() {
+            v += interpolate(&self.table, t);
+        }
+        v
+    }
+
+    /// Whether the signal is constant on `[t0, t1)` (so a step over it may hold it exactly).
+    #[inline]
+    pub fn constant_on(&self, t0: f64, t1: f64) -> bool {
+        self.steps
+            .iter()
+            .all(|s| s.size == 0.0 || s.time_s <= t0 + TIME_EPS_S || s.time_s >= t1 - TIME_EPS_S)
+            && self.ramps.iter().all(|&(a, b, r)| r == 0.0 || b <= t0 || a >= t1)
+            && self
+                .impulses
+                .iter()
+                .all(|p| p.peak == 0.0 || p.time_s + p.duration_s <= t0 || p.time_s >= t1)
+            && table_constant_on(&self.table, t0, t1)
+    }
+
+    /// Times at which the signal changes abruptly (steps, impulse starts), sorted.
+    pub fn event_times(&self) -> Vec<f64> {
+        let mut t: Vec<f64> = self
+            .steps
+            .iter()
+            .filter(|s| s.size != 0.0)
+            .map(|s| s.time_s)
+            .chain(self.impulses.iter().filter(|p| p.peak != 0.0).map(|p| p.time_s))
+            .chain(self.ramps.iter().filter(|r| r.2 != 0.0).map(|r| r.0))
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t
+    }
+}
+
+fn interpolate(table: &[(f64, f64)], t: f64) -> f64 {
+    let i = table.partition_point(|p| p.0 <= t);
+    if i == 0 {
+        return table[0].1;
+    }
+    if i == table.len() {
+        return table[i - 1].1;
+    }
+    let (ta, va) = table[i - 1];
+    let (tb, vb) = table[i];
+    va + (vb - va) * (t - ta) / (tb - ta)
+}
+
+fn table_constant_on(table: &[(f64, f64)], t0: f64, t1: f64) -> bool {
+    if table.len() < 2 {
+        return true;
+    }
+    // constant if every breakpoint touching [t0, t1) has the same value as its neighbours
+    let i0 = table.partition_point(|p| p.0 <= t0).saturating_sub(1);
+    let i1 = table.partition_point(|p| p.0 < t1).min(table.len() - 1);
+    let v = table[i0].1;
+    table[i0..=i1].iter().all(|p| p.1 == v)
+}
+
+/// Parses a two-column CSV (`t_s,value`, header required) into a sorted table.
+pub fn parse_table(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, SimError> {
+    let mut rdr = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+    let mut out = Vec::new();
+    for (i, rec) in rdr.records().enumerate() {
+        let line = i + 2;
+        let rec = rec.map_err(|e| SimError::invalid(origin, format!("line {line}"), e.to_string()))?;
+        if rec.len() < 2 {
+            return Err(SimError::invalid(origin, format!("line {line}"), "needs two columns t_s,value"));
+        }
+        let parse = |s: &str| -> Result<f64, SimError> {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| SimError::invalid(origin, format!("line {line}: `{s}`"), "must be a finite number"))
+        };
+        let t = parse(&rec[0])?;
+        let v = parse(&rec[1])?;
+        if let Some(&(tp, _)) = out.last() {
+            if t <= tp {
+                return Err(SimError::invalid(origin, format!("line {line}: t_s = {t}"), "times must increase"));
+            }
+        }
+        out.push((t, v));
+    }
+    if out.is_empty() {
+        return Err(SimError::invalid(origin, "no rows", "needs at least one data row"));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> SignalConfig {
+        SignalConfig {
+            initial: 1.0,
+            steps: vec![Step { time_s: 0.5, size: 2.0 }],
+            ramps: vec![Ramp { start_s: 1.0, end_s: Some(2.0), rate: 3.0 }],
+            impulses: vec![Impulse { time_s: 3.0, peak: 40.0, duration_s: 0.01 }],
+            csv: None,
+        }
+    }
+
+    #[test]
+    fn components_add_up() {
+        let s = Signal::new(&cfg(), vec![]);
+        assert_eq!(s.value(0.0), 1.0);
+        assert_eq!(s.value(0.5), 3.0);
+        assert!((s.value(1.5) - 4.5).abs() < 1e-12);
+        assert!((s.value(2.5) - 6.0).abs() < 1e-12);
+        assert!((s.value(3.005) - 46.0).abs() < 1e-9);
+        assert!((s.value(3.02) - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn constancy_is_detected() {
+        let s = Signal::new(&cfg(), vec![]);
+        assert!(s.constant_on(0.0, 0.4));
+        assert!(!s.constant_on(0.4, 0.6));
+        assert!(s.constant_on(0.5, 0.6));
+        assert!(!s.constant_on(1.2, 1.3));
+        assert!(!s.constant_on(3.0, 3.001));
+    }
+
+    #[test]
+    fn table_interpolates_and_holds() {
+        let t = parse_table("t_s,value\n0,0\n1,10\n", "f.csv").unwrap();
+        let s = Signal::new(&SignalConfig::default(), t);
+        assert_eq!(s.value(-1.0), 0.0);
+        assert!((s.value(0.25) - 2.5).abs() < 1e-12);
+        assert_eq!(s.value(5.0), 10.0);
+    }
+
+    #[test]
+    fn bad_table_names_line() {
+        let e = parse_table("t_s,value\n0,0\nx,1\n", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("line 3"), "{e}");
+        let e = parse_table("t_s,value\n1,0\n0,1\n", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("increase"), "{e}");
+    }
+}
