@@ -1,1 +1,11 @@
-//! x
+//! # ehatune-objectives
+//!
+//! What an EHA episode is worth: step metrics (rise, settling into a micrometre band,
+//! overshoot), steady-state error, limit-cycle detection on the encoder reading, disturbance
+//! recovery, effort and peaks, all computed online while the episode runs, plus the
+//! aggregation of metrics over a scenario set and the margin constraints a tuned controller
+//! must meet.
+
+pub mod metrics;
+
+pub use metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConfig};

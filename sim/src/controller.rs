@@ -27,7 +27,10 @@ pub struct EncoderParams {
 
 impl Default for EncoderParams {
     fn default() -> Self {
-        Self { resolution: 1e-6, noise: 0.0 }
+        Self {
+            resolution: 1e-6,
+            noise: 0.0,
+        }
     }
 }
 
@@ -53,9 +56,15 @@ impl EncoderParams {
     pub fn error(&self, target_m: f64, x_m: f64) -> ErrorSample {
         if self.resolution > 0.0 {
             let c = self.counts(target_m) - self.counts(x_m);
-            ErrorSample { counts: c, m: c as f64 * self.resolution }
+            ErrorSample {
+                counts: c,
+                m: c as f64 * self.resolution,
+            }
         } else {
-            ErrorSample { counts: 0, m: target_m - x_m }
+            ErrorSample {
+                counts: 0,
+                m: target_m - x_m,
+            }
         }
     }
 
@@ -200,7 +209,11 @@ impl ControllerConfig {
         }
         positive("controller.sample_time", self.sample_time)?;
         if self.delay_samples > 1 {
-            return Err(SimError::invalid("controller.delay_samples", self.delay_samples, "must be 0 or 1"));
+            return Err(SimError::invalid(
+                "controller.delay_samples",
+                self.delay_samples,
+                "must be 0 or 1",
+            ));
         }
         Ok(())
     }
@@ -222,7 +235,11 @@ impl ControllerConfig {
                 probes
                     .iter()
                     .map(|&e| {
-                        let g = if e < self.switch_threshold { kp + ks } else { kp };
+                        let g = if e < self.switch_threshold {
+                            kp + ks
+                        } else {
+                            kp
+                        };
                         let i = if e < self.integral_threshold { ki } else { 0.0 };
                         (g, i)
                     })
@@ -240,9 +257,24 @@ impl ControllerConfig {
         let it = Threshold::new(self.integral_threshold, resolution);
         match self.kind {
             ControllerKind::P => Controller::P { kp: self.kp },
-            ControllerKind::Pi => Controller::Pi { kp: self.kp, ki: self.ki, ts, integral: 0.0 },
-            ControllerKind::NlI => Controller::NlIntegral { kp: self.kp, ki: self.ki, ts, gate: it, integral: 0.0 },
-            ControllerKind::NlP => Controller::NlProportional { kp: self.kp, ks: self.switched_gain, gate: sw },
+            ControllerKind::Pi => Controller::Pi {
+                kp: self.kp,
+                ki: self.ki,
+                ts,
+                integral: 0.0,
+            },
+            ControllerKind::NlI => Controller::NlIntegral {
+                kp: self.kp,
+                ki: self.ki,
+                ts,
+                gate: it,
+                integral: 0.0,
+            },
+            ControllerKind::NlP => Controller::NlProportional {
+                kp: self.kp,
+                ks: self.switched_gain,
+                gate: sw,
+            },
             ControllerKind::Scheduled => Controller::Scheduled(Scheduled {
                 kp: self.kp,
                 ks: self.switched_gain,
@@ -330,11 +362,22 @@ impl Controller {
     pub fn step(&mut self, e: ErrorSample) -> f64 {
         match self {
             Controller::P { kp } => *kp * e.m,
-            Controller::Pi { kp, ki, ts, integral } => {
+            Controller::Pi {
+                kp,
+                ki,
+                ts,
+                integral,
+            } => {
                 *integral += *ts * e.m;
                 *kp * e.m + *ki * *integral
             }
-            Controller::NlIntegral { kp, ki, ts, gate, integral } => {
+            Controller::NlIntegral {
+                kp,
+                ki,
+                ts,
+                gate,
+                integral,
+            } => {
                 if gate.inside(&e) {
                     *integral += *ts * e.m;
                 }
@@ -351,7 +394,9 @@ impl Controller {
     /// Clears the controller's memory (integrator, switching state).
     pub fn reset(&mut self) {
         match self {
-            Controller::Pi { integral, .. } | Controller::NlIntegral { integral, .. } => *integral = 0.0,
+            Controller::Pi { integral, .. } | Controller::NlIntegral { integral, .. } => {
+                *integral = 0.0
+            }
             Controller::Scheduled(s) => {
                 s.integral = 0.0;
                 s.fine = false;
@@ -384,7 +429,8 @@ impl Scheduled {
             }
         };
         if self.gate.inside(&e) {
-            self.integral = (self.integral + self.ts * e.m).clamp(-self.integral_limit, self.integral_limit);
+            self.integral =
+                (self.integral + self.ts * e.m).clamp(-self.integral_limit, self.integral_limit);
         }
         (self.kp + self.ks * w) * e.m + self.ki * self.integral
     }
@@ -395,7 +441,10 @@ mod tests {
     use super::*;
 
     fn err(c: i64) -> ErrorSample {
-        ErrorSample { counts: c, m: c as f64 * 1e-6 }
+        ErrorSample {
+            counts: c,
+            m: c as f64 * 1e-6,
+        }
     }
 
     #[test]
@@ -410,14 +459,22 @@ mod tests {
 
     #[test]
     fn nl_p_switches_gain_inside_threshold() {
-        let mut c = ControllerConfig { kind: ControllerKind::NlP, ..Default::default() }.build(1e-6);
+        let mut c = ControllerConfig {
+            kind: ControllerKind::NlP,
+            ..Default::default()
+        }
+        .build(1e-6);
         assert!((c.step(err(4)) - 3585.0 * 4e-6).abs() < 1e-12);
         assert!((c.step(err(5)) - 585.0 * 5e-6).abs() < 1e-12);
     }
 
     #[test]
     fn hysteresis_holds_fine_gain_until_leave_threshold() {
-        let cfg = ControllerConfig { kind: ControllerKind::Scheduled, hysteresis: 3e-6, ..Default::default() };
+        let cfg = ControllerConfig {
+            kind: ControllerKind::Scheduled,
+            hysteresis: 3e-6,
+            ..Default::default()
+        };
         let mut c = cfg.build(1e-6);
         assert!((c.step(err(6)) - 585.0 * 6e-6).abs() < 1e-12); // not yet entered
         c.step(err(2)); // enter
@@ -446,11 +503,26 @@ mod tests {
 
     #[test]
     fn regions_of_the_paper_controllers() {
-        let nlp = ControllerConfig { kind: ControllerKind::NlP, ..Default::default() };
+        let nlp = ControllerConfig {
+            kind: ControllerKind::NlP,
+            ..Default::default()
+        };
         assert_eq!(nlp.regions(), vec![(585.0, 0.0), (3585.0, 0.0)]);
-        let nli = ControllerConfig { kind: ControllerKind::NlI, ki: 500.0, ..Default::default() };
+        let nli = ControllerConfig {
+            kind: ControllerKind::NlI,
+            ki: 500.0,
+            ..Default::default()
+        };
         assert_eq!(nli.regions(), vec![(585.0, 0.0), (585.0, 500.0)]);
-        let sch = ControllerConfig { kind: ControllerKind::Scheduled, ki: 100.0, integral_threshold: 2e-6, ..Default::default() };
-        assert_eq!(sch.regions(), vec![(585.0, 0.0), (3585.0, 0.0), (3585.0, 100.0)]);
+        let sch = ControllerConfig {
+            kind: ControllerKind::Scheduled,
+            ki: 100.0,
+            integral_threshold: 2e-6,
+            ..Default::default()
+        };
+        assert_eq!(
+            sch.regions(),
+            vec![(585.0, 0.0), (3585.0, 0.0), (3585.0, 100.0)]
+        );
     }
 }

@@ -13,7 +13,10 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, DMatrix
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * h));
     aug.view_mut((0, n), (n, m)).copy_from(&(b * h));
     let e = aug.exp();
-    (e.view((0, 0), (n, n)).into_owned(), e.view((0, n), (n, m)).into_owned())
+    (
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    )
 }
 
 /// A discretised block with `N` states and `M` inputs, stored as plain arrays for the hot loop.
@@ -45,6 +48,7 @@ impl<const N: usize, const M: usize> Discrete<N, M> {
 
     /// `Φ·x + Γ·w`.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // row-by-column indexing reads as the matrix product
     pub fn apply(&self, x: &[f64; N], w: &[f64; M]) -> [f64; N] {
         let mut out = [0.0; N];
         for i in 0..N {
@@ -87,6 +91,9 @@ mod tests {
         let k = bv / m;
         let v = f / bv * (1.0 - (-k * h).exp());
         let x = f / bv * (h - (1.0 - (-k * h).exp()) / k);
-        assert!((s[0] - v).abs() < 1e-15 && (s[1] - x).abs() < 1e-16, "{s:?}");
+        assert!(
+            (s[0] - v).abs() < 1e-15 && (s[1] - x).abs() < 1e-16,
+            "{s:?}"
+        );
     }
 }

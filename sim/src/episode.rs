@@ -116,7 +116,11 @@ pub fn sample_count(duration_s: f64, ts: f64) -> usize {
 }
 
 /// Runs one closed-loop episode with `controller`, reporting each sample to `obs`.
-pub fn run<O: Observer>(setup: &EpisodeSetup, controller: &ControllerConfig, obs: &mut O) -> Outcome {
+pub fn run<O: Observer>(
+    setup: &EpisodeSetup,
+    controller: &ControllerConfig,
+    obs: &mut O,
+) -> Outcome {
     let plant = &setup.plant;
     let ts = controller.sample_time;
     let u_max = plant.params().u_max;
@@ -135,7 +139,11 @@ pub fn run<O: Observer>(setup: &EpisodeSetup, controller: &ControllerConfig, obs
         let e = enc.error(x_ref, x_seen);
         let cmd = ctrl.step(e);
         let u_new = cmd.clamp(-u_max, u_max);
-        let u = if controller.delay_samples == 1 { held } else { u_new };
+        let u = if controller.delay_samples == 1 {
+            held
+        } else {
+            u_new
+        };
         held = u_new;
         obs.sample(&Sample {
             k,
@@ -161,10 +169,18 @@ pub fn run<O: Observer>(setup: &EpisodeSetup, controller: &ControllerConfig, obs
         plant.advance(&mut st, u, t, &setup.force, &setup.flow);
         let xs = st.s[idx::X];
         if !(xs.is_finite() && xs.abs() <= limit && st.s[idx::DP].is_finite()) {
-            return Outcome { diverged: true, samples: k + 1, state: st };
+            return Outcome {
+                diverged: true,
+                samples: k + 1,
+                state: st,
+            };
         }
     }
-    Outcome { diverged: false, samples: n, state: st }
+    Outcome {
+        diverged: false,
+        samples: n,
+        state: st,
+    }
 }
 
 /// Gaussian noise from a SplitMix64 stream (Box-Muller); zero and free when `std` is 0.
@@ -175,7 +191,10 @@ struct Noise {
 
 impl Noise {
     fn new(seed: u64, std: f64) -> Self {
-        Self { state: seed ^ 0x9E37_79B9_7F4A_7C15, std }
+        Self {
+            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+            std,
+        }
     }
 
     #[inline]

@@ -23,7 +23,11 @@ pub enum SimError {
 
 impl SimError {
     /// Builds an [`SimError::Invalid`] from displayable parts.
-    pub fn invalid(key: impl Into<String>, value: impl ToString, allowed: impl Into<String>) -> Self {
+    pub fn invalid(
+        key: impl Into<String>,
+        value: impl ToString,
+        allowed: impl Into<String>,
+    ) -> Self {
         SimError::Invalid {
             key: key.into(),
             value: value.to_string(),
@@ -46,7 +50,11 @@ pub(crate) fn non_negative(key: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(SimError::invalid(key, value, "must be a finite number >= 0"))
+        Err(SimError::invalid(
+            key,
+            value,
+            "must be a finite number >= 0",
+        ))
     }
 }
 

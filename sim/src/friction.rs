@@ -236,7 +236,11 @@ mod tests {
     #[test]
     fn segment_factor_applies_inside_only() {
         let p = FrictionParams {
-            segment: Some(RailSegment { start: 0.01, end: 0.02, factor: 3.0 }),
+            segment: Some(RailSegment {
+                start: 0.01,
+                end: 0.02,
+                factor: 3.0,
+            }),
             ..Default::default()
         };
         assert_eq!(p.factor_at(0.0), 1.0);
@@ -246,7 +250,10 @@ mod tests {
 
     #[test]
     fn static_below_coulomb_is_rejected() {
-        let p = FrictionParams { static_level: 5.0, ..Default::default() };
+        let p = FrictionParams {
+            static_level: 5.0,
+            ..Default::default()
+        };
         let e = p.validate().unwrap_err().to_string();
         assert!(e.contains("friction.static"), "{e}");
     }

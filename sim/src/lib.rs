@@ -37,7 +37,9 @@ pub mod signal;
 
 /// The types most users need.
 pub mod prelude {
-    pub use crate::controller::{Controller, ControllerConfig, ControllerKind, EncoderParams, ErrorSample, Threshold};
+    pub use crate::controller::{
+        Controller, ControllerConfig, ControllerKind, EncoderParams, ErrorSample, Threshold,
+    };
     pub use crate::episode::{run, EpisodeSetup, Observer, Outcome, Recorder, Sample};
     pub use crate::error::SimError;
     pub use crate::friction::{FrictionModel, FrictionParams, RailSegment};

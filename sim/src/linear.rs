@@ -70,7 +70,15 @@ impl LinearModel {
     pub fn new(p: &PlantParams, viscous: f64, ts: f64, delay_samples: u32) -> Self {
         let (a, b, _) = continuous_matrices(p, viscous);
         let disc = Discrete::new(&a, &b, ts);
-        Self { p: p.clone(), viscous, ts, delay_samples, a, b, disc }
+        Self {
+            p: p.clone(),
+            viscous,
+            ts,
+            delay_samples,
+            a,
+            b,
+            disc,
+        }
     }
 
     /// κ_h, ω_nh, ζ_h of Eq. 7.
@@ -81,7 +89,11 @@ impl LinearModel {
         let kappa_h = 2.0 * a / (2.0 * a * a + k2 * b);
         let w = ((2.0 * be * a * a + k2 * be * b) / (m * v0)).sqrt();
         let zeta = b / (2.0 * m * w) + k2 * be / (2.0 * v0 * w);
-        Hydraulics { kappa_h, omega_nh_rad_s: w, zeta_h: zeta }
+        Hydraulics {
+            kappa_h,
+            omega_nh_rad_s: w,
+            zeta_h: zeta,
+        }
     }
 
     /// G_V(s), rad/s per V (Eq. 2).
@@ -100,7 +112,8 @@ impl LinearModel {
 
     /// Pressure per net flow, Pa per m³/s (Eq. 4).
     pub fn g_pressure(&self, s: C64) -> C64 {
-        C64::from(1.0) / (s * (self.p.volume / (2.0 * self.p.bulk_modulus)) + self.p.leakage_total())
+        C64::from(1.0)
+            / (s * (self.p.volume / (2.0 * self.p.bulk_modulus)) + self.p.leakage_total())
     }
 
     /// Load velocity per net force, m/s per N (Eq. 6).
@@ -131,7 +144,8 @@ impl LinearModel {
     pub fn x_per_force(&self, s: C64, kp: f64, ki: f64) -> C64 {
         let a = self.p.area;
         let dg = Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s);
-        C64::from(1.0) / (C64::from(1.0) / (self.g_load(s) / s) + (dg + s * a) * a * self.g_pressure(s))
+        C64::from(1.0)
+            / (C64::from(1.0) / (self.g_load(s) / s) + (dg + s * a) * a * self.g_pressure(s))
     }
 
     /// X/X_d (Eq. 17).
@@ -153,15 +167,27 @@ impl LinearModel {
             m[(i, i)] += z;
             g[(i, 0)] = C64::from(self.disc.gamma[i][0]);
         }
-        let x = m.lu().solve(&g).map(|v| v[(4, 0)]).unwrap_or(C64::new(f64::INFINITY, 0.0));
+        let x = m
+            .lu()
+            .solve(&g)
+            .map(|v| v[(4, 0)])
+            .unwrap_or(C64::new(f64::INFINITY, 0.0));
         let c = C64::from(kp) + C64::from(ki * self.ts) * z / (z - 1.0);
-        let d = if self.delay_samples == 1 { C64::from(1.0) / z } else { C64::from(1.0) };
+        let d = if self.delay_samples == 1 {
+            C64::from(1.0) / z
+        } else {
+            C64::from(1.0)
+        };
         c * x * d
     }
 
     /// Margins of the continuous loop with gains (kp, ki).
     pub fn margins_continuous(&self, kp: f64, ki: f64) -> Margins {
-        margins(|w| self.loop_continuous(C64::new(0.0, w), kp, ki), 1e-3, 1e5)
+        margins(
+            |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
+            1e-3,
+            1e5,
+        )
     }
 
     /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency.
@@ -186,13 +212,21 @@ impl LinearModel {
         if ki > 0.0 {
             0.0
         } else {
-            2.0 * self.p.leakage_total() / (2.0 * self.p.area * self.p.displacement * self.p.motor_gain() * kp)
+            2.0 * self.p.leakage_total()
+                / (2.0 * self.p.area * self.p.displacement * self.p.motor_gain() * kp)
         }
     }
 
     /// Response of the continuous closed loop (gains kp, ki) to a step of `size_m`, sampled
     /// every `dt` s for `duration_s`: positions in m.
-    pub fn step_response(&self, kp: f64, ki: f64, size_m: f64, duration_s: f64, dt: f64) -> Vec<f64> {
+    pub fn step_response(
+        &self,
+        kp: f64,
+        ki: f64,
+        size_m: f64,
+        duration_s: f64,
+        dt: f64,
+    ) -> Vec<f64> {
         // states [z1, z2, ΔP, v, x, ∫e]; u = kp·(r − x) + ki·∫e
         let n = 6;
         let mut a = DMatrix::<f64>::zeros(n, n);
@@ -224,7 +258,11 @@ impl LinearModel {
 /// Rise (10-90 %), 2 % settling and overshoot of a step response `y` (sampled every `dt`)
 /// towards `target`.
 pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
-    let cross = |frac: f64| y.iter().position(|&v| v / target >= frac).map(|i| i as f64 * dt);
+    let cross = |frac: f64| {
+        y.iter()
+            .position(|&v| v / target >= frac)
+            .map(|i| i as f64 * dt)
+    };
     let rise = match (cross(0.1), cross(0.9)) {
         (Some(a), Some(b)) => Some(b - a),
         _ => None,
@@ -235,15 +273,24 @@ pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
         Some(i) if i + 1 < y.len() => Some((i + 1) as f64 * dt),
         _ => None,
     };
-    let peak = y.iter().map(|&v| v / target).fold(f64::NEG_INFINITY, f64::max);
-    StepMetrics { rise_time_s: rise, settling_time_s: settle, overshoot_pct: ((peak - 1.0) * 100.0).max(0.0) }
+    let peak = y
+        .iter()
+        .map(|&v| v / target)
+        .fold(f64::NEG_INFINITY, f64::max);
+    StepMetrics {
+        rise_time_s: rise,
+        settling_time_s: settle,
+        overshoot_pct: ((peak - 1.0) * 100.0).max(0.0),
+    }
 }
 
 /// Margins of a loop given as ω → L(jω), searched on a log grid from `w0` to `w1` and refined
 /// by bisection. Where several crossings exist the smallest margin is reported.
 pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
     const N: usize = 6000;
-    let ws: Vec<f64> = (0..N).map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64)).collect();
+    let ws: Vec<f64> = (0..N)
+        .map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64))
+        .collect();
     let mut ph = Vec::with_capacity(N);
     let mut mag = Vec::with_capacity(N);
     let mut prev = 0.0;
@@ -255,7 +302,12 @@ pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
         mag.push(v.norm().ln());
     }
     let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-    let mut out = Margins { gain_margin_db: None, phase_margin_deg: None, gain_crossover_rad_s: None, phase_crossover_rad_s: None };
+    let mut out = Margins {
+        gain_margin_db: None,
+        phase_margin_deg: None,
+        gain_crossover_rad_s: None,
+        phase_crossover_rad_s: None,
+    };
     let pi = std::f64::consts::PI;
     for i in 1..N {
         // gain crossover: ln|L| through 0
@@ -332,8 +384,14 @@ mod tests {
         assert!((m.ess_per_unit_force(585.0, 0.0) * 1000.0 - 74.5e-6).abs() < 0.1e-6);
         // and agree with the closed-loop transfer functions at s → 0
         let s = C64::new(0.0, 1e-7);
-        assert!((m.x_per_flow(s, 585.0, 0.0).norm() / m.ess_per_unit_flow(585.0, 0.0) - 1.0).abs() < 1e-4);
-        assert!((m.x_per_force(s, 585.0, 0.0).norm() / m.ess_per_unit_force(585.0, 0.0) - 1.0).abs() < 1e-4);
+        assert!(
+            (m.x_per_flow(s, 585.0, 0.0).norm() / m.ess_per_unit_flow(585.0, 0.0) - 1.0).abs()
+                < 1e-4
+        );
+        assert!(
+            (m.x_per_force(s, 585.0, 0.0).norm() / m.ess_per_unit_force(585.0, 0.0) - 1.0).abs()
+                < 1e-4
+        );
         let ratio = m.x_per_flow(s, 585.0, 500.0).norm() / m.x_per_flow(s, 585.0, 0.0).norm();
         assert!(ratio < 1e-6, "{ratio}");
     }
@@ -342,7 +400,8 @@ mod tests {
     fn eq7_constants_agree_with_block_diagram() {
         let m = model();
         let s = C64::new(0.3, 17.0);
-        let gh_blocks = m.g_pressure(s) * m.p.area * m.g_load(s) / s
+        let gh_blocks = m.g_pressure(s) * m.p.area * m.g_load(s)
+            / s
             / (C64::from(1.0) + m.g_pressure(s) * m.p.area * m.g_load(s) * m.p.area);
         assert!((gh_blocks - m.g_h(s)).norm() / m.g_h(s).norm() < 1e-10);
         let h = m.hydraulics();

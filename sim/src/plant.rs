@@ -39,7 +39,11 @@ pub struct Numerics {
 
 impl Default for Numerics {
     fn default() -> Self {
-        Self { substeps: 10, lugre_substeps: 100, travel_limit: 0.17 }
+        Self {
+            substeps: 10,
+            lugre_substeps: 100,
+            travel_limit: 0.17,
+        }
     }
 }
 
@@ -47,10 +51,18 @@ impl Numerics {
     /// Checks the values; errors name `numerics.<field>`.
     pub fn validate(&self) -> Result<(), SimError> {
         if !(1..=10_000).contains(&self.substeps) {
-            return Err(SimError::invalid("numerics.substeps", self.substeps, "must be 1..=10000"));
+            return Err(SimError::invalid(
+                "numerics.substeps",
+                self.substeps,
+                "must be 1..=10000",
+            ));
         }
         if !(1..=100_000).contains(&self.lugre_substeps) {
-            return Err(SimError::invalid("numerics.lugre_substeps", self.lugre_substeps, "must be 1..=100000"));
+            return Err(SimError::invalid(
+                "numerics.lugre_substeps",
+                self.lugre_substeps,
+                "must be 1..=100000",
+            ));
         }
         crate::error::positive("numerics.travel_limit", self.travel_limit)
     }
@@ -99,7 +111,10 @@ pub struct Plant {
 
 /// Continuous matrices (A, B) of the sliding plant with inputs `[u, Q_dis, F]`, and of the
 /// stuck plant with inputs `[u, Q_dis]`.
-pub fn continuous_matrices(p: &PlantParams, viscous: f64) -> (DMatrix<f64>, DMatrix<f64>, [f64; 2]) {
+pub fn continuous_matrices(
+    p: &PlantParams,
+    viscous: f64,
+) -> (DMatrix<f64>, DMatrix<f64>, [f64; 2]) {
     let [a2, a1, a0] = p.motor_den;
     let [b1, b0] = p.motor_num;
     let (al1, al0) = (a1 / a2, a0 / a2);
@@ -127,7 +142,12 @@ pub fn continuous_matrices(p: &PlantParams, viscous: f64) -> (DMatrix<f64>, DMat
 
 impl Plant {
     /// Precomputes the discretisations for sample time `ts` (validated parameters).
-    pub fn new(params: &PlantParams, friction: &FrictionParams, numerics: &Numerics, ts: f64) -> Self {
+    pub fn new(
+        params: &PlantParams,
+        friction: &FrictionParams,
+        numerics: &Numerics,
+        ts: f64,
+    ) -> Self {
         let (a, b, beta) = continuous_matrices(params, friction.viscous);
         let h = ts / numerics.substeps as f64;
         let a3 = a.view((0, 0), (3, 3)).into_owned();
@@ -188,10 +208,13 @@ impl Plant {
         if st.friction.stuck && force.constant_on(t0, t1) && flow.constant_on(t0, t1) {
             let f = force.value(t0);
             let q = flow.value(t0);
-            let mut s3 = self.stick_sample.apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+            let mut s3 = self
+                .stick_sample
+                .apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
             s3[2] = self.relieve(s3[2]);
             let dwell = st.friction.dwell_s + self.ts;
-            let excess = friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
+            let excess =
+                friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
             let level = self.static_level(excess, st.s[idx::X]);
             let fa = self.params.area * s3[2] + f;
             if fa.abs() <= level {
@@ -244,7 +267,8 @@ impl Plant {
             st.s[..3].copy_from_slice(&s3);
             st.friction.dwell_s += h;
             if fp.model == FrictionModel::DwellSlip {
-                st.friction.excess_n = friction::dwell_excess(fp, st.friction.excess_at_stick_n, st.friction.dwell_s);
+                st.friction.excess_n =
+                    friction::dwell_excess(fp, st.friction.excess_at_stick_n, st.friction.dwell_s);
             }
             let fa = area * s3[2] + f;
             if fa.abs() > self.static_level(st.friction.excess_n, st.s[idx::X]) {

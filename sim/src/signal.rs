@@ -106,7 +106,10 @@ pub struct Signal {
 impl Signal {
     /// A signal that is `value` forever.
     pub fn constant(value: f64) -> Self {
-        Self { initial: value, ..Default::default() }
+        Self {
+            initial: value,
+            ..Default::default()
+        }
     }
 
     /// Builds a signal from its configuration and an already loaded table (`t_s`, value),
@@ -171,7 +174,10 @@ impl Signal {
         self.steps
             .iter()
             .all(|s| s.size == 0.0 || s.time_s <= t0 + TIME_EPS_S || s.time_s >= t1 - TIME_EPS_S)
-            && self.ramps.iter().all(|&(a, b, r)| r == 0.0 || b <= t0 || a >= t1)
+            && self
+                .ramps
+                .iter()
+                .all(|&(a, b, r)| r == 0.0 || b <= t0 || a >= t1)
             && self
                 .impulses
                 .iter()
@@ -186,7 +192,12 @@ impl Signal {
             .iter()
             .filter(|s| s.size != 0.0)
             .map(|s| s.time_s)
-            .chain(self.impulses.iter().filter(|p| p.peak != 0.0).map(|p| p.time_s))
+            .chain(
+                self.impulses
+                    .iter()
+                    .filter(|p| p.peak != 0.0)
+                    .map(|p| p.time_s),
+            )
             .chain(self.ramps.iter().filter(|r| r.2 != 0.0).map(|r| r.0))
             .collect();
         t.sort_by(f64::total_cmp);
@@ -220,31 +231,53 @@ fn table_constant_on(table: &[(f64, f64)], t0: f64, t1: f64) -> bool {
 
 /// Parses a two-column CSV (`t_s,value`, header required) into a sorted table.
 pub fn parse_table(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, SimError> {
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
     let mut out = Vec::new();
     for (i, rec) in rdr.records().enumerate() {
         let line = i + 2;
-        let rec = rec.map_err(|e| SimError::invalid(origin, format!("line {line}"), e.to_string()))?;
+        let rec =
+            rec.map_err(|e| SimError::invalid(origin, format!("line {line}"), e.to_string()))?;
         if rec.len() < 2 {
-            return Err(SimError::invalid(origin, format!("line {line}"), "needs two columns t_s,value"));
+            return Err(SimError::invalid(
+                origin,
+                format!("line {line}"),
+                "needs two columns t_s,value",
+            ));
         }
         let parse = |s: &str| -> Result<f64, SimError> {
             s.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| SimError::invalid(origin, format!("line {line}: `{s}`"), "must be a finite number"))
+                .ok_or_else(|| {
+                    SimError::invalid(
+                        origin,
+                        format!("line {line}: `{s}`"),
+                        "must be a finite number",
+                    )
+                })
         };
         let t = parse(&rec[0])?;
         let v = parse(&rec[1])?;
         if let Some(&(tp, _)) = out.last() {
             if t <= tp {
-                return Err(SimError::invalid(origin, format!("line {line}: t_s = {t}"), "times must increase"));
+                return Err(SimError::invalid(
+                    origin,
+                    format!("line {line}: t_s = {t}"),
+                    "times must increase",
+                ));
             }
         }
         out.push((t, v));
     }
     if out.is_empty() {
-        return Err(SimError::invalid(origin, "no rows", "needs at least one data row"));
+        return Err(SimError::invalid(
+            origin,
+            "no rows",
+            "needs at least one data row",
+        ));
     }
     Ok(out)
 }
@@ -256,9 +289,20 @@ mod tests {
     fn cfg() -> SignalConfig {
         SignalConfig {
             initial: 1.0,
-            steps: vec![Step { time_s: 0.5, size: 2.0 }],
-            ramps: vec![Ramp { start_s: 1.0, end_s: Some(2.0), rate: 3.0 }],
-            impulses: vec![Impulse { time_s: 3.0, peak: 40.0, duration_s: 0.01 }],
+            steps: vec![Step {
+                time_s: 0.5,
+                size: 2.0,
+            }],
+            ramps: vec![Ramp {
+                start_s: 1.0,
+                end_s: Some(2.0),
+                rate: 3.0,
+            }],
+            impulses: vec![Impulse {
+                time_s: 3.0,
+                peak: 40.0,
+                duration_s: 0.01,
+            }],
             csv: None,
         }
     }
@@ -295,9 +339,13 @@ mod tests {
 
     #[test]
     fn bad_table_names_line() {
-        let e = parse_table("t_s,value\n0,0\nx,1\n", "f.csv").unwrap_err().to_string();
+        let e = parse_table("t_s,value\n0,0\nx,1\n", "f.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 3"), "{e}");
-        let e = parse_table("t_s,value\n1,0\n0,1\n", "f.csv").unwrap_err().to_string();
+        let e = parse_table("t_s,value\n1,0\n0,1\n", "f.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("increase"), "{e}");
     }
 }

@@ -1,1 +1,40 @@
+//! End-to-end tests of the `ehatune` binary: output contracts, exit codes and error messages.
 
+mod analyze;
+mod bad_input;
+mod simulate;
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Runs the binary from the repository root.
+pub fn ehatune(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the ehatune binary runs")
+}
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Stdout parsed as JSON, asserting exit 0.
+pub fn json(args: &[&str]) -> serde_json::Value {
+    let out = ehatune(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
+}
+
+/// Number at a JSON pointer.
+pub fn num(v: &serde_json::Value, ptr: &str) -> f64 {
+    v.pointer(ptr)
+        .and_then(|x| x.as_f64())
+        .unwrap_or_else(|| panic!("{ptr} missing in {v}"))
+}

@@ -1,1 +1,11 @@
-//! x
+//! # ehatune-tuner
+//!
+//! Experiments (TOML files with `--set` overrides), the linear analysis and single-episode
+//! simulation behind `ehatune analyze` and `ehatune simulate`, and the command-line front end.
+
+pub mod analysis;
+pub mod cli;
+pub mod experiment;
+pub mod simulate;
+
+pub use experiment::{Experiment, ExperimentConfig, InputError};

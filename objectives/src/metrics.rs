@@ -1,0 +1,355 @@
+//! Per-episode metrics, computed online from the samples of one episode.
+//!
+//! All metrics use what the controller and the user see: the encoder reading and the error
+//! `e = x_ref − x_meas`. Definitions (T_s the sample time, t_step the time of the last change of
+//! the reference, Δ its size):
+//!
+//! - **rise time**: from the first sample where the reading has moved 10 % of Δ from its value
+//!   at t_step to the first where it has moved 90 %; `None` if it never gets there.
+//! - **settling time**: time from t_step to the first sample after which `|e| ≤ band` holds to
+//!   the end; `None` if the last sample is outside the band.
+//! - **overshoot**: the largest excursion of the reading beyond the target, in the direction of
+//!   the step, as % of |Δ| (0 if none; 0 when there is no step).
+//! - **steady-state error**: mean and max of |e| over the tail window (the last `tail_s`).
+//! - **IAE** `Σ|e|·T_s`, **ITAE** `Σ t·|e|·T_s`, **control effort** `Σ u²·T_s` (V²·s),
+//!   peak |u|, fraction of samples in saturation, peak |ΔP|.
+//! - **recovery time** per disturbance event at τ: the time from τ until |e| ≤ band holds up
+//!   to the next event (or the end); `None` if it is outside the band at that point.
+//! - **limit cycle**: in the cycle window (the last `cycle_window_s`), a *reversal* is a move
+//!   of the reading of at least 2 counts (more than one encoder quantum; for an ideal encoder,
+//!   of `cycle_min_amplitude_m`) back from its running extreme. A limit cycle is at least
+//!   `min_reversals` reversals; its amplitude is the peak-to-peak of the reading in the window
+//!   and its period twice the mean time between reversals. One-count flicker never counts.
+
+use ehatune_sim::episode::{Observer, Sample};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the metrics, from the experiment's `[metrics]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Settling band ±band_m around the target, m. Default 1e-6.
+    pub band_m: f64,
+    /// Tail window for steady-state error, s. Default 1.
+    pub tail_s: f64,
+    /// Window at the end of the episode searched for a limit cycle, s. Absent = the last half.
+    pub cycle_window_s: Option<f64>,
+    /// Reversals in the window that make a limit cycle. Default 3.
+    pub min_reversals: u32,
+    /// Smallest reversal with an ideal encoder, m. Default 2e-6.
+    pub cycle_min_amplitude_m: f64,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            band_m: 1e-6,
+            tail_s: 1.0,
+            cycle_window_s: None,
+            min_reversals: 3,
+            cycle_min_amplitude_m: 2e-6,
+        }
+    }
+}
+
+/// Everything measured on one episode. `None` (JSON null) where a metric is undefined.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeMetrics {
+    /// 10-90 % rise time, s.
+    pub rise_time_s: Option<f64>,
+    /// Settling time into ±band (staying to the end), s.
+    pub settling_time_s: Option<f64>,
+    /// Overshoot, % of the step.
+    pub overshoot_pct: f64,
+    /// Error at the last sample (target − reading), m.
+    pub final_error_m: f64,
+    /// Mean |e| over the tail, m.
+    pub mean_abs_error_tail_m: f64,
+    /// Max |e| over the tail, m.
+    pub max_abs_error_tail_m: f64,
+    /// ∫|e| dt, m·s.
+    pub iae_m_s: f64,
+    /// ∫t·|e| dt, m·s².
+    pub itae_m_s2: f64,
+    /// ∫u² dt, V²·s.
+    pub control_effort_v2_s: f64,
+    /// max |u|, V.
+    pub peak_u_v: f64,
+    /// Fraction of samples with the command clipped.
+    pub saturation_fraction: f64,
+    /// max |ΔP|, Pa.
+    pub peak_dp_pa: f64,
+    /// Recovery time per disturbance event, s.
+    pub recovery_times_s: Vec<Option<f64>>,
+    /// The longest recovery (None if any never recovered or there are no events).
+    pub recovery_time_s: Option<f64>,
+    /// Whether a limit cycle was detected.
+    pub limit_cycle: bool,
+    /// Peak-to-peak of the reading in the cycle window, m (0 without a cycle).
+    pub limit_cycle_amplitude_m: f64,
+    /// Period of the cycle, s.
+    pub limit_cycle_period_s: Option<f64>,
+    /// Reversals in the cycle window.
+    pub reversals: u32,
+    /// True if the episode diverged (stopped early).
+    pub diverged: bool,
+}
+
+/// At most this many disturbance events are tracked per episode (no allocation per episode).
+pub const MAX_EVENTS: usize = 16;
+
+/// Online accumulator of [`EpisodeMetrics`]; an [`Observer`] of the episode.
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    cfg: MetricsConfig,
+    ts: f64,
+    duration_s: f64,
+    step_time_s: f64,
+    quantum: f64,
+    events: [f64; MAX_EVENTS],
+    n_events: usize,
+    // state
+    x_start: Option<f64>,
+    target: f64,
+    delta: f64,
+    t10: Option<f64>,
+    t90: Option<f64>,
+    last_outside: Option<f64>,
+    last_t: f64,
+    last_e: f64,
+    peak_over: f64,
+    tail_sum: f64,
+    tail_n: u64,
+    tail_max: f64,
+    iae: f64,
+    itae: f64,
+    effort: f64,
+    peak_u: f64,
+    sat: u64,
+    n: u64,
+    peak_dp: f64,
+    ev_last_outside: [Option<f64>; MAX_EVENTS],
+    ev_end_outside: [bool; MAX_EVENTS],
+    // limit cycle
+    dir: i8,
+    extreme: f64,
+    win_min: f64,
+    win_max: f64,
+    reversals: u32,
+    first_rev: f64,
+    last_rev: f64,
+}
+
+impl MetricsAccumulator {
+    /// A fresh accumulator for an episode of `duration_s` at sample time `ts` whose last
+    /// reference change is at `step_time_s`, with disturbance events at `events` (the first
+    /// [`MAX_EVENTS`] are tracked), and an encoder of resolution `resolution` (0 = ideal).
+    pub fn new(
+        cfg: &MetricsConfig,
+        ts: f64,
+        duration_s: f64,
+        step_time_s: f64,
+        events: &[f64],
+        resolution: f64,
+    ) -> Self {
+        let mut ev = [f64::INFINITY; MAX_EVENTS];
+        let n_events = events.len().min(MAX_EVENTS);
+        ev[..n_events].copy_from_slice(&events[..n_events]);
+        Self {
+            cfg: cfg.clone(),
+            ts,
+            duration_s,
+            step_time_s,
+            quantum: if resolution > 0.0 {
+                2.0 * resolution * (1.0 - 1e-9)
+            } else {
+                cfg.cycle_min_amplitude_m
+            },
+            events: ev,
+            n_events,
+            x_start: None,
+            target: 0.0,
+            delta: 0.0,
+            t10: None,
+            t90: None,
+            last_outside: None,
+            last_t: 0.0,
+            last_e: 0.0,
+            peak_over: 0.0,
+            tail_sum: 0.0,
+            tail_n: 0,
+            tail_max: 0.0,
+            iae: 0.0,
+            itae: 0.0,
+            effort: 0.0,
+            peak_u: 0.0,
+            sat: 0,
+            n: 0,
+            peak_dp: 0.0,
+            ev_last_outside: [None; MAX_EVENTS],
+            ev_end_outside: [false; MAX_EVENTS],
+            dir: 0,
+            extreme: 0.0,
+            win_min: f64::INFINITY,
+            win_max: f64::NEG_INFINITY,
+            reversals: 0,
+            first_rev: 0.0,
+            last_rev: 0.0,
+        }
+    }
+
+    fn cycle_start(&self) -> f64 {
+        let w = self.cfg.cycle_window_s.unwrap_or(0.5 * self.duration_s);
+        self.duration_s - w
+    }
+
+    /// Closes the episode: `diverged` says whether it stopped early.
+    pub fn finish(&self, diverged: bool) -> EpisodeMetrics {
+        let settling = match self.last_outside {
+            None => Some(0.0),
+            Some(t) if t < self.last_t => Some((t + self.ts - self.step_time_s).max(0.0)),
+            _ => None,
+        };
+        let mut rec = Vec::with_capacity(self.n_events);
+        for j in 0..self.n_events {
+            let r = if self.ev_end_outside[j] || self.events[j] > self.last_t {
+                None
+            } else {
+                Some(match self.ev_last_outside[j] {
+                    None => 0.0,
+                    Some(t) => t + self.ts - self.events[j],
+                })
+            };
+            rec.push(r);
+        }
+        let recovery = if rec.is_empty() || rec.iter().any(Option::is_none) {
+            None
+        } else {
+            rec.iter().flatten().copied().reduce(f64::max)
+        };
+        let lc = self.reversals >= self.cfg.min_reversals.max(1);
+        let period = (self.reversals >= 2)
+            .then(|| 2.0 * (self.last_rev - self.first_rev) / (self.reversals - 1) as f64);
+        let n = self.n.max(1) as f64;
+        EpisodeMetrics {
+            rise_time_s: match (self.t10, self.t90) {
+                (Some(a), Some(b)) => Some(b - a),
+                _ => None,
+            },
+            settling_time_s: if diverged { None } else { settling },
+            overshoot_pct: if self.delta != 0.0 {
+                100.0 * self.peak_over / self.delta.abs()
+            } else {
+                0.0
+            },
+            final_error_m: self.last_e,
+            mean_abs_error_tail_m: if self.tail_n > 0 {
+                self.tail_sum / self.tail_n as f64
+            } else {
+                0.0
+            },
+            max_abs_error_tail_m: self.tail_max,
+            iae_m_s: self.iae,
+            itae_m_s2: self.itae,
+            control_effort_v2_s: self.effort,
+            peak_u_v: self.peak_u,
+            saturation_fraction: self.sat as f64 / n,
+            peak_dp_pa: self.peak_dp,
+            recovery_times_s: rec,
+            recovery_time_s: if diverged { None } else { recovery },
+            limit_cycle: lc,
+            limit_cycle_amplitude_m: if lc { self.win_max - self.win_min } else { 0.0 },
+            limit_cycle_period_s: if lc { period } else { None },
+            reversals: self.reversals,
+            diverged,
+        }
+    }
+}
+
+impl Observer for MetricsAccumulator {
+    #[inline]
+    fn sample(&mut self, s: &Sample) {
+        let t = s.t_s;
+        let e = s.error_m;
+        let ae = e.abs();
+        let outside = ae > self.cfg.band_m * (1.0 + 1e-9);
+        self.last_t = t;
+        self.last_e = e;
+        self.n += 1;
+        if t >= self.step_time_s - 1e-12 {
+            let x0 = *self.x_start.get_or_insert(s.x_meas_m);
+            if self.delta == 0.0 && s.x_ref_m != x0 {
+                self.target = s.x_ref_m;
+                self.delta = s.x_ref_m - x0;
+            }
+            if self.delta != 0.0 {
+                let moved = (s.x_meas_m - x0) / self.delta;
+                if self.t10.is_none() && moved >= 0.1 {
+                    self.t10 = Some(t);
+                }
+                if self.t90.is_none() && moved >= 0.9 {
+                    self.t90 = Some(t);
+                }
+                let over = (s.x_meas_m - self.target) * self.delta.signum();
+                self.peak_over = self.peak_over.max(over);
+            }
+            if outside {
+                self.last_outside = Some(t);
+            }
+        } else if outside {
+            self.last_outside = Some(t);
+        }
+        if t >= self.duration_s - self.cfg.tail_s - 1e-12 {
+            self.tail_sum += ae;
+            self.tail_n += 1;
+            self.tail_max = self.tail_max.max(ae);
+        }
+        self.iae += ae * self.ts;
+        self.itae += t * ae * self.ts;
+        self.effort += s.u_v * s.u_v * self.ts;
+        self.peak_u = self.peak_u.max(s.u_v.abs());
+        self.sat += s.saturated as u64;
+        self.peak_dp = self.peak_dp.max(s.dp_pa.abs());
+        for j in 0..self.n_events {
+            let start = self.events[j];
+            let end = if j + 1 < self.n_events {
+                self.events[j + 1]
+            } else {
+                f64::INFINITY
+            };
+            if t >= start && t < end {
+                if outside {
+                    self.ev_last_outside[j] = Some(t);
+                }
+                self.ev_end_outside[j] = outside;
+            }
+        }
+        if t >= self.cycle_start() - 1e-12 {
+            let x = s.x_meas_m;
+            self.win_min = self.win_min.min(x);
+            self.win_max = self.win_max.max(x);
+            if self.dir == 0 {
+                if x - self.win_min >= self.quantum {
+                    self.dir = 1;
+                    self.extreme = x;
+                } else if self.win_max - x >= self.quantum {
+                    self.dir = -1;
+                    self.extreme = x;
+                }
+            } else {
+                let d = self.dir as f64;
+                if (x - self.extreme) * d > 0.0 {
+                    self.extreme = x;
+                } else if (self.extreme - x) * d >= self.quantum {
+                    if self.reversals == 0 {
+                        self.first_rev = t;
+                    }
+                    self.reversals += 1;
+                    self.last_rev = t;
+                    self.dir = -self.dir;
+                    self.extreme = x;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,144 @@
+//! Every bad-input class exits 2 with a message naming the file, key and value.
+
+use crate::ehatune;
+
+fn write(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ehatune-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write");
+    p
+}
+
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let out = ehatune(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn missing_file() {
+    fails_with(
+        &["simulate", "experiments/nope.toml"],
+        &["experiments/nope.toml", "cannot read"],
+    );
+}
+
+#[test]
+fn toml_syntax_error_names_line() {
+    let p = write("syntax.toml", "[plant]\nmass = = 3\n");
+    fails_with(
+        &["analyze", p.to_str().expect("utf8")],
+        &["syntax.toml", "line 2"],
+    );
+}
+
+#[test]
+fn unknown_key_with_suggestion() {
+    let p = write("unknown.toml", "[controller]\nkpp = 3\n");
+    fails_with(
+        &["simulate", p.to_str().expect("utf8")],
+        &["unknown.toml", "controller.kpp", "did you mean `kp`"],
+    );
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.mas=3",
+        ],
+        &["p585.toml", "plant.mas", "`mass`"],
+    );
+}
+
+#[test]
+fn wrong_type() {
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.mass=heavy",
+        ],
+        &["plant.mass", "heavy"],
+    );
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "friction.model=sticky",
+        ],
+        &["friction.model", "sticky"],
+    );
+}
+
+#[test]
+fn non_physical_values() {
+    fails_with(
+        &[
+            "analyze",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.mass=-20",
+        ],
+        &["p585.toml", "plant.mass", "-20"],
+    );
+    fails_with(
+        &[
+            "analyze",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.bulk_modulus=0",
+        ],
+        &["plant.bulk_modulus", "0"],
+    );
+    fails_with(
+        &[
+            "analyze",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.leakage=-1e-15",
+        ],
+        &["plant.leakage"],
+    );
+    fails_with(
+        &[
+            "analyze",
+            "experiments/paper/p585.toml",
+            "--set",
+            "plant.area=nan",
+        ],
+        &["plant.area", "NaN"],
+    );
+    fails_with(
+        &[
+            "analyze",
+            "experiments/paper/p585.toml",
+            "--set",
+            "encoder.resolution=-1e-6",
+        ],
+        &["encoder.resolution"],
+    );
+}
+
+#[test]
+fn malformed_set_and_usage() {
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "controller.kp",
+        ],
+        &["KEY=VALUE"],
+    );
+    let out = ehatune(&["simulate"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = ehatune(&["frobnicate"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,69 @@
+use crate::{ehatune, json, num, root};
+
+#[test]
+fn simulate_json_has_contract_keys() {
+    let v = json(&["simulate", "experiments/paper/p585.toml", "--json"]);
+    for k in [
+        "rise_time_s",
+        "overshoot_pct",
+        "final_error_m",
+        "max_abs_error_tail_m",
+        "band_m",
+    ] {
+        num(&v, &format!("/{k}"));
+    }
+    assert!(v.get("settling_time_s").is_some());
+    assert!(v["limit_cycle"].is_boolean());
+    assert!((num(&v, "/rise_time_s") - 0.3).abs() < 0.05);
+}
+
+#[test]
+fn simulate_static_errors_without_friction_within_1_pct() {
+    let v = json(&[
+        "simulate",
+        "experiments/paper/flow-disturbance.toml",
+        "--set",
+        "friction.model=none",
+        "--set",
+        "encoder.resolution=0",
+        "--json",
+    ]);
+    assert!((num(&v, "/final_error_m").abs() / 24.9e-6 - 1.0).abs() < 0.01);
+    let v = json(&[
+        "simulate",
+        "experiments/paper/force-disturbance.toml",
+        "--set",
+        "friction.model=none",
+        "--set",
+        "encoder.resolution=0",
+        "--json",
+    ]);
+    assert!((num(&v, "/final_error_m").abs() / 74.5e-6 - 1.0).abs() < 0.01);
+}
+
+#[test]
+fn trace_has_one_row_per_sample_and_documented_columns() {
+    let dir = std::env::temp_dir().join(format!("ehatune-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("t.csv");
+    let out = ehatune(&[
+        "simulate",
+        "experiments/paper/micro-step.toml",
+        "--trace",
+        path.to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&path).expect("trace written");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t_s,x_ref_m,x_m,x_meas_m,v_m_s,dp_pa,u_v,w_p_rad_s,f_friction_n,f_dis_n,q_dis_m3_s")
+    );
+    assert_eq!(lines.count(), 2001, "2 s at 1 ms, both ends included");
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(root().join("experiments").exists());
+}

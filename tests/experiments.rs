@@ -1,0 +1,78 @@
+//! Every experiment file loads and validates; the paper's nonlinear experiments behave as the
+//! paper reports with the default (dwell-slip) friction. Bands, not points: friction
+//! calibration against the paper is its own issue.
+
+use ehatune_tests::{experiment_path, metrics};
+use ehatune_tuner::Experiment;
+
+fn all_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(dir).expect("experiments/ exists") {
+        let p = e.expect("dir entry").path();
+        if p.is_dir() {
+            all_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "toml") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_experiment_file_validates() {
+    let mut files = vec![];
+    all_files(&experiment_path(""), &mut files);
+    assert!(files.len() >= 8, "{files:?}");
+    for f in files {
+        if let Err(e) = Experiment::load(&f, &[]) {
+            panic!("{}: {e}", f.display());
+        }
+    }
+}
+
+#[test]
+fn p585_rises_in_0_3_s_and_ends_a_count_or_two_off() {
+    let m = metrics("paper/p585.toml", &[]);
+    assert!((m.rise_time_s.unwrap() - 0.3).abs() < 0.05, "{m:?}");
+    let tail = m.max_abs_error_tail_m;
+    assert!(
+        (1e-6..=3e-6).contains(&tail),
+        "steady-state error band [1, 3] µm: {tail}"
+    );
+}
+
+#[test]
+fn nl_p_is_on_target_by_2_s() {
+    let m = metrics("paper/nl-p.toml", &[]);
+    assert!(m.settling_time_s.is_some_and(|t| t < 2.0), "{m:?}");
+    assert!(!m.limit_cycle);
+}
+
+#[test]
+fn nl_i_hunts_at_ki_1000_and_1500_but_not_500() {
+    assert!(!metrics("paper/nl-i.toml", &[]).limit_cycle);
+    for ki in ["controller.ki=1000", "controller.ki=1500"] {
+        let m = metrics("paper/nl-i.toml", &[ki]);
+        assert!(m.limit_cycle, "{ki}: {m:?}");
+        assert!(
+            m.limit_cycle_amplitude_m >= 2e-6 && m.limit_cycle_amplitude_m <= 4e-6,
+            "{ki}: {m:?}"
+        );
+        let p = m.limit_cycle_period_s.unwrap();
+        assert!((3.0..8.0).contains(&p), "{ki}: period {p}");
+    }
+}
+
+#[test]
+fn micro_step_lands_on_target() {
+    let m = metrics("paper/micro-step.toml", &[]);
+    assert_eq!(m.final_error_m, 0.0);
+    assert!(m.settling_time_s.is_some_and(|t| t < 1.0), "{m:?}");
+}
+
+#[test]
+fn hammer_blows_are_rejected_to_within_a_micrometre() {
+    let m = metrics("paper/hammer.toml", &[]);
+    assert_eq!(m.recovery_times_s.len(), 3);
+    for r in &m.recovery_times_s {
+        assert!(r.is_some_and(|t| t < 1.5), "{m:?}");
+    }
+}

@@ -1,0 +1,192 @@
+//! Physical invariants of the simulator.
+
+use ehatune_sim::prelude::*;
+
+fn setup(friction: FrictionParams, force: SignalConfig) -> EpisodeSetup {
+    EpisodeSetup {
+        plant: Plant::new(
+            &PlantParams::default(),
+            &friction,
+            &Numerics::default(),
+            1e-3,
+        ),
+        encoder: EncoderParams {
+            resolution: 0.0,
+            noise: 0.0,
+        },
+        reference: Signal::default(),
+        force: Signal::new(&force, vec![]),
+        flow: Signal::default(),
+        duration_s: 2.0,
+        noise_seed: 0,
+    }
+}
+
+fn zero_gain() -> ControllerConfig {
+    ControllerConfig {
+        kp: 0.0,
+        ..Default::default()
+    }
+}
+
+fn force_step(size: f64) -> SignalConfig {
+    SignalConfig {
+        steps: vec![Step { time_s: 0.1, size }],
+        ..Default::default()
+    }
+}
+
+#[test]
+fn zero_gain_load_holds_below_stiction_and_moves_above() {
+    for model in [FrictionModel::StickSlip, FrictionModel::DwellSlip] {
+        let fr = FrictionParams {
+            model,
+            ..Default::default()
+        };
+        let below = run(
+            &setup(fr.clone(), force_step(0.9 * fr.static_level)),
+            &zero_gain(),
+            &mut (),
+        );
+        assert_eq!(
+            below.state.s[4], 0.0,
+            "{model:?}: the load must not move at all"
+        );
+        let above = run(
+            &setup(fr.clone(), force_step(1.1 * fr.static_level)),
+            &zero_gain(),
+            &mut (),
+        );
+        assert!(above.state.s[4] > 1e-6, "{model:?}: {}", above.state.s[4]);
+    }
+}
+
+#[test]
+fn zero_gain_never_moves_the_load_without_disturbance() {
+    for model in [
+        FrictionModel::None,
+        FrictionModel::StickSlip,
+        FrictionModel::DwellSlip,
+        FrictionModel::Lugre,
+    ] {
+        let fr = FrictionParams {
+            model,
+            ..Default::default()
+        };
+        let s = EpisodeSetup {
+            reference: Signal::new(
+                &SignalConfig {
+                    steps: vec![Step {
+                        time_s: 0.0,
+                        size: 0.01,
+                    }],
+                    ..Default::default()
+                },
+                vec![],
+            ),
+            ..setup(fr, SignalConfig::default())
+        };
+        let out = run(&s, &zero_gain(), &mut ());
+        assert_eq!(out.state.s[4], 0.0, "{model:?}");
+    }
+}
+
+#[test]
+fn friction_dissipates_energy_load_comes_to_rest() {
+    // a 30 N pulse then nothing: with friction the load stops and stays stuck
+    let fr = FrictionParams::default();
+    let pulse = SignalConfig {
+        impulses: vec![Impulse {
+            time_s: 0.1,
+            peak: 60.0,
+            duration_s: 0.05,
+        }],
+        ..Default::default()
+    };
+    let mut rec = Recorder::default();
+    let out = run(&setup(fr, pulse), &zero_gain(), &mut rec);
+    assert!(out.state.s[4] > 0.0);
+    assert!(out.state.friction.stuck);
+    let last = rec
+        .samples
+        .iter()
+        .rev()
+        .take(500)
+        .map(|s| s.x_m)
+        .collect::<Vec<_>>();
+    assert!(
+        last.iter().all(|&x| x == last[0]),
+        "at rest over the last 0.5 s"
+    );
+}
+
+#[test]
+fn lugre_presliding_deflection_is_well_under_a_micrometre() {
+    // below the Coulomb level LuGre only deflects its bristles (F/σ0 ≈ 0.08 µm here); between
+    // Coulomb and static it creeps, the known LuGre drift (friction-notes.md)
+    let fr = FrictionParams {
+        model: FrictionModel::Lugre,
+        ..Default::default()
+    };
+    let out = run(
+        &setup(fr.clone(), force_step(0.7 * fr.coulomb)),
+        &zero_gain(),
+        &mut (),
+    );
+    let x = out.state.s[4];
+    assert!(x > 0.0 && x < 0.3e-6, "presliding {x}");
+}
+
+#[test]
+fn rail_segment_with_more_friction_holds_the_load_longer() {
+    let plain = FrictionParams::default();
+    let damaged = FrictionParams {
+        segment: Some(RailSegment {
+            start: -1.0,
+            end: 1.0,
+            factor: 1.6,
+        }),
+        ..Default::default()
+    };
+    let f = force_step(25.0);
+    assert!(run(&setup(plain, f.clone()), &zero_gain(), &mut ()).state.s[4] > 1e-6);
+    assert_eq!(
+        run(&setup(damaged, f), &zero_gain(), &mut ()).state.s[4],
+        0.0
+    );
+}
+
+#[test]
+fn relief_valve_caps_pressure() {
+    let p = PlantParams {
+        relief_pressure: Some(1e6),
+        ..Default::default()
+    };
+    let s = EpisodeSetup {
+        plant: Plant::new(&p, &FrictionParams::default(), &Numerics::default(), 1e-3),
+        force: Signal::new(&force_step(5000.0), vec![]),
+        ..setup(FrictionParams::default(), SignalConfig::default())
+    };
+    let mut rec = Recorder::default();
+    run(&s, &ControllerConfig::default(), &mut rec);
+    let peak = rec
+        .samples
+        .iter()
+        .map(|s| s.dp_pa.abs())
+        .fold(0.0, f64::max);
+    assert!(peak <= 1e6 + 1e-6, "{peak}");
+}
+
+#[test]
+fn episodes_are_bitwise_deterministic() {
+    let s = setup(FrictionParams::default(), force_step(30.0));
+    let mut a = Recorder::default();
+    let mut b = Recorder::default();
+    run(&s, &ControllerConfig::default(), &mut a);
+    run(&s, &ControllerConfig::default(), &mut b);
+    assert!(a
+        .samples
+        .iter()
+        .zip(&b.samples)
+        .all(|(x, y)| x.x_m.to_bits() == y.x_m.to_bits()));
+}

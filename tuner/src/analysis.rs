@@ -1,0 +1,174 @@
+//! `ehatune analyze`: the linear model of an experiment, its margins at every gain the
+//! controller can apply, static errors and the linear step response.
+
+use ehatune_sim::linear::{Hydraulics, LinearModel, Margins, StepMetrics};
+use ehatune_sim::prelude::SimError;
+use serde::{Deserialize, Serialize};
+
+use crate::experiment::Experiment;
+
+/// Which loop the margin constraints are checked on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MarginModel {
+    /// The continuous loop L(jω) (as the paper's MATLAB analysis).
+    Continuous,
+    /// The sampled-data loop with ZOH at T_s.
+    Sampled,
+}
+
+/// The experiment's `[analysis]` table: margin constraints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnalysisConfig {
+    /// Loop the constraints apply to. Default `continuous`.
+    pub margin_model: MarginModel,
+    /// Minimum gain margin at every region, dB. Default 10 (the paper's "acceptable").
+    pub min_gain_margin_db: f64,
+    /// Minimum phase margin at every region, degrees. Default 60.
+    pub min_phase_margin_deg: f64,
+}
+
+impl Default for AnalysisConfig {
+    fn default() -> Self {
+        Self {
+            margin_model: MarginModel::Continuous,
+            min_gain_margin_db: 10.0,
+            min_phase_margin_deg: 60.0,
+        }
+    }
+}
+
+impl AnalysisConfig {
+    /// Checks the values; errors name `analysis.<field>`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !self.min_gain_margin_db.is_finite() {
+            return Err(SimError::invalid(
+                "analysis.min_gain_margin_db",
+                self.min_gain_margin_db,
+                "must be finite",
+            ));
+        }
+        if !self.min_phase_margin_deg.is_finite() {
+            return Err(SimError::invalid(
+                "analysis.min_phase_margin_deg",
+                self.min_phase_margin_deg,
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The linear loop at one gain the controller can apply.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Region {
+    /// Proportional gain in this region, V/m.
+    pub gain_v_per_m: f64,
+    /// Integral gain acting in this region, V/(m·s).
+    pub integral_gain_v_per_m_s: f64,
+    /// Margins of the continuous loop.
+    pub continuous: Margins,
+    /// Margins of the sampled-data loop (ZOH at T_s).
+    pub sampled: Margins,
+    /// Whether this region meets the experiment's margin constraints.
+    pub meets_constraints: bool,
+}
+
+/// Everything `analyze` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Analysis {
+    /// Experiment name.
+    pub experiment: String,
+    /// κ_h, ω_nh, ζ_h (Eq. 7).
+    pub hydraulics: Hydraulics,
+    /// Oil-column stiffness 2β_eA²/V_0, N/m.
+    pub hydraulic_stiffness_n_per_m: f64,
+    /// One entry per gain the controller can apply, from large |error| to small.
+    pub regions: Vec<Region>,
+    /// Static error per unit flow-disturbance step at the innermost region (0 with integral
+    /// action), m per m³/s.
+    pub ess_per_unit_flow_m_per_m3_s: f64,
+    /// Static error per unit force-disturbance step at the innermost region, m per N.
+    pub ess_per_unit_force_m_per_n: f64,
+    /// The continuous linear loop (outermost region's gains) on the experiment's reference
+    /// step: 10-90 % rise, 2 % settling, overshoot.
+    pub linear_step: StepMetrics,
+    /// Size of that step, m.
+    pub linear_step_size_m: f64,
+    /// Whether every region meets the margin constraints.
+    pub margins_ok: bool,
+    /// The constraints checked.
+    pub constraints: AnalysisConfig,
+}
+
+/// Margins of one region under the constraint model.
+pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
+    let m = match cfg.margin_model {
+        MarginModel::Continuous => c,
+        MarginModel::Sampled => s,
+    };
+    let gm_ok = m.gain_margin_db.is_none_or(|g| g >= cfg.min_gain_margin_db);
+    let pm_ok = m
+        .phase_margin_deg
+        .is_some_and(|p| p >= cfg.min_phase_margin_deg);
+    gm_ok && pm_ok
+}
+
+/// Analyses an experiment's linear model.
+pub fn analyze(exp: &Experiment) -> Analysis {
+    let c = &exp.config;
+    let lin = LinearModel::new(
+        &c.plant,
+        c.friction.viscous,
+        c.controller.sample_time,
+        c.controller.delay_samples,
+    );
+    let regions: Vec<Region> = c
+        .controller
+        .regions()
+        .into_iter()
+        .map(|(kp, ki)| {
+            let cm = lin.margins_continuous(kp, ki);
+            let sm = lin.margins_sampled(kp, ki);
+            Region {
+                gain_v_per_m: kp,
+                integral_gain_v_per_m_s: ki,
+                meets_constraints: check(&c.analysis, &cm, &sm),
+                continuous: cm,
+                sampled: sm,
+            }
+        })
+        .collect();
+    let inner = regions
+        .last()
+        .map(|r| (r.gain_v_per_m, r.integral_gain_v_per_m_s))
+        .unwrap_or((c.controller.kp, 0.0));
+    let outer = regions
+        .first()
+        .map(|r| (r.gain_v_per_m, r.integral_gain_v_per_m_s))
+        .unwrap_or(inner);
+    let size = {
+        let r = &c.reference;
+        let s: f64 = r.steps.iter().map(|s| s.size).sum();
+        if s != 0.0 {
+            s
+        } else {
+            0.01
+        }
+    };
+    let dt = 1e-4;
+    let y = lin.step_response(outer.0, outer.1, size, c.duration_s.max(1.0), dt);
+    Analysis {
+        experiment: exp.name.clone(),
+        hydraulics: lin.hydraulics(),
+        hydraulic_stiffness_n_per_m: c.plant.hydraulic_stiffness(),
+        margins_ok: regions.iter().all(|r| r.meets_constraints),
+        ess_per_unit_flow_m_per_m3_s: lin.ess_per_unit_flow(inner.0, inner.1),
+        ess_per_unit_force_m_per_n: lin.ess_per_unit_force(inner.0, inner.1),
+        linear_step: ehatune_sim::linear::step_metrics(&y, dt, size),
+        linear_step_size_m: size,
+        regions,
+        constraints: c.analysis.clone(),
+    }
+}

@@ -1,0 +1,223 @@
+//! The `ehatune` command line: argument parsing and the commands' output.
+//!
+//! Exit codes: 0 success, 1 failure, 2 usage or invalid input ([`exit_code`]).
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+
+use crate::analysis::{analyze, Analysis};
+use crate::experiment::{Experiment, InputError};
+use crate::simulate::{simulate, write_trace, SimulateReport};
+
+/// Tune the position controller of an Electro-Hydraulic Actuator.
+///
+/// Experiments are TOML files (see experiments/); every key can be overridden with
+/// --set KEY=VALUE using its dotted path. Units are SI (m, s, N, Pa, V).
+#[derive(Debug, Parser)]
+#[command(name = "ehatune", version, about, long_about)]
+pub struct Cli {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options shared by commands that read an experiment.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Experiment file (TOML), e.g. experiments/paper/p585.toml.
+    pub experiment: PathBuf,
+    /// Override a key of the experiment by its dotted path, e.g. --set controller.kp=3585,
+    /// --set friction.model=none, --set encoder.resolution=0. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Linear analysis: margins at every gain the controller can apply, static errors, the
+    /// linear step response.
+    Analyze {
+        /// The experiment.
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate the nominal episode of an experiment and print its metrics.
+    Simulate {
+        /// The experiment.
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Write every controller sample to this CSV file.
+        #[arg(long, value_name = "FILE.csv")]
+        trace: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// The exit code for an error: 2 for invalid input, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.chain().any(|c| c.downcast_ref::<InputError>().is_some()) {
+        2
+    } else {
+        1
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Analyze { exp, json } => {
+            let e = Experiment::load(&exp.experiment, &exp.sets)?;
+            let a = analyze(&e);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&a)?);
+            } else {
+                print_analysis(&a);
+            }
+        }
+        Command::Simulate { exp, trace, json } => {
+            let e = Experiment::load(&exp.experiment, &exp.sets)?;
+            let (r, samples) = simulate(&e, trace.is_some());
+            if let Some(p) = &trace {
+                write_trace(p, &samples).context("writing the trace")?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print_simulation(&r);
+                if let Some(p) = &trace {
+                    println!("trace: {} ({} samples)", p.display(), samples.len());
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn opt(v: Option<f64>, scale: f64, unit: &str, digits: usize) -> String {
+    match v {
+        Some(x) => format!("{:.*} {unit}", digits, x * scale),
+        None => "—".to_owned(),
+    }
+}
+
+fn print_analysis(a: &Analysis) {
+    println!("linear analysis of `{}`", a.experiment);
+    let h = &a.hydraulics;
+    println!(
+        "  hydraulics: κ_h = {:.1} m/m³, ω_nh = {:.1} rad/s, ζ_h = {:.4}, oil-column stiffness {:.3} N/µm",
+        h.kappa_h,
+        h.omega_nh_rad_s,
+        h.zeta_h,
+        a.hydraulic_stiffness_n_per_m * 1e-6
+    );
+    println!();
+    println!(
+        "  {:>10} {:>12} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | ok",
+        "K_p V/m", "K_i V/(m·s)", "GM dB", "PM °", "ω_gc r/s", "ω_pc r/s", "GM(z) dB", "PM(z) °"
+    );
+    for r in &a.regions {
+        let c = &r.continuous;
+        let s = &r.sampled;
+        println!(
+            "  {:>10.1} {:>12.1} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | {}",
+            r.gain_v_per_m,
+            r.integral_gain_v_per_m_s,
+            opt(c.gain_margin_db, 1.0, "", 2),
+            opt(c.phase_margin_deg, 1.0, "", 2),
+            opt(c.gain_crossover_rad_s, 1.0, "", 2),
+            opt(c.phase_crossover_rad_s, 1.0, "", 1),
+            opt(s.gain_margin_db, 1.0, "", 2),
+            opt(s.phase_margin_deg, 1.0, "", 2),
+            if r.meets_constraints { "yes" } else { "NO" }
+        );
+    }
+    println!(
+        "  constraints ({:?} loop): GM ≥ {} dB, PM ≥ {}° — {}",
+        a.constraints.margin_model,
+        a.constraints.min_gain_margin_db,
+        a.constraints.min_phase_margin_deg,
+        if a.margins_ok { "met" } else { "NOT met" }
+    );
+    println!();
+    println!(
+        "  static error: {:.4} µm per 1e-7 m³/s flow step, {:.4} µm per 1000 N force step",
+        a.ess_per_unit_flow_m_per_m3_s * 1e-7 * 1e6,
+        a.ess_per_unit_force_m_per_n * 1e3 * 1e6
+    );
+    let s = &a.linear_step;
+    println!(
+        "  linear {:.4} mm step: rise (10-90 %) {}, settling (2 %) {}, overshoot {:.3} %",
+        a.linear_step_size_m * 1e3,
+        opt(s.rise_time_s, 1.0, "s", 3),
+        opt(s.settling_time_s, 1.0, "s", 3),
+        s.overshoot_pct
+    );
+}
+
+fn print_simulation(r: &SimulateReport) {
+    let m = &r.metrics;
+    println!(
+        "nominal episode of `{}`{}",
+        r.experiment,
+        if m.diverged { " — DIVERGED" } else { "" }
+    );
+    println!(
+        "  rise time (10-90 %)      {}",
+        opt(m.rise_time_s, 1.0, "s", 3)
+    );
+    println!(
+        "  settling (±{:.2} µm)      {}",
+        r.band_m * 1e6,
+        opt(m.settling_time_s, 1.0, "s", 3)
+    );
+    println!("  overshoot                {:.3} %", m.overshoot_pct);
+    println!("  final error (reading)    {:.3} µm", m.final_error_m * 1e6);
+    println!(
+        "  final position (true)    {:.6} mm",
+        r.final_position_m * 1e3
+    );
+    println!(
+        "  tail |e| mean / max      {:.3} / {:.3} µm",
+        m.mean_abs_error_tail_m * 1e6,
+        m.max_abs_error_tail_m * 1e6
+    );
+    println!(
+        "  limit cycle              {}",
+        if m.limit_cycle {
+            format!(
+                "YES: {:.1} µm peak-to-peak, period {}, {} reversals",
+                m.limit_cycle_amplitude_m * 1e6,
+                opt(m.limit_cycle_period_s, 1.0, "s", 2),
+                m.reversals
+            )
+        } else {
+            format!("no ({} reversals)", m.reversals)
+        }
+    );
+    if !m.recovery_times_s.is_empty() {
+        let list: Vec<String> = m
+            .recovery_times_s
+            .iter()
+            .map(|t| opt(*t, 1.0, "s", 3))
+            .collect();
+        println!("  recovery per event       {}", list.join(", "));
+    }
+    println!(
+        "  peak |u| / saturated     {:.3} V / {:.1} %",
+        m.peak_u_v,
+        m.saturation_fraction * 100.0
+    );
+    println!("  peak |ΔP|                {:.3} MPa", m.peak_dp_pa * 1e-6);
+    println!(
+        "  IAE / effort             {:.3e} m·s / {:.3} V²·s",
+        m.iae_m_s, m.control_effort_v2_s
+    );
+}

@@ -1,0 +1,447 @@
+//! Experiment files: TOML → `--set` overrides → [`ExperimentConfig`] → validated [`Experiment`].
+//!
+//! Validation happens once, in [`Experiment::load`]; only an [`Experiment`] can be simulated.
+//! Every error is an [`InputError`] that names the file, the key and the value at fault.
+
+use std::path::{Path, PathBuf};
+
+use ehatune_objectives::MetricsConfig;
+use ehatune_sim::prelude::*;
+use ehatune_sim::signal::parse_table;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::AnalysisConfig;
+
+/// Bad input: a missing or unreadable file, a syntax error, an unknown key, a wrong type or a
+/// non-physical value. The CLI exits with code 2 for these.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum InputError {
+    /// The file could not be read.
+    #[error("cannot read experiment file {path}: {error}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why (kept out of the error chain so it prints once).
+        error: std::io::Error,
+    },
+    /// TOML syntax error (the message has line and column).
+    #[error("{path}: TOML syntax error: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// A key with the wrong type, an unknown key, or a bad `--set`.
+    #[error("{path}: key `{key}`: {message}")]
+    Key {
+        /// The file.
+        path: PathBuf,
+        /// Dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value out of its allowed range.
+    #[error("{path}: {error}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The simulator's check.
+        error: SimError,
+    },
+}
+
+/// Force and flow disturbances.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Disturbances {
+    /// F_dis(t), N.
+    pub force: SignalConfig,
+    /// Q_dis(t), m³/s.
+    pub flow: SignalConfig,
+}
+
+fn default_duration() -> f64 {
+    3.0
+}
+
+/// An experiment file as written (all sections optional; defaults are the paper's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Name used for the results folder; default the file's stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// One paragraph saying what the experiment shows.
+    #[serde(default)]
+    pub description: String,
+    /// Episode length, s. Default 3.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// Seed of everything random in the experiment. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Plant parameters.
+    #[serde(default)]
+    pub plant: PlantParams,
+    /// Friction.
+    #[serde(default)]
+    pub friction: FrictionParams,
+    /// Encoder.
+    #[serde(default)]
+    pub encoder: EncoderParams,
+    /// Controller.
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// Integration settings.
+    #[serde(default)]
+    pub numerics: Numerics,
+    /// Desired position x_d(t), m.
+    #[serde(default)]
+    pub reference: SignalConfig,
+    /// Disturbances.
+    #[serde(default)]
+    pub disturbance: Disturbances,
+    /// Metric settings.
+    #[serde(default)]
+    pub metrics: MetricsConfig,
+    /// Linear analysis and margin constraints.
+    #[serde(default)]
+    pub analysis: AnalysisConfig,
+}
+
+/// A validated experiment with its CSV tables loaded.
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    /// The resolved configuration (defaults filled in, overrides applied).
+    pub config: ExperimentConfig,
+    /// The file it came from.
+    pub path: PathBuf,
+    /// Its name.
+    pub name: String,
+    reference: Signal,
+    force: Signal,
+    flow: Signal,
+}
+
+impl Experiment {
+    /// Reads, overrides (`KEY=VALUE` strings) and validates an experiment file.
+    pub fn load(path: &Path, sets: &[String]) -> Result<Self, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|error| InputError::Read {
+            path: path.to_owned(),
+            error,
+        })?;
+        Self::from_str(&text, path, sets)
+    }
+
+    /// As [`Experiment::load`], from the file's text (`path` names it in errors and anchors
+    /// relative CSV paths).
+    pub fn from_str(text: &str, path: &Path, sets: &[String]) -> Result<Self, InputError> {
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| InputError::Syntax {
+                    path: path.to_owned(),
+                    message: e.to_string().trim().to_owned(),
+                })?;
+        for s in sets {
+            apply_set(&mut table, s).map_err(|(key, message)| InputError::Key {
+                path: path.to_owned(),
+                key,
+                message,
+            })?;
+        }
+        let config: ExperimentConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let key = e.path().to_string();
+                // toml's value deserializer appends "in `table`" lines; the key says that already
+            let raw = e.inner().to_string();
+            let first: Vec<&str> = raw.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("in `")).collect();
+            let message = suggest(&first.join(" "));
+                InputError::Key {
+                    path: path.to_owned(),
+                    key,
+                    message,
+                }
+            })?;
+        Self::from_config(config, path)
+    }
+
+    /// Validates a configuration (`path` names it in errors and anchors relative CSV paths).
+    pub fn from_config(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
+        let invalid = |error| InputError::Invalid {
+            path: path.to_owned(),
+            error,
+        };
+        let c = &config;
+        if !(c.duration_s.is_finite() && c.duration_s > 0.0 && c.duration_s <= 3600.0) {
+            return Err(invalid(SimError::invalid(
+                "duration_s",
+                c.duration_s,
+                "must be in (0, 3600] s",
+            )));
+        }
+        c.plant.validate().map_err(invalid)?;
+        c.friction.validate().map_err(invalid)?;
+        c.encoder.validate().map_err(invalid)?;
+        c.controller.validate().map_err(invalid)?;
+        c.numerics.validate().map_err(invalid)?;
+        c.reference.validate("reference").map_err(invalid)?;
+        c.disturbance
+            .force
+            .validate("disturbance.force")
+            .map_err(invalid)?;
+        c.disturbance
+            .flow
+            .validate("disturbance.flow")
+            .map_err(invalid)?;
+        validate_metrics(&c.metrics).map_err(invalid)?;
+        c.analysis.validate().map_err(invalid)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
+            let table = match &sig.csv {
+                None => vec![],
+                Some(f) => {
+                    let p = dir.join(f);
+                    let text = std::fs::read_to_string(&p).map_err(|e| {
+                        invalid(SimError::invalid(
+                            format!("{key}.csv"),
+                            p.display(),
+                            format!("cannot read: {e}"),
+                        ))
+                    })?;
+                    parse_table(&text, &format!("{key}.csv ({})", p.display())).map_err(invalid)?
+                }
+            };
+            Ok(Signal::new(sig, table))
+        };
+        let reference = load(&c.reference, "reference")?;
+        let force = load(&c.disturbance.force, "disturbance.force")?;
+        let flow = load(&c.disturbance.flow, "disturbance.flow")?;
+        let name = config.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "experiment".into())
+        });
+        Ok(Self {
+            config,
+            path: path.to_owned(),
+            name,
+            reference,
+            force,
+            flow,
+        })
+    }
+
+    /// The nominal episode setup (no randomness).
+    pub fn nominal_setup(&self) -> EpisodeSetup {
+        let c = &self.config;
+        EpisodeSetup {
+            plant: Plant::new(&c.plant, &c.friction, &c.numerics, c.controller.sample_time),
+            encoder: c.encoder.clone(),
+            reference: self.reference.clone(),
+            force: self.force.clone(),
+            flow: self.flow.clone(),
+            duration_s: c.duration_s,
+            noise_seed: c.seed,
+        }
+    }
+
+    /// Time of the last change of the reference (metrics measure settling from it), s.
+    pub fn step_time_s(&self) -> f64 {
+        reference_step_time(&self.config.reference)
+    }
+
+    /// Disturbance event times (steps, impulse starts, ramp starts of force and flow), sorted.
+    pub fn event_times(&self) -> Vec<f64> {
+        let mut t = self.force.event_times();
+        t.extend(self.flow.event_times());
+        t.sort_by(f64::total_cmp);
+        t.dedup();
+        t
+    }
+}
+
+/// Time of the last reference change of a reference signal configuration, s.
+pub fn reference_step_time(r: &SignalConfig) -> f64 {
+    let steps = r.steps.iter().filter(|s| s.size != 0.0).map(|s| s.time_s);
+    let ramps = r.ramps.iter().map(|r| r.end_s.unwrap_or(r.start_s));
+    steps.chain(ramps).fold(0.0, f64::max)
+}
+
+fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
+    if !(m.band_m.is_finite() && m.band_m >= 0.0) {
+        return Err(SimError::invalid(
+            "metrics.band_m",
+            m.band_m,
+            "must be a finite number >= 0",
+        ));
+    }
+    if !(m.tail_s.is_finite() && m.tail_s > 0.0) {
+        return Err(SimError::invalid(
+            "metrics.tail_s",
+            m.tail_s,
+            "must be a finite number > 0",
+        ));
+    }
+    if let Some(w) = m.cycle_window_s {
+        if !(w.is_finite() && w > 0.0) {
+            return Err(SimError::invalid(
+                "metrics.cycle_window_s",
+                w,
+                "must be a finite number > 0",
+            ));
+        }
+    }
+    if !(m.cycle_min_amplitude_m.is_finite() && m.cycle_min_amplitude_m > 0.0) {
+        return Err(SimError::invalid(
+            "metrics.cycle_min_amplitude_m",
+            m.cycle_min_amplitude_m,
+            "must be > 0",
+        ));
+    }
+    Ok(())
+}
+
+/// Adds "did you mean" to serde's unknown-field messages.
+fn suggest(message: &str) -> String {
+    let Some(rest) = message.strip_prefix("unknown field `") else {
+        return message.to_owned();
+    };
+    let Some((bad, tail)) = rest.split_once('`') else {
+        return message.to_owned();
+    };
+    let candidates: Vec<&str> = tail.split('`').skip(1).step_by(2).collect();
+    let best = candidates
+        .iter()
+        .map(|c| (strsim::jaro_winkler(bad, c), *c))
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    match best {
+        Some((score, c)) if score > 0.7 => format!("{message} (did you mean `{c}`?)"),
+        _ => message.to_owned(),
+    }
+}
+
+/// Applies one `KEY=VALUE` override to a TOML table. The value is read as TOML (number, bool,
+/// array, inline table) and otherwise taken as a string. Keys are dotted; `steps[0]` indexes
+/// an array.
+pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, String)> {
+    let Some((key, raw)) = set.split_once('=') else {
+        return Err((
+            set.to_owned(),
+            "--set takes KEY=VALUE, e.g. --set controller.kp=3585".into(),
+        ));
+    };
+    let key = key.trim();
+    let raw = raw.trim();
+    let value = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
+        Err(_) => toml::Value::String(raw.to_owned()),
+    };
+    let bad = |m: &str| (key.to_owned(), m.to_owned());
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("empty key segment"));
+    }
+    let mut cur = table;
+    for (i, part) in parts.iter().enumerate() {
+        let (name, index) = match part.split_once('[') {
+            Some((n, rest)) => {
+                let ix = rest
+                    .strip_suffix(']')
+                    .and_then(|r| r.parse::<usize>().ok())
+                    .ok_or_else(|| bad("bad array index"))?;
+                (n, Some(ix))
+            }
+            None => (*part, None),
+        };
+        let last = i + 1 == parts.len();
+        match index {
+            None if last => {
+                cur.insert(name.to_owned(), value);
+                return Ok(());
+            }
+            None => {
+                let entry = cur
+                    .entry(name.to_owned())
+                    .or_insert_with(|| toml::Value::Table(Default::default()));
+                cur = entry
+                    .as_table_mut()
+                    .ok_or_else(|| bad(&format!("`{name}` is not a table")))?;
+            }
+            Some(ix) => {
+                let arr = cur
+                    .get_mut(name)
+                    .and_then(|v| v.as_array_mut())
+                    .ok_or_else(|| bad(&format!("`{name}` is not an array in the file")))?;
+                let len = arr.len();
+                let slot = arr
+                    .get_mut(ix)
+                    .ok_or_else(|| bad(&format!("index {ix} out of range (length {len})")))?;
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                cur = slot
+                    .as_table_mut()
+                    .ok_or_else(|| bad(&format!("`{name}[{ix}]` is not a table")))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str, sets: &[&str]) -> Result<Experiment, InputError> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Experiment::from_str(text, Path::new("x.toml"), &sets)
+    }
+
+    #[test]
+    fn set_overrides_nested_keys_and_indices() {
+        let e = load(
+            "[reference]\nsteps = [{ time_s = 0.0, size = 0.01 }]\n",
+            &[
+                "controller.kp=3585",
+                "friction.model=none",
+                "reference.steps[0].size=2e-6",
+            ],
+        )
+        .unwrap();
+        assert_eq!(e.config.controller.kp, 3585.0);
+        assert_eq!(e.config.friction.model, FrictionModel::None);
+        assert_eq!(e.config.reference.steps[0].size, 2e-6);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_suggestion() {
+        let e = load("[plant]\nmasss = 20\n", &[]).unwrap_err().to_string();
+        assert!(
+            e.contains("plant.masss") && e.contains("did you mean `mass`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_and_nonphysical_values_name_key() {
+        let e = load("[plant]\nmass = \"heavy\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("plant.mass"), "{e}");
+        let e = load("[plant]\nmass = -1\n", &[]).unwrap_err().to_string();
+        assert!(e.contains("plant.mass") && e.contains("-1"), "{e}");
+        let e = load("[plant]\nmass = nan\n", &[]).unwrap_err().to_string();
+        assert!(e.contains("plant.mass") && e.contains("NaN"), "{e}");
+    }
+
+    #[test]
+    fn syntax_error_has_line() {
+        let e = load("[plant\nmass = 1\n", &[]).unwrap_err().to_string();
+        assert!(e.contains("line 1"), "{e}");
+    }
+}
