@@ -6,6 +6,8 @@
 //! aggregation of metrics over a scenario set and the margin constraints a tuned controller
 //! must meet.
 
+pub mod aggregate;
 pub mod metrics;
 
+pub use aggregate::{Aggregate, ObjectiveConfig, Score, Stat, Stats};
 pub use metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConfig};

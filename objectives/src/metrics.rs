@@ -7,7 +7,8 @@
 //! - **rise time**: from the first sample where the reading has moved 10 % of Δ from its value
 //!   at t_step to the first where it has moved 90 %; `None` if it never gets there.
 //! - **settling time**: time from t_step to the first sample after which `|e| ≤ band` holds to
-//!   the end; `None` if the last sample is outside the band.
+//!   the end; `None` if that final stretch inside the band is shorter than the tail window
+//!   (`tail_s`), so an oscillation that happens to be inside at the end does not count.
 //! - **overshoot**: the largest excursion of the reading beyond the target, in the direction of
 //!   the step, as % of |Δ| (0 if none; 0 when there is no step).
 //! - **steady-state error**: mean and max of |e| over the tail window (the last `tail_s`).
@@ -207,7 +208,9 @@ impl MetricsAccumulator {
     pub fn finish(&self, diverged: bool) -> EpisodeMetrics {
         let settling = match self.last_outside {
             None => Some(0.0),
-            Some(t) if t < self.last_t => Some((t + self.ts - self.step_time_s).max(0.0)),
+            Some(t) if t + self.ts <= self.last_t - self.cfg.tail_s.min(self.last_t) + 1e-9 => {
+                Some((t + self.ts - self.step_time_s).max(0.0))
+            }
             _ => None,
         };
         let mut rec = Vec::with_capacity(self.n_events);
@@ -351,5 +354,174 @@ impl Observer for MetricsAccumulator {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TS: f64 = 1e-3;
+    const RES: f64 = 1e-6;
+
+    /// Feeds a synthetic measured position x(t) (quantised to 1 µm) with target `target`.
+    fn feed(
+        duration: f64,
+        target: impl Fn(f64) -> f64,
+        x: impl Fn(f64) -> f64,
+        events: &[f64],
+    ) -> EpisodeMetrics {
+        let cfg = MetricsConfig::default();
+        let mut acc = MetricsAccumulator::new(&cfg, TS, duration, 0.0, events, RES);
+        let n = (duration / TS).round() as usize + 1;
+        for k in 0..n {
+            let t = k as f64 * TS;
+            let c = (x(t) / RES).round();
+            let tc = (target(t) / RES).round();
+            acc.sample(&Sample {
+                k,
+                t_s: t,
+                x_ref_m: target(t),
+                x_m: x(t),
+                x_meas_m: c * RES,
+                error_m: (tc - c) * RES,
+                error_counts: (tc - c) as i64,
+                v_m_s: 0.0,
+                dp_pa: 0.0,
+                u_v: 1.0,
+                saturated: false,
+                w_p_rad_s: 0.0,
+                f_friction_n: 0.0,
+                f_dis_n: 0.0,
+                q_dis_m3_s: 0.0,
+                stuck: false,
+            });
+        }
+        acc.finish(false)
+    }
+
+    #[test]
+    fn sine_is_a_limit_cycle_with_its_amplitude_and_period() {
+        let m = feed(
+            10.0,
+            |_| 0.0,
+            |t| 3e-6 * (std::f64::consts::TAU * t / 0.8).sin(),
+            &[],
+        );
+        assert!(m.limit_cycle);
+        assert!((m.limit_cycle_amplitude_m - 6e-6).abs() < 1e-9, "{m:?}");
+        assert!(
+            (m.limit_cycle_period_s.unwrap() - 0.8).abs() < 0.01,
+            "{m:?}"
+        );
+        assert_eq!(
+            m.settling_time_s, None,
+            "inside the band at the very end is not settled"
+        );
+    }
+
+    #[test]
+    fn decaying_sine_settles_and_is_no_limit_cycle() {
+        let m = feed(
+            10.0,
+            |_| 0.0,
+            |t| 50e-6 * (-t / 0.3).exp() * (std::f64::consts::TAU * t / 0.5).cos(),
+            &[],
+        );
+        assert!(!m.limit_cycle, "{m:?}");
+        let s = m.settling_time_s.unwrap();
+        assert!(s > 0.5 && s < 2.0, "{s}");
+    }
+
+    #[test]
+    fn stick_slip_sawtooth_is_a_limit_cycle() {
+        // stuck at −1 µm, slips to +1 µm, stuck, slips back: period 4 s, ±1 µm
+        let saw = |t: f64| {
+            if (t / 2.0).floor() as i64 % 2 == 0 {
+                -1e-6
+            } else {
+                1e-6
+            }
+        };
+        let m = feed(20.0, |_| 0.0, saw, &[]);
+        assert!(m.limit_cycle, "{m:?}");
+        assert!((m.limit_cycle_amplitude_m - 2e-6).abs() < 1e-9);
+        assert!(
+            (m.limit_cycle_period_s.unwrap() - 4.0).abs() < 0.01,
+            "{m:?}"
+        );
+        assert_eq!(m.max_abs_error_tail_m, 1e-6);
+    }
+
+    #[test]
+    fn constant_offset_is_steady_error_not_a_cycle() {
+        let m = feed(3.0, |_| 0.0, |_| 2e-6, &[]);
+        assert!(!m.limit_cycle);
+        assert_eq!(m.reversals, 0);
+        assert!((m.mean_abs_error_tail_m - 2e-6).abs() < 1e-15);
+        assert!((m.final_error_m + 2e-6).abs() < 1e-15);
+        assert_eq!(m.settling_time_s, None);
+    }
+
+    #[test]
+    fn one_count_flicker_is_not_a_limit_cycle() {
+        let m = feed(
+            10.0,
+            |_| 0.0,
+            |t| {
+                if (t / 0.01).floor() as i64 % 2 == 0 {
+                    0.0
+                } else {
+                    1e-6
+                }
+            },
+            &[],
+        );
+        assert!(!m.limit_cycle);
+        assert_eq!(m.reversals, 0);
+        assert_eq!(m.settling_time_s, Some(0.0), "inside ±1 µm throughout");
+    }
+
+    #[test]
+    fn step_response_rise_overshoot_and_settling() {
+        // first-order approach to 10 mm with τ = 0.1 s, plus a 2 % bump at 0.5 s
+        let x = |t: f64| {
+            0.01 * (1.0 - (-t / 0.1).exp()) + if (0.5..0.6).contains(&t) { 2e-4 } else { 0.0 }
+        };
+        let m = feed(3.0, |_| 0.01, x, &[]);
+        let rise = m.rise_time_s.unwrap();
+        assert!((rise - 0.1 * (0.9f64 / 0.1).ln()).abs() < 2e-3, "{rise}");
+        assert!(m.overshoot_pct > 1.0 && m.overshoot_pct < 3.0, "{m:?}");
+        // within one count needs x ≥ 9998.5 µm: t ≥ τ·ln(10 mm / 1.5 µm) ≈ 0.881 s
+        assert!((m.settling_time_s.unwrap() - 0.881).abs() < 2e-3, "{m:?}");
+    }
+
+    #[test]
+    fn recovery_time_per_event() {
+        // knocked 20 µm off at 1 s and 3 s, decaying with τ = 0.1 s
+        let x = |t: f64| {
+            let bump = |t0: f64| {
+                if t >= t0 {
+                    20e-6 * (-(t - t0) / 0.1).exp()
+                } else {
+                    0.0
+                }
+            };
+            bump(1.0) + bump(3.0)
+        };
+        let m = feed(5.0, |_| 0.0, x, &[1.0, 3.0]);
+        assert_eq!(m.recovery_times_s.len(), 2);
+        for r in &m.recovery_times_s {
+            // 20 µm·e^{−t/τ} rounds to ≤ 1 count once it is below 1.5 µm: τ·ln(20/1.5) ≈ 0.259 s
+            assert!((r.unwrap() - 0.259).abs() < 3e-3, "{m:?}");
+        }
+        assert_eq!(
+            m.recovery_time_s,
+            Some(
+                m.recovery_times_s[0]
+                    .unwrap()
+                    .max(m.recovery_times_s[1].unwrap())
+            )
+        );
     }
 }

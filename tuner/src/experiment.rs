@@ -157,9 +157,13 @@ impl Experiment {
             .map_err(|e| {
                 let key = e.path().to_string();
                 // toml's value deserializer appends "in `table`" lines; the key says that already
-            let raw = e.inner().to_string();
-            let first: Vec<&str> = raw.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("in `")).collect();
-            let message = suggest(&first.join(" "));
+                let raw = e.inner().to_string();
+                let first: Vec<&str> = raw
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty() && !l.starts_with("in `"))
+                    .collect();
+                let message = suggest(&first.join(" "));
                 InputError::Key {
                     path: path.to_owned(),
                     key,

@@ -1,0 +1,578 @@
+//! Aggregation of episode metrics over a scenario set, the weighted objective and constraints.
+//!
+//! Undefined metrics become finite, flagged penalties before aggregation, so no NaN or
+//! infinity reaches an optimizer: a settling or recovery time that never happened counts as
+//! the episode's duration, a diverged episode counts as unsettled with the travel limit as its
+//! error. The fractions `unsettled_rate`, `limit_cycle_rate` and `diverged_rate` say how often
+//! that happened.
+
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::EpisodeMetrics;
+
+/// Statistics of one metric over the scenarios.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Arithmetic mean.
+    pub mean: f64,
+    /// Median (the mean of the two middle values for an even count).
+    pub median: f64,
+    /// The `percentile`-th percentile (nearest rank).
+    pub p: f64,
+    /// Largest value.
+    pub worst: f64,
+    /// Mean of the worst `1 − α` fraction (at least one value).
+    pub cvar: f64,
+}
+
+/// Which statistic an objective term uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stat {
+    /// Mean.
+    Mean,
+    /// Median.
+    Median,
+    /// Percentile (the objective's `percentile`).
+    P,
+    /// Worst case.
+    Worst,
+    /// CVaR at the objective's `cvar_alpha`.
+    Cvar,
+}
+
+impl Stats {
+    /// Statistics of `values` (finite), with percentile `pct` in (0, 100] and CVaR level `alpha`
+    /// in [0, 1).
+    pub fn of(values: &[f64], pct: f64, alpha: f64) -> Self {
+        if values.is_empty() {
+            return Self {
+                mean: 0.0,
+                median: 0.0,
+                p: 0.0,
+                worst: 0.0,
+                cvar: 0.0,
+            };
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        let rank = ((pct / 100.0) * n as f64).ceil().clamp(1.0, n as f64) as usize;
+        let tail = ((1.0 - alpha) * n as f64).ceil().clamp(1.0, n as f64) as usize;
+        let cvar = v[n - tail..].iter().sum::<f64>() / tail as f64;
+        Self {
+            mean,
+            median,
+            p: v[rank - 1],
+            worst: v[n - 1],
+            cvar,
+        }
+    }
+
+    /// The chosen statistic.
+    pub fn get(&self, s: Stat) -> f64 {
+        match s {
+            Stat::Mean => self.mean,
+            Stat::Median => self.median,
+            Stat::P => self.p,
+            Stat::Worst => self.worst,
+            Stat::Cvar => self.cvar,
+        }
+    }
+}
+
+/// Names of the aggregated metrics, as used in objective terms and outputs.
+pub const METRICS: [&str; 13] = [
+    "settling_time_s",
+    "rise_time_s",
+    "overshoot_pct",
+    "max_abs_error_tail_m",
+    "mean_abs_error_tail_m",
+    "iae_m_s",
+    "itae_m_s2",
+    "control_effort_v2_s",
+    "peak_u_v",
+    "saturation_fraction",
+    "peak_dp_pa",
+    "recovery_time_s",
+    "limit_cycle_amplitude_m",
+];
+
+/// Names of the rates (fractions of scenarios).
+pub const RATES: [&str; 3] = ["unsettled_rate", "limit_cycle_rate", "diverged_rate"];
+
+/// Penalised value of a metric of one episode (finite).
+fn value(m: &EpisodeMetrics, name: &str, duration_s: f64, travel_m: f64) -> f64 {
+    finite_or(raw_value(m, name, duration_s, travel_m))
+}
+
+fn raw_value(m: &EpisodeMetrics, name: &str, duration_s: f64, travel_m: f64) -> f64 {
+    let dur = |o: Option<f64>| o.unwrap_or(duration_s);
+    if m.diverged {
+        return match name {
+            "settling_time_s" | "rise_time_s" | "recovery_time_s" => duration_s,
+            "max_abs_error_tail_m" | "mean_abs_error_tail_m" | "limit_cycle_amplitude_m" => {
+                travel_m
+            }
+            "overshoot_pct" => 100.0 * travel_m / 1e-6,
+            "saturation_fraction" => 1.0,
+            _ => finite_or(match name {
+                "iae_m_s" => m.iae_m_s,
+                "itae_m_s2" => m.itae_m_s2,
+                "control_effort_v2_s" => m.control_effort_v2_s,
+                "peak_u_v" => m.peak_u_v,
+                _ => m.peak_dp_pa,
+            }),
+        };
+    }
+    match name {
+        "settling_time_s" => dur(m.settling_time_s),
+        "rise_time_s" => dur(m.rise_time_s),
+        "overshoot_pct" => m.overshoot_pct,
+        "max_abs_error_tail_m" => m.max_abs_error_tail_m,
+        "mean_abs_error_tail_m" => m.mean_abs_error_tail_m,
+        "iae_m_s" => m.iae_m_s,
+        "itae_m_s2" => m.itae_m_s2,
+        "control_effort_v2_s" => m.control_effort_v2_s,
+        "peak_u_v" => m.peak_u_v,
+        "saturation_fraction" => m.saturation_fraction,
+        "peak_dp_pa" => m.peak_dp_pa,
+        "recovery_time_s" => {
+            if m.recovery_times_s.is_empty() {
+                0.0
+            } else {
+                dur(m.recovery_time_s)
+            }
+        }
+        _ => m.limit_cycle_amplitude_m,
+    }
+}
+
+fn finite_or(x: f64) -> f64 {
+    if x.is_finite() {
+        x.min(1e12)
+    } else {
+        1e12
+    }
+}
+
+/// Metrics over a scenario set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Aggregate {
+    /// Number of scenarios.
+    pub scenarios: usize,
+    /// Per metric (in [`METRICS`] order), its statistics.
+    pub metrics: Vec<(String, Stats)>,
+    /// Fraction of scenarios not settled (or diverged).
+    pub unsettled_rate: f64,
+    /// Fraction with a limit cycle (or diverged).
+    pub limit_cycle_rate: f64,
+    /// Fraction that diverged.
+    pub diverged_rate: f64,
+}
+
+impl Aggregate {
+    /// Aggregates episodes (in scenario order) of `duration_s`, with penalties as documented.
+    pub fn new(
+        episodes: &[EpisodeMetrics],
+        duration_s: f64,
+        travel_m: f64,
+        pct: f64,
+        alpha: f64,
+    ) -> Self {
+        let n = episodes.len().max(1) as f64;
+        let metrics = METRICS
+            .iter()
+            .map(|name| {
+                let v: Vec<f64> = episodes
+                    .iter()
+                    .map(|m| value(m, name, duration_s, travel_m))
+                    .collect();
+                (name.to_string(), Stats::of(&v, pct, alpha))
+            })
+            .collect();
+        let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| {
+            episodes.iter().filter(|m| f(m)).count() as f64 / n
+        };
+        Self {
+            scenarios: episodes.len(),
+            metrics,
+            unsettled_rate: count(&|m| m.diverged || m.settling_time_s.is_none()),
+            limit_cycle_rate: count(&|m| m.diverged || m.limit_cycle),
+            diverged_rate: count(&|m| m.diverged),
+        }
+    }
+
+    /// Statistics of a metric by name.
+    pub fn stats(&self, name: &str) -> Option<&Stats> {
+        self.metrics.iter().find(|(n, _)| n == name).map(|(_, s)| s)
+    }
+
+    /// A metric statistic or a rate by name.
+    pub fn value(&self, name: &str, stat: Stat) -> Option<f64> {
+        match name {
+            "unsettled_rate" => Some(self.unsettled_rate),
+            "limit_cycle_rate" => Some(self.limit_cycle_rate),
+            "diverged_rate" => Some(self.diverged_rate),
+            _ => self.stats(name).map(|s| s.get(stat)),
+        }
+    }
+}
+
+/// One weighted term of the objective.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Term {
+    /// A metric of [`METRICS`] or a rate of [`RATES`].
+    pub metric: String,
+    /// Statistic over scenarios (ignored for rates). Default `mean`.
+    #[serde(default = "default_stat")]
+    pub stat: Stat,
+    /// Weight (the term's unit is the metric's unit; choose weights to make terms comparable).
+    pub weight: f64,
+}
+
+fn default_stat() -> Stat {
+    Stat::Mean
+}
+
+/// How constraint violations enter the scalar objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConstraintMode {
+    /// `J + penalty_weight · violation`.
+    Penalty,
+    /// Feasible candidates score `J`; infeasible ones `1e6 + violation`, so any feasible
+    /// candidate beats any infeasible one and the least violating infeasible one is best.
+    FeasibilityFirst,
+}
+
+/// The experiment's `[objective]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectiveConfig {
+    /// Weighted terms. Default: settling time p90 + 3 s × limit-cycle rate.
+    pub terms: Vec<Term>,
+    /// Percentile used by `stat = "p"`. Default 90.
+    pub percentile: f64,
+    /// CVaR level α. Default 0.9 (the mean of the worst 10 %).
+    pub cvar_alpha: f64,
+    /// How constraints enter. Default `feasibility-first`.
+    pub constraints: ConstraintMode,
+    /// Weight of the violation in `penalty` mode. Default 10.
+    pub penalty_weight: f64,
+    /// Largest allowed saturation fraction (worst case over scenarios). Default 0.5.
+    pub max_saturation_fraction: f64,
+    /// Largest allowed |ΔP| (worst case), Pa. Absent = no limit.
+    pub max_peak_dp_pa: Option<f64>,
+}
+
+impl Default for ObjectiveConfig {
+    fn default() -> Self {
+        Self {
+            terms: vec![
+                Term {
+                    metric: "settling_time_s".into(),
+                    stat: Stat::P,
+                    weight: 1.0,
+                },
+                Term {
+                    metric: "limit_cycle_rate".into(),
+                    stat: Stat::Mean,
+                    weight: 3.0,
+                },
+            ],
+            percentile: 90.0,
+            cvar_alpha: 0.9,
+            constraints: ConstraintMode::FeasibilityFirst,
+            penalty_weight: 10.0,
+            max_saturation_fraction: 0.5,
+            max_peak_dp_pa: None,
+        }
+    }
+}
+
+impl ObjectiveConfig {
+    /// Checks names and ranges; the error is (key, value, allowed).
+    pub fn validate(&self) -> Result<(), (String, String, String)> {
+        if self.terms.is_empty() {
+            return Err((
+                "objective.terms".into(),
+                "[]".into(),
+                "needs at least one term".into(),
+            ));
+        }
+        for (i, t) in self.terms.iter().enumerate() {
+            if !METRICS.contains(&t.metric.as_str()) && !RATES.contains(&t.metric.as_str()) {
+                let all: Vec<&str> = METRICS.iter().chain(RATES.iter()).copied().collect();
+                return Err((
+                    format!("objective.terms[{i}].metric"),
+                    t.metric.clone(),
+                    format!("one of {}", all.join(", ")),
+                ));
+            }
+            if !t.weight.is_finite() {
+                return Err((
+                    format!("objective.terms[{i}].weight"),
+                    t.weight.to_string(),
+                    "a finite number".into(),
+                ));
+            }
+        }
+        if !(self.percentile > 0.0 && self.percentile <= 100.0) {
+            return Err((
+                "objective.percentile".into(),
+                self.percentile.to_string(),
+                "in (0, 100]".into(),
+            ));
+        }
+        if !(self.cvar_alpha >= 0.0 && self.cvar_alpha < 1.0) {
+            return Err((
+                "objective.cvar_alpha".into(),
+                self.cvar_alpha.to_string(),
+                "in [0, 1)".into(),
+            ));
+        }
+        if !(self.penalty_weight.is_finite() && self.penalty_weight >= 0.0) {
+            return Err((
+                "objective.penalty_weight".into(),
+                self.penalty_weight.to_string(),
+                "a finite number >= 0".into(),
+            ));
+        }
+        if !(self.max_saturation_fraction.is_finite()
+            && (0.0..=1.0).contains(&self.max_saturation_fraction))
+        {
+            return Err((
+                "objective.max_saturation_fraction".into(),
+                self.max_saturation_fraction.to_string(),
+                "in [0, 1]".into(),
+            ));
+        }
+        if let Some(p) = self.max_peak_dp_pa {
+            if !(p.is_finite() && p > 0.0) {
+                return Err((
+                    "objective.max_peak_dp_pa".into(),
+                    p.to_string(),
+                    "a finite number > 0".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The weighted sum of terms (finite).
+    pub fn raw(&self, a: &Aggregate) -> f64 {
+        self.terms
+            .iter()
+            .map(|t| t.weight * a.value(&t.metric, t.stat).unwrap_or(0.0))
+            .sum()
+    }
+}
+
+/// The worst shortfall of each margin constraint, given per-region margins.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Violations {
+    /// Gain margin shortfall below the minimum, dB (0 if met).
+    pub gain_margin_db: f64,
+    /// Phase margin shortfall, degrees (0 if met).
+    pub phase_margin_deg: f64,
+    /// Saturation fraction above the limit (0 if met).
+    pub saturation_fraction: f64,
+    /// Peak pressure above the limit, as a fraction of the limit (0 if met).
+    pub peak_dp: f64,
+}
+
+impl Violations {
+    /// One normalised number: GM/10 dB + PM/60° + saturation + pressure fraction.
+    pub fn total(&self) -> f64 {
+        self.gain_margin_db / 10.0
+            + self.phase_margin_deg / 60.0
+            + self.saturation_fraction
+            + self.peak_dp
+    }
+
+    /// True when every constraint holds.
+    pub fn feasible(&self) -> bool {
+        self.total() <= 0.0
+    }
+}
+
+/// The scored candidate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Score {
+    /// The scalar the optimizers minimise.
+    pub objective: f64,
+    /// The weighted sum of terms alone.
+    pub raw: f64,
+    /// Whether every constraint holds.
+    pub feasible: bool,
+    /// The violations.
+    pub violations: Violations,
+}
+
+/// Margin shortfalls from per-region (gain margin dB or None = ∞, phase margin deg or None)
+/// against the minima, and the scenario constraints from the aggregate.
+pub fn violations(
+    cfg: &ObjectiveConfig,
+    margins: &[(Option<f64>, Option<f64>)],
+    min_gm_db: f64,
+    min_pm_deg: f64,
+    a: &Aggregate,
+) -> Violations {
+    let mut gm = 0.0f64;
+    let mut pm = 0.0f64;
+    for &(g, p) in margins {
+        if let Some(g) = g {
+            gm = gm.max(min_gm_db - g);
+        }
+        // no gain crossover means no phase margin to speak of: count it as missing fully
+        pm = pm.max(min_pm_deg - p.unwrap_or(-180.0));
+    }
+    let sat = a
+        .stats("saturation_fraction")
+        .map(|s| s.worst)
+        .unwrap_or(0.0);
+    let dp = a.stats("peak_dp_pa").map(|s| s.worst).unwrap_or(0.0);
+    Violations {
+        gain_margin_db: gm.clamp(0.0, 1e3),
+        phase_margin_deg: pm.clamp(0.0, 1e3),
+        saturation_fraction: (sat - cfg.max_saturation_fraction).max(0.0),
+        peak_dp: cfg
+            .max_peak_dp_pa
+            .map(|lim| ((dp - lim) / lim).max(0.0))
+            .unwrap_or(0.0),
+    }
+}
+
+/// Scores an aggregate under the objective and its constraints.
+pub fn score(cfg: &ObjectiveConfig, a: &Aggregate, v: Violations) -> Score {
+    let raw = cfg.raw(a);
+    let total = v.total();
+    let feasible = v.feasible();
+    let objective = match cfg.constraints {
+        ConstraintMode::Penalty => raw + cfg.penalty_weight * total,
+        ConstraintMode::FeasibilityFirst => {
+            if feasible {
+                raw
+            } else {
+                1e6 + total
+            }
+        }
+    };
+    Score {
+        objective: if objective.is_finite() {
+            objective
+        } else {
+            1e12
+        },
+        raw,
+        feasible,
+        violations: v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_of_known_values() {
+        let v: Vec<f64> = (1..=10).map(f64::from).collect();
+        let s = Stats::of(&v, 90.0, 0.8);
+        assert_eq!(s.mean, 5.5);
+        assert_eq!(s.median, 5.5);
+        assert_eq!(s.p, 9.0);
+        assert_eq!(s.worst, 10.0);
+        assert_eq!(s.cvar, 9.5);
+    }
+
+    fn ep(settle: Option<f64>, lc: bool, diverged: bool) -> EpisodeMetrics {
+        EpisodeMetrics {
+            rise_time_s: Some(0.3),
+            settling_time_s: settle,
+            overshoot_pct: 0.0,
+            final_error_m: 0.0,
+            mean_abs_error_tail_m: 0.0,
+            max_abs_error_tail_m: 0.0,
+            iae_m_s: f64::NAN,
+            itae_m_s2: 0.0,
+            control_effort_v2_s: 0.0,
+            peak_u_v: 0.0,
+            saturation_fraction: 0.0,
+            peak_dp_pa: 0.0,
+            recovery_times_s: vec![],
+            recovery_time_s: None,
+            limit_cycle: lc,
+            limit_cycle_amplitude_m: 0.0,
+            limit_cycle_period_s: None,
+            reversals: 0,
+            diverged,
+        }
+    }
+
+    #[test]
+    fn undefined_and_diverged_become_finite_flagged_penalties() {
+        let a = Aggregate::new(
+            &[
+                ep(Some(1.0), false, false),
+                ep(None, true, false),
+                ep(None, false, true),
+            ],
+            3.0,
+            0.17,
+            90.0,
+            0.9,
+        );
+        let s = a.stats("settling_time_s").unwrap();
+        assert_eq!(s.worst, 3.0);
+        assert!((s.mean - 7.0 / 3.0).abs() < 1e-12);
+        assert!((a.unsettled_rate - 2.0 / 3.0).abs() < 1e-12);
+        assert!((a.limit_cycle_rate - 2.0 / 3.0).abs() < 1e-12);
+        assert!((a.diverged_rate - 1.0 / 3.0).abs() < 1e-12);
+        for (_, st) in &a.metrics {
+            assert!(st.mean.is_finite() && st.worst.is_finite() && st.cvar.is_finite());
+        }
+    }
+
+    #[test]
+    fn penalty_and_feasibility_first_rank_as_documented() {
+        let a = Aggregate::new(&[ep(Some(1.0), false, false)], 3.0, 0.17, 90.0, 0.9);
+        let mut cfg = ObjectiveConfig::default();
+        let ok = violations(&cfg, &[(Some(20.0), Some(80.0))], 10.0, 60.0, &a);
+        let bad = violations(&cfg, &[(Some(5.0), Some(80.0))], 10.0, 60.0, &a);
+        assert!(ok.feasible() && !bad.feasible());
+        assert_eq!(bad.gain_margin_db, 5.0);
+        let s_ok = score(&cfg, &a, ok.clone());
+        let s_bad = score(&cfg, &a, bad.clone());
+        assert_eq!(s_ok.objective, 1.0);
+        assert!((s_bad.objective - (1e6 + 0.5)).abs() < 1e-9);
+        cfg.constraints = ConstraintMode::Penalty;
+        assert!((score(&cfg, &a, bad).objective - (1.0 + 10.0 * 0.5)).abs() < 1e-12);
+        assert_eq!(score(&cfg, &a, ok).objective, 1.0);
+    }
+
+    #[test]
+    fn unknown_metric_is_rejected_with_choices() {
+        let cfg = ObjectiveConfig {
+            terms: vec![Term {
+                metric: "settle".into(),
+                stat: Stat::P,
+                weight: 1.0,
+            }],
+            ..Default::default()
+        };
+        let (k, v, allowed) = cfg.validate().unwrap_err();
+        assert_eq!(
+            (k.as_str(), v.as_str()),
+            ("objective.terms[0].metric", "settle")
+        );
+        assert!(allowed.contains("settling_time_s"));
+    }
+}
