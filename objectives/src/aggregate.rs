@@ -6,6 +6,8 @@
 //! error. The fractions `unsettled_rate`, `limit_cycle_rate` and `diverged_rate` say how often
 //! that happened.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::EpisodeMetrics;
@@ -167,8 +169,8 @@ fn finite_or(x: f64) -> f64 {
 pub struct Aggregate {
     /// Number of scenarios.
     pub scenarios: usize,
-    /// Per metric (in [`METRICS`] order), its statistics.
-    pub metrics: Vec<(String, Stats)>,
+    /// Per metric of [`METRICS`], its statistics.
+    pub metrics: BTreeMap<String, Stats>,
     /// Fraction of scenarios not settled (or diverged).
     pub unsettled_rate: f64,
     /// Fraction with a limit cycle (or diverged).
@@ -211,7 +213,7 @@ impl Aggregate {
 
     /// Statistics of a metric by name.
     pub fn stats(&self, name: &str) -> Option<&Stats> {
-        self.metrics.iter().find(|(n, _)| n == name).map(|(_, s)| s)
+        self.metrics.get(name)
     }
 
     /// A metric statistic or a rate by name.
@@ -536,7 +538,7 @@ mod tests {
         assert!((a.unsettled_rate - 2.0 / 3.0).abs() < 1e-12);
         assert!((a.limit_cycle_rate - 2.0 / 3.0).abs() < 1e-12);
         assert!((a.diverged_rate - 1.0 / 3.0).abs() < 1e-12);
-        for (_, st) in &a.metrics {
+        for st in a.metrics.values() {
             assert!(st.mean.is_finite() && st.worst.is_finite() && st.cvar.is_finite());
         }
     }

@@ -2,6 +2,7 @@
 
 mod analyze;
 mod bad_input;
+mod scenarios;
 mod simulate;
 
 use std::path::PathBuf;

@@ -5,7 +5,9 @@ use ehatune_sim::linear::{Hydraulics, LinearModel, Margins, StepMetrics};
 use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::Experiment;
+use ehatune_sim::prelude::ControllerConfig;
+
+use crate::experiment::{Experiment, ExperimentConfig};
 
 /// Which loop the margin constraints are checked on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -115,18 +117,15 @@ pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
     gm_ok && pm_ok
 }
 
-/// Analyses an experiment's linear model.
-pub fn analyze(exp: &Experiment) -> Analysis {
-    let c = &exp.config;
+/// The linear loop at every gain `ctrl` can apply, on the experiment's nominal plant.
+pub fn regions(c: &ExperimentConfig, ctrl: &ControllerConfig) -> Vec<Region> {
     let lin = LinearModel::new(
         &c.plant,
         c.friction.viscous,
-        c.controller.sample_time,
-        c.controller.delay_samples,
+        ctrl.sample_time,
+        ctrl.delay_samples,
     );
-    let regions: Vec<Region> = c
-        .controller
-        .regions()
+    ctrl.regions()
         .into_iter()
         .map(|(kp, ki)| {
             let cm = lin.margins_continuous(kp, ki);
@@ -139,7 +138,19 @@ pub fn analyze(exp: &Experiment) -> Analysis {
                 sampled: sm,
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Analyses an experiment's linear model.
+pub fn analyze(exp: &Experiment) -> Analysis {
+    let c = &exp.config;
+    let lin = LinearModel::new(
+        &c.plant,
+        c.friction.viscous,
+        c.controller.sample_time,
+        c.controller.delay_samples,
+    );
+    let regions = regions(c, &c.controller);
     let inner = regions
         .last()
         .map(|r| (r.gain_v_per_m, r.integral_gain_v_per_m_s))

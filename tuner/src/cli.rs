@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
 use crate::analysis::{analyze, Analysis};
+use crate::batch::{score_controller, with_threads, Evaluation};
 use crate::experiment::{Experiment, InputError};
 use crate::simulate::{simulate, write_trace, SimulateReport};
 
@@ -52,18 +53,40 @@ pub enum Command {
         /// The experiment.
         #[command(flatten)]
         exp: ExperimentArgs,
-        /// Write every controller sample to this CSV file.
+        /// Write every controller sample of the nominal episode to this CSV file.
         #[arg(long, value_name = "FILE.csv")]
         trace: Option<PathBuf>,
+        /// Run the controller on N stochastic scenarios drawn from [scenarios.vary] and print
+        /// each metric's aggregates and the objective, instead of the nominal episode.
+        #[arg(long, value_name = "N")]
+        scenarios: Option<usize>,
+        /// Scenario seed (default: the experiment's `seed`).
+        #[arg(long, value_name = "S")]
+        seed: Option<u64>,
+        /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
+        /// depend on it.
+        #[arg(long, value_name = "K")]
+        threads: Option<usize>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
 }
 
+/// A usage error (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(String);
+
+fn usage(m: &str) -> anyhow::Error {
+    UsageError(m.to_owned()).into()
+}
+
 /// The exit code for an error: 2 for invalid input, 1 otherwise.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
-    if e.chain().any(|c| c.downcast_ref::<InputError>().is_some()) {
+    if e.chain().any(|c| {
+        c.downcast_ref::<InputError>().is_some() || c.downcast_ref::<UsageError>().is_some()
+    }) {
         2
     } else {
         1
@@ -82,7 +105,37 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 print_analysis(&a);
             }
         }
-        Command::Simulate { exp, trace, json } => {
+        Command::Simulate {
+            exp,
+            trace,
+            json,
+            scenarios: Some(n),
+            seed,
+            threads,
+        } => {
+            if trace.is_some() {
+                return Err(usage(
+                    "--trace records the nominal episode; drop --scenarios to use it",
+                ));
+            }
+            if n == 0 || threads == Some(0) {
+                return Err(usage("--scenarios and --threads take a whole number >= 1"));
+            }
+            let e = Experiment::load(&exp.experiment, &exp.sets)?;
+            let seed = seed.unwrap_or(e.config.seed);
+            let set = crate::scenarios::draw_set(&e, seed, n)?;
+            let ev = with_threads(threads, || {
+                score_controller(&e, &e.config.controller, &set, seed)
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&ev)?);
+            } else {
+                print_evaluation(&ev);
+            }
+        }
+        Command::Simulate {
+            exp, trace, json, ..
+        } => {
             let e = Experiment::load(&exp.experiment, &exp.sets)?;
             let (r, samples) = simulate(&e, trace.is_some());
             if let Some(p) = &trace {
@@ -219,5 +272,42 @@ fn print_simulation(r: &SimulateReport) {
     println!(
         "  IAE / effort             {:.3e} m·s / {:.3} V²·s",
         m.iae_m_s, m.control_effort_v2_s
+    );
+}
+
+fn print_evaluation(ev: &Evaluation) {
+    let a = &ev.aggregate;
+    println!(
+        "`{}` on {} scenarios (seed {})",
+        ev.experiment, a.scenarios, ev.seed
+    );
+    println!(
+        "  {:<26} {:>12} {:>12} {:>12} {:>12} {:>12}",
+        "metric", "mean", "median", "p", "worst", "cvar"
+    );
+    for name in ehatune_objectives::aggregate::METRICS {
+        if let Some(s) = a.stats(name) {
+            println!(
+                "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",
+                name, s.mean, s.median, s.p, s.worst, s.cvar
+            );
+        }
+    }
+    println!(
+        "  unsettled {:.1} %, limit cycle {:.1} %, diverged {:.1} %",
+        a.unsettled_rate * 100.0,
+        a.limit_cycle_rate * 100.0,
+        a.diverged_rate * 100.0
+    );
+    let v = &ev.score.violations;
+    println!(
+        "  objective {:.6} (terms {:.6}); constraints {} (GM short {:.2} dB, PM short {:.2}°, saturation over {:.3}, pressure over {:.3})",
+        ev.objective,
+        ev.score.raw,
+        if ev.score.feasible { "met" } else { "NOT met" },
+        v.gain_margin_db,
+        v.phase_margin_deg,
+        v.saturation_fraction,
+        v.peak_dp
     );
 }

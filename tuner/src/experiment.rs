@@ -5,13 +5,14 @@
 
 use std::path::{Path, PathBuf};
 
-use ehatune_objectives::MetricsConfig;
+use ehatune_objectives::{MetricsConfig, ObjectiveConfig};
 use ehatune_sim::prelude::*;
 use ehatune_sim::signal::parse_table;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::analysis::AnalysisConfig;
+use crate::scenarios::ScenarioConfig;
 
 /// Bad input: a missing or unreadable file, a syntax error, an unknown key, a wrong type or a
 /// non-physical value. The CLI exits with code 2 for these.
@@ -111,6 +112,12 @@ pub struct ExperimentConfig {
     /// Linear analysis and margin constraints.
     #[serde(default)]
     pub analysis: AnalysisConfig,
+    /// Stochastic scenarios.
+    #[serde(default)]
+    pub scenarios: ScenarioConfig,
+    /// The objective over scenarios and its constraints.
+    #[serde(default)]
+    pub objective: ObjectiveConfig,
 }
 
 /// A validated experiment with its CSV tables loaded.
@@ -122,6 +129,8 @@ pub struct Experiment {
     pub path: PathBuf,
     /// Its name.
     pub name: String,
+    /// The TOML table it was built from (overrides applied); scenarios are drawn on it.
+    pub table: toml::Table,
     reference: Signal,
     force: Signal,
     flow: Signal,
@@ -153,24 +162,11 @@ impl Experiment {
                 message,
             })?;
         }
-        let config: ExperimentConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
-            .map_err(|e| {
-                let key = e.path().to_string();
-                // toml's value deserializer appends "in `table`" lines; the key says that already
-                let raw = e.inner().to_string();
-                let first: Vec<&str> = raw
-                    .lines()
-                    .map(str::trim)
-                    .filter(|l| !l.is_empty() && !l.starts_with("in `"))
-                    .collect();
-                let message = suggest(&first.join(" "));
-                InputError::Key {
-                    path: path.to_owned(),
-                    key,
-                    message,
-                }
-            })?;
-        Self::from_config(config, path)
+        let config = deserialize(toml::Value::Table(table.clone()), path)?;
+        let mut e = Self::from_config(config, path)?;
+        e.table = table;
+        crate::scenarios::validate(&e, path)?;
+        Ok(e)
     }
 
     /// Validates a configuration (`path` names it in errors and anchors relative CSV paths).
@@ -203,6 +199,9 @@ impl Experiment {
             .map_err(invalid)?;
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
+        c.objective
+            .validate()
+            .map_err(|(key, value, allowed)| invalid(SimError::invalid(key, value, allowed)))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
             let table = match &sig.csv {
@@ -229,10 +228,15 @@ impl Experiment {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "experiment".into())
         });
+        let table = match toml::Value::try_from(&config) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => toml::Table::new(),
+        };
         Ok(Self {
             config,
             path: path.to_owned(),
             name,
+            table,
             reference,
             force,
             flow,
@@ -266,6 +270,42 @@ impl Experiment {
         t.dedup();
         t
     }
+}
+
+/// Splits a dotted key at dots outside double quotes (`scenarios.vary."plant.mass"`).
+fn split_key(key: &str) -> Option<Vec<String>> {
+    let mut parts = vec![String::new()];
+    let mut quoted = false;
+    for ch in key.chars() {
+        match ch {
+            '"' => {
+                quoted = !quoted;
+                parts.last_mut()?.push(ch);
+            }
+            '.' if !quoted => parts.push(String::new()),
+            _ => parts.last_mut()?.push(ch),
+        }
+    }
+    (!quoted).then_some(parts)
+}
+
+/// Deserialises a resolved TOML value into a configuration; errors name the key.
+pub fn deserialize(value: toml::Value, path: &Path) -> Result<ExperimentConfig, InputError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let key = e.path().to_string();
+        // toml's value deserializer appends "in `table`" lines; the key says that already
+        let raw = e.inner().to_string();
+        let lines: Vec<&str> = raw
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with("in `"))
+            .collect();
+        InputError::Key {
+            path: path.to_owned(),
+            key,
+            message: suggest(&lines.join(" ")),
+        }
+    })
 }
 
 /// Time of the last reference change of a reference signal configuration, s.
@@ -344,14 +384,24 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, Stri
         Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
         Err(_) => toml::Value::String(raw.to_owned()),
     };
+    apply_value(table, key, value)
+}
+
+/// Sets the value at a dotted key (`a.b[2].c`), creating tables on the way.
+pub fn apply_value(
+    table: &mut toml::Table,
+    key: &str,
+    value: toml::Value,
+) -> Result<(), (String, String)> {
     let bad = |m: &str| (key.to_owned(), m.to_owned());
-    let parts: Vec<&str> = key.split('.').collect();
+    let parts = split_key(key).ok_or_else(|| bad("unbalanced quotes in key"))?;
     if parts.iter().any(|p| p.is_empty()) {
         return Err(bad("empty key segment"));
     }
     let mut cur = table;
     for (i, part) in parts.iter().enumerate() {
-        let (name, index) = match part.split_once('[') {
+        let part = part.as_str();
+        let (name, index) = match part.split_once('[').filter(|_| !part.starts_with('"')) {
             Some((n, rest)) => {
                 let ix = rest
                     .strip_suffix(']')
@@ -359,7 +409,7 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, Stri
                     .ok_or_else(|| bad("bad array index"))?;
                 (n, Some(ix))
             }
-            None => (*part, None),
+            None => (part.trim_matches('"'), None),
         };
         let last = i + 1 == parts.len();
         match index {
@@ -420,6 +470,17 @@ mod tests {
         assert_eq!(e.config.controller.kp, 3585.0);
         assert_eq!(e.config.friction.model, FrictionModel::None);
         assert_eq!(e.config.reference.steps[0].size, 2e-6);
+    }
+
+    #[test]
+    fn quoted_key_segments_keep_their_dots() {
+        let e = load(
+            "[scenarios.vary]\n\"plant.mass\" = { dist = \"choice\", values = [20.0] }\n",
+            &["scenarios.vary.\"plant.mass\"={ dist = \"choice\", values = [40.0] }"],
+        )
+        .unwrap();
+        assert_eq!(e.config.scenarios.vary.len(), 1);
+        assert!(format!("{:?}", e.config.scenarios.vary["plant.mass"]).contains("40"));
     }
 
     #[test]

@@ -4,8 +4,10 @@
 //! simulation behind `ehatune analyze` and `ehatune simulate`, and the command-line front end.
 
 pub mod analysis;
+pub mod batch;
 pub mod cli;
 pub mod experiment;
+pub mod scenarios;
 pub mod simulate;
 
 pub use experiment::{Experiment, ExperimentConfig, InputError};
