@@ -113,6 +113,9 @@ impl Distribution {
                         "normal needs a finite mean and std >= 0 (got {mean}, {std})"
                     ));
                 }
+                if low.iter().chain(high.iter()).any(|b| !b.is_finite()) {
+                    return Err("normal truncation bounds must be finite".into());
+                }
                 if let (Some(l), Some(h)) = (low, high) {
                     if l >= h || *mean < *l || *mean > *h {
                         return Err(format!(
