@@ -1,5 +1,7 @@
-//! The default integration (exact ZOH linear part, friction held over 10 substeps of 0.1 ms)
-//! against a 10× finer substep, on every paper experiment.
+//! The default integration (exact ZOH linear part; one exact step per sample where friction is
+//! constant, else friction held over 10 substeps of 0.1 ms) against a reference with 10× finer
+//! substeps everywhere (`numerics.substeps=100`, `numerics.whole_sample_slide=false`), on every
+//! paper experiment.
 //!
 //! Tolerance: settling time within 2 ms, final encoder reading identical (1 nm for an ideal
 //! encoder), and the true final
@@ -24,7 +26,14 @@ const EXPERIMENTS: [&str; 8] = [
 fn default_substep_agrees_with_ten_times_finer() {
     for exp in EXPERIMENTS {
         let coarse = simulate(&load(exp, &[]), false).0;
-        let fine = simulate(&load(exp, &["numerics.substeps=100"]), false).0;
+        let fine = simulate(
+            &load(
+                exp,
+                &["numerics.substeps=100", "numerics.whole_sample_slide=false"],
+            ),
+            false,
+        )
+        .0;
         let (a, b) = (coarse.metrics.settling_time_s, fine.metrics.settling_time_s);
         match (a, b) {
             (Some(a), Some(b)) => {

@@ -190,3 +190,37 @@ fn episodes_are_bitwise_deterministic() {
         .zip(&b.samples)
         .all(|(x, y)| x.x_m.to_bits() == y.x_m.to_bits()));
 }
+
+#[test]
+fn runaway_episode_stops_early_and_is_a_finite_flagged_penalty() {
+    use ehatune_objectives::{Aggregate, MetricsAccumulator, MetricsConfig};
+    // 50 kN pushes the uncontrolled load through the leakage (v = ξF/A² ≈ 29 mm/s) past the
+    // 0.17 m travel within the episode
+    let s = EpisodeSetup {
+        duration_s: 10.0,
+        ..setup(
+            FrictionParams {
+                model: FrictionModel::None,
+                ..Default::default()
+            },
+            force_step(50_000.0),
+        )
+    };
+    let mut acc = MetricsAccumulator::new(&MetricsConfig::default(), 1e-3, 10.0, 0.0, &[0.1], 0.0);
+    let out = run(&s, &zero_gain(), &mut acc);
+    assert!(out.diverged, "{:?}", out.state);
+    assert!(
+        out.samples < 10_001,
+        "stopped early at sample {}",
+        out.samples
+    );
+    let m = acc.finish(out.diverged);
+    assert!(m.diverged && m.settling_time_s.is_none());
+    let a = Aggregate::new(&[m], 10.0, 0.17, 90.0, 0.9);
+    assert_eq!(a.diverged_rate, 1.0);
+    assert!(a
+        .metrics
+        .values()
+        .all(|st| st.mean.is_finite() && st.worst.is_finite()));
+    assert_eq!(a.stats("settling_time_s").map(|s| s.worst), Some(10.0));
+}

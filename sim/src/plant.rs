@@ -9,7 +9,11 @@
 //! 1. if the load is stuck and the disturbances are constant over the sample, one exact step of
 //!    the three-state stuck system (v = 0, x fixed) and a breakaway check at its end; if the
 //!    load stays stuck that is the whole sample;
-//! 2. otherwise `numerics.substeps` substeps, each either a stuck step (with breakaway check) or
+//! 2. if the load slides with a friction force that cannot change over the sample (no
+//!    Stribeck or dwell excess left to decay, constant disturbances) one exact step of the
+//!    sliding system; kept if the velocity keeps its sign and stays above the capture velocity
+//!    and the rail factor and relief valve are unaffected (then it is as exact as substeps);
+//! 3. otherwise `numerics.substeps` substeps, each either a stuck step (with breakaway check) or
 //!    a sliding step (friction held, then a stop check: a sign change of v, or |v| below the
 //!    capture velocity, with the applied force below the static level, sticks the load).
 //!
@@ -35,6 +39,9 @@ pub struct Numerics {
     pub lugre_substeps: u32,
     /// |x| beyond which an episode counts as diverged, m. Default 0.17 (the encoder's travel).
     pub travel_limit: f64,
+    /// Take a sliding sample in one exact step when the friction cannot change over it
+    /// (step 2 of [`Plant::advance`]). Default true; false forces substeps (reference runs).
+    pub whole_sample_slide: bool,
 }
 
 impl Default for Numerics {
@@ -43,6 +50,7 @@ impl Default for Numerics {
             substeps: 10,
             lugre_substeps: 100,
             travel_limit: 0.17,
+            whole_sample_slide: true,
         }
     }
 }
@@ -104,6 +112,7 @@ pub struct Plant {
     /// Motor output coefficients: ω_p = beta[0]·z1 + beta[1]·z2.
     beta: [f64; 2],
     slip: Discrete<5, 3>,
+    slip_sample: Discrete<5, 3>,
     fine: Option<Discrete<5, 3>>,
     stick_sample: Discrete<3, 2>,
     stick_sub: Discrete<3, 2>,
@@ -161,6 +170,7 @@ impl Plant {
             ts,
             beta,
             slip: Discrete::new(&a, &b, h),
+            slip_sample: Discrete::new(&a, &b, ts),
             fine,
             stick_sample: Discrete::new(&a3, &b3, ts),
             stick_sub: Discrete::new(&a3, &b3, h),
@@ -225,11 +235,76 @@ impl Plant {
                 return;
             }
         }
+        if self.numerics.whole_sample_slide
+            && !st.friction.stuck
+            && self.slide_whole_sample(st, u, t0, t1, force, flow)
+        {
+            return;
+        }
         let h = self.ts / self.numerics.substeps as f64;
         for j in 0..self.numerics.substeps {
             let tm = t0 + (j as f64 + 0.5) * h;
             self.substep(st, u, flow.value(tm), force.value(tm), h);
         }
+    }
+
+    /// Step 2 of [`Plant::advance`]: true if the sample was taken in one exact step.
+    #[inline]
+    fn slide_whole_sample(
+        &self,
+        st: &mut PlantState,
+        u: f64,
+        t0: f64,
+        t1: f64,
+        force: &Signal,
+        flow: &Signal,
+    ) -> bool {
+        // friction changes by less than this over the sample, N
+        const EPS_N: f64 = 1e-3;
+        let fp = &self.friction;
+        let v0 = st.s[idx::V];
+        let constant_friction = match fp.model {
+            FrictionModel::None => true,
+            FrictionModel::DwellSlip => st.friction.excess_n < EPS_N,
+            // Stribeck term (F_s − F_c)·exp(−(v/v_s)²) < 1 mN beyond 4 v_s for F_s − F_c < 8 kN
+            FrictionModel::StickSlip => (v0 / fp.stribeck_velocity).abs() > 4.0,
+            FrictionModel::Lugre => false,
+        };
+        if v0 == 0.0 && fp.model != FrictionModel::None || !constant_friction {
+            return false;
+        }
+        if !(force.constant_on(t0, t1) && flow.constant_on(t0, t1)) {
+            return false;
+        }
+        let f = force.value(t0);
+        let q = flow.value(t0);
+        let x0 = st.s[idx::X];
+        let sgn = v0.signum();
+        let ff = if fp.model == FrictionModel::None {
+            0.0
+        } else {
+            sgn * friction::slip_level(fp, &st.friction, v0) * fp.factor_at(x0)
+        };
+        let s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
+        let v1 = s[idx::V];
+        let keeps_sliding = fp.model == FrictionModel::None
+            || (v1 * sgn > 2.0 * fp.capture_velocity
+                && fp.factor_at(s[idx::X]) == fp.factor_at(x0)
+                && (fp.model != FrictionModel::StickSlip
+                    || (v1 / fp.stribeck_velocity).abs() > 4.0));
+        let relief_ok = self
+            .params
+            .relief_pressure
+            .is_none_or(|p| s[idx::DP].abs() <= p);
+        if !(keeps_sliding && relief_ok && s.iter().all(|x| x.is_finite())) {
+            return false;
+        }
+        if fp.model == FrictionModel::DwellSlip {
+            st.friction.excess_n *= (-(s[idx::X] - x0).abs() / fp.slip_distance).exp();
+        }
+        st.s = s;
+        st.f_friction_n = ff;
+        true
     }
 
     #[inline]

@@ -48,7 +48,8 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Simulate the nominal episode of an experiment and print its metrics.
+    /// Simulate the nominal episode of an experiment (or, with --scenarios N, N stochastic
+    /// scenarios in parallel) and print its metrics.
     Simulate {
         /// The experiment.
         #[command(flatten)]
