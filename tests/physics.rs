@@ -224,3 +224,62 @@ fn runaway_episode_stops_early_and_is_a_finite_flagged_penalty() {
         .all(|st| st.mean.is_finite() && st.worst.is_finite()));
     assert_eq!(a.stats("settling_time_s").map(|s| s.worst), Some(10.0));
 }
+
+#[test]
+fn paper_controllers_are_special_cases_of_the_scheduled_family() {
+    use ehatune_sim::controller::ControllerKind::*;
+    let reference = Signal::new(
+        &SignalConfig {
+            steps: vec![Step {
+                time_s: 0.0,
+                size: 0.01,
+            }],
+            ..Default::default()
+        },
+        vec![],
+    );
+    let flow = Signal::new(
+        &SignalConfig {
+            steps: vec![Step {
+                time_s: 3.0,
+                size: 1e-8,
+            }],
+            ..Default::default()
+        },
+        vec![],
+    );
+    let s = EpisodeSetup {
+        reference,
+        flow,
+        duration_s: 6.0,
+        encoder: EncoderParams::default(),
+        ..setup(FrictionParams::default(), SignalConfig::default())
+    };
+    for (kind, ki) in [(P, 0.0), (Pi, 500.0), (NlI, 1500.0), (NlP, 0.0)] {
+        let dedicated = ControllerConfig {
+            kind,
+            ki,
+            ..Default::default()
+        };
+        let general = dedicated.as_scheduled();
+        assert_eq!(general.kind, Scheduled);
+        let (mut a, mut b) = (Recorder::default(), Recorder::default());
+        run(&s, &dedicated, &mut a);
+        run(&s, &general, &mut b);
+        assert_eq!(a.samples.len(), b.samples.len());
+        for (x, y) in a.samples.iter().zip(&b.samples) {
+            assert_eq!(
+                x.u_v.to_bits(),
+                y.u_v.to_bits(),
+                "{kind:?} at t = {}",
+                x.t_s
+            );
+            assert_eq!(
+                x.x_m.to_bits(),
+                y.x_m.to_bits(),
+                "{kind:?} at t = {}",
+                x.t_s
+            );
+        }
+    }
+}

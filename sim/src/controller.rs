@@ -250,6 +250,32 @@ impl ControllerConfig {
         r
     }
 
+    /// The same law written as the general [`ControllerKind::Scheduled`] family (the paper's
+    /// four controllers are special cases of it; episodes are identical).
+    pub fn as_scheduled(&self) -> ControllerConfig {
+        let mut c = self.clone();
+        c.kind = ControllerKind::Scheduled;
+        match self.kind {
+            ControllerKind::P => {
+                c.switched_gain = 0.0;
+                c.ki = 0.0;
+            }
+            ControllerKind::Pi => {
+                c.switched_gain = 0.0;
+                c.integral_threshold = f64::INFINITY;
+            }
+            ControllerKind::NlI => c.switched_gain = 0.0,
+            ControllerKind::NlP => c.ki = 0.0,
+            ControllerKind::Scheduled => {}
+        }
+        if self.kind != ControllerKind::Scheduled {
+            c.hysteresis = 0.0;
+            c.blend = 0.0;
+            c.anti_windup = None;
+        }
+        c
+    }
+
     /// Builds the runnable controller for an encoder of `resolution` m.
     pub fn build(&self, resolution: f64) -> Controller {
         let ts = self.sample_time;

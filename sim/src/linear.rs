@@ -287,7 +287,7 @@ pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
 /// Margins of a loop given as ω → L(jω), searched on a log grid from `w0` to `w1` and refined
 /// by bisection. Where several crossings exist the smallest margin is reported.
 pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
-    const N: usize = 6000;
+    const N: usize = 1500;
     let ws: Vec<f64> = (0..N)
         .map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64))
         .collect();

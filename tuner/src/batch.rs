@@ -6,6 +6,7 @@
 use ehatune_objectives::aggregate::{score, violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
+use ehatune_sim::linear::LinearModel;
 use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -83,17 +84,9 @@ pub fn score_controller(
     scenarios: &[Scenario],
     seed: u64,
 ) -> Evaluation {
+    let episodes = evaluate(scenarios, ctrl, &exp.config.metrics);
     let c = &exp.config;
-    let episodes = evaluate(scenarios, ctrl, &c.metrics);
-    let o = &c.objective;
-    let agg = Aggregate::new(
-        &episodes,
-        c.duration_s,
-        c.numerics.travel_limit,
-        o.percentile,
-        o.cvar_alpha,
-    );
-    let regs = regions(&exp.config, ctrl);
+    let regs = regions(c, ctrl);
     let margins: Vec<(Option<f64>, Option<f64>)> = regs
         .iter()
         .map(|r| {
@@ -104,14 +97,7 @@ pub fn score_controller(
             (m.gain_margin_db, m.phase_margin_deg)
         })
         .collect();
-    let v = violations(
-        o,
-        &margins,
-        c.analysis.min_gain_margin_db,
-        c.analysis.min_phase_margin_deg,
-        &agg,
-    );
-    let s = score(o, &agg, v);
+    let (s, agg) = score_episodes(exp, &episodes, &margins);
     Evaluation {
         experiment: exp.name.clone(),
         seed,
@@ -120,4 +106,104 @@ pub fn score_controller(
         regions: regs,
         aggregate: agg,
     }
+}
+
+/// Aggregates and scores episodes of one controller given its (GM dB, PM deg) per region.
+pub fn score_episodes(
+    exp: &Experiment,
+    episodes: &[EpisodeMetrics],
+    margins: &[(Option<f64>, Option<f64>)],
+) -> (Score, Aggregate) {
+    let c = &exp.config;
+    let o = &c.objective;
+    let agg = Aggregate::new(
+        episodes,
+        c.duration_s,
+        c.numerics.travel_limit,
+        o.percentile,
+        o.cvar_alpha,
+    );
+    let v = violations(
+        o,
+        margins,
+        c.analysis.min_gain_margin_db,
+        c.analysis.min_phase_margin_deg,
+        &agg,
+    );
+    (score(o, &agg, v), agg)
+}
+
+/// (GM dB, PM deg) per region of `ctrl` under the experiment's margin model only.
+pub fn constraint_margins(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+) -> Vec<(Option<f64>, Option<f64>)> {
+    let c = &exp.config;
+    let lin = LinearModel::new(
+        &c.plant,
+        c.friction.viscous,
+        ctrl.sample_time,
+        ctrl.delay_samples,
+    );
+    ctrl.regions()
+        .into_iter()
+        .map(|(kp, ki)| {
+            let m = match c.analysis.margin_model {
+                MarginModel::Continuous => lin.margins_continuous(kp, ki),
+                MarginModel::Sampled => lin.margins_sampled(kp, ki),
+            };
+            (m.gain_margin_db, m.phase_margin_deg)
+        })
+        .collect()
+}
+
+/// One candidate's result on a scenario set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateResult {
+    /// The controller.
+    pub controller: ControllerConfig,
+    /// Score (objective, feasibility, violations).
+    pub score: Score,
+    /// Metrics over the scenarios.
+    pub aggregate: Aggregate,
+    /// Smallest gain margin over the regions, dB (None = infinite).
+    pub min_gain_margin_db: Option<f64>,
+    /// Smallest phase margin over the regions, degrees.
+    pub min_phase_margin_deg: Option<f64>,
+}
+
+/// Evaluates many candidates on the same scenarios (common random numbers): the
+/// candidates × scenarios episodes are one parallel job split per episode, so a few slow
+/// candidates do not leave a core idle; results come back in candidate order.
+pub fn evaluate_many(
+    exp: &Experiment,
+    ctrls: &[ControllerConfig],
+    scenarios: &[Scenario],
+) -> Vec<CandidateResult> {
+    let ns = scenarios.len();
+    let cfg = &exp.config.metrics;
+    let episodes: Vec<EpisodeMetrics> = (0..ctrls.len() * ns)
+        .into_par_iter()
+        .map(|k| episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg))
+        .collect();
+    ctrls
+        .par_iter()
+        .enumerate()
+        .map(|(i, ctrl)| {
+            let margins = constraint_margins(exp, ctrl);
+            let (score, aggregate) = score_episodes(exp, &episodes[i * ns..(i + 1) * ns], &margins);
+            let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);
+            let pm = margins
+                .iter()
+                .map(|m| m.1.unwrap_or(-180.0))
+                .reduce(f64::min);
+            CandidateResult {
+                controller: ctrl.clone(),
+                score,
+                aggregate,
+                min_gain_margin_db: gm,
+                min_phase_margin_deg: pm,
+            }
+        })
+        .collect()
 }

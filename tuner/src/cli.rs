@@ -10,6 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::analysis::{analyze, Analysis};
 use crate::batch::{score_controller, with_threads, Evaluation};
 use crate::experiment::{Experiment, InputError};
+use crate::run::{Mode, Outcome, RunOptions};
 use crate::simulate::{simulate, write_trace, SimulateReport};
 
 /// Tune the position controller of an Electro-Hydraulic Actuator.
@@ -38,6 +39,29 @@ pub struct ExperimentArgs {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Tune the gain-scheduled controller: the [search] design, then the optimizer; writes
+    /// evaluations.csv, history.csv, best.json and manifest.json to the run folder.
+    Tune {
+        /// Experiment file (default: experiments/default.toml).
+        #[arg(default_value = "experiments/default.toml")]
+        experiment: PathBuf,
+        /// Override a key of the experiment by its dotted path. Repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Run options.
+        #[command(flatten)]
+        run: RunArgs,
+    },
+    /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
+    /// every candidate to evaluations.csv.
+    Sweep {
+        /// The experiment.
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Run options.
+        #[command(flatten)]
+        run: RunArgs,
+    },
     /// Linear analysis: margins at every gain the controller can apply, static errors, the
     /// linear step response.
     Analyze {
@@ -79,8 +103,30 @@ pub enum Command {
 #[error("{0}")]
 pub struct UsageError(String);
 
+impl UsageError {
+    /// A usage error with this message.
+    pub fn new(m: impl Into<String>) -> Self {
+        Self(m.into())
+    }
+}
+
 fn usage(m: &str) -> anyhow::Error {
     UsageError(m.to_owned()).into()
+}
+
+/// Options of `sweep` and `tune`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Run folder (default: results/<experiment>/<UTC time>). Must not exist or be empty.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
+    /// depend on it.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// The exit code for an error: 2 for invalid input, 1 otherwise.
@@ -97,6 +143,12 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Tune {
+            experiment,
+            sets,
+            run,
+        } => run_search(&experiment, &sets, &run, Mode::Tune)?,
+        Command::Sweep { exp, run } => run_search(&exp.experiment, &exp.sets, &run, Mode::Sweep)?,
         Command::Analyze { exp, json } => {
             let e = Experiment::load(&exp.experiment, &exp.sets)?;
             let a = analyze(&e);
@@ -311,4 +363,72 @@ fn print_evaluation(ev: &Evaluation) {
         v.saturation_fraction,
         v.peak_dp
     );
+}
+
+fn run_search(
+    path: &std::path::Path,
+    sets: &[String],
+    args: &RunArgs,
+    mode: Mode,
+) -> anyhow::Result<()> {
+    if args.threads == Some(0) {
+        return Err(usage("--threads takes a whole number >= 1"));
+    }
+    let e = Experiment::load(path, sets)?;
+    if e.config.search.free.is_empty() {
+        return Err(crate::experiment::InputError::Key {
+            path: path.to_owned(),
+            key: "search.free".into(),
+            message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
+        }
+        .into());
+    }
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let opts = RunOptions {
+        out: args.out.clone(),
+        quiet: args.quiet,
+        threads,
+    };
+    let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts))??;
+    print_outcome(&out);
+    Ok(())
+}
+
+fn print_outcome(o: &Outcome) {
+    let b = &o.best;
+    println!(
+        "{} candidates in {:.1} s → {}",
+        o.evaluations,
+        o.wall_s,
+        o.dir.display()
+    );
+    if !b.feasible {
+        println!("NO candidate met the constraints; the least violating one is reported below.");
+    }
+    println!("best (row {}, {}):", b.index, b.stage);
+    for (k, v) in &b.parameters {
+        println!("  {k:<20} {v:.6e}");
+    }
+    println!();
+    println!(
+        "  {:<10} {:>11} {:>11} {:>10} {:>10} {:>9} {:>8} {:>8}",
+        "", "objective", "holdout", "settle p50", "settle p90", "cycles", "GM dB", "PM °"
+    );
+    let row = |name: &str, s: &crate::run::Summary| {
+        println!(
+            "  {:<10} {:>11.4} {:>11.4} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
+            name,
+            s.objective,
+            s.holdout_objective,
+            s.settling_time_s_median,
+            s.settling_time_s_p90,
+            s.limit_cycle_rate * 100.0,
+            opt(s.min_gain_margin_db, 1.0, "", 1),
+            opt(s.min_phase_margin_deg, 1.0, "", 1)
+        );
+    };
+    row("tuned", &b.summary);
+    for (k, s) in &b.baselines {
+        row(k, s);
+    }
 }

@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use crate::analysis::AnalysisConfig;
 use crate::scenarios::ScenarioConfig;
+use crate::search::SearchConfig;
 
 /// Bad input: a missing or unreadable file, a syntax error, an unknown key, a wrong type or a
 /// non-physical value. The CLI exits with code 2 for these.
@@ -118,6 +119,9 @@ pub struct ExperimentConfig {
     /// The objective over scenarios and its constraints.
     #[serde(default)]
     pub objective: ObjectiveConfig,
+    /// Free parameters, designs and optimizer for `sweep` and `tune`.
+    #[serde(default)]
+    pub search: SearchConfig,
 }
 
 /// A validated experiment with its CSV tables loaded.
@@ -199,6 +203,7 @@ impl Experiment {
             .map_err(invalid)?;
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
+        c.search.validate().map_err(invalid)?;
         c.objective
             .validate()
             .map_err(|(key, value, allowed)| invalid(SimError::invalid(key, value, allowed)))?;

@@ -7,7 +7,9 @@ pub mod analysis;
 pub mod batch;
 pub mod cli;
 pub mod experiment;
+pub mod run;
 pub mod scenarios;
+pub mod search;
 pub mod simulate;
 
 pub use experiment::{Experiment, ExperimentConfig, InputError};

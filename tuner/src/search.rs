@@ -1,0 +1,468 @@
+//! The search space over the gain-scheduled controller family, and sweep designs.
+//!
+//! The experiment's `[search]` table names the free parameters of the general
+//! [`ControllerKind::Scheduled`] controller with their bounds and scale; every other parameter
+//! keeps its value from `[controller]` (converted to the scheduled family, so a `kind = "nl-p"`
+//! base is 585 + 3000 V/m inside ±5 µm with no integral). Optimizers see a vector in the unit
+//! cube; [`SearchSpace::decode`] is the one place it becomes a controller.
+
+use std::collections::BTreeMap;
+
+use ehatune_sim::prelude::{ControllerConfig, ControllerKind, SimError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Linear or logarithmic mapping of a bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    /// `low + u·(high − low)`.
+    #[default]
+    Linear,
+    /// `low·(high/low)^u` (needs low > 0).
+    Log,
+}
+
+/// Bounds of one free parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bound {
+    /// Lower bound, SI unit of the parameter.
+    pub low: f64,
+    /// Upper bound.
+    pub high: f64,
+    /// Mapping from the unit interval. Default linear.
+    #[serde(default)]
+    pub scale: Scale,
+}
+
+/// Sweep design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Design {
+    /// Full factorial, `grid_points` per parameter.
+    Grid,
+    /// Independent uniform points.
+    Random,
+    /// Latin hypercube.
+    Lhs,
+    /// Owen-scrambled Sobol sequence.
+    Sobol,
+}
+
+/// The optimizer `tune` runs after its initial design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Optimizer {
+    /// Nelder-Mead, multi-start from the best design points.
+    NelderMead,
+    /// Particle swarm (population evaluated in parallel).
+    ParticleSwarm,
+    /// Simulated annealing from the best design point.
+    SimulatedAnnealing,
+}
+
+/// Names of the parameters that can be free, with their units.
+pub const PARAMETERS: [(&str, &str); 8] = [
+    ("kp", "V/m"),
+    ("switched_gain", "V/m"),
+    ("switch_threshold", "m"),
+    ("ki", "V/(m·s)"),
+    ("integral_threshold", "m"),
+    ("hysteresis", "m"),
+    ("blend", "m"),
+    ("anti_windup", "V"),
+];
+
+fn d_candidates() -> usize {
+    256
+}
+fn d_grid() -> usize {
+    5
+}
+fn d_starts() -> usize {
+    3
+}
+fn d_iters() -> u64 {
+    60
+}
+fn d_particles() -> usize {
+    16
+}
+
+/// The experiment's `[search]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchConfig {
+    /// Free parameters and their bounds, by name (see [`PARAMETERS`]).
+    #[serde(default)]
+    pub free: BTreeMap<String, Bound>,
+    /// Sweep design (also `tune`'s initial design). Default `sobol`.
+    #[serde(default = "d_design")]
+    pub design: Design,
+    /// Number of design points (not for `grid`). Default 256.
+    #[serde(default = "d_candidates")]
+    pub candidates: usize,
+    /// Points per parameter for `grid`. Default 5.
+    #[serde(default = "d_grid")]
+    pub grid_points: usize,
+    /// `tune`'s optimizer. Default `nelder-mead`.
+    #[serde(default = "d_optimizer")]
+    pub optimizer: Optimizer,
+    /// Nelder-Mead starts (from the best design points). Default 3.
+    #[serde(default = "d_starts")]
+    pub starts: usize,
+    /// Iterations per optimizer run. Default 60.
+    #[serde(default = "d_iters")]
+    pub iterations: u64,
+    /// Particle-swarm population. Default 16.
+    #[serde(default = "d_particles")]
+    pub particles: usize,
+    /// Stop `tune` after this many candidate evaluations (design included). Absent = no limit.
+    #[serde(default)]
+    pub max_evaluations: Option<usize>,
+}
+
+fn d_design() -> Design {
+    Design::Sobol
+}
+fn d_optimizer() -> Optimizer {
+    Optimizer::NelderMead
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        Self {
+            free: BTreeMap::new(),
+            design: d_design(),
+            candidates: d_candidates(),
+            grid_points: d_grid(),
+            optimizer: d_optimizer(),
+            starts: d_starts(),
+            iterations: d_iters(),
+            particles: d_particles(),
+            max_evaluations: None,
+        }
+    }
+}
+
+impl SearchConfig {
+    /// Checks names and bounds; errors name `search.<key>`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (name, b) in &self.free {
+            let key = format!("search.free.{name}");
+            if !PARAMETERS.iter().any(|(p, _)| p == name) {
+                let names: Vec<&str> = PARAMETERS.iter().map(|p| p.0).collect();
+                return Err(SimError::invalid(
+                    key,
+                    name,
+                    format!("not a controller parameter; one of {}", names.join(", ")),
+                ));
+            }
+            if !(b.low.is_finite() && b.high.is_finite() && b.low < b.high) {
+                return Err(SimError::invalid(
+                    format!("{key}.high"),
+                    b.high,
+                    format!("bounds must be finite with low < high (low = {})", b.low),
+                ));
+            }
+            if b.low < 0.0 {
+                return Err(SimError::invalid(
+                    format!("{key}.low"),
+                    b.low,
+                    "controller parameters are >= 0",
+                ));
+            }
+            if b.scale == Scale::Log && b.low <= 0.0 {
+                return Err(SimError::invalid(
+                    format!("{key}.low"),
+                    b.low,
+                    "a log-scale bound needs low > 0",
+                ));
+            }
+        }
+        if self.candidates == 0 {
+            return Err(SimError::invalid("search.candidates", 0, "must be >= 1"));
+        }
+        if self.grid_points < 2 {
+            return Err(SimError::invalid(
+                "search.grid_points",
+                self.grid_points,
+                "must be >= 2",
+            ));
+        }
+        if self.particles < 2 {
+            return Err(SimError::invalid(
+                "search.particles",
+                self.particles,
+                "must be >= 2",
+            ));
+        }
+        if self.starts == 0 {
+            return Err(SimError::invalid("search.starts", 0, "must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The free parameters (in name order) over a fixed base controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchSpace {
+    /// Names of the free parameters, sorted.
+    pub names: Vec<String>,
+    bounds: Vec<Bound>,
+    base: ControllerConfig,
+}
+
+impl SearchSpace {
+    /// The space of `cfg.free` around `base` (converted to the scheduled family).
+    pub fn new(cfg: &SearchConfig, base: &ControllerConfig) -> Self {
+        Self {
+            names: cfg.free.keys().cloned().collect(),
+            bounds: cfg.free.values().cloned().collect(),
+            base: base.as_scheduled(),
+        }
+    }
+
+    /// Number of free parameters.
+    pub fn dim(&self) -> usize {
+        self.names.len()
+    }
+
+    /// The parameter values (SI) of a point of the unit cube (clamped into it).
+    pub fn values(&self, u: &[f64]) -> Vec<f64> {
+        self.bounds
+            .iter()
+            .zip(u)
+            .map(|(b, &x)| {
+                let x = if x.is_finite() {
+                    x.clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
+                match b.scale {
+                    Scale::Linear => b.low + x * (b.high - b.low),
+                    Scale::Log => b.low * (b.high / b.low).powf(x),
+                }
+            })
+            .collect()
+    }
+
+    /// The controller at a point of the unit cube.
+    pub fn decode(&self, u: &[f64]) -> ControllerConfig {
+        self.controller(&self.values(u))
+    }
+
+    /// The controller with the free parameters set to `values` (SI, in name order).
+    pub fn controller(&self, values: &[f64]) -> ControllerConfig {
+        let mut c = self.base.clone();
+        for (name, &v) in self.names.iter().zip(values) {
+            match name.as_str() {
+                "kp" => c.kp = v,
+                "switched_gain" => c.switched_gain = v,
+                "switch_threshold" => c.switch_threshold = v,
+                "ki" => c.ki = v,
+                "integral_threshold" => c.integral_threshold = v,
+                "hysteresis" => c.hysteresis = v,
+                "blend" => c.blend = v,
+                _ => c.anti_windup = Some(v),
+            }
+        }
+        c.kind = ControllerKind::Scheduled;
+        c
+    }
+
+    /// The values of the free parameters of a controller (for reports of baselines).
+    pub fn values_of(&self, c: &ControllerConfig) -> Vec<f64> {
+        self.names
+            .iter()
+            .map(|n| match n.as_str() {
+                "kp" => c.kp,
+                "switched_gain" => c.switched_gain,
+                "switch_threshold" => c.switch_threshold,
+                "ki" => c.ki,
+                "integral_threshold" => c.integral_threshold,
+                "hysteresis" => c.hysteresis,
+                "blend" => c.blend,
+                _ => c.anti_windup.unwrap_or(f64::INFINITY),
+            })
+            .collect()
+    }
+
+    /// The design's points in the unit cube, in order; deterministic in `seed`.
+    pub fn design(&self, cfg: &SearchConfig, seed: u64) -> Vec<Vec<f64>> {
+        let d = self.dim();
+        if d == 0 {
+            return vec![vec![]];
+        }
+        let n = cfg.candidates;
+        match cfg.design {
+            Design::Grid => {
+                let k = cfg.grid_points;
+                let total = k.saturating_pow(d as u32).min(10_000_000);
+                (0..total)
+                    .map(|mut i| {
+                        (0..d)
+                            .map(|_| {
+                                let j = i % k;
+                                i /= k;
+                                j as f64 / (k - 1) as f64
+                            })
+                            .collect()
+                    })
+                    .collect()
+            }
+            Design::Random => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                (0..n)
+                    .map(|_| (0..d).map(|_| rng.gen::<f64>()).collect())
+                    .collect()
+            }
+            Design::Lhs => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let mut cols: Vec<Vec<f64>> = Vec::with_capacity(d);
+                for _ in 0..d {
+                    let mut perm: Vec<usize> = (0..n).collect();
+                    for i in (1..n).rev() {
+                        perm.swap(i, rng.gen_range(0..=i));
+                    }
+                    cols.push(
+                        perm.iter()
+                            .map(|&p| (p as f64 + rng.gen::<f64>()) / n as f64)
+                            .collect(),
+                    );
+                }
+                (0..n)
+                    .map(|i| cols.iter().map(|c| c[i]).collect())
+                    .collect()
+            }
+            Design::Sobol => {
+                let s = (seed ^ (seed >> 32)) as u32;
+                (0..n)
+                    .map(|i| {
+                        (0..d)
+                            .map(|j| f64::from(sobol_burley::sample(i as u32, j as u32, s)))
+                            .collect()
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> SearchConfig {
+        let mut free = BTreeMap::new();
+        free.insert(
+            "kp".into(),
+            Bound {
+                low: 300.0,
+                high: 1200.0,
+                scale: Scale::Linear,
+            },
+        );
+        free.insert(
+            "switch_threshold".into(),
+            Bound {
+                low: 2e-6,
+                high: 2e-5,
+                scale: Scale::Log,
+            },
+        );
+        SearchConfig {
+            free,
+            candidates: 64,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn decode_maps_linear_and_log_bounds() {
+        let s = SearchSpace::new(&cfg(), &ControllerConfig::default());
+        assert_eq!(s.names, vec!["kp", "switch_threshold"]);
+        let v = s.values(&[0.5, 0.5]);
+        assert!((v[0] - 750.0).abs() < 1e-9);
+        assert!((v[1] - (2e-6f64 * 2e-5).sqrt()).abs() < 1e-15);
+        let c = s.decode(&[2.0, -1.0]);
+        assert_eq!((c.kp, c.switch_threshold), (1200.0, 2e-6));
+        assert_eq!(c.kind, ControllerKind::Scheduled);
+        assert_eq!(c.switched_gain, 0.0, "base P has no switched gain");
+    }
+
+    #[test]
+    fn designs_fill_the_cube_deterministically() {
+        let s = SearchSpace::new(&cfg(), &ControllerConfig::default());
+        for design in [Design::Random, Design::Lhs, Design::Sobol] {
+            let c = SearchConfig { design, ..cfg() };
+            let a = s.design(&c, 5);
+            assert_eq!(a, s.design(&c, 5));
+            assert_eq!(a.len(), 64);
+            assert!(a.iter().flatten().all(|x| (0.0..=1.0).contains(x)));
+            // every tenth of each axis is visited
+            for j in 0..2 {
+                for b in 0..10 {
+                    assert!(
+                        a.iter().any(|p| (p[j] * 10.0).floor() as usize == b),
+                        "{design:?}"
+                    );
+                }
+            }
+        }
+        let g = s.design(
+            &SearchConfig {
+                design: Design::Grid,
+                grid_points: 3,
+                ..cfg()
+            },
+            0,
+        );
+        assert_eq!(g.len(), 9);
+        assert_eq!(g[4], vec![0.5, 0.5]);
+    }
+
+    #[test]
+    fn bad_bounds_are_named() {
+        let mut c = cfg();
+        c.free.insert(
+            "ki".into(),
+            Bound {
+                low: 10.0,
+                high: 1.0,
+                scale: Scale::Linear,
+            },
+        );
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("search.free.ki"));
+        let mut c = cfg();
+        c.free.insert(
+            "blend".into(),
+            Bound {
+                low: 0.0,
+                high: 1e-6,
+                scale: Scale::Log,
+            },
+        );
+        assert!(c.validate().unwrap_err().to_string().contains("log-scale"));
+        let mut c = cfg();
+        c.free.insert(
+            "gain".into(),
+            Bound {
+                low: 0.0,
+                high: 1.0,
+                scale: Scale::Linear,
+            },
+        );
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("search.free.gain"));
+    }
+}
