@@ -4,6 +4,7 @@ mod analyze;
 mod bad_input;
 mod scenarios;
 mod simulate;
+mod tune;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
