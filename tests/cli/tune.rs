@@ -13,17 +13,39 @@ fn tmp(name: &str) -> PathBuf {
 
 fn run_ok(args: &[&str]) {
     let out = ehatune(args);
-    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn read(dir: &Path, f: &str) -> String {
-    std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(f).display()))
+    std::fs::read_to_string(dir.join(f))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.join(f).display()))
 }
 
-const SMALL: [&str; 8] = ["--set", "scenarios.count=4", "--set", "search.candidates=24", "--set", "search.iterations=8", "--set", "search.starts=1"];
+const SMALL: [&str; 8] = [
+    "--set",
+    "scenarios.count=4",
+    "--set",
+    "search.candidates=24",
+    "--set",
+    "search.iterations=8",
+    "--set",
+    "search.starts=1",
+];
 
 fn small(cmd: &str, exp: &str, out: &Path, threads: &str, extra: &[&str]) {
-    let mut args = vec![cmd, exp, "--quiet", "--threads", threads, "--out", out.to_str().expect("utf8")];
+    let mut args = vec![
+        cmd,
+        exp,
+        "--quiet",
+        "--threads",
+        threads,
+        "--out",
+        out.to_str().expect("utf8"),
+    ];
     args.extend(SMALL);
     args.extend(extra);
     run_ok(&args);
@@ -39,11 +61,16 @@ fn sweep_is_byte_identical_on_one_and_two_threads() {
     }
     let csv = read(&a, "evaluations.csv");
     assert_eq!(csv.lines().count(), 25, "header + 24 candidates");
-    assert!(csv.lines().next().is_some_and(|h| h.starts_with("index,stage,ki,kp,switch_threshold,switched_gain,objective,")));
-    let m: serde_json::Value = serde_json::from_str(&read(&a, "manifest.json")).expect("manifest JSON");
+    assert!(csv.lines().next().is_some_and(
+        |h| h.starts_with("index,stage,ki,kp,switch_threshold,switched_gain,objective,")
+    ));
+    let m: serde_json::Value =
+        serde_json::from_str(&read(&a, "manifest.json")).expect("manifest JSON");
     assert_eq!(m["status"], "complete");
     assert_eq!(m["evaluations"], 24);
-    assert!(m["experiment_sha256"].as_str().is_some_and(|s| s.len() == 64));
+    assert!(m["experiment_sha256"]
+        .as_str()
+        .is_some_and(|s| s.len() == 64));
 }
 
 #[test]
@@ -55,13 +82,29 @@ fn tune_is_byte_identical_and_best_json_has_the_contract() {
         assert_eq!(read(&a, f), read(&b, f), "{f}");
     }
     let best: serde_json::Value = serde_json::from_str(&read(&a, "best.json")).expect("best JSON");
-    for k in ["kp", "switched_gain", "switch_threshold", "ki", "integral_threshold"] {
+    for k in [
+        "kp",
+        "switched_gain",
+        "switch_threshold",
+        "ki",
+        "integral_threshold",
+    ] {
         num(&best, &format!("/parameters/{k}"));
     }
-    for p in ["/objective", "/holdout_objective", "/baselines/p585/objective", "/baselines/p585/holdout_objective", "/baselines/nl_p/objective", "/baselines/nl_p/holdout_objective"] {
+    for p in [
+        "/objective",
+        "/holdout_objective",
+        "/baselines/p585/objective",
+        "/baselines/p585/holdout_objective",
+        "/baselines/nl_p/objective",
+        "/baselines/nl_p/holdout_objective",
+    ] {
         assert!(num(&best, p).is_finite(), "{p}");
     }
-    assert_eq!(best["feasible"], true, "the reported best meets the constraints");
+    assert_eq!(
+        best["feasible"], true,
+        "the reported best meets the constraints"
+    );
     assert!(read(&a, "evaluations.csv").contains(",nelder-mead,"));
 }
 
@@ -70,11 +113,26 @@ fn particle_swarm_and_annealing_are_seeded_from_the_experiment() {
     for opt in ["particle-swarm", "simulated-annealing"] {
         let (a, b) = (tmp(&format!("{opt}1")), tmp(&format!("{opt}2")));
         let set = format!("search.optimizer={opt}");
-        let extra = ["--set", set.as_str(), "--set", "search.particles=4", "--set", "search.iterations=3"];
+        let extra = [
+            "--set",
+            set.as_str(),
+            "--set",
+            "search.particles=4",
+            "--set",
+            "search.iterations=3",
+        ];
         small("tune", "experiments/default.toml", &a, "2", &extra);
         small("tune", "experiments/default.toml", &b, "1", &extra);
-        assert_eq!(read(&a, "evaluations.csv"), read(&b, "evaluations.csv"), "{opt}");
-        let stage = if opt == "particle-swarm" { ",particle-swarm," } else { ",annealing," };
+        assert_eq!(
+            read(&a, "evaluations.csv"),
+            read(&b, "evaluations.csv"),
+            "{opt}"
+        );
+        let stage = if opt == "particle-swarm" {
+            ",particle-swarm,"
+        } else {
+            ",annealing,"
+        };
         assert!(read(&a, "evaluations.csv").contains(stage), "{opt}");
     }
 }
@@ -82,7 +140,13 @@ fn particle_swarm_and_annealing_are_seeded_from_the_experiment() {
 #[test]
 fn evaluation_budget_is_respected() {
     let a = tmp("budget");
-    small("tune", "experiments/default.toml", &a, "2", &["--set", "search.max_evaluations=30"]);
+    small(
+        "tune",
+        "experiments/default.toml",
+        &a,
+        "2",
+        &["--set", "search.max_evaluations=30"],
+    );
     assert_eq!(read(&a, "evaluations.csv").lines().count(), 31);
 }
 
@@ -90,10 +154,22 @@ fn evaluation_budget_is_respected() {
 fn a_used_run_folder_is_refused_and_no_free_parameters_is_an_input_error() {
     let a = tmp("used");
     small("sweep", "experiments/sweep.toml", &a, "2", &[]);
-    let out = ehatune(&["sweep", "experiments/sweep.toml", "--quiet", "--out", a.to_str().expect("utf8")]);
+    let out = ehatune(&[
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        a.to_str().expect("utf8"),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("already exists"));
-    let out = ehatune(&["tune", "experiments/paper/p585.toml", "--quiet", "--out", tmp("nofree").to_str().expect("utf8")]);
+    let out = ehatune(&[
+        "tune",
+        "experiments/paper/p585.toml",
+        "--quiet",
+        "--out",
+        tmp("nofree").to_str().expect("utf8"),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("search.free"));
     assert!(!tmp("nofree").exists(), "nothing written for invalid input");
@@ -102,10 +178,78 @@ fn a_used_run_folder_is_refused_and_no_free_parameters_is_an_input_error() {
 #[test]
 fn default_tune_beats_the_papers_nl_p_on_held_out_scenarios() {
     let a = tmp("default");
-    run_ok(&["tune", "experiments/default.toml", "--quiet", "--out", a.to_str().expect("utf8")]);
+    run_ok(&[
+        "tune",
+        "experiments/default.toml",
+        "--quiet",
+        "--out",
+        a.to_str().expect("utf8"),
+    ]);
     let best: serde_json::Value = serde_json::from_str(&read(&a, "best.json")).expect("best JSON");
     let tuned = num(&best, "/holdout_objective");
     let nl_p = num(&best, "/baselines/nl_p/holdout_objective");
-    assert!(tuned < nl_p, "tuned {tuned} vs NL-P {nl_p} on the held-out set");
+    assert!(
+        tuned < nl_p,
+        "tuned {tuned} vs NL-P {nl_p} on the held-out set"
+    );
     assert!(num(&best, "/objective") < num(&best, "/baselines/nl_p/objective"));
+}
+
+#[test]
+fn report_is_written_and_reproduce_detects_an_edited_row() {
+    let a = tmp("repro");
+    small("tune", "experiments/default.toml", &a, "2", &[]);
+    let md = read(&a, "report.md");
+    for svg in [
+        "step.svg",
+        "step_zoom.svg",
+        "settling.svg",
+        "convergence.svg",
+        "pareto.svg",
+        "bode_mag.svg",
+        "bode_phase.svg",
+    ] {
+        assert!(
+            md.contains(&format!("]({svg})")),
+            "report.md references {svg}"
+        );
+        assert!(read(&a, svg).contains("<svg"), "{svg} is an SVG");
+    }
+    assert!(
+        md.contains("V/count") && md.contains("counts"),
+        "gains in firmware units"
+    );
+    let html = read(&a, "report.html");
+    assert!(
+        html.contains("<svg") && !html.contains("src=\""),
+        "SVGs are inlined"
+    );
+
+    let out = ehatune(&[
+        "reproduce",
+        a.to_str().expect("utf8"),
+        "--out",
+        tmp("repro-again").to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("byte-identical"));
+
+    // tamper with row 3 and reproduce again: exit 1 naming the row
+    let csv = read(&a, "evaluations.csv");
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    lines[4] = lines[4].replacen(",design,", ",design,9", 1);
+    std::fs::write(a.join("evaluations.csv"), lines.join("\n") + "\n").expect("write");
+    let out = ehatune(&[
+        "reproduce",
+        a.to_str().expect("utf8"),
+        "--out",
+        tmp("repro-3").to_str().expect("utf8"),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("evaluations.csv differs at row 3"), "{err}");
 }

@@ -52,6 +52,24 @@ pub enum Command {
         #[command(flatten)]
         run: RunArgs,
     },
+    /// Write report.md, report.html and SVG plots for a run folder (done automatically at the
+    /// end of sweep and tune).
+    Report {
+        /// The run folder (results/<experiment>/<run-id>).
+        run_dir: PathBuf,
+    },
+    /// Re-run a run folder's manifest into a new folder and check that evaluations.csv and
+    /// best.json come out byte for byte the same (exit 0), or name the first difference (exit 1).
+    Reproduce {
+        /// The run folder to reproduce.
+        run_dir: PathBuf,
+        /// Where the re-run goes (default: RUN_DIR-reproduce).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads (results do not depend on it).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+    },
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep {
@@ -149,6 +167,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             run,
         } => run_search(&experiment, &sets, &run, Mode::Tune)?,
         Command::Sweep { exp, run } => run_search(&exp.experiment, &exp.sets, &run, Mode::Sweep)?,
+        Command::Report { run_dir } => {
+            let p = crate::report::write_report(&run_dir)?;
+            println!("report: {}", p.display());
+        }
+        Command::Reproduce {
+            run_dir,
+            out,
+            threads,
+        } => reproduce(&run_dir, out, threads)?,
         Command::Analyze { exp, json } => {
             let e = Experiment::load(&exp.experiment, &exp.sets)?;
             let a = analyze(&e);
@@ -391,6 +418,91 @@ fn run_search(
     };
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts))??;
     print_outcome(&out);
+    let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
+    println!("report: {}", report.display());
+    Ok(())
+}
+
+/// A failure that is not the user's input (exit code 1) and needs no chain.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Mismatch(String);
+
+fn reproduce(
+    dir: &std::path::Path,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+) -> anyhow::Result<()> {
+    let data = crate::report::load_run(dir)?;
+    let m = &data.manifest;
+    let version = m["version"].as_str().unwrap_or("?");
+    if version != env!("CARGO_PKG_VERSION") {
+        eprintln!(
+            "warning: the run was made by ehatune {version}, this is {}",
+            env!("CARGO_PKG_VERSION")
+        );
+    }
+    let mode = if m["command"] == "sweep" {
+        Mode::Sweep
+    } else {
+        Mode::Tune
+    };
+    let out = out.unwrap_or_else(|| {
+        let base = dir
+            .as_os_str()
+            .to_string_lossy()
+            .trim_end_matches('/')
+            .to_owned();
+        let mut p = PathBuf::from(format!("{base}-reproduce"));
+        let mut k = 2;
+        while p.exists() {
+            p = PathBuf::from(format!("{base}-reproduce-{k}"));
+            k += 1;
+        }
+        p
+    });
+    let n = threads.unwrap_or_else(rayon::current_num_threads);
+    let opts = RunOptions {
+        out: Some(out.clone()),
+        quiet: true,
+        threads: n,
+    };
+    with_threads(threads, || crate::run::run(&data.exp, mode, &opts))??;
+    for f in ["evaluations.csv", "best.json"] {
+        let a = std::fs::read_to_string(dir.join(f))
+            .with_context(|| format!("cannot read {}", dir.join(f).display()))?;
+        let b = std::fs::read_to_string(out.join(f))
+            .with_context(|| format!("cannot read {}", out.join(f).display()))?;
+        if a != b {
+            let (i, (x, y)) = a
+                .lines()
+                .chain(std::iter::repeat(""))
+                .zip(b.lines().chain(std::iter::repeat("")))
+                .enumerate()
+                .find(|(_, (x, y))| x != y)
+                .unwrap_or((0, ("", "")));
+            let what = if f == "evaluations.csv" {
+                format!("row {}", i.saturating_sub(1))
+            } else {
+                format!("line {}", i + 1)
+            };
+            return Err(Mismatch(format!(
+                "NOT reproduced: {f} differs at {what} (line {} of the file)\n  {}: {x}\n  {}: {y}",
+                i + 1,
+                dir.join(f).display(),
+                out.join(f).display()
+            ))
+            .into());
+        }
+    }
+    let rows = std::fs::read_to_string(out.join("evaluations.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0);
+    println!(
+        "reproduced: evaluations.csv ({rows} rows) and best.json are byte-identical ({} vs {})",
+        dir.display(),
+        out.display()
+    );
     Ok(())
 }
 

@@ -7,6 +7,8 @@ pub mod analysis;
 pub mod batch;
 pub mod cli;
 pub mod experiment;
+pub mod plots;
+pub mod report;
 pub mod run;
 pub mod scenarios;
 pub mod search;

@@ -559,6 +559,7 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         "tool": "ehatune",
         "version": env!("CARGO_PKG_VERSION"),
         "git_commit": git_commit(),
+        "rustc": env!("EHATUNE_RUSTC_VERSION"),
         "command": mode,
         "status": "complete",
         "experiment_name": exp.name,

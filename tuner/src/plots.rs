@@ -1,0 +1,359 @@
+//! SVG plots of a run (plotters, SVG backend: text stays text, no font files needed).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+/// A plot failure as an anyhow error naming the file.
+fn err(path: &Path, e: impl std::fmt::Debug) -> anyhow::Error {
+    anyhow::anyhow!("cannot draw {}: {e:?}", path.display())
+}
+
+/// Colours of the series, in order (tuned, NL-P, P 585, encoder, ...).
+pub const COLORS: [RGBColor; 6] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(80, 80, 80),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+];
+
+/// One line of a line plot.
+pub struct Line {
+    /// Legend label.
+    pub label: String,
+    /// Points (x, y).
+    pub points: Vec<(f64, f64)>,
+    /// Colour index into [`COLORS`].
+    pub color: usize,
+    /// Draw as a staircase (an encoder reading) instead of a line.
+    pub steps: bool,
+    /// Dashed.
+    pub dashed: bool,
+}
+
+/// Horizontal guide lines (y, label).
+pub type Guides = Vec<(f64, String)>;
+
+fn range(lines: &[Line], f: impl Fn(&(f64, f64)) -> f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for l in lines {
+        for p in &l.points {
+            let v = f(p);
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-300 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    (lo, hi)
+}
+
+/// A line plot with labelled axes and a legend.
+#[allow(clippy::too_many_arguments)]
+pub fn lines(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+    y_range: Option<(f64, f64)>,
+    guides: &Guides,
+    log_x: bool,
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (900, 460)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let (x0, x1) = range(lines, |p| p.0);
+    let (y0, y1) = y_range.unwrap_or_else(|| {
+        let (a, b) = range(lines, |p| p.1);
+        let pad = 0.05 * (b - a);
+        (a - pad, b + pad)
+    });
+    let mut b = ChartBuilder::on(&root);
+    b.caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(70);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .label_style(("sans-serif", 13))
+                .axis_desc_style(("sans-serif", 15))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(|e| err(path, e))?;
+            for (y, label) in guides {
+                let s = ShapeStyle::from(&RGBColor(150, 150, 150)).stroke_width(1);
+                chart
+                    .draw_series(DashedLineSeries::new(vec![(x0, *y), (x1, *y)], 6, 4, s))
+                    .map_err(|e| err(path, e))?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        label.clone(),
+                        (x0, *y),
+                        ("sans-serif", 12)
+                            .into_font()
+                            .color(&RGBColor(110, 110, 110)),
+                    )))
+                    .map_err(|e| err(path, e))?;
+            }
+            for l in lines {
+                // dashed series (encoder readings) are drawn lighter so the legend tells them apart
+                let c = if l.dashed {
+                    COLORS[l.color % COLORS.len()].mix(0.45).to_rgba()
+                } else {
+                    COLORS[l.color % COLORS.len()].to_rgba()
+                };
+                let pts: Vec<(f64, f64)> = if l.steps {
+                    let mut v = Vec::with_capacity(2 * l.points.len());
+                    for w in l.points.windows(2) {
+                        v.push(w[0]);
+                        v.push((w[1].0, w[0].1));
+                    }
+                    if let Some(p) = l.points.last() {
+                        v.push(*p);
+                    }
+                    v
+                } else {
+                    l.points.clone()
+                };
+                let pts: Vec<(f64, f64)> = pts
+                    .into_iter()
+                    .filter(|p| p.1 >= y0 - (y1 - y0) && p.1 <= y1 + (y1 - y0))
+                    .collect();
+                let style = ShapeStyle::from(&c).stroke_width(2);
+                let anno = if l.dashed {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 8, 5, style))
+                        .map_err(|e| err(path, e))?
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(pts, style))
+                        .map_err(|e| err(path, e))?
+                };
+                anno.label(l.label.clone()).legend(move |(x, y)| {
+                    PathElement::new(
+                        vec![(x, y), (x + 20, y)],
+                        ShapeStyle::from(&c).stroke_width(2),
+                    )
+                });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font(("sans-serif", 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(path, e))?;
+        }};
+    }
+    if log_x {
+        draw!(b
+            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+            .map_err(|e| err(path, e))?);
+    } else {
+        draw!(b
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| err(path, e))?);
+    }
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+/// Overlaid histograms of several samples on common bins.
+pub fn histograms(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    series: &[(String, Vec<f64>)],
+    bins: usize,
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let all: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.1.iter().copied())
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+    let hi = all
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(lo + 1e-3);
+    let w = (hi - lo) / bins as f64;
+    let counts: Vec<Vec<usize>> = series
+        .iter()
+        .map(|s| {
+            let mut c = vec![0; bins];
+            for v in &s.1 {
+                let i = (((v - lo) / w).floor() as usize).min(bins - 1);
+                c[i] += 1;
+            }
+            c
+        })
+        .collect();
+    let ymax = counts.iter().flatten().copied().max().unwrap_or(1) as f64 * 1.15;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(60)
+        .build_cartesian_2d(lo..hi + w * 0.01, 0f64..ymax)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("scenarios")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    let k = series.len().max(1) as f64;
+    for (j, (label, _)) in series.iter().enumerate() {
+        let c = COLORS[j % COLORS.len()];
+        let rects = counts[j].iter().enumerate().map(move |(i, &n)| {
+            let x0 = lo + i as f64 * w + w * j as f64 / k;
+            Rectangle::new(
+                [(x0, 0.0), (x0 + w / k * 0.9, n as f64)],
+                c.mix(0.75).filled(),
+            )
+        });
+        chart
+            .draw_series(rects)
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+/// Scatter of candidates (feasible / infeasible) with a front drawn through `front`, and
+/// highlighted named points.
+#[allow(clippy::too_many_arguments)]
+pub fn scatter(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    feasible: &[(f64, f64)],
+    infeasible: &[(f64, f64)],
+    front: &[(f64, f64)],
+    marks: &[(String, (f64, f64), usize)],
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let pts: Vec<(f64, f64)> = feasible
+        .iter()
+        .chain(infeasible)
+        .chain(marks.iter().map(|m| &m.1))
+        .copied()
+        .collect();
+    let fx = |f: fn(f64, f64) -> f64, init: f64, g: fn(&(f64, f64)) -> f64| {
+        pts.iter().map(g).fold(init, f)
+    };
+    let (x0, x1) = (
+        fx(f64::min, f64::INFINITY, |p| p.0),
+        fx(f64::max, f64::NEG_INFINITY, |p| p.0),
+    );
+    let (y0, y1) = (
+        fx(f64::min, f64::INFINITY, |p| p.1),
+        fx(f64::max, f64::NEG_INFINITY, |p| p.1),
+    );
+    let (x0, x1) = if x1 > x0 {
+        (x0 - 0.03 * (x1 - x0), x1 + 0.03 * (x1 - x0))
+    } else {
+        (x0 - 1.0, x0 + 1.0)
+    };
+    let (y0, y1) = if y1 > y0 {
+        (y0 - 0.05 * (y1 - y0), y1 + 0.05 * (y1 - y0))
+    } else {
+        (y0 - 1.0, y0 + 1.0)
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    let grey = RGBColor(190, 190, 190);
+    chart
+        .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
+        .map_err(|e| err(path, e))?
+        .label("infeasible (margins)")
+        .legend(move |(x, y)| Cross::new((x + 8, y), 4, grey));
+    let blue = RGBColor(31, 119, 180);
+    chart
+        .draw_series(
+            feasible
+                .iter()
+                .map(|p| Circle::new(*p, 2, blue.mix(0.6).filled())),
+        )
+        .map_err(|e| err(path, e))?
+        .label("feasible")
+        .legend(move |(x, y)| Circle::new((x + 8, y), 3, blue.filled()));
+    let black = RGBColor(0, 0, 0);
+    chart
+        .draw_series(LineSeries::new(
+            front.to_vec(),
+            ShapeStyle::from(&black).stroke_width(2),
+        ))
+        .map_err(|e| err(path, e))?
+        .label("Pareto front (feasible)")
+        .legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                ShapeStyle::from(&black).stroke_width(2),
+            )
+        });
+    for (label, p, c) in marks {
+        let col = COLORS[*c % COLORS.len()];
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(*p, 9, col.filled())))
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
