@@ -2,6 +2,7 @@
 
 mod analyze;
 mod bad_input;
+mod export;
 mod scenarios;
 mod simulate;
 mod tune;

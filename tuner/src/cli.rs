@@ -70,6 +70,31 @@ pub enum Command {
         #[arg(long, value_name = "N")]
         threads: Option<usize>,
     },
+    /// Export a run's best controller (or --candidate N) to firmware configuration: C header
+    /// and source, JSON or TOML, in SI and firmware units (counts, DAC counts), after checking
+    /// what rounding to float32 (and fixed point) changes on the run's scenarios.
+    Export {
+        /// The run folder.
+        run_dir: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "c")]
+        format: crate::export::Format,
+        /// Output file (json, toml) or folder (c). Default: RUN_DIR/firmware/.
+        #[arg(long, value_name = "PATH")]
+        out: Option<PathBuf>,
+        /// Export this row of evaluations.csv instead of the best.
+        #[arg(long, value_name = "N")]
+        candidate: Option<usize>,
+        /// DAC scale, volts per DAC count (default: ±10 V on a 16-bit signed DAC).
+        #[arg(long, value_name = "V", default_value_t = 10.0 / 32767.0)]
+        dac_scale: f64,
+        /// Also generate the integer-only fixed-point step (C).
+        #[arg(long)]
+        fixed_point: bool,
+        /// Export even if the candidate violates the experiment's constraints.
+        #[arg(long)]
+        force: bool,
+    },
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep {
@@ -176,6 +201,26 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             threads,
         } => reproduce(&run_dir, out, threads)?,
+        Command::Export {
+            run_dir,
+            format,
+            out,
+            candidate,
+            dac_scale,
+            fixed_point,
+            force,
+        } => {
+            let o = crate::export::ExportOptions {
+                format,
+                out,
+                candidate,
+                dac_scale,
+                fixed_point,
+                force,
+            };
+            let r = crate::export::export(&run_dir, &o)?;
+            print_export(&r);
+        }
         Command::Analyze { exp, json } => {
             let e = Experiment::load(&exp.experiment, &exp.sets)?;
             let a = analyze(&e);
@@ -418,9 +463,52 @@ fn run_search(
     };
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts))??;
     print_outcome(&out);
+    if out.best.feasible && e.config.encoder.resolution > 0.0 {
+        for format in [crate::export::Format::C, crate::export::Format::Json] {
+            let o = crate::export::ExportOptions {
+                format,
+                out: None,
+                candidate: None,
+                dac_scale: 10.0 / 32767.0,
+                fixed_point: true,
+                force: false,
+            };
+            match with_threads(args.threads, || crate::export::export(&out.dir, &o))? {
+                Ok(r) => print_export(&r),
+                Err(err) => eprintln!("warning: firmware export skipped: {err:#}"),
+            }
+        }
+    }
     let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
     println!("report: {}", report.display());
     Ok(())
+}
+
+fn print_export(r: &crate::export::ExportOutcome) {
+    for f in &r.files {
+        println!("firmware: {}", f.display());
+    }
+    for c in &r.checks {
+        if c.changes.is_empty() {
+            println!(
+                "  {}: every metric, constraint and threshold count unchanged on the run's scenarios{}",
+                c.representation,
+                if c.negligible > 0 { format!(" ({} differ by ≤ 1e-6 relative)", c.negligible) } else { String::new() }
+            );
+        } else {
+            println!(
+                "  {}: {} metric(s) change on the run's scenarios:",
+                c.representation,
+                c.changes.len()
+            );
+            for ch in c.changes.iter().take(8) {
+                println!(
+                    "    {:<36} {:.6e} → {:.6e}",
+                    ch.metric, ch.tuned, ch.exported
+                );
+            }
+        }
+    }
 }
 
 /// A failure that is not the user's input (exit code 1) and needs no chain.

@@ -7,6 +7,7 @@ pub mod analysis;
 pub mod batch;
 pub mod cli;
 pub mod experiment;
+pub mod export;
 pub mod plots;
 pub mod report;
 pub mod run;

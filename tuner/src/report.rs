@@ -634,6 +634,52 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
         mrows,
     ));
 
+    if let Ok(text) = std::fs::read_to_string(dir.join("export_check.json")) {
+        if let Ok(check) = serde_json::from_str::<serde_json::Value>(&text) {
+            doc.push(Block::H(2, "Firmware export".into()));
+            doc.push(Block::P(format!(
+                "`firmware/` holds the exported controller (candidate {}). Before writing, its values were rounded to what the firmware holds and the {} tuning scenarios re-simulated:",
+                check["candidate"], c.scenarios.count
+            )));
+            let mut rows = vec![];
+            for ch in check["checks"].as_array().into_iter().flatten() {
+                let changes = ch["changes"].as_array().map(|a| a.len()).unwrap_or(0);
+                let detail: Vec<String> = ch["changes"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .take(4)
+                    .map(|x| {
+                        format!(
+                            "{}: {} → {}",
+                            x["metric"].as_str().unwrap_or("?"),
+                            x["tuned"],
+                            x["exported"]
+                        )
+                    })
+                    .collect();
+                rows.push(vec![
+                    ch["representation"].as_str().unwrap_or("?").to_owned(),
+                    if changes == 0 {
+                        "none".to_owned()
+                    } else {
+                        format!("{changes}: {}", detail.join("; "))
+                    },
+                    ch["negligible"].to_string(),
+                ]);
+            }
+            doc.push(Block::Table(
+                [
+                    "representation",
+                    "metrics, constraints or threshold counts that change",
+                    "rounding-noise differences (≤ 1e-6 rel.)",
+                ]
+                .map(String::from)
+                .to_vec(),
+                rows,
+            ));
+        }
+    }
     doc.push(Block::H(2, "Reproduce".into()));
     doc.push(Block::P(format!(
         "Experiment SHA-256 `{}`, ehatune {} (commit {}). `ehatune reproduce {}` re-runs this manifest and checks that evaluations.csv and best.json come out byte for byte.",
