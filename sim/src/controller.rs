@@ -41,11 +41,12 @@ impl EncoderParams {
         non_negative("encoder.noise", self.noise)
     }
 
-    /// Counts of a position (round to nearest). With an ideal encoder, 0.
+    /// Counts of a position (round to nearest, halves away from zero). With an ideal
+    /// encoder, 0.
     #[inline]
     pub fn counts(&self, x_m: f64) -> i64 {
         if self.resolution > 0.0 {
-            (x_m / self.resolution).round() as i64
+            round_to_i64(x_m / self.resolution)
         } else {
             0
         }
@@ -76,6 +77,22 @@ impl EncoderParams {
         } else {
             x_m
         }
+    }
+}
+
+/// `y.round() as i64` without a libm call (baseline x86-64 has no rounding instruction):
+/// truncate, then adjust by the exact fractional part. Identical to `f64::round` for
+/// |y| < 2⁵², which positions in counts always are.
+#[inline(always)]
+pub fn round_to_i64(y: f64) -> i64 {
+    let t = y as i64;
+    let frac = y - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
     }
 }
 
@@ -470,6 +487,22 @@ mod tests {
         ErrorSample {
             counts: c,
             m: c as f64 * 1e-6,
+        }
+    }
+
+    #[test]
+    fn fast_rounding_matches_f64_round() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        for i in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let y = match i % 3 {
+                0 => (x >> 11) as f64 / (1u64 << 53) as f64 * 4e5 - 2e5,
+                1 => (x % 20_001) as f64 / 2.0 - 5000.0, // exact halves
+                _ => f64::from_bits(0.5f64.to_bits() + (x % 5)) - (x % 7) as f64,
+            };
+            assert_eq!(round_to_i64(y), y.round() as i64, "{y}");
         }
     }
 

@@ -2,6 +2,7 @@
 
 mod analyze;
 mod bad_input;
+mod bench;
 mod export;
 mod scenarios;
 mod simulate;

@@ -95,6 +95,29 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Measure episode throughput on the standard workload (random gain-scheduled candidates ×
+    /// friction scenarios, 10 mm steps) after an untimed warm-up, and the accuracy of the fast
+    /// integration against a 10× finer reference on the same episodes.
+    Bench {
+        /// Candidates.
+        #[arg(long, default_value_t = 64)]
+        candidates: usize,
+        /// Friction scenarios.
+        #[arg(long, default_value_t = 16)]
+        scenarios: usize,
+        /// Episode length, s.
+        #[arg(long, default_value_t = 3.0)]
+        duration: f64,
+        /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Skip the accuracy comparison (it runs the workload again at a 10× finer step).
+        #[arg(long)]
+        no_accuracy: bool,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep {
@@ -192,6 +215,42 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             run,
         } => run_search(&experiment, &sets, &run, Mode::Tune)?,
         Command::Sweep { exp, run } => run_search(&exp.experiment, &exp.sets, &run, Mode::Sweep)?,
+        Command::Bench {
+            candidates,
+            scenarios,
+            duration,
+            threads,
+            no_accuracy,
+            json,
+        } => {
+            if candidates == 0
+                || scenarios == 0
+                || threads == Some(0)
+                || !(duration.is_finite() && duration > 0.0 && duration <= 600.0)
+            {
+                return Err(usage("--candidates, --scenarios and --threads take whole numbers >= 1, --duration a time in (0, 600] s"));
+            }
+            let r = with_threads(threads, || {
+                crate::bench::bench(candidates, scenarios, duration, !no_accuracy)
+            })??;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {} threads: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
+                    r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, r.threads, r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
+                );
+                if let Some(a) = &r.accuracy {
+                    println!(
+                        "accuracy vs {}: settling within 2 ms on {:.1} % of episodes (max difference {:.1} ms), final encoder reading identical on {:.1} %",
+                        a.reference,
+                        a.settling_within_2ms_fraction * 100.0,
+                        a.max_settling_difference_s * 1e3,
+                        a.final_reading_identical_fraction * 100.0
+                    );
+                }
+            }
+        }
         Command::Report { run_dir } => {
             let p = crate::report::write_report(&run_dir)?;
             println!("report: {}", p.display());

@@ -5,6 +5,7 @@
 
 pub mod analysis;
 pub mod batch;
+pub mod bench;
 pub mod cli;
 pub mod experiment;
 pub mod export;

@@ -67,8 +67,10 @@ pub struct Row {
     pub stage: &'static str,
     /// Free-parameter values, SI.
     pub values: Vec<f64>,
-    /// The candidate's result.
-    pub result: CandidateResult,
+    /// Objective (the scalar the optimizers minimise).
+    pub objective: f64,
+    /// Whether the constraints hold.
+    pub feasible: bool,
 }
 
 struct Log {
@@ -123,7 +125,8 @@ impl Search<'_> {
                 index,
                 stage,
                 values,
-                result: r,
+                objective: r.score.objective,
+                feasible: r.score.feasible,
             });
         }
         let (n, best) = (log.rows.len(), log.best);
@@ -502,24 +505,16 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
     let rows = log.rows;
     let best_row = rows
         .iter()
-        .filter(|r| r.result.score.feasible)
-        .min_by(|a, b| {
-            a.result
-                .score
-                .objective
-                .total_cmp(&b.result.score.objective)
-        })
+        .filter(|r| r.feasible)
+        .min_by(|a, b| a.objective.total_cmp(&b.objective))
         .or_else(|| {
-            rows.iter().min_by(|a, b| {
-                a.result
-                    .score
-                    .objective
-                    .total_cmp(&b.result.score.objective)
-            })
+            rows.iter()
+                .min_by(|a, b| a.objective.total_cmp(&b.objective))
         })
         .ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
     // the best and the baselines on both sets
-    let mut ctrls = vec![best_row.result.controller.clone()];
+    let best_ctrl = search.space.controller(&best_row.values);
+    let mut ctrls = vec![best_ctrl.clone()];
     let bl = baselines(exp);
     ctrls.extend(bl.iter().map(|b| b.1.clone()));
     let on_tuning = evaluate_many(exp, &ctrls, &search.scenarios);
@@ -535,10 +530,10 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
             .cloned()
             .zip(best_row.values.iter().copied())
             .collect(),
-        controller: best_row.result.controller.clone(),
-        objective: best_row.result.score.objective,
+        controller: best_ctrl,
+        objective: best_row.objective,
         holdout_objective: on_holdout[0].score.objective,
-        feasible: best_row.result.score.feasible,
+        feasible: best_row.feasible,
         summary: summary(&on_tuning[0], &on_holdout[0]),
         baselines: bl
             .iter()
@@ -617,13 +612,7 @@ fn optimize(search: &Search<'_>, seed: u64) -> anyhow::Result<()> {
                 let log = search.log.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
                 log.rows
                     .iter()
-                    .map(|r| {
-                        (
-                            !r.result.score.feasible,
-                            r.result.score.objective,
-                            unit(&search.space, &r.values),
-                        )
-                    })
+                    .map(|r| (!r.feasible, r.objective, unit(&search.space, &r.values)))
                     .collect()
             };
             order.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
@@ -662,8 +651,8 @@ fn optimize(search: &Search<'_>, seed: u64) -> anyhow::Result<()> {
                 log.rows
                     .iter()
                     .min_by(|a, b| {
-                        (!a.result.score.feasible, a.result.score.objective)
-                            .partial_cmp(&(!b.result.score.feasible, b.result.score.objective))
+                        (!a.feasible, a.objective)
+                            .partial_cmp(&(!b.feasible, b.objective))
                             .unwrap_or(std::cmp::Ordering::Equal)
                     })
                     .map(|r| unit(&search.space, &r.values))
