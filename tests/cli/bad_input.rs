@@ -142,3 +142,59 @@ fn malformed_set_and_usage() {
     let out = ehatune(&["frobnicate"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn search_bounds_are_checked_and_nothing_is_written() {
+    let before = std::fs::read_dir(crate::root().join("results/sweep"))
+        .map(|d| d.count())
+        .unwrap_or(0);
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "search.free.kp={ low = 1200.0, high = 300.0 }",
+        ],
+        &["sweep.toml", "search.free.kp", "low < high"],
+    );
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "search.free.switch_threshold={ low = 0.0, high = 2e-5, scale = \"log\" }",
+        ],
+        &["search.free.switch_threshold", "log-scale", "low > 0"],
+    );
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "scenarios.count=0",
+        ],
+        &["scenarios.count"],
+    );
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "controller.sample_time=0",
+        ],
+        &["controller.sample_time"],
+    );
+    fails_with(
+        &[
+            "tune",
+            "experiments/default.toml",
+            "--set",
+            "plant.mass=nan",
+        ],
+        &["plant.mass", "NaN"],
+    );
+    let after = std::fs::read_dir(crate::root().join("results/sweep"))
+        .map(|d| d.count())
+        .unwrap_or(0);
+    assert_eq!(before, after, "no results folder for an invalid experiment");
+}

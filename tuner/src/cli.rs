@@ -13,6 +13,15 @@ use crate::experiment::{Experiment, InputError};
 use crate::run::{Mode, Outcome, RunOptions};
 use crate::simulate::{simulate, write_trace, SimulateReport};
 
+/// `println!` that ignores a closed stdout (`ehatune tune | head` must not lose the run's
+/// report and export to a broken-pipe panic).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($t)*);
+    }};
+}
+
 /// Tune the position controller of an Electro-Hydraulic Actuator.
 ///
 /// Experiments are TOML files (see experiments/); every key can be overridden with
@@ -121,9 +130,12 @@ pub enum Command {
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep {
-        /// The experiment.
-        #[command(flatten)]
-        exp: ExperimentArgs,
+        /// Experiment file (TOML); not needed with --resume.
+        #[arg(required_unless_present = "resume")]
+        experiment: Option<PathBuf>,
+        /// Override a key of the experiment by its dotted path. Repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
         /// Run options.
         #[command(flatten)]
         run: RunArgs,
@@ -193,10 +205,19 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Continue an interrupted or killed run in this folder (its manifest gives the
+    /// experiment); ends with the same evaluations.csv and best.json as an uninterrupted run.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
 }
 
 /// The exit code for an error: 2 for invalid input, 1 otherwise.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.chain()
+        .any(|c| c.downcast_ref::<crate::run::Interrupted>().is_some())
+    {
+        return 130;
+    }
     if e.chain().any(|c| {
         c.downcast_ref::<InputError>().is_some() || c.downcast_ref::<UsageError>().is_some()
     }) {
@@ -214,7 +235,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             sets,
             run,
         } => run_search(&experiment, &sets, &run, Mode::Tune)?,
-        Command::Sweep { exp, run } => run_search(&exp.experiment, &exp.sets, &run, Mode::Sweep)?,
+        Command::Sweep {
+            experiment,
+            sets,
+            run,
+        } => run_search(
+            experiment.as_deref().unwrap_or(std::path::Path::new("")),
+            &sets,
+            &run,
+            Mode::Sweep,
+        )?,
         Command::Bench {
             candidates,
             scenarios,
@@ -234,14 +264,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 crate::bench::bench(candidates, scenarios, duration, !no_accuracy)
             })??;
             if json {
-                println!("{}", serde_json::to_string_pretty(&r)?);
+                say!("{}", serde_json::to_string_pretty(&r)?);
             } else {
-                println!(
+                say!(
                     "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {} threads: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
                     r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, r.threads, r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
                 );
                 if let Some(a) = &r.accuracy {
-                    println!(
+                    say!(
                         "accuracy vs {}: settling within 2 ms on {:.1} % of episodes (max difference {:.1} ms), final encoder reading identical on {:.1} %",
                         a.reference,
                         a.settling_within_2ms_fraction * 100.0,
@@ -253,7 +283,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Report { run_dir } => {
             let p = crate::report::write_report(&run_dir)?;
-            println!("report: {}", p.display());
+            say!("report: {}", p.display());
         }
         Command::Reproduce {
             run_dir,
@@ -284,7 +314,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let e = Experiment::load(&exp.experiment, &exp.sets)?;
             let a = analyze(&e);
             if json {
-                println!("{}", serde_json::to_string_pretty(&a)?);
+                say!("{}", serde_json::to_string_pretty(&a)?);
             } else {
                 print_analysis(&a);
             }
@@ -312,7 +342,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 score_controller(&e, &e.config.controller, &set, seed)
             })?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&ev)?);
+                say!("{}", serde_json::to_string_pretty(&ev)?);
             } else {
                 print_evaluation(&ev);
             }
@@ -326,11 +356,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 write_trace(p, &samples).context("writing the trace")?;
             }
             if json {
-                println!("{}", serde_json::to_string_pretty(&r)?);
+                say!("{}", serde_json::to_string_pretty(&r)?);
             } else {
                 print_simulation(&r);
                 if let Some(p) = &trace {
-                    println!("trace: {} ({} samples)", p.display(), samples.len());
+                    say!("trace: {} ({} samples)", p.display(), samples.len());
                 }
             }
         }
@@ -346,24 +376,31 @@ fn opt(v: Option<f64>, scale: f64, unit: &str, digits: usize) -> String {
 }
 
 fn print_analysis(a: &Analysis) {
-    println!("linear analysis of `{}`", a.experiment);
+    say!("linear analysis of `{}`", a.experiment);
     let h = &a.hydraulics;
-    println!(
+    say!(
         "  hydraulics: κ_h = {:.1} m/m³, ω_nh = {:.1} rad/s, ζ_h = {:.4}, oil-column stiffness {:.3} N/µm",
         h.kappa_h,
         h.omega_nh_rad_s,
         h.zeta_h,
         a.hydraulic_stiffness_n_per_m * 1e-6
     );
-    println!();
-    println!(
+    say!();
+    say!(
         "  {:>10} {:>12} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | ok",
-        "K_p V/m", "K_i V/(m·s)", "GM dB", "PM °", "ω_gc r/s", "ω_pc r/s", "GM(z) dB", "PM(z) °"
+        "K_p V/m",
+        "K_i V/(m·s)",
+        "GM dB",
+        "PM °",
+        "ω_gc r/s",
+        "ω_pc r/s",
+        "GM(z) dB",
+        "PM(z) °"
     );
     for r in &a.regions {
         let c = &r.continuous;
         let s = &r.sampled;
-        println!(
+        say!(
             "  {:>10.1} {:>12.1} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | {}",
             r.gain_v_per_m,
             r.integral_gain_v_per_m_s,
@@ -376,21 +413,21 @@ fn print_analysis(a: &Analysis) {
             if r.meets_constraints { "yes" } else { "NO" }
         );
     }
-    println!(
+    say!(
         "  constraints ({:?} loop): GM ≥ {} dB, PM ≥ {}° — {}",
         a.constraints.margin_model,
         a.constraints.min_gain_margin_db,
         a.constraints.min_phase_margin_deg,
         if a.margins_ok { "met" } else { "NOT met" }
     );
-    println!();
-    println!(
+    say!();
+    say!(
         "  static error: {:.4} µm per 1e-7 m³/s flow step, {:.4} µm per 1000 N force step",
         a.ess_per_unit_flow_m_per_m3_s * 1e-7 * 1e6,
         a.ess_per_unit_force_m_per_n * 1e3 * 1e6
     );
     let s = &a.linear_step;
-    println!(
+    say!(
         "  linear {:.4} mm step: rise (10-90 %) {}, settling (2 %) {}, overshoot {:.3} %",
         a.linear_step_size_m * 1e3,
         opt(s.rise_time_s, 1.0, "s", 3),
@@ -401,32 +438,32 @@ fn print_analysis(a: &Analysis) {
 
 fn print_simulation(r: &SimulateReport) {
     let m = &r.metrics;
-    println!(
+    say!(
         "nominal episode of `{}`{}",
         r.experiment,
         if m.diverged { " — DIVERGED" } else { "" }
     );
-    println!(
+    say!(
         "  rise time (10-90 %)      {}",
         opt(m.rise_time_s, 1.0, "s", 3)
     );
-    println!(
+    say!(
         "  settling (±{:.2} µm)      {}",
         r.band_m * 1e6,
         opt(m.settling_time_s, 1.0, "s", 3)
     );
-    println!("  overshoot                {:.3} %", m.overshoot_pct);
-    println!("  final error (reading)    {:.3} µm", m.final_error_m * 1e6);
-    println!(
+    say!("  overshoot                {:.3} %", m.overshoot_pct);
+    say!("  final error (reading)    {:.3} µm", m.final_error_m * 1e6);
+    say!(
         "  final position (true)    {:.6} mm",
         r.final_position_m * 1e3
     );
-    println!(
+    say!(
         "  tail |e| mean / max      {:.3} / {:.3} µm",
         m.mean_abs_error_tail_m * 1e6,
         m.max_abs_error_tail_m * 1e6
     );
-    println!(
+    say!(
         "  limit cycle              {}",
         if m.limit_cycle {
             format!(
@@ -445,46 +482,59 @@ fn print_simulation(r: &SimulateReport) {
             .iter()
             .map(|t| opt(*t, 1.0, "s", 3))
             .collect();
-        println!("  recovery per event       {}", list.join(", "));
+        say!("  recovery per event       {}", list.join(", "));
     }
-    println!(
+    say!(
         "  peak |u| / saturated     {:.3} V / {:.1} %",
         m.peak_u_v,
         m.saturation_fraction * 100.0
     );
-    println!("  peak |ΔP|                {:.3} MPa", m.peak_dp_pa * 1e-6);
-    println!(
+    say!("  peak |ΔP|                {:.3} MPa", m.peak_dp_pa * 1e-6);
+    say!(
         "  IAE / effort             {:.3e} m·s / {:.3} V²·s",
-        m.iae_m_s, m.control_effort_v2_s
+        m.iae_m_s,
+        m.control_effort_v2_s
     );
 }
 
 fn print_evaluation(ev: &Evaluation) {
     let a = &ev.aggregate;
-    println!(
+    say!(
         "`{}` on {} scenarios (seed {})",
-        ev.experiment, a.scenarios, ev.seed
+        ev.experiment,
+        a.scenarios,
+        ev.seed
     );
-    println!(
+    say!(
         "  {:<26} {:>12} {:>12} {:>12} {:>12} {:>12}",
-        "metric", "mean", "median", "p", "worst", "cvar"
+        "metric",
+        "mean",
+        "median",
+        "p",
+        "worst",
+        "cvar"
     );
     for name in ehatune_objectives::aggregate::METRICS {
         if let Some(s) = a.stats(name) {
-            println!(
+            say!(
                 "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",
-                name, s.mean, s.median, s.p, s.worst, s.cvar
+                name,
+                s.mean,
+                s.median,
+                s.p,
+                s.worst,
+                s.cvar
             );
         }
     }
-    println!(
+    say!(
         "  unsettled {:.1} %, limit cycle {:.1} %, diverged {:.1} %",
         a.unsettled_rate * 100.0,
         a.limit_cycle_rate * 100.0,
         a.diverged_rate * 100.0
     );
     let v = &ev.score.violations;
-    println!(
+    say!(
         "  objective {:.6} (terms {:.6}); constraints {} (GM short {:.2} dB, PM short {:.2}°, saturation over {:.3}, pressure over {:.3})",
         ev.objective,
         ev.score.raw,
@@ -505,20 +555,49 @@ fn run_search(
     if args.threads == Some(0) {
         return Err(usage("--threads takes a whole number >= 1"));
     }
-    let e = Experiment::load(path, sets)?;
+    let (e, out_dir) = match &args.resume {
+        Some(dir) => {
+            if !sets.is_empty() {
+                return Err(usage("--resume continues the run as its manifest describes it; --set cannot change it"));
+            }
+            let data = crate::report::load_run_manifest(dir)?;
+            let m = &data.1;
+            let command = if mode == Mode::Tune { "tune" } else { "sweep" };
+            if m["command"] != command {
+                return Err(usage(&format!(
+                    "{} is a `{}` run; resume it with `ehatune {} --resume`",
+                    dir.display(),
+                    m["command"].as_str().unwrap_or("?"),
+                    m["command"].as_str().unwrap_or("?")
+                )));
+            }
+            if m["status"] == "complete" {
+                say!(
+                    "{} is already complete ({} evaluations); nothing to resume",
+                    dir.display(),
+                    m["evaluations"]
+                );
+                return Ok(());
+            }
+            (data.0, Some(dir.clone()))
+        }
+        None => (Experiment::load(path, sets)?, args.out.clone()),
+    };
     if e.config.search.free.is_empty() {
         return Err(crate::experiment::InputError::Key {
-            path: path.to_owned(),
+            path: e.path.clone(),
             key: "search.free".into(),
             message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
         }
         .into());
     }
+    crate::run::install_interrupt_handler();
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let opts = RunOptions {
-        out: args.out.clone(),
+        out: out_dir,
         quiet: args.quiet,
         threads,
+        resume: args.resume.is_some(),
     };
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts))??;
     print_outcome(&out);
@@ -539,31 +618,33 @@ fn run_search(
         }
     }
     let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
-    println!("report: {}", report.display());
+    say!("report: {}", report.display());
     Ok(())
 }
 
 fn print_export(r: &crate::export::ExportOutcome) {
     for f in &r.files {
-        println!("firmware: {}", f.display());
+        say!("firmware: {}", f.display());
     }
     for c in &r.checks {
         if c.changes.is_empty() {
-            println!(
+            say!(
                 "  {}: every metric, constraint and threshold count unchanged on the run's scenarios{}",
                 c.representation,
                 if c.negligible > 0 { format!(" ({} differ by ≤ 1e-6 relative)", c.negligible) } else { String::new() }
             );
         } else {
-            println!(
+            say!(
                 "  {}: {} metric(s) change on the run's scenarios:",
                 c.representation,
                 c.changes.len()
             );
             for ch in c.changes.iter().take(8) {
-                println!(
+                say!(
                     "    {:<36} {:.6e} → {:.6e}",
-                    ch.metric, ch.tuned, ch.exported
+                    ch.metric,
+                    ch.tuned,
+                    ch.exported
                 );
             }
         }
@@ -613,6 +694,7 @@ fn reproduce(
         out: Some(out.clone()),
         quiet: true,
         threads: n,
+        resume: false,
     };
     with_threads(threads, || crate::run::run(&data.exp, mode, &opts))??;
     for f in ["evaluations.csv", "best.json"] {
@@ -645,7 +727,7 @@ fn reproduce(
     let rows = std::fs::read_to_string(out.join("evaluations.csv"))
         .map(|t| t.lines().count().saturating_sub(1))
         .unwrap_or(0);
-    println!(
+    say!(
         "reproduced: evaluations.csv ({rows} rows) and best.json are byte-identical ({} vs {})",
         dir.display(),
         out.display()
@@ -655,26 +737,33 @@ fn reproduce(
 
 fn print_outcome(o: &Outcome) {
     let b = &o.best;
-    println!(
+    say!(
         "{} candidates in {:.1} s → {}",
         o.evaluations,
         o.wall_s,
         o.dir.display()
     );
     if !b.feasible {
-        println!("NO candidate met the constraints; the least violating one is reported below.");
+        say!("NO candidate met the constraints; the least violating one is reported below.");
     }
-    println!("best (row {}, {}):", b.index, b.stage);
+    say!("best (row {}, {}):", b.index, b.stage);
     for (k, v) in &b.parameters {
-        println!("  {k:<20} {v:.6e}");
+        say!("  {k:<20} {v:.6e}");
     }
-    println!();
-    println!(
+    say!();
+    say!(
         "  {:<10} {:>11} {:>11} {:>10} {:>10} {:>9} {:>8} {:>8}",
-        "", "objective", "holdout", "settle p50", "settle p90", "cycles", "GM dB", "PM °"
+        "",
+        "objective",
+        "holdout",
+        "settle p50",
+        "settle p90",
+        "cycles",
+        "GM dB",
+        "PM °"
     );
     let row = |name: &str, s: &crate::run::Summary| {
-        println!(
+        say!(
             "  {:<10} {:>11.4} {:>11.4} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
             name,
             s.objective,

@@ -514,4 +514,76 @@ mod tests {
         let e = load("[plant\nmass = 1\n", &[]).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
     }
+
+    /// Arbitrary text as an experiment file and as `--set` values: always an error or an
+    /// experiment, never a panic.
+    #[test]
+    fn fuzzed_files_and_sets_never_panic() {
+        const PIECES: [&str; 34] = [
+            "[plant]",
+            "[friction]",
+            "[controller]",
+            "[scenarios]",
+            "[scenarios.vary]",
+            "[search.free]",
+            "[reference]",
+            "mass",
+            "kp",
+            "model",
+            "count",
+            "steps",
+            "\"plant.mass\"",
+            " = ",
+            "=",
+            "-1",
+            "0",
+            "1e309",
+            "nan",
+            "inf",
+            "\"stick-slip\"",
+            "\"x\"",
+            "{",
+            "}",
+            "[",
+            "]",
+            ",",
+            ".",
+            "\n",
+            "{ dist = \"uniform\", low = 2.0, high = 1.0 }",
+            "[{ time_s = 0.0, size = 0.01 }]",
+            "{ low = 0.0, high = 1.0, scale = \"log\" }",
+            "\u{1F4A5}",
+            "\"",
+        ];
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..3000 {
+            let n = (next() % 24) as usize;
+            let text: String = (0..n)
+                .map(|_| PIECES[(next() % PIECES.len() as u64) as usize])
+                .collect();
+            let _ = Experiment::from_str(&text, Path::new("fuzz.toml"), &[]);
+            let key: String = (0..(next() % 4))
+                .map(|_| PIECES[(next() % PIECES.len() as u64) as usize])
+                .collect();
+            let val: String = (0..(next() % 4))
+                .map(|_| PIECES[(next() % PIECES.len() as u64) as usize])
+                .collect();
+            let sets = vec![
+                format!("{key}={val}"),
+                format!("controller.{key}"),
+                format!("scenarios.vary.{val}={val}"),
+            ];
+            let _ = Experiment::from_str(
+                "[reference]\nsteps = [{ time_s = 0.0, size = 0.01 }]\n",
+                Path::new("fuzz.toml"),
+                &sets,
+            );
+        }
+    }
 }

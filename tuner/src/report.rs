@@ -39,6 +39,25 @@ pub struct RunData {
     pub controller: ControllerConfig,
 }
 
+/// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
+pub fn load_run_manifest(dir: &Path) -> anyhow::Result<(Experiment, serde_json::Value)> {
+    let p = dir.join("manifest.json");
+    let text =
+        std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    let manifest: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", p.display()))?;
+    let toml_text = manifest["experiment_toml"]
+        .as_str()
+        .ok_or_else(|| anyhow::anyhow!("{}: no experiment_toml", p.display()))?;
+    let file = manifest["experiment_file"]
+        .as_str()
+        .unwrap_or("experiment.toml");
+    Ok((
+        Experiment::from_str(toml_text, Path::new(file), &[])?,
+        manifest,
+    ))
+}
+
 /// Reads a run folder back: the experiment from the manifest's resolved TOML.
 pub fn load_run(dir: &Path) -> anyhow::Result<RunData> {
     let read = |f: &str| -> anyhow::Result<serde_json::Value> {
@@ -450,18 +469,31 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     }
 
     // landscape: settling vs limit-cycle amplitude, Pareto front
-    let (eh, er) = read_csv(&dir.join("evaluations.csv"))?;
-    let sx = col(&eh, &er, "settling_time_s_median");
-    let ly = col(&eh, &er, "limit_cycle_amplitude_m_worst");
-    let feas_i = eh.iter().position(|h| h == "feasible");
+    // streamed: only three columns are kept, so a 100,000-row sweep stays small in memory
+    let ev_path = dir.join("evaluations.csv");
+    let mut reader = csv::Reader::from_path(&ev_path)
+        .with_context(|| format!("cannot read {}", ev_path.display()))?;
+    let eh: Vec<String> = reader.headers()?.iter().map(String::from).collect();
+    let pos = |n: &str| eh.iter().position(|h| h == n);
+    let (ix, iy, ifz) = (
+        pos("settling_time_s_median"),
+        pos("limit_cycle_amplitude_m_worst"),
+        pos("feasible"),
+    );
     let (mut fe, mut inf) = (vec![], vec![]);
-    for (k, r) in er.iter().enumerate() {
-        if let (Some(x), Some(y)) = (sx[k], ly[k]) {
-            let p = (x, y * 1e6);
-            if feas_i.and_then(|i| r.get(i)).is_some_and(|v| v == "true") {
-                fe.push(p);
+    let mut n_rows = 0usize;
+    let mut rec = csv::StringRecord::new();
+    while reader.read_record(&mut rec)? {
+        n_rows += 1;
+        let get = |i: Option<usize>| {
+            i.and_then(|i| rec.get(i))
+                .and_then(|v| v.parse::<f64>().ok())
+        };
+        if let (Some(x), Some(y)) = (get(ix), get(iy)) {
+            if ifz.and_then(|i| rec.get(i)) == Some("true") {
+                fe.push((x, y * 1e6));
             } else {
-                inf.push(p);
+                inf.push((x, y * 1e6));
             }
         }
     }
@@ -495,7 +527,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
         .collect();
     plots::scatter(
         &dir.join("pareto.svg"),
-        &format!("{} candidates: settling vs limit cycles", er.len()),
+        &format!("{n_rows} candidates: settling vs limit cycles"),
         "median settling time (s)",
         "worst limit-cycle amplitude (µm peak-to-peak)",
         &fe,

@@ -41,6 +41,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Worker threads actually used (for the manifest).
     pub threads: usize,
+    /// Continue the run in `out` (which must hold its manifest and evaluations.csv).
+    pub resume: bool,
 }
 
 /// Which command runs.
@@ -90,11 +92,108 @@ struct Search<'a> {
     budget: usize,
     stage: Mutex<&'static str>,
     anneal_rng: Mutex<ChaCha8Rng>,
+    cache: Vec<CachedRow>,
 }
 
 #[derive(Debug, thiserror::Error)]
 #[error("evaluation budget reached")]
 struct BudgetReached;
+
+/// The run was stopped by SIGINT or SIGTERM; what was finished is on disk.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted after {evaluations} evaluations; continue with: ehatune {command} --resume {dir}"
+)]
+pub struct Interrupted {
+    /// Evaluations on disk.
+    pub evaluations: usize,
+    /// `tune` or `sweep`.
+    pub command: &'static str,
+    /// The run folder.
+    pub dir: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("stop requested")]
+struct StopRequested;
+
+/// Set by the SIGINT/SIGTERM handler; checked between evaluation batches (each well under a
+/// second), so a run stops about a second after the signal.
+pub static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Installs the SIGINT/SIGTERM handler (a second signal exits at once with code 130).
+pub fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping after the current batch (press Ctrl-C again to abort now)...");
+    });
+}
+
+/// A row already on disk, reused when a run is resumed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CachedRow {
+    /// The parameter fields as written.
+    pub values_text: Vec<String>,
+    /// Objective.
+    pub objective: f64,
+    /// Feasibility.
+    pub feasible: bool,
+}
+
+/// Reads the whole rows of an evaluations.csv for resuming: a torn last line (no newline, or
+/// the wrong number of fields) and anything after it are dropped, and the file is truncated
+/// to the whole rows.
+pub fn recover_rows(path: &Path, header: &str, dim: usize) -> anyhow::Result<Vec<CachedRow>> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let fields = header.split(',').count();
+    let mut keep = 0usize;
+    let mut rows = vec![];
+    let mut lines = text.split_inclusive('\n');
+    match lines.next() {
+        Some(h) if h.trim_end_matches('\n') == header && h.ends_with('\n') => keep += h.len(),
+        Some(h) => anyhow::bail!(
+            "{}: header `{}` does not match this experiment's; was the experiment changed?",
+            path.display(),
+            h.trim_end()
+        ),
+        None => anyhow::bail!("{}: empty", path.display()),
+    }
+    for line in lines {
+        if !line.ends_with('\n') {
+            break; // torn by a kill mid-write
+        }
+        let f: Vec<&str> = line.trim_end_matches('\n').split(',').collect();
+        if f.len() != fields || f[0] != rows.len().to_string() {
+            break;
+        }
+        let Ok(objective) = f[2 + dim].parse::<f64>() else {
+            break;
+        };
+        rows.push(CachedRow {
+            values_text: f[2..2 + dim].iter().map(|x| x.to_string()).collect(),
+            objective,
+            feasible: f[4 + dim] == "true",
+        });
+        keep += line.len();
+    }
+    if keep < bytes.len() {
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        f.set_len(keep as u64)
+            .with_context(|| format!("cannot truncate {}", path.display()))?;
+        eprintln!(
+            "resume: discarded {} bytes of a torn last row of {}",
+            bytes.len() - keep,
+            path.display()
+        );
+    }
+    Ok(rows)
+}
 
 impl Search<'_> {
     fn evaluated(&self) -> usize {
@@ -108,25 +207,48 @@ impl Search<'_> {
             return Err(BudgetReached.into());
         }
         let points = &points[..points.len().min(self.budget - done)];
-        let ctrls: Vec<ControllerConfig> = points.iter().map(|u| self.space.decode(u)).collect();
+        // rows already on disk (a resumed run) are replayed, not re-evaluated
+        let cached = self.cache.len().saturating_sub(done).min(points.len());
+        if cached < points.len() && INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(StopRequested.into());
+        }
+        let ctrls: Vec<ControllerConfig> = points[cached..]
+            .iter()
+            .map(|u| self.space.decode(u))
+            .collect();
         let results = evaluate_many(self.exp, &ctrls, &self.scenarios);
         let stage = *self.stage.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
         let mut log = self.log.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
-        let mut out = Vec::with_capacity(results.len());
-        for (u, r) in points.iter().zip(results) {
+        let mut out = Vec::with_capacity(points.len());
+        for (k, u) in points.iter().enumerate() {
             let index = log.rows.len();
             let values = self.space.values(u);
-            write_row(&mut log.csv, index, stage, &values, &r)?;
-            out.push(r.score.objective);
-            if r.score.objective < log.best {
-                log.best = r.score.objective;
+            let (objective, feasible) = if k < cached {
+                let c = &self.cache[index];
+                let text: Vec<String> = values.iter().map(|v| v.to_string()).collect();
+                if text != c.values_text {
+                    anyhow::bail!(
+                        "resume: row {index} of evaluations.csv is not the candidate the search proposes now ({:?} vs {:?}); was the experiment or ehatune changed?",
+                        c.values_text,
+                        text
+                    );
+                }
+                (c.objective, c.feasible)
+            } else {
+                let r = &results[k - cached];
+                write_row(&mut log.csv, index, stage, &values, r)?;
+                (r.score.objective, r.score.feasible)
+            };
+            out.push(objective);
+            if objective < log.best {
+                log.best = objective;
             }
             log.rows.push(Row {
                 index,
                 stage,
                 values,
-                objective: r.score.objective,
-                feasible: r.score.feasible,
+                objective,
+                feasible,
             });
         }
         let (n, best) = (log.rows.len(), log.best);
@@ -438,7 +560,13 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
     let holdout = draw_set(exp, holdout_seed(seed), n_s)?;
     let space = SearchSpace::new(&c.search, &c.controller);
     let design = space.design(&c.search, seed);
-    let dir = run_dir(exp, &opts.out)?;
+    let dir = if opts.resume {
+        opts.out
+            .clone()
+            .ok_or_else(|| anyhow::anyhow!("resume needs the run folder"))?
+    } else {
+        run_dir(exp, &opts.out)?
+    };
     let planned = design.len()
         + match (mode, c.search.optimizer) {
             (Mode::Sweep, _) => 0,
@@ -464,13 +592,68 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         );
         p
     };
-    let mut csv = std::io::BufWriter::new(
-        std::fs::File::create(dir.join("evaluations.csv"))
-            .with_context(|| format!("cannot write {}", dir.display()))?,
+    let header = csv_header(&space.names);
+    let csv_path = dir.join("evaluations.csv");
+    let cache = if opts.resume {
+        recover_rows(&csv_path, &header, space.dim())?
+    } else {
+        vec![]
+    };
+    let mut csv = if opts.resume {
+        let f = std::fs::OpenOptions::new().append(true).open(&csv_path);
+        std::io::BufWriter::new(
+            f.with_context(|| format!("cannot append to {}", csv_path.display()))?,
+        )
+    } else {
+        let f = std::fs::File::create(&csv_path)
+            .with_context(|| format!("cannot write {}", csv_path.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        writeln!(w, "{header}")?;
+        w
+    };
+    csv.flush()
+        .with_context(|| format!("cannot write {}", csv_path.display()))?;
+    let hist_path = dir.join("history.csv");
+    let mut history = std::io::BufWriter::new(
+        std::fs::File::create(&hist_path)
+            .with_context(|| format!("cannot write {}", hist_path.display()))?,
     );
-    writeln!(csv, "{}", csv_header(&space.names))?;
-    let mut history = std::io::BufWriter::new(std::fs::File::create(dir.join("history.csv"))?);
     writeln!(history, "evaluations,stage,best_objective")?;
+    let (toml_text, sha) = resolved(exp);
+    let resumed_from = opts.resume.then_some(cache.len());
+    let manifest = |status: &str, evaluations: usize, episodes: usize| {
+        let wall_s = t0.elapsed().as_secs_f64();
+        serde_json::json!({
+            "tool": "ehatune",
+            "version": env!("CARGO_PKG_VERSION"),
+            "git_commit": git_commit(),
+            "rustc": env!("EHATUNE_RUSTC_VERSION"),
+            "command": mode,
+            "status": status,
+            "experiment_name": exp.name,
+            "experiment_file": exp.path.display().to_string(),
+            "experiment_sha256": sha,
+            "experiment": exp.config,
+            "experiment_toml": toml_text,
+            "seed": seed,
+            "holdout_seed": holdout_seed(seed),
+            "scenarios": n_s,
+            "evaluations": evaluations,
+            "resumed_from_evaluations": resumed_from,
+            "episodes": episodes,
+            "threads": opts.threads,
+            "os": std::env::consts::OS,
+            "arch": std::env::consts::ARCH,
+            "started_utc": utc_stamp(started),
+            "finished_utc": utc_stamp(std::time::SystemTime::now()),
+            "wall_s": wall_s,
+            "episodes_per_s": episodes as f64 / wall_s.max(1e-9),
+        })
+    };
+    write_json(
+        &dir.join("manifest.json"),
+        &manifest("running", cache.len(), 0),
+    )?;
     let search = Search {
         exp,
         space,
@@ -485,17 +668,44 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         budget,
         stage: Mutex::new("design"),
         anneal_rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1)),
+        cache,
     };
     progress.set_message("design");
-    for chunk in design.chunks(64) {
-        match search.batch(chunk) {
-            Ok(_) => {}
-            Err(e) if e.is::<BudgetReached>() => break,
-            Err(e) => return Err(e),
+    let searched = (|| -> anyhow::Result<()> {
+        for chunk in design.chunks(64) {
+            match search.batch(chunk) {
+                Ok(_) => {}
+                Err(e) if e.is::<BudgetReached>() => break,
+                Err(e) => return Err(e),
+            }
         }
-    }
-    if mode == Mode::Tune && search.space.dim() > 0 && search.evaluated() < budget {
-        optimize(&search, seed)?;
+        if mode == Mode::Tune && search.space.dim() > 0 && search.evaluated() < budget {
+            optimize(&search, seed)?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = searched {
+        progress.finish_and_clear();
+        if e.is::<StopRequested>() {
+            let n = search.evaluated();
+            let fresh = n.saturating_sub(search.cache.len());
+            if let Ok(mut log) = search.log.lock() {
+                log.csv.flush()?;
+                log.history.flush()?;
+            }
+            write_json(
+                &dir.join("manifest.json"),
+                &manifest("interrupted", n, fresh * n_s),
+            )?;
+            let command = if mode == Mode::Tune { "tune" } else { "sweep" };
+            return Err(Interrupted {
+                evaluations: n,
+                command,
+                dir: dir.display().to_string(),
+            }
+            .into());
+        }
+        return Err(e);
     }
     progress.finish_and_clear();
     let log = search
@@ -549,33 +759,10 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
     write_json(&dir.join("best.json"), &best)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let episodes = (rows.len() + 2 * ctrls.len()) * n_s;
-    let (toml_text, sha) = resolved(exp);
-    let manifest = serde_json::json!({
-        "tool": "ehatune",
-        "version": env!("CARGO_PKG_VERSION"),
-        "git_commit": git_commit(),
-        "rustc": env!("EHATUNE_RUSTC_VERSION"),
-        "command": mode,
-        "status": "complete",
-        "experiment_name": exp.name,
-        "experiment_file": exp.path.display().to_string(),
-        "experiment_sha256": sha,
-        "experiment": exp.config,
-        "experiment_toml": toml_text,
-        "seed": seed,
-        "holdout_seed": holdout_seed(seed),
-        "scenarios": n_s,
-        "evaluations": rows.len(),
-        "episodes": episodes,
-        "threads": opts.threads,
-        "os": std::env::consts::OS,
-        "arch": std::env::consts::ARCH,
-        "started_utc": utc_stamp(started),
-        "finished_utc": utc_stamp(std::time::SystemTime::now()),
-        "wall_s": wall_s,
-        "episodes_per_s": episodes as f64 / wall_s.max(1e-9),
-    });
-    write_json(&dir.join("manifest.json"), &manifest)?;
+    write_json(
+        &dir.join("manifest.json"),
+        &manifest("complete", rows.len(), episodes),
+    )?;
     Ok(Outcome {
         dir,
         best,
@@ -585,14 +772,10 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
     })
 }
 
+/// The commit the binary was built from (when built from a git checkout).
 fn git_commit() -> Option<String> {
-    let out = std::process::Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_owned())
+    let c = env!("EHATUNE_GIT_COMMIT");
+    (!c.is_empty()).then(|| c.to_owned())
 }
 
 fn optimize(search: &Search<'_>, seed: u64) -> anyhow::Result<()> {

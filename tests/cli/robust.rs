@@ -1,0 +1,251 @@
+//! Interruption and recovery: SIGINT, SIGTERM and SIGKILL mid-run, a torn last row, and
+//! resuming to byte-identical results.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::{ehatune, root};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ehatune-robust-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+const SWEEP: [&str; 4] = [
+    "--set",
+    "search.candidates=3000",
+    "--set",
+    "scenarios.count=8",
+];
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ehatune starts")
+}
+
+fn rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("evaluations.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+/// Waits until at least `n` rows are on disk (or the process ended).
+fn wait_rows(child: &mut Child, dir: &Path, n: usize) {
+    let t0 = Instant::now();
+    while rows(dir) < n && t0.elapsed() < Duration::from_secs(60) {
+        if child.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(ok.success());
+}
+
+fn reference(name: &str) -> PathBuf {
+    let d = tmp(&format!("reference-{name}"));
+    let mut args = vec![
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+    ];
+    args.extend(SWEEP);
+    let out = ehatune(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    d
+}
+
+fn same(a: &Path, b: &Path) {
+    for f in ["evaluations.csv", "best.json"] {
+        let x = std::fs::read(a.join(f)).expect("read");
+        let y = std::fs::read(b.join(f)).expect("read");
+        assert!(
+            x == y,
+            "{f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+fn resume(cmd: &str, dir: &Path) {
+    let out = ehatune(&[cmd, "--resume", dir.to_str().expect("utf8"), "--quiet"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).expect("manifest"))
+        .expect("json")
+}
+
+#[test]
+fn sigint_stops_within_a_second_and_resume_matches_an_uninterrupted_run() {
+    let r = reference("sigint");
+    for sig in ["-INT", "-TERM"] {
+        let d = tmp(&format!("sig{sig}"));
+        let mut args = vec![
+            "sweep",
+            "experiments/sweep.toml",
+            "--quiet",
+            "--out",
+            d.to_str().expect("utf8"),
+        ];
+        args.extend(SWEEP);
+        let mut child = spawn(&args);
+        wait_rows(&mut child, &d, 200);
+        signal(&child, sig);
+        let t0 = Instant::now();
+        let out = child.wait_with_output().expect("exits");
+        assert!(
+            t0.elapsed() < Duration::from_secs(2),
+            "stopped in {:?}",
+            t0.elapsed()
+        );
+        assert_eq!(
+            out.status.code(),
+            Some(130),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--resume"));
+        let m = manifest(&d);
+        assert_eq!(m["status"], "interrupted");
+        let n = m["evaluations"].as_u64().expect("count") as usize;
+        assert_eq!(n, rows(&d), "manifest counts the rows on disk");
+        assert!(n < 3000, "it stopped early ({n})");
+        resume("sweep", &d);
+        assert_eq!(manifest(&d)["status"], "complete");
+        same(&r, &d);
+    }
+}
+
+#[test]
+fn sigkill_leaves_a_folder_that_resume_recovers() {
+    let r = reference("sigkill");
+    let d = tmp("kill");
+    let mut args = vec![
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+    ];
+    args.extend(SWEEP);
+    let mut child = spawn(&args);
+    wait_rows(&mut child, &d, 300);
+    signal(&child, "-KILL");
+    let _ = child.wait();
+    assert_eq!(
+        manifest(&d)["status"],
+        "running",
+        "the manifest is written at the start"
+    );
+    resume("sweep", &d);
+    same(&r, &d);
+}
+
+#[test]
+fn a_torn_last_row_is_discarded_on_resume() {
+    let r = reference("torn");
+    let d = tmp("torn");
+    let mut args = vec![
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+    ];
+    args.extend(SWEEP);
+    let mut child = spawn(&args);
+    wait_rows(&mut child, &d, 200);
+    signal(&child, "-KILL");
+    let _ = child.wait();
+    // keep 150 whole rows and half of the next one, as a kill mid-write leaves it
+    let text = std::fs::read_to_string(d.join("evaluations.csv")).expect("csv");
+    let lines: Vec<&str> = text.lines().collect();
+    let mut torn = lines[..151].join("\n");
+    torn.push('\n');
+    torn.push_str(&lines[151][..lines[151].len() / 2]);
+    std::fs::write(d.join("evaluations.csv"), torn).expect("write");
+    let out = ehatune(&["sweep", "--resume", d.to_str().expect("utf8"), "--quiet"]);
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("torn"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    same(&r, &d);
+}
+
+#[test]
+fn an_interrupted_tune_resumes_to_the_same_result() {
+    let set = [
+        "--set",
+        "scenarios.count=16",
+        "--set",
+        "search.candidates=256",
+        "--set",
+        "search.iterations=150",
+        "--set",
+        "search.starts=3",
+    ];
+    let a = tmp("tune-ref");
+    let mut args = vec![
+        "tune",
+        "experiments/default.toml",
+        "--quiet",
+        "--out",
+        a.to_str().expect("utf8"),
+    ];
+    args.extend(set);
+    assert!(ehatune(&args).status.success());
+    let d = tmp("tune-int");
+    let mut args = vec![
+        "tune",
+        "experiments/default.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+    ];
+    args.extend(set);
+    let mut child = spawn(&args);
+    wait_rows(&mut child, &d, 300); // into the Nelder-Mead stage
+    signal(&child, "-INT");
+    let out = child.wait_with_output().expect("exits");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "interrupted: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(rows(&d) >= 256, "stopped inside the optimizer stage");
+    resume("tune", &d);
+    same(&a, &d);
+    assert_eq!(
+        std::fs::read(a.join("history.csv")).ok(),
+        std::fs::read(d.join("history.csv")).ok()
+    );
+}
