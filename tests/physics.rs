@@ -148,7 +148,8 @@ fn rail_segment_with_more_friction_holds_the_load_longer() {
         }),
         ..Default::default()
     };
-    let f = force_step(25.0);
+    // 1.3× the static level: breaks away on plain rail, not on 1.6× friction
+    let f = force_step(1.3 * FrictionParams::default().static_level);
     assert!(run(&setup(plain, f.clone()), &zero_gain(), &mut ()).state.s[4] > 1e-6);
     assert_eq!(
         run(&setup(damaged, f), &zero_gain(), &mut ()).state.s[4],

@@ -11,7 +11,16 @@
 //!   the excess is `D(t_d) = D_0 + (F_s∞ − F_c − D_0)·t_d/(t_d + γ)`; while sliding the friction
 //!   is `F_c + D` and `dD/dx = −D/D_c`. A micrometre breakaway therefore sees no drop from
 //!   static to kinetic friction, while a long move ends at the Coulomb level. This is the model
-//!   that reproduced every section-7 experiment in `friction-notes.md`.
+//!   that reproduced the section-7 experiments in `friction-notes.md`.
+//!
+//! Calibration of the defaults: friction-notes' set (F_c 11.5 N, F_s∞ 20.5 N, γ 6 ms,
+//! D_c 150 µm, capture 7.5 µm/s) puts the nonlinear-integral K_i = 500 on target at 2.3 s
+//! against the paper's ≈ 3.5 s. A scan of F_s∞, F_c, γ and D_c against every row of the
+//! paper's table (`ehatune paper --set ...`) found F_s∞ = 29 N: K_i = 500 on target at 3.07 s,
+//! K_i = 1000 and 1500 hunting ±1 µm (periods 6.9 s and 5.6 s), NL-P on target at 1.28 s,
+//! P 585 ending 1-2 counts off, 8 of 8 one-micrometre steps, and 13 of the table's 14 rows
+//! passing at every point of a ±10 % grid on the four parameters. The hammer row (≈ 1 s
+//! recovery) is reproduced by no set tried, as friction-notes also found.
 //! - `lugre`: the LuGre bristle model (presliding), integrated with its own fine step.
 //!
 //! The viscous term B·ẋ (`friction.viscous`, the paper's B = 760 N·s/m) is part of the linear
@@ -62,7 +71,7 @@ pub struct FrictionParams {
     /// Coulomb (kinetic) level F_c, N. Default 11.5.
     pub coulomb: f64,
     /// Static level, N: F_s for `stick-slip` and `lugre`, the long-dwell limit F_s∞ for
-    /// `dwell-slip`. Default 20.5.
+    /// `dwell-slip`. Default 29 (calibrated to the paper's section 7: see the module docs).
     #[serde(rename = "static")]
     pub static_level: f64,
     /// Stribeck velocity v_s, m/s (`stick-slip`, `lugre`). Default 1e-3.
@@ -92,7 +101,7 @@ impl Default for FrictionParams {
             model: FrictionModel::DwellSlip,
             viscous: 760.0,
             coulomb: 11.5,
-            static_level: 20.5,
+            static_level: 29.0,
             stribeck_velocity: 1e-3,
             dwell_time: 6e-3,
             slip_distance: 150e-6,

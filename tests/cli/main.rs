@@ -4,6 +4,7 @@ mod analyze;
 mod bad_input;
 mod bench;
 mod export;
+mod paper;
 mod robust;
 mod scenarios;
 mod simulate;

@@ -127,6 +127,23 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Reproduce the paper: run every experiment in experiments/paper/ and write
+    /// results/paper/report.md with the table of the paper's numbers against ehatune's (pass
+    /// or fail), the recreated figures, the section-6 what-ifs and a robustness table.
+    Paper {
+        /// Folder of the paper's experiment files.
+        #[arg(long, default_value = "experiments/paper", value_name = "DIR")]
+        experiments: PathBuf,
+        /// Where the report goes.
+        #[arg(long, default_value = "results/paper", value_name = "DIR")]
+        out: PathBuf,
+        /// Override a key in every paper experiment (e.g. --set friction.static=25). Repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep {
@@ -279,6 +296,33 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                         a.final_reading_identical_fraction * 100.0
                     );
                 }
+            }
+        }
+        Command::Paper {
+            experiments,
+            out,
+            sets,
+            json,
+        } => {
+            let r = crate::paper::reproduce_paper(&experiments, &out, &sets)?;
+            if json {
+                say!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                for x in &r.rows {
+                    say!(
+                        "{:<6} {:<48} paper {:<36} ehatune {}",
+                        if x.pass { "pass" } else { "FAIL" },
+                        x.what,
+                        x.paper,
+                        x.ehatune
+                    );
+                }
+                say!(
+                    "{} of {} rows pass; report: {}",
+                    r.rows.iter().filter(|x| x.pass).count(),
+                    r.rows.len(),
+                    out.join("report.md").display()
+                );
             }
         }
         Command::Report { run_dir } => {

@@ -9,6 +9,7 @@ pub mod bench;
 pub mod cli;
 pub mod experiment;
 pub mod export;
+pub mod paper;
 pub mod plots;
 pub mod report;
 pub mod run;

@@ -1,0 +1,64 @@
+//! `ehatune paper`: every row of design.md's table within its stated tolerance, except the
+//! hammer recovery time (≈ 1 s in the paper), which no friction model tried reproduces; that
+//! row is asserted to its documented miss instead (recovered, but in well under 1 s).
+
+use crate::ehatune;
+
+#[test]
+fn paper_table_rows_pass_and_the_report_renders() {
+    let out_dir = std::env::temp_dir().join(format!("ehatune-paper-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let out = ehatune(&["paper", "--json", "--out", out_dir.to_str().expect("utf8")]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 14);
+    for r in rows {
+        let what = r["what"].as_str().unwrap_or("");
+        if what.starts_with("three ≈ 40 N hammer") {
+            assert_eq!(
+                r["pass"], false,
+                "if the hammer row passes now, update the note and this test"
+            );
+            assert!(
+                r["ehatune"]
+                    .as_str()
+                    .is_some_and(|s| s.contains("back within 1 µm after") && !s.contains("never")),
+                "{r}"
+            );
+        } else {
+            assert_eq!(
+                r["pass"], true,
+                "{what}: paper {} vs ehatune {} ({})",
+                r["paper"], r["ehatune"], r["tolerance"]
+            );
+        }
+    }
+    let md = std::fs::read_to_string(out_dir.join("report.md")).expect("report.md");
+    for svg in [
+        "fig7.svg",
+        "fig9.svg",
+        "fig11.svg",
+        "fig12.svg",
+        "fig14.svg",
+        "fig15.svg",
+        "fig16.svg",
+        "whatif-rail.svg",
+        "whatif-leak.svg",
+    ] {
+        assert!(md.contains(&format!("]({svg})")), "{svg} referenced");
+        let text = std::fs::read_to_string(out_dir.join(svg)).expect("svg written");
+        assert!(
+            text.contains("<svg") && (text.contains("µm") || text.contains("mm")),
+            "{svg} has labelled axes"
+        );
+    }
+    assert!(md.contains("13 of 14 rows pass"));
+    for case in ["friction ±20 %", "bulk modulus ±30 %", "40 kg load"] {
+        assert!(md.contains(case), "robustness row {case}");
+    }
+}
