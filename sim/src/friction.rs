@@ -21,6 +21,13 @@
 //! P 585 ending 1-2 counts off, 8 of 8 one-micrometre steps, and 13 of the table's 14 rows
 //! passing at every point of a ±10 % grid on the four parameters. The hammer row (≈ 1 s
 //! recovery) is reproduced by no set tried, as friction-notes also found.
+//!
+//! LuGre cannot match section 7 (`ehatune paper --set friction.model=lugre`): with the
+//! bristle stiffness that keeps presliding under a micrometre (σ0 = 1e8 N/m), the load creeps
+//! whenever the applied force lies between the Coulomb and static levels, so the integrator
+//! never builds the lead that makes the K_i = 1000/1500 limit cycles (none appear), K_i = 500
+//! takes ≈ 7 s, the NL-P reading never settles on target and hammer recoveries do not end.
+//! One-micrometre steps still land (8 of 8).
 //! - `lugre`: the LuGre bristle model (presliding), integrated with its own fine step.
 //!
 //! The viscous term B·ẋ (`friction.viscous`, the paper's B = 760 N·s/m) is part of the linear

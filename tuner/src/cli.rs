@@ -48,8 +48,56 @@ pub struct ExperimentArgs {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Linear analysis: margins at every gain the controller can apply, static errors, the
+    /// linear step response.
+    Analyze {
+        /// The experiment.
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate the nominal episode of an experiment (or, with --scenarios N, N stochastic
+    /// scenarios in parallel) and print its metrics.
+    Simulate {
+        /// The experiment.
+        #[command(flatten)]
+        exp: ExperimentArgs,
+        /// Write every controller sample of the nominal episode to this CSV file.
+        #[arg(long, value_name = "FILE.csv")]
+        trace: Option<PathBuf>,
+        /// Run the controller on N stochastic scenarios drawn from [scenarios.vary] and print
+        /// each metric's aggregates and the objective, instead of the nominal episode.
+        #[arg(long, value_name = "N")]
+        scenarios: Option<usize>,
+        /// Scenario seed (default: the experiment's `seed`).
+        #[arg(long, value_name = "S")]
+        seed: Option<u64>,
+        /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
+        /// depend on it.
+        #[arg(long, value_name = "K")]
+        threads: Option<usize>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
+    /// every candidate to evaluations.csv.
+    Sweep {
+        /// Experiment file (TOML); not needed with --resume.
+        #[arg(required_unless_present = "resume")]
+        experiment: Option<PathBuf>,
+        /// Override a key of the experiment by its dotted path. Repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Run options.
+        #[command(flatten)]
+        run: RunArgs,
+    },
     /// Tune the gain-scheduled controller: the [search] design, then the optimizer; writes
-    /// evaluations.csv, history.csv, best.json and manifest.json to the run folder.
+    /// evaluations.csv, history.csv, best.json, manifest.json, report.md/.html and the
+    /// firmware export to the run folder.
     Tune {
         /// Experiment file (default: experiments/default.toml).
         #[arg(default_value = "experiments/default.toml")]
@@ -141,53 +189,6 @@ pub enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
         /// Print the table as JSON.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
-    /// every candidate to evaluations.csv.
-    Sweep {
-        /// Experiment file (TOML); not needed with --resume.
-        #[arg(required_unless_present = "resume")]
-        experiment: Option<PathBuf>,
-        /// Override a key of the experiment by its dotted path. Repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Run options.
-        #[command(flatten)]
-        run: RunArgs,
-    },
-    /// Linear analysis: margins at every gain the controller can apply, static errors, the
-    /// linear step response.
-    Analyze {
-        /// The experiment.
-        #[command(flatten)]
-        exp: ExperimentArgs,
-        /// Print JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Simulate the nominal episode of an experiment (or, with --scenarios N, N stochastic
-    /// scenarios in parallel) and print its metrics.
-    Simulate {
-        /// The experiment.
-        #[command(flatten)]
-        exp: ExperimentArgs,
-        /// Write every controller sample of the nominal episode to this CSV file.
-        #[arg(long, value_name = "FILE.csv")]
-        trace: Option<PathBuf>,
-        /// Run the controller on N stochastic scenarios drawn from [scenarios.vary] and print
-        /// each metric's aggregates and the objective, instead of the nominal episode.
-        #[arg(long, value_name = "N")]
-        scenarios: Option<usize>,
-        /// Scenario seed (default: the experiment's `seed`).
-        #[arg(long, value_name = "S")]
-        seed: Option<u64>,
-        /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
-        /// depend on it.
-        #[arg(long, value_name = "K")]
-        threads: Option<usize>,
-        /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
