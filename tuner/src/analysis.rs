@@ -117,14 +117,20 @@ pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
     gm_ok && pm_ok
 }
 
-/// The linear loop at every gain `ctrl` can apply, on the experiment's nominal plant.
-pub fn regions(c: &ExperimentConfig, ctrl: &ControllerConfig) -> Vec<Region> {
-    let lin = LinearModel::new(
+/// The linearised EHA of an experiment's nominal plant for controller `ctrl` (its sample time
+/// and delay).
+pub fn linear_model(c: &ExperimentConfig, ctrl: &ControllerConfig) -> LinearModel {
+    LinearModel::new(
         &c.plant,
         c.friction.viscous,
         ctrl.sample_time,
         ctrl.delay_samples,
-    );
+    )
+}
+
+/// The linear loop at every gain `ctrl` can apply, on the experiment's nominal plant.
+pub fn regions(c: &ExperimentConfig, ctrl: &ControllerConfig) -> Vec<Region> {
+    let lin = linear_model(c, ctrl);
     ctrl.regions()
         .into_iter()
         .map(|(kp, ki)| {
@@ -144,12 +150,7 @@ pub fn regions(c: &ExperimentConfig, ctrl: &ControllerConfig) -> Vec<Region> {
 /// Analyses an experiment's linear model.
 pub fn analyze(exp: &Experiment) -> Analysis {
     let c = &exp.config;
-    let lin = LinearModel::new(
-        &c.plant,
-        c.friction.viscous,
-        c.controller.sample_time,
-        c.controller.delay_samples,
-    );
+    let lin = linear_model(c, &c.controller);
     let regions = regions(c, &c.controller);
     let inner = regions
         .last()

@@ -6,7 +6,6 @@
 use ehatune_objectives::aggregate::{score, violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
-use ehatune_sim::linear::LinearModel;
 use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -139,12 +138,7 @@ pub fn constraint_margins(
     ctrl: &ControllerConfig,
 ) -> Vec<(Option<f64>, Option<f64>)> {
     let c = &exp.config;
-    let lin = LinearModel::new(
-        &c.plant,
-        c.friction.viscous,
-        ctrl.sample_time,
-        ctrl.delay_samples,
-    );
+    let lin = crate::analysis::linear_model(c, ctrl);
     ctrl.regions()
         .into_iter()
         .map(|(kp, ki)| {

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::episode::{run, Recorder, Sample};
-use ehatune_sim::linear::LinearModel;
 use ehatune_sim::prelude::{ControllerConfig, Threshold};
 use nalgebra::Complex;
 
@@ -538,12 +537,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     doc.push(Block::Img("pareto.svg".into(), "Every evaluated candidate: median settling time against the worst limit-cycle amplitude over the scenarios; the line is the Pareto front of the feasible ones.".into()));
 
     // Bode of each region of the tuned schedule
-    let lin = LinearModel::new(
-        &c.plant,
-        c.friction.viscous,
-        controller.sample_time,
-        controller.delay_samples,
-    );
+    let lin = crate::analysis::linear_model(c, controller);
     let regs = regions(c, controller);
     let ws: Vec<f64> = (0..400)
         .map(|i| 0.5 * (2e4f64 / 0.5).powf(i as f64 / 399.0))
