@@ -20,7 +20,11 @@
 //! K_i = 1000 and 1500 hunting ±1 µm (periods 6.9 s and 5.6 s), NL-P on target at 1.28 s,
 //! P 585 ending 1-2 counts off, 8 of 8 one-micrometre steps, and 13 of the table's 14 rows
 //! passing at every point of a ±10 % grid on the four parameters. The hammer row (≈ 1 s
-//! recovery) is reproduced by no set tried, as friction-notes also found.
+//! recovery) is reproduced by no set tried, as friction-notes also found. The calibration
+//! experiment (`ehatune tune experiments/paper/calibrate.toml`) finds F_s∞ ≈ 29.1 N as well,
+//! with F_c 9.4 N, γ 3 ms, D_c 260 µm scoring marginally better (1.110 against 1.118), but that
+//! optimum sits on an edge (rounded to three digits it loses the K_i = 1000/1500 cycles), so the
+//! robust set above stays the default.
 //!
 //! LuGre cannot match section 7 (`ehatune paper --set friction.model=lugre`): with the
 //! bristle stiffness that keeps presliding under a micrometre (σ0 = 1e8 N/m), the load creeps

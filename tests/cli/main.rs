@@ -3,6 +3,7 @@
 mod analyze;
 mod bad_input;
 mod bench;
+mod calibrate;
 mod export;
 mod paper;
 mod robust;

@@ -305,7 +305,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             sets,
             json,
         } => {
-            let r = crate::paper::reproduce_paper(&experiments, &out, &sets)?;
+            let r = crate::paper::reproduce_paper(&experiments, Some(&out), &sets)?;
             if json {
                 say!("{}", serde_json::to_string_pretty(&r)?);
             } else {
@@ -645,6 +645,39 @@ fn run_search(
         resume: args.resume.is_some(),
     };
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts))??;
+    if let Some(dir) = e.calibration_dir() {
+        // a calibration: the paper report of the best set, no controller report or export
+        say!(
+            "{} candidates in {:.1} s → {}",
+            out.evaluations,
+            out.wall_s,
+            out.dir.display()
+        );
+        say!(
+            "best friction (row {}, {}), objective {:.4}:",
+            out.best.index,
+            out.best.stage,
+            out.best.objective
+        );
+        for (k, v) in &out.best.parameters {
+            say!("  {k:<26} {v:.6e}");
+        }
+        let paper_dir = out.dir.join("paper");
+        let r = with_threads(args.threads, || {
+            crate::paper::reproduce_paper(&dir, Some(&paper_dir), &out.best.calibration_sets)
+        })??;
+        say!(
+            "{} of {} paper rows pass with it; report: {}",
+            r.rows.iter().filter(|x| x.pass).count(),
+            r.rows.len(),
+            paper_dir.join("report.md").display()
+        );
+        say!(
+            "use it: ehatune paper --set {}",
+            out.best.calibration_sets.join(" --set ")
+        );
+        return Ok(());
+    }
     print_outcome(&out);
     if out.best.feasible && e.config.encoder.resolution > 0.0 {
         for format in [crate::export::Format::C, crate::export::Format::Json] {

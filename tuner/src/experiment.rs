@@ -56,6 +56,21 @@ pub enum InputError {
     },
 }
 
+fn dot() -> String {
+    ".".into()
+}
+
+/// The `[calibration]` table: the search's free parameters are experiment keys (e.g.
+/// `"friction.static"`) and each candidate is scored by running the paper's experiments with
+/// them ([`crate::paper::calibration_objective`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// Folder of the paper's experiment files, relative to this file. Default `.`.
+    #[serde(default = "dot")]
+    pub experiments: String,
+}
+
 /// Force and flow disturbances.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -122,6 +137,9 @@ pub struct ExperimentConfig {
     /// Free parameters, designs and optimizer for `sweep` and `tune`.
     #[serde(default)]
     pub search: SearchConfig,
+    /// Present for a friction calibration against the paper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationConfig>,
 }
 
 /// A validated experiment with its CSV tables loaded.
@@ -204,6 +222,20 @@ impl Experiment {
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
         c.search.validate().map_err(invalid)?;
+        for name in c.search.free.keys() {
+            if name.contains('.') != c.calibration.is_some() {
+                let allowed = if c.calibration.is_some() {
+                    "a calibration ([calibration]) searches experiment keys such as \"friction.static\", not controller parameters"
+                } else {
+                    "experiment keys can be free only in a calibration experiment (add [calibration])"
+                };
+                return Err(invalid(SimError::invalid(
+                    format!("search.free.\"{name}\""),
+                    name,
+                    allowed,
+                )));
+            }
+        }
         c.objective
             .validate()
             .map_err(|(key, value, allowed)| invalid(SimError::invalid(key, value, allowed)))?;
@@ -265,6 +297,17 @@ impl Experiment {
     /// Time of the last change of the reference (metrics measure settling from it), s.
     pub fn step_time_s(&self) -> f64 {
         reference_step_time(&self.config.reference)
+    }
+
+    /// The folder of the paper's experiments for a calibration experiment.
+    pub fn calibration_dir(&self) -> Option<PathBuf> {
+        let c = self.config.calibration.as_ref()?;
+        Some(
+            self.path
+                .parent()
+                .unwrap_or(Path::new("."))
+                .join(&c.experiments),
+        )
     }
 
     /// Disturbance event times (steps, impulse starts, ramp starts of force and flow), sorted.

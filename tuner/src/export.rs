@@ -564,6 +564,13 @@ pub struct ExportOutcome {
 pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     let data = load_run(dir)?;
     let exp = &data.exp;
+    if exp.config.calibration.is_some() {
+        return Err(crate::cli::UsageError::new(format!(
+            "{} is a friction calibration run: it has no controller to export",
+            dir.display()
+        ))
+        .into());
+    }
     let c = &exp.config;
     let res = c.encoder.resolution;
     if res <= 0.0 {

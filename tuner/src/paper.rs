@@ -42,6 +42,24 @@ pub struct PaperResult {
     pub rows: Vec<Row>,
     /// Robustness rows: (case, settled fraction, median settling s).
     pub robustness: Vec<(String, f64, Option<f64>)>,
+    /// The headline numbers as values: P 585 rise and tail error, NL-I K_i = 500 and NL-P
+    /// on-target times, mean hammer recovery (unrecovered = 2 s).
+    pub headline: std::collections::BTreeMap<String, f64>,
+}
+
+/// The calibration objective of a paper run: one per failing row, plus a tenth of the
+/// relative distance of the headline times to the paper's (NL-I 3.5 s, NL-P 1.5 s, hammer 1 s,
+/// P 585 rise 0.3 s). Lower is better; a set passing every row scores below 0.4.
+pub fn calibration_objective(r: &PaperResult) -> f64 {
+    let fails = r.rows.iter().filter(|x| !x.pass).count() as f64;
+    let h = |k: &str| r.headline.get(k).copied().unwrap_or(0.0);
+    let rel = |x: f64, target: f64| (x - target).abs() / target;
+    fails
+        + 0.1
+            * (rel(h("nl_i_500_on_target_s"), 3.5)
+                + rel(h("nl_p_on_target_s"), 1.5)
+                + rel(h("hammer_recovery_mean_s"), 1.0)
+                + rel(h("p585_rise_time_s"), 0.3))
 }
 
 fn row(what: &str, source: &str, paper: &str, ehatune: String, tolerance: &str, pass: bool) -> Row {
@@ -109,10 +127,12 @@ fn zoom(label: &str, s: &[Sample], color: usize, t_max: f64) -> Vec<Line> {
     ]
 }
 
-/// Runs everything and writes the report into `out`; returns the comparison.
+/// Runs everything and writes the report into `out`; returns the comparison. With `out` =
+/// `None` only the table is computed (no figures, what-ifs or robustness: the calibration
+/// objective's fast path).
 pub fn reproduce_paper(
     experiments: &Path,
-    out: &Path,
+    out: Option<&Path>,
     sets: &[String],
 ) -> anyhow::Result<PaperResult> {
     let r = Runner {
@@ -121,8 +141,8 @@ pub fn reproduce_paper(
     };
     // validate the overrides on one file before writing anything
     r.load("p585.toml", &[])?;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut rows = vec![];
+    let mut headline = std::collections::BTreeMap::new();
 
     // analytic rows
     let a = analyze(&r.load("flow-disturbance.toml", &[])?);
@@ -324,6 +344,35 @@ pub fn reproduce_paper(
                 .flatten()
                 .all(|t| (0.5..=1.5).contains(t)),
     ));
+
+    headline.insert(
+        "p585_rise_time_s".to_owned(),
+        mp.rise_time_s.unwrap_or(c.duration_s),
+    );
+    headline.insert("p585_tail_error_m".to_owned(), mp.max_abs_error_tail_m);
+    headline.insert(
+        "nl_i_500_on_target_s".to_owned(),
+        t500.unwrap_or(nli[1].1 .0.settling_time_s.unwrap_or(20.0)),
+    );
+    headline.insert(
+        "nl_p_on_target_s".to_owned(),
+        mn.settling_time_s.unwrap_or(3.0),
+    );
+    let rec_mean = mh
+        .recovery_times_s
+        .iter()
+        .map(|t| t.unwrap_or(2.0))
+        .sum::<f64>()
+        / mh.recovery_times_s.len().max(1) as f64;
+    headline.insert("hammer_recovery_mean_s".to_owned(), rec_mean);
+    let Some(out) = out else {
+        return Ok(PaperResult {
+            rows,
+            robustness: vec![],
+            headline,
+        });
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
 
     // figures
     let fig7: Vec<(f64, f64)> = y
@@ -607,7 +656,11 @@ pub fn reproduce_paper(
     }
     std::fs::write(out.join("report.md"), md)
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
-    let res = PaperResult { rows, robustness };
+    let res = PaperResult {
+        rows,
+        robustness,
+        headline,
+    };
     std::fs::write(
         out.join("paper.json"),
         serde_json::to_string_pretty(&res)? + "\n",

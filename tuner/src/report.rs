@@ -118,6 +118,22 @@ fn col(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<Option<f64>> 
 
 /// Writes the report of a run folder; returns the path of report.md.
 pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
+    let (exp, _) = load_run_manifest(dir)?;
+    if let Some(paper_dir) = exp.calibration_dir() {
+        // a calibration run: its report is the paper table of the best friction set
+        let best = std::fs::read_to_string(dir.join("best.json"))
+            .with_context(|| format!("cannot read {}", dir.join("best.json").display()))?;
+        let best: serde_json::Value = serde_json::from_str(&best)?;
+        let sets: Vec<String> = best["calibration_sets"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v.as_str().map(String::from))
+            .collect();
+        let out = dir.join("paper");
+        crate::paper::reproduce_paper(&paper_dir, Some(&out), &sets)?;
+        return Ok(out.join("report.md"));
+    }
     let run_data = load_run(dir)?;
     let RunData {
         exp,

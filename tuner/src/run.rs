@@ -93,6 +93,8 @@ struct Search<'a> {
     stage: Mutex<&'static str>,
     anneal_rng: Mutex<ChaCha8Rng>,
     cache: Vec<CachedRow>,
+    /// The paper's experiments, for a calibration search.
+    calibration: Option<PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -216,7 +218,10 @@ impl Search<'_> {
             .iter()
             .map(|u| self.space.decode(u))
             .collect();
-        let results = evaluate_many(self.exp, &ctrls, &self.scenarios);
+        let results = match &self.calibration {
+            None => evaluate_many(self.exp, &ctrls, &self.scenarios),
+            Some(dir) => calibrate_many(dir, &self.space, &points[cached..]),
+        };
         let stage = *self.stage.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
         let mut log = self.log.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
         let mut out = Vec::with_capacity(points.len());
@@ -428,6 +433,47 @@ pub struct Best {
     pub summary: Summary,
     /// The paper's controllers on the same scenarios: `p585` and `nl_p`.
     pub baselines: std::collections::BTreeMap<String, Summary>,
+    /// For a calibration: the best parameters as `--set` overrides of the paper experiments.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub calibration_sets: Vec<String>,
+}
+
+fn calibration_score(objective: f64, feasible: bool) -> ehatune_objectives::Score {
+    ehatune_objectives::Score {
+        objective,
+        raw: objective,
+        feasible,
+        violations: ehatune_objectives::aggregate::Violations {
+            gain_margin_db: 0.0,
+            phase_margin_deg: 0.0,
+            saturation_fraction: 0.0,
+            peak_dp: 0.0,
+        },
+    }
+}
+
+/// Scores calibration candidates (points of the unit cube) by running the paper's experiments
+/// with their overrides, in parallel over candidates. A set the experiments reject (e.g.
+/// static below Coulomb friction) is infeasible with a finite penalty.
+fn calibrate_many(dir: &Path, space: &SearchSpace, points: &[Vec<f64>]) -> Vec<CandidateResult> {
+    use rayon::prelude::*;
+    points
+        .par_iter()
+        .map(|u| {
+            let sets = space.overrides(&space.values(u));
+            let (objective, feasible) = match crate::paper::reproduce_paper(dir, None, &sets) {
+                Ok(r) => (crate::paper::calibration_objective(&r), true),
+                Err(_) => (1e6, false),
+            };
+            CandidateResult {
+                controller: space.decode(u),
+                score: calibration_score(objective, feasible),
+                aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
+                min_gain_margin_db: None,
+                min_phase_margin_deg: None,
+            }
+        })
+        .collect()
 }
 
 /// The paper's controllers with the experiment's sample time and delay.
@@ -669,6 +715,7 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         stage: Mutex::new("design"),
         anneal_rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1)),
         cache,
+        calibration: exp.calibration_dir(),
     };
     progress.set_message("design");
     let searched = (|| -> anyhow::Result<()> {
@@ -724,41 +771,69 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         .ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
     // the best and the baselines on both sets
     let best_ctrl = search.space.controller(&best_row.values);
-    let mut ctrls = vec![best_ctrl.clone()];
-    let bl = baselines(exp);
-    ctrls.extend(bl.iter().map(|b| b.1.clone()));
-    let on_tuning = evaluate_many(exp, &ctrls, &search.scenarios);
-    let on_holdout = evaluate_many(exp, &ctrls, &holdout);
-    let best = Best {
-        experiment: exp.name.clone(),
-        index: best_row.index,
-        stage: best_row.stage.to_owned(),
-        parameters: search
-            .space
-            .names
-            .iter()
-            .cloned()
-            .zip(best_row.values.iter().copied())
-            .collect(),
-        controller: best_ctrl,
-        objective: best_row.objective,
-        holdout_objective: on_holdout[0].score.objective,
-        feasible: best_row.feasible,
-        summary: summary(&on_tuning[0], &on_holdout[0]),
-        baselines: bl
-            .iter()
-            .enumerate()
-            .map(|(i, b)| {
-                (
-                    b.0.to_owned(),
-                    summary(&on_tuning[i + 1], &on_holdout[i + 1]),
-                )
-            })
-            .collect(),
+    let parameters = search
+        .space
+        .names
+        .iter()
+        .cloned()
+        .zip(best_row.values.iter().copied())
+        .collect();
+    let (best, extra_episodes) = if search.calibration.is_some() {
+        // a calibration has no controller to compare: the objective is the paper table's
+        let r = CandidateResult {
+            controller: best_ctrl.clone(),
+            score: calibration_score(best_row.objective, best_row.feasible),
+            aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
+            min_gain_margin_db: None,
+            min_phase_margin_deg: None,
+        };
+        let b = Best {
+            experiment: exp.name.clone(),
+            index: best_row.index,
+            stage: best_row.stage.to_owned(),
+            parameters,
+            controller: best_ctrl,
+            objective: best_row.objective,
+            holdout_objective: best_row.objective,
+            feasible: best_row.feasible,
+            summary: summary(&r, &r),
+            baselines: Default::default(),
+            calibration_sets: search.space.overrides(&best_row.values),
+        };
+        (b, 0)
+    } else {
+        let mut ctrls = vec![best_ctrl.clone()];
+        let bl = baselines(exp);
+        ctrls.extend(bl.iter().map(|b| b.1.clone()));
+        let on_tuning = evaluate_many(exp, &ctrls, &search.scenarios);
+        let on_holdout = evaluate_many(exp, &ctrls, &holdout);
+        let b = Best {
+            experiment: exp.name.clone(),
+            index: best_row.index,
+            stage: best_row.stage.to_owned(),
+            parameters,
+            controller: best_ctrl,
+            objective: best_row.objective,
+            holdout_objective: on_holdout[0].score.objective,
+            feasible: best_row.feasible,
+            summary: summary(&on_tuning[0], &on_holdout[0]),
+            baselines: bl
+                .iter()
+                .enumerate()
+                .map(|(i, b)| {
+                    (
+                        b.0.to_owned(),
+                        summary(&on_tuning[i + 1], &on_holdout[i + 1]),
+                    )
+                })
+                .collect(),
+            calibration_sets: vec![],
+        };
+        (b, 2 * ctrls.len() * n_s)
     };
     write_json(&dir.join("best.json"), &best)?;
     let wall_s = t0.elapsed().as_secs_f64();
-    let episodes = (rows.len() + 2 * ctrls.len()) * n_s;
+    let episodes = rows.len() * n_s + extra_episodes;
     write_json(
         &dir.join("manifest.json"),
         &manifest("complete", rows.len(), episodes),

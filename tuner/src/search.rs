@@ -152,7 +152,8 @@ impl SearchConfig {
     pub fn validate(&self) -> Result<(), SimError> {
         for (name, b) in &self.free {
             let key = format!("search.free.{name}");
-            if !PARAMETERS.iter().any(|(p, _)| p == name) {
+            // a dotted name is a key of the experiment (calibration); checked by the experiment
+            if !name.contains('.') && !PARAMETERS.iter().any(|(p, _)| p == name) {
                 let names: Vec<&str> = PARAMETERS.iter().map(|p| p.0).collect();
                 return Err(SimError::invalid(
                     key,
@@ -266,11 +267,27 @@ impl SearchSpace {
                 "integral_threshold" => c.integral_threshold = v,
                 "hysteresis" => c.hysteresis = v,
                 "blend" => c.blend = v,
-                _ => c.anti_windup = Some(v),
+                "anti_windup" => c.anti_windup = Some(v),
+                _ => {} // experiment keys (calibration) are not controller parameters
             }
         }
         c.kind = ControllerKind::Scheduled;
         c
+    }
+
+    /// `KEY=VALUE` overrides for the free parameters that are experiment keys (dotted names).
+    pub fn overrides(&self, values: &[f64]) -> Vec<String> {
+        self.names
+            .iter()
+            .zip(values)
+            .filter(|(n, _)| n.contains('.'))
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect()
+    }
+
+    /// Whether any free parameter is an experiment key (a calibration search).
+    pub fn has_overrides(&self) -> bool {
+        self.names.iter().any(|n| n.contains('.'))
     }
 
     /// The values of the free parameters of a controller (for reports of baselines).

@@ -1,0 +1,69 @@
+//! Friction calibration against the paper, run by `ehatune tune`.
+
+use crate::ehatune;
+
+#[test]
+fn calibration_tune_searches_friction_and_writes_the_paper_report() {
+    let d = std::env::temp_dir().join(format!("ehatune-cal-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let out = ehatune(&[
+        "tune",
+        "experiments/paper/calibrate.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+        "--set",
+        "search.candidates=16",
+        "--set",
+        "search.iterations=6",
+        "--set",
+        "search.starts=1",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("paper rows pass"), "{text}");
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
+            .expect("json");
+    let sets: Vec<&str> = best["calibration_sets"]
+        .as_array()
+        .expect("sets")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert_eq!(sets.len(), 4);
+    assert!(sets.iter().all(|s| s.starts_with("friction.")), "{sets:?}");
+    assert!(
+        best["objective"].as_f64().is_some_and(|o| o < 4.0),
+        "{best}"
+    );
+    assert!(d.join("paper/report.md").exists() && d.join("paper/fig11.svg").exists());
+    let csv = std::fs::read_to_string(d.join("evaluations.csv")).expect("csv");
+    assert!(csv
+        .lines()
+        .next()
+        .is_some_and(|h| h.contains("friction.static")));
+    // no controller to export from a calibration
+    let out = ehatune(&["export", d.to_str().expect("utf8")]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn experiment_keys_are_free_only_in_a_calibration() {
+    let out = ehatune(&[
+        "sweep",
+        "experiments/sweep.toml",
+        "--set",
+        "search.free.\"friction.static\"={ low = 18.0, high = 30.0 }",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("friction.static") && err.contains("calibration"),
+        "{err}"
+    );
+}
