@@ -20,7 +20,18 @@ const SWEEP: [&str; 4] = [
     "scenarios.count=8",
 ];
 
-fn spawn(args: &[&str]) -> Child {
+/// `sweep experiments/sweep.toml` of the standard size into `dir`.
+fn sweep_args(dir: &Path) -> Vec<String> {
+    let mut a: Vec<String> = ["sweep", "experiments/sweep.toml", "--quiet", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    a.push(dir.to_str().expect("utf8").to_owned());
+    a.extend(SWEEP.iter().map(|s| s.to_string()));
+    a
+}
+
+fn spawn(args: &[String]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_ehatune"))
         .args(args)
         .current_dir(root())
@@ -57,15 +68,8 @@ fn signal(child: &Child, sig: &str) {
 
 fn reference(name: &str) -> PathBuf {
     let d = tmp(&format!("reference-{name}"));
-    let mut args = vec![
-        "sweep",
-        "experiments/sweep.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ];
-    args.extend(SWEEP);
-    let out = ehatune(&args);
+    let args = sweep_args(&d);
+    let out = ehatune(&args.iter().map(String::as_str).collect::<Vec<_>>());
     assert!(
         out.status.success(),
         "{}",
@@ -106,14 +110,7 @@ fn sigint_stops_within_a_second_and_resume_matches_an_uninterrupted_run() {
     let r = reference("sigint");
     for sig in ["-INT", "-TERM"] {
         let d = tmp(&format!("sig{sig}"));
-        let mut args = vec![
-            "sweep",
-            "experiments/sweep.toml",
-            "--quiet",
-            "--out",
-            d.to_str().expect("utf8"),
-        ];
-        args.extend(SWEEP);
+        let args = sweep_args(&d);
         let mut child = spawn(&args);
         wait_rows(&mut child, &d, 200);
         signal(&child, sig);
@@ -146,14 +143,7 @@ fn sigint_stops_within_a_second_and_resume_matches_an_uninterrupted_run() {
 fn sigkill_leaves_a_folder_that_resume_recovers() {
     let r = reference("sigkill");
     let d = tmp("kill");
-    let mut args = vec![
-        "sweep",
-        "experiments/sweep.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ];
-    args.extend(SWEEP);
+    let args = sweep_args(&d);
     let mut child = spawn(&args);
     wait_rows(&mut child, &d, 300);
     signal(&child, "-KILL");
@@ -171,14 +161,7 @@ fn sigkill_leaves_a_folder_that_resume_recovers() {
 fn a_torn_last_row_is_discarded_on_resume() {
     let r = reference("torn");
     let d = tmp("torn");
-    let mut args = vec![
-        "sweep",
-        "experiments/sweep.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ];
-    args.extend(SWEEP);
+    let args = sweep_args(&d);
     let mut child = spawn(&args);
     wait_rows(&mut child, &d, 200);
     signal(&child, "-KILL");
@@ -202,35 +185,30 @@ fn a_torn_last_row_is_discarded_on_resume() {
 
 #[test]
 fn an_interrupted_tune_resumes_to_the_same_result() {
-    let set = [
-        "--set",
-        "scenarios.count=16",
-        "--set",
-        "search.candidates=256",
-        "--set",
-        "search.iterations=150",
-        "--set",
-        "search.starts=3",
-    ];
+    let tune_args = |dir: &Path| -> Vec<String> {
+        let mut a: Vec<String> = ["tune", "experiments/default.toml", "--quiet", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.push(dir.to_str().expect("utf8").to_owned());
+        for kv in [
+            "scenarios.count=16",
+            "search.candidates=256",
+            "search.iterations=150",
+            "search.starts=3",
+        ] {
+            a.extend(["--set".to_owned(), kv.to_owned()]);
+        }
+        a
+    };
     let a = tmp("tune-ref");
-    let mut args = vec![
-        "tune",
-        "experiments/default.toml",
-        "--quiet",
-        "--out",
-        a.to_str().expect("utf8"),
-    ];
-    args.extend(set);
-    assert!(ehatune(&args).status.success());
+    assert!(
+        ehatune(&tune_args(&a).iter().map(String::as_str).collect::<Vec<_>>())
+            .status
+            .success()
+    );
     let d = tmp("tune-int");
-    let mut args = vec![
-        "tune",
-        "experiments/default.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ];
-    args.extend(set);
+    let args = tune_args(&d);
     let mut child = spawn(&args);
     wait_rows(&mut child, &d, 300); // into the Nelder-Mead stage
     signal(&child, "-INT");

@@ -438,6 +438,17 @@ pub struct Best {
     pub calibration_sets: Vec<String>,
 }
 
+/// A calibration row as a candidate result (no scenarios were run for it).
+fn calibration_result(ctrl: &ControllerConfig, row: &Row) -> CandidateResult {
+    CandidateResult {
+        controller: ctrl.clone(),
+        score: calibration_score(row.objective, row.feasible),
+        aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
+        min_gain_margin_db: None,
+        min_phase_margin_deg: None,
+    }
+}
+
 fn calibration_score(objective: f64, feasible: bool) -> ehatune_objectives::Score {
     ehatune_objectives::Score {
         objective,
@@ -778,59 +789,46 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         .cloned()
         .zip(best_row.values.iter().copied())
         .collect();
-    let (best, extra_episodes) = if search.calibration.is_some() {
+    let mut best = Best {
+        experiment: exp.name.clone(),
+        index: best_row.index,
+        stage: best_row.stage.to_owned(),
+        parameters,
+        controller: best_ctrl.clone(),
+        objective: best_row.objective,
+        holdout_objective: best_row.objective,
+        feasible: best_row.feasible,
+        summary: summary(
+            &calibration_result(&best_ctrl, best_row),
+            &calibration_result(&best_ctrl, best_row),
+        ),
+        baselines: Default::default(),
+        calibration_sets: vec![],
+    };
+    let mut extra_episodes = 0;
+    if search.calibration.is_some() {
         // a calibration has no controller to compare: the objective is the paper table's
-        let r = CandidateResult {
-            controller: best_ctrl.clone(),
-            score: calibration_score(best_row.objective, best_row.feasible),
-            aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
-            min_gain_margin_db: None,
-            min_phase_margin_deg: None,
-        };
-        let b = Best {
-            experiment: exp.name.clone(),
-            index: best_row.index,
-            stage: best_row.stage.to_owned(),
-            parameters,
-            controller: best_ctrl,
-            objective: best_row.objective,
-            holdout_objective: best_row.objective,
-            feasible: best_row.feasible,
-            summary: summary(&r, &r),
-            baselines: Default::default(),
-            calibration_sets: search.space.overrides(&best_row.values),
-        };
-        (b, 0)
+        best.calibration_sets = search.space.overrides(&best_row.values);
     } else {
-        let mut ctrls = vec![best_ctrl.clone()];
+        let mut ctrls = vec![best_ctrl];
         let bl = baselines(exp);
         ctrls.extend(bl.iter().map(|b| b.1.clone()));
         let on_tuning = evaluate_many(exp, &ctrls, &search.scenarios);
         let on_holdout = evaluate_many(exp, &ctrls, &holdout);
-        let b = Best {
-            experiment: exp.name.clone(),
-            index: best_row.index,
-            stage: best_row.stage.to_owned(),
-            parameters,
-            controller: best_ctrl,
-            objective: best_row.objective,
-            holdout_objective: on_holdout[0].score.objective,
-            feasible: best_row.feasible,
-            summary: summary(&on_tuning[0], &on_holdout[0]),
-            baselines: bl
-                .iter()
-                .enumerate()
-                .map(|(i, b)| {
-                    (
-                        b.0.to_owned(),
-                        summary(&on_tuning[i + 1], &on_holdout[i + 1]),
-                    )
-                })
-                .collect(),
-            calibration_sets: vec![],
-        };
-        (b, 2 * ctrls.len() * n_s)
-    };
+        best.holdout_objective = on_holdout[0].score.objective;
+        best.summary = summary(&on_tuning[0], &on_holdout[0]);
+        best.baselines = bl
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                (
+                    b.0.to_owned(),
+                    summary(&on_tuning[i + 1], &on_holdout[i + 1]),
+                )
+            })
+            .collect();
+        extra_episodes = 2 * ctrls.len() * n_s;
+    }
     write_json(&dir.join("best.json"), &best)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let episodes = rows.len() * n_s + extra_episodes;
