@@ -9,6 +9,22 @@ fn err(path: &Path, e: impl std::fmt::Debug) -> anyhow::Error {
     anyhow::anyhow!("cannot draw {}: {e:?}", path.display())
 }
 
+/// Draws the legend box of a chart in the common style.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    path: &Path,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(path, e))
+}
+
 /// Colours of the series, in order (tuned, NL-P, P 585, encoder, ...).
 pub const COLORS: [RGBColor; 6] = [
     RGBColor(214, 39, 40),
@@ -149,14 +165,7 @@ pub fn lines(
                     )
                 });
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font(("sans-serif", 13))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| err(path, e))?;
+            legend(&mut chart, SeriesLabelPosition::LowerRight, path)?;
         }};
     }
     if log_x {
@@ -238,14 +247,7 @@ pub fn histograms(
             .label(label.clone())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(path, e))?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
     root.present().map_err(|e| err(path, e))?;
     Ok(())
 }
@@ -346,14 +348,7 @@ pub fn scatter(
             .label(label.clone())
             .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(path, e))?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
     root.present().map_err(|e| err(path, e))?;
     Ok(())
 }

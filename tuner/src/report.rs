@@ -38,13 +38,16 @@ pub struct RunData {
     pub controller: ControllerConfig,
 }
 
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
+}
+
 /// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
 pub fn load_run_manifest(dir: &Path) -> anyhow::Result<(Experiment, serde_json::Value)> {
     let p = dir.join("manifest.json");
-    let text =
-        std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
-    let manifest: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not valid JSON", p.display()))?;
+    let manifest = read_json(&p)?;
     let toml_text = manifest["experiment_toml"]
         .as_str()
         .ok_or_else(|| anyhow::anyhow!("{}: no experiment_toml", p.display()))?;
@@ -57,26 +60,10 @@ pub fn load_run_manifest(dir: &Path) -> anyhow::Result<(Experiment, serde_json::
     ))
 }
 
-/// Reads a run folder back: the experiment from the manifest's resolved TOML.
+/// Reads a run folder back: the experiment from the manifest's resolved TOML, and best.json.
 pub fn load_run(dir: &Path) -> anyhow::Result<RunData> {
-    let read = |f: &str| -> anyhow::Result<serde_json::Value> {
-        let p = dir.join(f);
-        let text =
-            std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", p.display()))
-    };
-    let manifest = read("manifest.json")?;
-    let best = read("best.json")?;
-    let toml_text = manifest["experiment_toml"].as_str().ok_or_else(|| {
-        anyhow::anyhow!(
-            "{}: no experiment_toml",
-            dir.join("manifest.json").display()
-        )
-    })?;
-    let file = manifest["experiment_file"]
-        .as_str()
-        .unwrap_or("experiment.toml");
-    let exp = Experiment::from_str(toml_text, Path::new(file), &[])?;
+    let (exp, manifest) = load_run_manifest(dir)?;
+    let best = read_json(&dir.join("best.json"))?;
     let controller: ControllerConfig = serde_json::from_value(best["controller"].clone())
         .with_context(|| format!("{}: bad controller", dir.join("best.json").display()))?;
     Ok(RunData {
@@ -118,13 +105,10 @@ fn col(header: &[String], rows: &[Vec<String>], name: &str) -> Vec<Option<f64>> 
 
 /// Writes the report of a run folder; returns the path of report.md.
 pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
-    let (exp, _) = load_run_manifest(dir)?;
-    if let Some(paper_dir) = exp.calibration_dir() {
+    let run_data = load_run(dir)?;
+    if let Some(paper_dir) = run_data.exp.calibration_dir() {
         // a calibration run: its report is the paper table of the best friction set
-        let best = std::fs::read_to_string(dir.join("best.json"))
-            .with_context(|| format!("cannot read {}", dir.join("best.json").display()))?;
-        let best: serde_json::Value = serde_json::from_str(&best)?;
-        let sets: Vec<String> = best["calibration_sets"]
+        let sets: Vec<String> = run_data.best["calibration_sets"]
             .as_array()
             .into_iter()
             .flatten()
@@ -134,7 +118,6 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
         crate::paper::reproduce_paper(&paper_dir, Some(&out), &sets)?;
         return Ok(out.join("report.md"));
     }
-    let run_data = load_run(dir)?;
     let RunData {
         exp,
         manifest,

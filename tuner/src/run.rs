@@ -373,7 +373,7 @@ fn write_row(
 }
 
 /// Summary of one controller on the tuning and held-out sets.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Summary {
     /// Objective on the tuning scenarios.
     pub objective: f64,
@@ -798,16 +798,15 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         objective: best_row.objective,
         holdout_objective: best_row.objective,
         feasible: best_row.feasible,
-        summary: summary(
-            &calibration_result(&best_ctrl, best_row),
-            &calibration_result(&best_ctrl, best_row),
-        ),
+        summary: Summary::default(),
         baselines: Default::default(),
         calibration_sets: vec![],
     };
     let mut extra_episodes = 0;
     if search.calibration.is_some() {
         // a calibration has no controller to compare: the objective is the paper table's
+        let r = calibration_result(&best_ctrl, best_row);
+        best.summary = summary(&r, &r);
         best.calibration_sets = search.space.overrides(&best_row.values);
     } else {
         let mut ctrls = vec![best_ctrl];
