@@ -76,3 +76,42 @@ fn hammer_blows_are_rejected_to_within_a_micrometre() {
         assert!(r.is_some_and(|t| t < 1.5), "{m:?}");
     }
 }
+
+/// The paper's "≈ 40 N" is the peak of A·ΔP during the blow; hammer.toml's input pulses are
+/// sized so that this measured force is 30-50 N and the load visibly moves (Fig. 16).
+#[test]
+fn hammer_blows_peak_near_40_n_of_hydraulic_force() {
+    let e = ehatune_tests::load("paper/hammer.toml", &[]);
+    let (r, s) = ehatune_tuner::simulate::simulate(&e, true);
+    let blows = ehatune_tuner::paper::measure_blows(
+        &s,
+        &e.event_times(),
+        &r.metrics.recovery_times_s,
+        e.config.plant.area,
+    );
+    assert_eq!(blows.len(), 3);
+    for b in &blows {
+        assert!(
+            (30.0..=50.0).contains(&b.peak_hydraulic_force_n),
+            "A·ΔP peak {b:?}"
+        );
+        // the column lets 40 N move the load about 40 / 1.76 ≈ 23 µm
+        assert!(
+            (10e-6..=40e-6).contains(&b.peak_displacement_m),
+            "displacement {b:?}"
+        );
+    }
+    // the literal reading (a 40 N input pulse of 10 ms) gives much less hydraulic force
+    let e = ehatune_tests::load(
+        "paper/hammer.toml",
+        &["disturbance.force.impulses=[{ time_s = 0.5, peak = 40.0, duration_s = 0.01 }]"],
+    );
+    let (r, s) = ehatune_tuner::simulate::simulate(&e, true);
+    let weak = ehatune_tuner::paper::measure_blows(
+        &s,
+        &e.event_times(),
+        &r.metrics.recovery_times_s,
+        e.config.plant.area,
+    );
+    assert!(weak[0].peak_hydraulic_force_n < 30.0, "{weak:?}");
+}

@@ -21,6 +21,11 @@
 //!   of `cycle_min_amplitude_m`) back from its running extreme. A limit cycle is at least
 //!   `min_reversals` reversals; its amplitude is the peak-to-peak of the reading in the window
 //!   and its period twice the mean time between reversals. One-count flicker never counts.
+//!   After a disturbance event, from the first sample outside the band until the reading has
+//!   been back within it for `rebound_hold_s`, samples are not searched: the rebound of a hammer blow is a transient
+//!   (the recovery time measures it), not a self-sustained cycle. A cycle that never comes
+//!   within the band after an event is therefore not flagged as a cycle; its recovery time is
+//!   `None` instead.
 
 use ehatune_sim::episode::{Observer, Sample};
 use serde::{Deserialize, Serialize};
@@ -39,6 +44,11 @@ pub struct MetricsConfig {
     pub min_reversals: u32,
     /// Smallest reversal with an ideal encoder, m. Default 2e-6.
     pub cycle_min_amplitude_m: f64,
+    /// After a disturbance event drives the reading out of the band, how long it must stay
+    /// back within the band before the limit-cycle search resumes, s. Default 0.05: longer
+    /// than the oil column's rebound ringing (≈ 20 ms period), far shorter than stick-slip
+    /// hunting (seconds).
+    pub rebound_hold_s: f64,
 }
 
 impl Default for MetricsConfig {
@@ -49,6 +59,7 @@ impl Default for MetricsConfig {
             cycle_window_s: None,
             min_reversals: 3,
             cycle_min_amplitude_m: 2e-6,
+            rebound_hold_s: 0.05,
         }
     }
 }
@@ -139,6 +150,14 @@ pub struct MetricsAccumulator {
     reversals: u32,
     first_rev: f64,
     last_rev: f64,
+    /// Index of the next event not yet reached.
+    next_event: usize,
+    /// An event happened and the reading has not left the band since.
+    armed: bool,
+    /// The reading left the band after an event and is not back yet.
+    recovering: bool,
+    /// While recovering, since when the reading has been within the band.
+    back_since: Option<f64>,
 }
 
 impl MetricsAccumulator {
@@ -196,6 +215,10 @@ impl MetricsAccumulator {
             reversals: 0,
             first_rev: 0.0,
             last_rev: 0.0,
+            next_event: 0,
+            armed: false,
+            recovering: false,
+            back_since: None,
         }
     }
 
@@ -327,6 +350,28 @@ impl Observer for MetricsAccumulator {
                 self.ev_end_outside[j] = outside;
             }
         }
+        while self.next_event < self.n_events && t >= self.events[self.next_event] {
+            self.next_event += 1;
+            self.armed = true;
+        }
+        if self.armed && outside {
+            self.armed = false;
+            self.recovering = true;
+        }
+        if self.recovering {
+            if outside {
+                self.back_since = None;
+                return;
+            }
+            let since = *self.back_since.get_or_insert(t);
+            if t - since < self.cfg.rebound_hold_s - 1e-12 {
+                return;
+            }
+            // back within the band for good: the search restarts its direction from here
+            self.recovering = false;
+            self.back_since = None;
+            self.dir = 0;
+        }
         if t >= self.cycle_start() - 1e-12 {
             let x = s.x_meas_m;
             self.win_min = self.win_min.min(x);
@@ -431,6 +476,46 @@ mod tests {
         assert!(!m.limit_cycle, "{m:?}");
         let s = m.settling_time_s.unwrap();
         assert!(s > 0.5 && s < 2.0, "{s}");
+    }
+
+    /// A hammer blow's rebound in the cycle window: 20 µm ringing at 50 Hz that decays in
+    /// ≈ 30 ms after an event at 7 s. It reverses many times, but it is the recovery
+    /// transient, not a cycle; without the event the same trace counts as one.
+    #[test]
+    fn rebound_after_a_disturbance_event_is_no_limit_cycle() {
+        let ring = |t: f64| {
+            if t < 7.0 {
+                0.0
+            } else {
+                let tau = t - 7.0;
+                20e-6 * (-tau / 0.01).exp() * (std::f64::consts::TAU * 50.0 * tau).sin()
+            }
+        };
+        let m = feed(10.0, |_| 0.0, ring, &[7.0]);
+        assert!(!m.limit_cycle, "{m:?}");
+        assert_eq!(m.limit_cycle_amplitude_m, 0.0, "{m:?}");
+        let r = m.recovery_times_s[0].unwrap();
+        assert!(r > 0.01 && r < 0.1, "{m:?}");
+        let without_event = feed(10.0, |_| 0.0, ring, &[]);
+        assert!(without_event.limit_cycle, "{without_event:?}");
+    }
+
+    /// A cycle that starts after a disturbance and keeps passing through the band is found.
+    #[test]
+    fn cycle_after_a_disturbance_event_is_still_found() {
+        let x = |t: f64| {
+            if t < 3.0 {
+                0.0
+            } else {
+                3e-6 * (std::f64::consts::TAU * (t - 3.0) / 0.8).sin()
+            }
+        };
+        let m = feed(10.0, |_| 0.0, x, &[3.0]);
+        assert!(m.limit_cycle, "{m:?}");
+        assert!(
+            (m.limit_cycle_period_s.unwrap() - 0.8).abs() < 0.01,
+            "{m:?}"
+        );
     }
 
     #[test]

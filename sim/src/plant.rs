@@ -15,7 +15,9 @@
 //!    and the rail factor and relief valve are unaffected (then it is as exact as substeps);
 //! 3. otherwise `numerics.substeps` substeps, each either a stuck step (with breakaway check) or
 //!    a sliding step (friction held, then a stop check: a sign change of v, or |v| below the
-//!    capture velocity, with the applied force below the static level, sticks the load).
+//!    capture velocity, with the applied force below the static level, sticks the load);
+//!    in a sample over which a half-sine impulse acts, `numerics.impulse_substeps` substeps
+//!    instead (a 1-2 ms hammer blow changes the force within the sample).
 //!
 //! LuGre has no stick phase; it runs `numerics.lugre_substeps` sliding substeps with the bristle
 //! state advanced exactly for the velocity at the start of each.
@@ -35,6 +37,9 @@ use crate::signal::Signal;
 pub struct Numerics {
     /// Substeps per controller sample while sliding or near breakaway. Default 10 (0.1 ms).
     pub substeps: u32,
+    /// Substeps per sample over which a half-sine impulse (a hammer blow) acts. Default 100
+    /// (10 µs): a 1-2 ms blow then has 100-200 substeps.
+    pub impulse_substeps: u32,
     /// Substeps per sample for the LuGre model. Default 100 (10 µs).
     pub lugre_substeps: u32,
     /// |x| beyond which an episode counts as diverged, m. Default 0.17 (the encoder's travel).
@@ -48,6 +53,7 @@ impl Default for Numerics {
     fn default() -> Self {
         Self {
             substeps: 10,
+            impulse_substeps: 100,
             lugre_substeps: 100,
             travel_limit: 0.17,
             whole_sample_slide: true,
@@ -63,6 +69,13 @@ impl Numerics {
                 "numerics.substeps",
                 self.substeps,
                 "must be 1..=10000",
+            ));
+        }
+        if !(1..=100_000).contains(&self.impulse_substeps) {
+            return Err(SimError::invalid(
+                "numerics.impulse_substeps",
+                self.impulse_substeps,
+                "must be 1..=100000",
             ));
         }
         if !(1..=100_000).contains(&self.lugre_substeps) {
@@ -116,6 +129,9 @@ pub struct Plant {
     fine: Option<Discrete<5, 3>>,
     stick_sample: Discrete<3, 2>,
     stick_sub: Discrete<3, 2>,
+    /// Sliding and stuck substeps of `numerics.impulse_substeps` per sample.
+    slip_impulse: Discrete<5, 3>,
+    stick_impulse: Discrete<3, 2>,
 }
 
 /// Continuous matrices (A, B) of the sliding plant with inputs `[u, Q_dis, F]`, and of the
@@ -159,6 +175,7 @@ impl Plant {
     ) -> Self {
         let (a, b, beta) = continuous_matrices(params, friction.viscous);
         let h = ts / numerics.substeps as f64;
+        let hi = ts / numerics.impulse_substeps.max(numerics.substeps) as f64;
         let a3 = a.view((0, 0), (3, 3)).into_owned();
         let b3 = b.view((0, 0), (3, 2)).into_owned();
         let fine = (friction.model == FrictionModel::Lugre)
@@ -174,6 +191,8 @@ impl Plant {
             fine,
             stick_sample: Discrete::new(&a3, &b3, ts),
             stick_sub: Discrete::new(&a3, &b3, h),
+            slip_impulse: Discrete::new(&a, &b, hi),
+            stick_impulse: Discrete::new(&a3, &b3, hi),
         }
     }
 
@@ -241,10 +260,20 @@ impl Plant {
         {
             return;
         }
-        let h = self.ts / self.numerics.substeps as f64;
-        for j in 0..self.numerics.substeps {
+        // a blow changes the force within the sample: finer substeps there
+        let (n, slip, stick) = if force.impulse_on(t0, t1) || flow.impulse_on(t0, t1) {
+            (
+                self.numerics.impulse_substeps.max(self.numerics.substeps),
+                &self.slip_impulse,
+                &self.stick_impulse,
+            )
+        } else {
+            (self.numerics.substeps, &self.slip, &self.stick_sub)
+        };
+        let h = self.ts / n as f64;
+        for j in 0..n {
             let tm = t0 + (j as f64 + 0.5) * h;
-            self.substep(st, u, flow.value(tm), force.value(tm), h);
+            self.substep(st, u, flow.value(tm), force.value(tm), h, slip, stick);
         }
     }
 
@@ -327,17 +356,27 @@ impl Plant {
     }
 
     #[inline]
-    fn substep(&self, st: &mut PlantState, u: f64, q: f64, f: f64, h: f64) {
+    #[allow(clippy::too_many_arguments)]
+    fn substep(
+        &self,
+        st: &mut PlantState,
+        u: f64,
+        q: f64,
+        f: f64,
+        h: f64,
+        slip: &Discrete<5, 3>,
+        stick: &Discrete<3, 2>,
+    ) {
         let fp = &self.friction;
         let area = self.params.area;
         if fp.model == FrictionModel::None {
-            st.s = self.slip.apply(&st.s, &[u, q, f]);
+            st.s = slip.apply(&st.s, &[u, q, f]);
             st.s[idx::DP] = self.relieve(st.s[idx::DP]);
             st.f_friction_n = 0.0;
             return;
         }
         if st.friction.stuck {
-            let mut s3 = self.stick_sub.apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+            let mut s3 = stick.apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
             s3[2] = self.relieve(s3[2]);
             st.s[..3].copy_from_slice(&s3);
             st.friction.dwell_s += h;
@@ -358,7 +397,7 @@ impl Plant {
         let sgn = if v0 != 0.0 { v0.signum() } else { fa0.signum() };
         let level = friction::slip_level(fp, &st.friction, v0) * fp.factor_at(x0);
         let ff = sgn * level;
-        let mut s = self.slip.apply(&st.s, &[u, q, f - ff]);
+        let mut s = slip.apply(&st.s, &[u, q, f - ff]);
         s[idx::DP] = self.relieve(s[idx::DP]);
         if fp.model == FrictionModel::DwellSlip {
             st.friction.excess_n *= (-(s[idx::X] - x0).abs() / fp.slip_distance).exp();

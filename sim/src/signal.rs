@@ -185,6 +185,14 @@ impl Signal {
             && table_constant_on(&self.table, t0, t1)
     }
 
+    /// Whether a half-sine impulse acts somewhere on `[t0, t1)`.
+    #[inline]
+    pub fn impulse_on(&self, t0: f64, t1: f64) -> bool {
+        self.impulses
+            .iter()
+            .any(|p| p.peak != 0.0 && p.time_s < t1 && p.time_s + p.duration_s > t0)
+    }
+
     /// Times at which the signal changes abruptly (steps, impulse starts), sorted.
     pub fn event_times(&self) -> Vec<f64> {
         let mut t: Vec<f64> = self

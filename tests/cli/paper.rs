@@ -27,7 +27,9 @@ fn paper_table_rows_pass_and_the_report_renders() {
             assert!(
                 r["ehatune"]
                     .as_str()
-                    .is_some_and(|s| s.contains("back within 1 µm after") && !s.contains("never")),
+                    .is_some_and(|s| s.contains("A·ΔP peaks")
+                        && s.contains("back within 1 µm after")
+                        && !s.contains("never")),
                 "{r}"
             );
         } else {
@@ -58,6 +60,34 @@ fn paper_table_rows_pass_and_the_report_renders() {
         );
     }
     assert!(md.contains("13 of 14 rows pass"));
+    // the hammer study: every blow shape at three friction levels, each recovered, none in
+    // the paper's ≈ 1 s (the documented miss)
+    let study = v["hammer_study"].as_array().expect("hammer_study");
+    assert_eq!(study.len(), 27);
+    let (mut near_40, mut in_band) = (0, 0);
+    for case in study {
+        for b in case["blows"].as_array().expect("blows") {
+            let f = b["peak_hydraulic_force_n"].as_f64().expect("force");
+            let t = b["recovery_s"].as_f64().expect("recovered");
+            assert!(t < 1.5, "{case}");
+            if (30.0..=50.0).contains(&f) {
+                near_40 += 1;
+            }
+            if (0.5..=1.5).contains(&t) {
+                in_band += 1;
+            }
+        }
+    }
+    assert!(near_40 >= 9, "{near_40} blows near 40 N");
+    // the documented miss: only a few blows of 81 take the paper's ≈ 1 s
+    assert!(
+        in_band <= 8,
+        "{in_band} of 81 blows in 0.5-1.5 s: update the note"
+    );
+    assert!(md.contains("## The hammer row (Fig. 16)"));
+    assert!(md.contains("](hammer-study.svg)"));
+    let svg = std::fs::read_to_string(out_dir.join("hammer-study.svg")).expect("svg");
+    assert!(svg.contains("A·ΔP") && svg.contains("(s)"));
     for case in ["friction ±20 %", "bulk modulus ±30 %", "40 kg load"] {
         assert!(md.contains(case), "robustness row {case}");
     }

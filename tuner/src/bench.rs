@@ -144,7 +144,7 @@ pub fn bench(n: usize, s: usize, duration: f64, accuracy: bool) -> anyhow::Resul
         let text = workload_text(
             s,
             duration,
-            "[numerics]\nsubsteps = 100\nwhole_sample_slide = false\n",
+            "[numerics]\nsubsteps = 100\nimpulse_substeps = 1000\nwhole_sample_slide = false\n",
         );
         let rexp = Experiment::from_str(&text, Path::new("bench-reference.toml"), &[])?;
         let rsc = draw_set(&rexp, 1, s)?;

@@ -394,6 +394,13 @@ fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
             "must be > 0",
         ));
     }
+    if !(m.rebound_hold_s.is_finite() && m.rebound_hold_s >= 0.0) {
+        return Err(SimError::invalid(
+            "metrics.rebound_hold_s",
+            m.rebound_hold_s,
+            "must be a finite number >= 0",
+        ));
+    }
     Ok(())
 }
 

@@ -45,6 +45,77 @@ pub struct PaperResult {
     /// The headline numbers as values: P 585 rise and tail error, NL-I K_i = 500 and NL-P
     /// on-target times, mean hammer recovery (unrecovered = 2 s).
     pub headline: std::collections::BTreeMap<String, f64>,
+    /// The blows of `hammer.toml` as measured.
+    pub hammer_blows: Vec<Blow>,
+    /// The hammer row over blow shapes and friction (report runs only; empty otherwise).
+    pub hammer_study: Vec<HammerCase>,
+}
+
+/// One hammer blow, measured as the paper measured it: the peak change of the hydraulic force
+/// A·ΔP from its value just before the blow, and the largest |position − target|, both within
+/// 100 ms of the blow (or up to the next one); and the time back within the band.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Blow {
+    /// When the blow starts, s.
+    pub time_s: f64,
+    /// Peak |A·ΔP − A·ΔP before the blow|, N.
+    pub peak_hydraulic_force_n: f64,
+    /// Peak |x − x_d| (true position), m.
+    pub peak_displacement_m: f64,
+    /// Time from the blow until the reading is back within the band for good (to the next
+    /// blow or the end), s; `None` if it is not.
+    pub recovery_s: Option<f64>,
+}
+
+/// Measures each disturbance event of an episode as a hammer blow (see [`Blow`]).
+/// `recovery` is the metrics' per-event recovery time, in the same order as `events`.
+pub fn measure_blows(
+    samples: &[Sample],
+    events: &[f64],
+    recovery: &[Option<f64>],
+    area_m2: f64,
+) -> Vec<Blow> {
+    events
+        .iter()
+        .enumerate()
+        .map(|(j, &t0)| {
+            let t1 = events
+                .get(j + 1)
+                .copied()
+                .unwrap_or(f64::INFINITY)
+                .min(t0 + 0.1);
+            let base = samples
+                .iter()
+                .take_while(|x| x.t_s <= t0 + 1e-12)
+                .last()
+                .map_or(0.0, |x| x.dp_pa);
+            let window = samples.iter().filter(|x| x.t_s > t0 && x.t_s <= t1);
+            let (mut f, mut d) = (0.0_f64, 0.0_f64);
+            for x in window {
+                f = f.max(((x.dp_pa - base) * area_m2).abs());
+                d = d.max((x.x_m - x.x_ref_m).abs());
+            }
+            Blow {
+                time_s: t0,
+                peak_hydraulic_force_n: f,
+                peak_displacement_m: d,
+                recovery_s: recovery.get(j).copied().flatten(),
+            }
+        })
+        .collect()
+}
+
+/// One blow shape and friction level of the hammer study.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HammerCase {
+    /// Half-sine input force peak, N.
+    pub input_peak_n: f64,
+    /// Half-sine duration, s.
+    pub input_duration_s: f64,
+    /// Factor on the static and Coulomb friction levels.
+    pub friction_scale: f64,
+    /// The three blows.
+    pub blows: Vec<Blow>,
 }
 
 /// The calibration objective of a paper run: one per failing row, plus a tenth of the
@@ -98,6 +169,63 @@ impl Runner {
         let (r, s) = simulate(&self.load(file, sets)?, true);
         Ok((r.metrics, s))
     }
+
+    /// `hammer.toml` with `sets`, its blows measured.
+    fn hammer(&self, sets: &[&str]) -> anyhow::Result<(Vec<Blow>, Vec<Sample>)> {
+        let e = self.load("hammer.toml", sets)?;
+        let (r, s) = simulate(&e, true);
+        let blows = measure_blows(
+            &s,
+            &e.event_times(),
+            &r.metrics.recovery_times_s,
+            e.config.plant.area,
+        );
+        Ok((blows, s))
+    }
+}
+
+/// Blow input shapes of the hammer study: (peak N, duration s).
+const HAMMER_SHAPES: [(f64, f64); 9] = [
+    (40.0, 0.010),
+    (100.0, 0.003),
+    (150.0, 0.003),
+    (150.0, 0.002),
+    (200.0, 0.002),
+    (300.0, 0.002),
+    (300.0, 0.001),
+    (400.0, 0.001),
+    (600.0, 0.001),
+];
+
+/// Runs the hammer experiment for every blow shape of [`HAMMER_SHAPES`] at 0.8, 1 and 1.2
+/// times the static and Coulomb friction levels (blow times as in the file).
+fn hammer_study(r: &Runner) -> anyhow::Result<Vec<HammerCase>> {
+    let e = r.load("hammer.toml", &[])?;
+    let times = e.event_times();
+    let (fs, fc) = (e.config.friction.static_level, e.config.friction.coulomb);
+    let mut out = vec![];
+    for scale in [0.8, 1.0, 1.2] {
+        for (peak, dur) in HAMMER_SHAPES {
+            let imp: Vec<String> = times
+                .iter()
+                .map(|t| format!("{{ time_s = {t}, peak = {peak}, duration_s = {dur} }}"))
+                .collect();
+            let sets = [
+                format!("disturbance.force.impulses=[{}]", imp.join(", ")),
+                format!("friction.static={}", fs * scale),
+                format!("friction.coulomb={}", fc * scale),
+            ];
+            let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+            let (blows, _) = r.hammer(&sets)?;
+            out.push(HammerCase {
+                input_peak_n: peak,
+                input_duration_s: dur,
+                friction_scale: scale,
+                blows,
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// Zoomed lines: true position and encoder reading minus `target`, in µm.
@@ -328,21 +456,25 @@ pub fn reproduce_paper(
         "8 of 8",
         on_target == 8,
     ));
-    let (mh, sh) = r.run("hammer.toml", &[])?;
-    let rec: Vec<String> = mh.recovery_times_s.iter().map(|t| secs(*t)).collect();
-    let all_back = mh.recovery_times_s.iter().all(|t| t.is_some());
+    let (hammer_blows, sh) = r.hammer(&[])?;
+    let list =
+        |f: &dyn Fn(&Blow) -> String| hammer_blows.iter().map(f).collect::<Vec<_>>().join(", ");
     rows.push(row(
         "three ≈ 40 N hammer impulses at x_d = 0",
         "Fig. 16",
         "back within 1 µm in ≈ 1 s",
-        format!("back within 1 µm after {}", rec.join(", ")),
-        "each 0.5-1.5 s",
-        all_back
-            && mh
-                .recovery_times_s
-                .iter()
-                .flatten()
-                .all(|t| (0.5..=1.5).contains(t)),
+        format!(
+            "A·ΔP peaks {} N, load moved {} µm; back within 1 µm after {}",
+            list(&|b| format!("{:.0}", b.peak_hydraulic_force_n)),
+            list(&|b| format!("{:.0}", b.peak_displacement_m * 1e6)),
+            list(&|b| secs(b.recovery_s))
+        ),
+        "A·ΔP 30-50 N; each back in 0.5-1.5 s",
+        !hammer_blows.is_empty()
+            && hammer_blows.iter().all(|b| {
+                (30.0..=50.0).contains(&b.peak_hydraulic_force_n)
+                    && b.recovery_s.is_some_and(|t| (0.5..=1.5).contains(&t))
+            }),
     ));
 
     headline.insert(
@@ -358,18 +490,19 @@ pub fn reproduce_paper(
         "nl_p_on_target_s".to_owned(),
         mn.settling_time_s.unwrap_or(3.0),
     );
-    let rec_mean = mh
-        .recovery_times_s
+    let rec_mean = hammer_blows
         .iter()
-        .map(|t| t.unwrap_or(2.0))
+        .map(|b| b.recovery_s.unwrap_or(2.0))
         .sum::<f64>()
-        / mh.recovery_times_s.len().max(1) as f64;
+        / hammer_blows.len().max(1) as f64;
     headline.insert("hammer_recovery_mean_s".to_owned(), rec_mean);
     let Some(out) = out else {
         return Ok(PaperResult {
             rows,
             robustness: vec![],
             headline,
+            hammer_blows,
+            hammer_study: vec![],
         });
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -485,11 +618,11 @@ pub fn reproduce_paper(
     )?;
     plots::lines(
         &out.join("fig16.svg"),
-        "Fig. 16: three 40 N hammer blows at x_d = 0, nonlinear proportional",
+        "Fig. 16: three hammer blows (A·ΔP ≈ 40 N) at x_d = 0, nonlinear proportional",
         "time (s)",
         "position (µm)",
         &zoom("NL-P", &sh, 2, 6.0),
-        Some((-20.0, 20.0)),
+        Some((-10.0, 30.0)),
         &vec![(1.0, "+1 µm".into()), (-1.0, "−1 µm".into())],
         false,
     )?;
@@ -592,6 +725,43 @@ pub fn reproduce_paper(
         robustness.push((case.to_owned(), frac, t.get(t.len() / 2).copied()));
     }
 
+    // the hammer row over blow shapes and friction
+    let hammer_study = hammer_study(&r)?;
+    let series: Vec<plots::PointSeries> = [0.8, 1.0, 1.2]
+        .iter()
+        .enumerate()
+        .map(|(i, scale)| {
+            let pts = hammer_study
+                .iter()
+                .filter(|c| c.friction_scale == *scale)
+                .flat_map(|c| c.blows.iter())
+                .map(|b| (b.peak_hydraulic_force_n, b.recovery_s.unwrap_or(2.0)))
+                .collect();
+            (format!("friction × {scale}"), pts, i + 1)
+        })
+        .collect();
+    plots::points(
+        &out.join("hammer-study.svg"),
+        "Hammer blows: recovery against the measured hydraulic force",
+        "peak A·ΔP during the blow (N)",
+        "back within 1 µm after (s)",
+        &series,
+        &[("paper, Fig. 16 (≈ 40 N, ≈ 1 s)".into(), (40.0, 1.0), 0)],
+        Some((0.5, 1.5, "tolerance 0.5-1.5 s".into())),
+        true,
+    )?;
+    let near: Vec<&Blow> = hammer_study
+        .iter()
+        .flat_map(|c| c.blows.iter())
+        .filter(|b| (30.0..=50.0).contains(&b.peak_hydraulic_force_n))
+        .collect();
+    let all_blows: Vec<&Blow> = hammer_study.iter().flat_map(|c| c.blows.iter()).collect();
+    let longest = |v: &[&Blow]| {
+        v.iter()
+            .map(|b| b.recovery_s.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max)
+    };
+
     // report
     let pass = rows.iter().filter(|r| r.pass).count();
     let mut md = String::new();
@@ -638,7 +808,7 @@ pub fn reproduce_paper(
         ("fig15.svg", "Fig. 15: eight successive 1 µm steps."),
         (
             "fig16.svg",
-            "Fig. 16: three 40 N hammer blows while holding x_d = 0.",
+            "Fig. 16: three hammer blows (A·ΔP peaks ≈ 40 N) while holding x_d = 0.",
         ),
     ] {
         let _ = writeln!(md, "![{cap}]({f})\n\n*{cap}*\n");
@@ -654,16 +824,112 @@ pub fn reproduce_paper(
     for (case, frac, med) in &robustness {
         let _ = writeln!(md, "| {case} | {:.0} % | {} |", frac * 100.0, secs(*med));
     }
+    let _ = writeln!(md, "\n## The hammer row (Fig. 16)\n");
+    let in_band = all_blows
+        .iter()
+        .filter(|b| b.recovery_s.is_some_and(|t| (0.5..=1.5).contains(&t)))
+        .count();
+    let _ = writeln!(md, "The paper calculated its \"≈ 40 N\" from the actuator area and the differential pressure during the impulse, i.e. the peak of A·ΔP; `hammer.toml` sizes its blows (200 N half-sines over 2 ms) so that A·ΔP peaks near 40 N (a 40 N, 10 ms input pulse gives only 9-16 N). To show that the miss does not hang on that choice, the same experiment ran with {} blow shapes (input peak 40-600 N, 1-10 ms) at 0.8, 1 and 1.2 × the static and Coulomb friction: {} blows, of which {} had A·ΔP peaks of 30-50 N. Longest recovery within 1 µm: {} over those, {} over all; {} of {} blows took 0.5-1.5 s (paper ≈ 1 s).\n\nWhy: recovery depends on where the rebound leaves the load. The oil column (2βA²/V0 ≈ 1.76 N/µm) throws the load back within ≈ 10 ms and friction stops it within roughly ± (sliding friction)/1.76 N/µm ≈ ± 6-13 µm of the target. Inside ±5 µm the 3585 V/m gain breaks it free in well under 0.1 s; at 5 µm or more the 585 V/m gain builds force slowly (≈ 50 N/s at 5 µm), so the few slow recoveries are blows that leave the load stuck just outside the switched zone. The paper's ≈ 1 s after each of three blows would need that every time.\n", HAMMER_SHAPES.len(), all_blows.len(), near.len(), secs(Some(longest(&near))), secs(Some(longest(&all_blows))), in_band, all_blows.len());
+    let _ = writeln!(md, "![hammer-study.svg](hammer-study.svg)\n\n*Every blow of the study: recovery against the measured A·ΔP peak (unrecovered drawn at 2 s).*\n");
+    let _ = writeln!(
+        md,
+        "| input blow | friction × 0.8 | friction × 1 | friction × 1.2 |\n|---|---|---|---|"
+    );
+    for (peak, dur) in HAMMER_SHAPES {
+        let mut cells = vec![format!("{peak:.0} N, {:.0} ms", dur * 1e3)];
+        for scale in [0.8, 1.0, 1.2] {
+            let case = hammer_study.iter().find(|c| {
+                c.input_peak_n == peak && c.input_duration_s == dur && c.friction_scale == scale
+            });
+            cells.push(case.map_or_else(String::new, |c| {
+                format!(
+                    "A·ΔP {} N; back after {} s",
+                    c.blows
+                        .iter()
+                        .map(|b| format!("{:.0}", b.peak_hydraulic_force_n))
+                        .collect::<Vec<_>>()
+                        .join("/"),
+                    c.blows
+                        .iter()
+                        .map(|b| b.recovery_s.map_or("never".into(), |t| format!("{t:.2}")))
+                        .collect::<Vec<_>>()
+                        .join("/")
+                )
+            }));
+        }
+        let _ = writeln!(md, "| {} |", cells.join(" | "));
+    }
     std::fs::write(out.join("report.md"), md)
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
     let res = PaperResult {
         rows,
         robustness,
         headline,
+        hammer_blows,
+        hammer_study,
     };
     std::fs::write(
         out.join("paper.json"),
         serde_json::to_string_pretty(&res)? + "\n",
     )?;
     Ok(res)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t_s: f64, x_m: f64, dp_pa: f64) -> Sample {
+        Sample {
+            k: (t_s * 1e3).round() as usize,
+            t_s,
+            x_ref_m: 0.0,
+            x_m,
+            x_meas_m: x_m,
+            error_m: -x_m,
+            error_counts: 0,
+            v_m_s: 0.0,
+            dp_pa,
+            u_v: 0.0,
+            saturated: false,
+            w_p_rad_s: 0.0,
+            f_friction_n: 0.0,
+            f_dis_n: 0.0,
+            q_dis_m3_s: 0.0,
+            stuck: false,
+        }
+    }
+
+    #[test]
+    fn blows_are_measured_from_the_pressure_before_each_and_within_its_window() {
+        // 1 ms samples, ΔP 1e4 Pa at rest; blow 1 at 0.1 s adds a 6e4 Pa spike and moves the
+        // load 20 µm; blow 2 at 0.15 s takes ΔP 2e4 Pa down and the load 3 µm back
+        let area = 5e-4;
+        let mut s = vec![];
+        for k in 0..400 {
+            let t = k as f64 * 1e-3;
+            let (x, dp) = match k {
+                101..=104 => (20e-6, 7e4),
+                151..=152 => (-3e-6, -1e4),
+                300 => (50e-6, 9e5), // after blow 2's 100 ms window: not counted
+                _ => (0.0, 1e4),
+            };
+            s.push(sample(t, x, dp));
+        }
+        let b = measure_blows(&s, &[0.1, 0.15], &[Some(0.2), None], area);
+        assert_eq!(b.len(), 2);
+        // window of blow 1 ends at blow 2
+        assert!(
+            (b[0].peak_hydraulic_force_n - 6e4 * area).abs() < 1e-9,
+            "{b:?}"
+        );
+        assert!((b[0].peak_displacement_m - 20e-6).abs() < 1e-15);
+        assert_eq!(b[0].recovery_s, Some(0.2));
+        assert!(
+            (b[1].peak_hydraulic_force_n - 2e4 * area).abs() < 1e-9,
+            "{b:?}"
+        );
+        assert!((b[1].peak_displacement_m - 3e-6).abs() < 1e-15);
+        assert_eq!(b[1].recovery_s, None);
+    }
 }

@@ -352,3 +352,98 @@ pub fn scatter(
     root.present().map_err(|e| err(path, e))?;
     Ok(())
 }
+
+/// A labelled series of points: (legend label, points, colour index).
+pub type PointSeries = (String, Vec<(f64, f64)>, usize);
+
+/// A scatter of labelled point series (circles) with marked reference points (triangles,
+/// labelled in the legend) and a shaded horizontal band `(y_low, y_high, label)`.
+#[allow(clippy::too_many_arguments)]
+pub fn points(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[PointSeries],
+    marks: &[(String, (f64, f64), usize)],
+    band: Option<(f64, f64, String)>,
+    origin: bool,
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let mut all: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| s.1.iter().copied())
+        .chain(marks.iter().map(|m| m.1))
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    if let Some((lo, hi, _)) = &band {
+        all.push((all.first().map_or(0.0, |p| p.0), *lo));
+        all.push((all.first().map_or(0.0, |p| p.0), *hi));
+    }
+    if origin {
+        all.push((0.0, 0.0));
+    }
+    let span = |f: fn(&(f64, f64)) -> f64| {
+        let lo = all.iter().map(f).fold(f64::INFINITY, f64::min);
+        let hi = all.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+        if hi > lo {
+            (lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo))
+        } else if lo.is_finite() {
+            (lo - 1.0, lo + 1.0)
+        } else {
+            (0.0, 1.0)
+        }
+    };
+    let (x0, x1) = span(|p| p.0);
+    let (y0, y1) = span(|p| p.1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    if let Some((lo, hi, label)) = band {
+        let shade = RGBColor(255, 210, 120).mix(0.35);
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, lo), (x1, hi)],
+                shade.filled(),
+            )))
+            .map_err(|e| err(path, e))?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], shade.filled()));
+    }
+    for (label, pts, c) in series {
+        let col = COLORS[*c % COLORS.len()];
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Circle::new(*p, 4, col.mix(0.7).filled())),
+            )
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
+    }
+    for (label, p, c) in marks {
+        let col = COLORS[*c % COLORS.len()];
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(*p, 10, col.filled())))
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
