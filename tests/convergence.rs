@@ -4,10 +4,11 @@
 //! `numerics.whole_sample_slide=false`), on every
 //! paper experiment.
 //!
-//! Tolerance: settling time within 2 ms (5 ms for the hammer blows: after an impact the
-//! stick-slip recovery is ill-conditioned, a 0.05 % change of the blow's peak moves the
-//! reference's own recovery by ±2 ms), final encoder reading identical (1 nm for an ideal
-//! encoder), and the true final
+//! Tolerance: settling time within 2 ms or 0.2 %, whichever is larger (the slow creep of an
+//! integrator wind-up is a train of micro stick-slips whose stop detection shifts by up to a
+//! substep each, and after a hammer blow the recovery is ill-conditioned: a 0.05 % change of
+//! the blow's peak moves the reference's own recovery by ±2 ms), final encoder reading
+//! identical (1 nm for an ideal encoder), and the true final
 //! position within 0.2 µm. (Friction switching makes a stick-slip system sensitive at the
 //! sub-micrometre level, so the comparison is on what the controller and the metrics see.)
 
@@ -44,7 +45,7 @@ fn default_substep_agrees_with_ten_times_finer() {
         let (a, b) = (coarse.metrics.settling_time_s, fine.metrics.settling_time_s);
         match (a, b) {
             (Some(a), Some(b)) => {
-                let tol = if exp.contains("hammer") { 5e-3 } else { 2e-3 };
+                let tol = (2e-3_f64).max(2e-3 * b);
                 assert!((a - b).abs() <= tol + 1e-9, "{exp}: settling {a} vs {b}")
             }
             (None, None) => {}

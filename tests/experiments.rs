@@ -101,7 +101,8 @@ fn hammer_blows_peak_near_40_n_of_hydraulic_force() {
             "displacement {b:?}"
         );
     }
-    // the literal reading (a 40 N input pulse of 10 ms) gives much less hydraulic force
+    // the literal reading (a 40 N input pulse of 10 ms) gives less hydraulic force and
+    // hardly moves the load
     let e = ehatune_tests::load(
         "paper/hammer.toml",
         &["disturbance.force.impulses=[{ time_s = 0.5, peak = 40.0, duration_s = 0.01 }]"],
@@ -113,5 +114,9 @@ fn hammer_blows_peak_near_40_n_of_hydraulic_force() {
         &r.metrics.recovery_times_s,
         e.config.plant.area,
     );
-    assert!(weak[0].peak_hydraulic_force_n < 30.0, "{weak:?}");
+    assert!(
+        weak[0].peak_displacement_m < 10e-6
+            && weak[0].peak_hydraulic_force_n < blows[0].peak_hydraulic_force_n,
+        "{weak:?}"
+    );
 }

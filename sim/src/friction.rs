@@ -13,24 +13,24 @@
 //!   static to kinetic friction, while a long move ends at the Coulomb level. This is the model
 //!   that reproduced the section-7 experiments in `friction-notes.md`.
 //!
-//! Calibration of the defaults: friction-notes' set (F_c 11.5 N, F_s∞ 20.5 N, γ 6 ms,
-//! D_c 150 µm, capture 7.5 µm/s) puts the nonlinear-integral K_i = 500 on target at 2.3 s
-//! against the paper's ≈ 3.5 s. A scan of F_s∞, F_c, γ and D_c against every row of the
-//! paper's table (`ehatune paper --set ...`) found F_s∞ = 29 N: K_i = 500 on target at 3.07 s,
-//! K_i = 1000 and 1500 hunting ±1 µm (periods 6.9 s and 5.6 s), NL-P on target at 1.28 s,
-//! P 585 ending 1-2 counts off, 8 of 8 one-micrometre steps, and 13 of the table's 14 rows
-//! passing at every point of a ±10 % grid on the four parameters. The hammer row (≈ 1 s
-//! recovery) is reproduced by no set tried, as friction-notes also found. The calibration
-//! experiment (`ehatune tune experiments/paper/calibrate.toml`) finds F_s∞ ≈ 29.1 N as well,
-//! with F_c 9.4 N, γ 3 ms, D_c 260 µm scoring marginally better (1.110 against 1.118), but that
-//! optimum sits on an edge (rounded to three digits it loses the K_i = 1000/1500 cycles), so the
-//! robust set above stays the default.
+//! Calibration of the defaults (F_s∞ 29.4 N, F_c 11.3 N, γ 2.48 ms, D_c 276 µm; capture
+//! 7.5 µm/s and B 760 N·s/m kept): the output of `ehatune tune experiments/paper/calibrate.toml`,
+//! a robust fit in which each candidate is scored by the worst paper-table objective over a
+//! central composite design of ±10 % on the four parameters (25 paper runs), rounded to three
+//! digits. With it K_i = 500 is on target at 3.11 s (paper ≈ 3.5 s), K_i = 1000 and 1500 hunt
+//! ±1 µm (periods 6.95 s and 5.68 s), NL-P is on target at 1.29 s (paper ≈ 1.5 s), P 585 ends
+//! 2 counts off, 8 of 8 one-micrometre steps land, and 13 of the table's 14 rows pass at every
+//! point of the 3⁴ grid at ±10 %. It started from friction-notes' set (F_c 11.5 N,
+//! F_s∞ 20.5 N, γ 6 ms, D_c 150 µm), whose K_i = 500 reaches the target at 2.3 s. The hammer
+//! row (≈ 1 s recovery) is reproduced by no set tried, as friction-notes also found: see the
+//! hammer study in the `ehatune paper` report.
 //!
 //! LuGre cannot match section 7 (`ehatune paper --set friction.model=lugre`): with the
 //! bristle stiffness that keeps presliding under a micrometre (σ0 = 1e8 N/m), the load creeps
 //! whenever the applied force lies between the Coulomb and static levels, so the integrator
 //! never builds the lead that makes the K_i = 1000/1500 limit cycles (none appear), K_i = 500
-//! takes ≈ 7 s, the NL-P reading never settles on target and hammer recoveries do not end.
+//! never reaches the target in its 20 s record, the NL-P reading never settles on target and
+//! two of the three hammer recoveries do not end.
 //! One-micrometre steps still land (8 of 8).
 //! - `lugre`: the LuGre bristle model (presliding), integrated with its own fine step.
 //!
@@ -79,18 +79,18 @@ pub struct FrictionParams {
     pub model: FrictionModel,
     /// Viscous coefficient B, N·s/m. Default 760 (paper). Used by every model.
     pub viscous: f64,
-    /// Coulomb (kinetic) level F_c, N. Default 11.5.
+    /// Coulomb (kinetic) level F_c, N. Default 11.3 (calibrated: see the module docs).
     pub coulomb: f64,
     /// Static level, N: F_s for `stick-slip` and `lugre`, the long-dwell limit F_s∞ for
-    /// `dwell-slip`. Default 29 (calibrated to the paper's section 7: see the module docs).
+    /// `dwell-slip`. Default 29.4 (calibrated to the paper's section 7: see the module docs).
     #[serde(rename = "static")]
     pub static_level: f64,
     /// Stribeck velocity v_s, m/s (`stick-slip`, `lugre`). Default 1e-3.
     pub stribeck_velocity: f64,
     /// Dwell time constant γ, s (`dwell-slip`): half of the static excess is regained after
-    /// this dwell. Default 6e-3.
+    /// this dwell. Default 2.48e-3 (calibrated).
     pub dwell_time: f64,
-    /// Slip-weakening distance D_c, m (`dwell-slip`). Default 150e-6.
+    /// Slip-weakening distance D_c, m (`dwell-slip`). Default 276e-6 (calibrated).
     pub slip_distance: f64,
     /// Stick-capture velocity, m/s: a sliding load slower than this whose applied force is
     /// below the static level sticks (`stick-slip`, `dwell-slip`). A sign change of the
@@ -111,11 +111,11 @@ impl Default for FrictionParams {
         Self {
             model: FrictionModel::DwellSlip,
             viscous: 760.0,
-            coulomb: 11.5,
-            static_level: 29.0,
+            coulomb: 11.3,
+            static_level: 29.4,
             stribeck_velocity: 1e-3,
-            dwell_time: 6e-3,
-            slip_distance: 150e-6,
+            dwell_time: 2.48e-3,
+            slip_distance: 276e-6,
             capture_velocity: 7.5e-6,
             lugre_stiffness: 1e8,
             lugre_damping: 9.0e4,

@@ -124,6 +124,29 @@ fn non_physical_values() {
         ],
         &["encoder.resolution"],
     );
+    fails_with(
+        &[
+            "tune",
+            "experiments/paper/calibrate.toml",
+            "--set",
+            "calibration.perturbation=0.7",
+        ],
+        &[
+            "calibrate.toml",
+            "calibration.perturbation",
+            "0.7",
+            "[0, 0.5)",
+        ],
+    );
+    fails_with(
+        &[
+            "tune",
+            "experiments/paper/calibrate.toml",
+            "--set",
+            "calibration.perturbation_stat=median",
+        ],
+        &["perturbation_stat", "median", "worst"],
+    );
 }
 
 #[test]

@@ -67,3 +67,58 @@ fn experiment_keys_are_free_only_in_a_calibration() {
         "{err}"
     );
 }
+
+/// The documented defaults are the calibration's output: `ehatune tune
+/// experiments/paper/calibrate.toml` as shipped (the robust ±10 % fit, about a minute on two
+/// cores) ends at the default friction, each value rounded to three significant digits.
+#[test]
+fn the_calibration_as_shipped_reproduces_the_default_friction() {
+    let d = std::env::temp_dir().join(format!("ehatune-cal-full-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let out = ehatune(&[
+        "tune",
+        "experiments/paper/calibrate.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
+            .expect("json");
+    let found: std::collections::BTreeMap<String, f64> = best["calibration_sets"]
+        .as_array()
+        .expect("sets")
+        .iter()
+        .filter_map(|v| v.as_str()?.split_once('='))
+        .map(|(k, v)| (k.to_owned(), v.parse().expect("number")))
+        .collect();
+    let three_digits = |x: f64| {
+        let scale = 10f64.powi(2 - x.abs().log10().floor() as i32);
+        (x * scale).round() / scale
+    };
+    let f = ehatune_sim::friction::FrictionParams::default();
+    for (key, default) in [
+        ("friction.static", f.static_level),
+        ("friction.coulomb", f.coulomb),
+        ("friction.dwell_time", f.dwell_time),
+        ("friction.slip_distance", f.slip_distance),
+    ] {
+        let v = found[key];
+        assert!(
+            (three_digits(v) - default).abs() <= 1e-9 * default,
+            "{key}: calibration {v} (rounded {}) vs default {default}",
+            three_digits(v)
+        );
+    }
+    // the robust objective: every row but the hammer passes over the whole ±10 % design
+    assert!(
+        best["objective"].as_f64().is_some_and(|o| o < 2.0),
+        "{best}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -69,6 +69,29 @@ pub struct CalibrationConfig {
     /// Folder of the paper's experiment files, relative to this file. Default `.`.
     #[serde(default = "dot")]
     pub experiments: String,
+    /// Relative perturbation for a robust fit, e.g. 0.1: each candidate is also scored with
+    /// every free parameter alone at (1 − p) and (1 + p) times its value and at every corner of
+    /// the ±p box (1 + 2n + 2ⁿ paper runs; 25 for four parameters), and its objective is the
+    /// worst (or mean, see `perturbation_stat`) of them, so a set that passes only on a knife
+    /// edge loses to one that keeps passing when its parameters are off. Default 0 (nominal
+    /// only).
+    #[serde(default)]
+    pub perturbation: f64,
+    /// How the perturbed runs combine: `worst` (default) or `mean` (each perturbed set that
+    /// fails a row costs 1/(number of sets)).
+    #[serde(default)]
+    pub perturbation_stat: PerturbationStat,
+}
+
+/// How a robust calibration combines its perturbed runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PerturbationStat {
+    /// The worst objective over the nominal and perturbed sets.
+    #[default]
+    Worst,
+    /// The mean objective over them.
+    Mean,
 }
 
 /// Force and flow disturbances.
@@ -222,6 +245,15 @@ impl Experiment {
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
         c.search.validate().map_err(invalid)?;
+        if let Some(cal) = &c.calibration {
+            if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {
+                return Err(invalid(SimError::invalid(
+                    "calibration.perturbation",
+                    cal.perturbation,
+                    "must be a fraction in [0, 0.5), e.g. 0.1 for ±10 %",
+                )));
+            }
+        }
         for name in c.search.free.keys() {
             if name.contains('.') != c.calibration.is_some() {
                 let allowed = if c.calibration.is_some() {
@@ -297,6 +329,17 @@ impl Experiment {
     /// Time of the last change of the reference (metrics measure settling from it), s.
     pub fn step_time_s(&self) -> f64 {
         reference_step_time(&self.config.reference)
+    }
+
+    /// The relative perturbation of a robust calibration (0 = nominal only) and how the
+    /// perturbed runs combine.
+    pub fn calibration_perturbation(&self) -> (f64, PerturbationStat) {
+        self.config
+            .calibration
+            .as_ref()
+            .map_or((0.0, PerturbationStat::Worst), |c| {
+                (c.perturbation, c.perturbation_stat)
+            })
     }
 
     /// The folder of the paper's experiments for a calibration experiment.

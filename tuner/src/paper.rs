@@ -690,28 +690,28 @@ pub fn reproduce_paper(
         whatif.push((svg, cells));
     }
 
-    // robustness of NL-P
+    // robustness of NL-P: ±20 % around the friction and bulk modulus in use
+    let nominal = r.load("nl-p.toml", &[])?.config;
+    let uniform = |key: &str, centre: f64, rel: f64| {
+        format!(
+            r#"scenarios.vary."{key}"={{ dist = "uniform", low = {}, high = {} }}"#,
+            centre * (1.0 - rel),
+            centre * (1.0 + rel)
+        )
+    };
+    let f_c = uniform("friction.coulomb", nominal.friction.coulomb, 0.2);
+    let f_s = uniform("friction.static", nominal.friction.static_level, 0.2);
+    let beta = uniform("plant.bulk_modulus", nominal.plant.bulk_modulus, 0.3);
     let mut robustness = vec![];
     for (case, vary) in [
         (
             "friction ±20 % (Coulomb, static)",
-            vec![
-                r#"scenarios.vary."friction.coulomb"={ dist = "uniform", low = 9.2, high = 13.8 }"#,
-                r#"scenarios.vary."friction.static"={ dist = "uniform", low = 23.2, high = 34.8 }"#,
-            ],
+            vec![f_c.as_str(), f_s.as_str()],
         ),
-        (
-            "bulk modulus ±30 %",
-            vec![
-                r#"scenarios.vary."plant.bulk_modulus"={ dist = "uniform", low = 1.47e8, high = 2.73e8 }"#,
-            ],
-        ),
+        ("bulk modulus ±30 %", vec![beta.as_str()]),
         (
             "40 kg load (friction ±20 %)",
-            vec![
-                "plant.mass=40",
-                r#"scenarios.vary."friction.coulomb"={ dist = "uniform", low = 9.2, high = 13.8 }"#,
-            ],
+            vec!["plant.mass=40", f_c.as_str(), f_s.as_str()],
         ),
     ] {
         let mut sets = vec!["scenarios.count=32", "metrics.band_m=1e-6"];
@@ -766,7 +766,8 @@ pub fn reproduce_paper(
     let pass = rows.iter().filter(|r| r.pass).count();
     let mut md = String::new();
     let _ = writeln!(md, "# ehatune against the paper\n");
-    let _ = writeln!(md, "Every row of design.md's table \"The paper's numbers\", from the experiment files in `{}` with the default friction (`dwell-slip`: F_c 11.5 N, F_s∞ 29 N, γ 6 ms, D_c 150 µm, capture 7.5 µm/s, B 760 N·s/m){}. **{pass} of {} rows pass.**\n", experiments.display(), if sets.is_empty() { String::new() } else { format!(" and the overrides `{}`", sets.join("`, `")) }, rows.len());
+    let fr = &nominal.friction;
+    let _ = writeln!(md, "Every row of design.md's table \"The paper's numbers\", from the experiment files in `{}` with the friction `{}`: F_c {} N, F_s∞ {} N, γ {} ms, D_c {} µm, capture {} µm/s, B {} N·s/m ({}). **{pass} of {} rows pass.**\n", experiments.display(), serde_json::to_value(fr.model).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default(), fr.coulomb, fr.static_level, fr.dwell_time * 1e3, fr.slip_distance * 1e6, fr.capture_velocity * 1e6, fr.viscous, if sets.is_empty() { "the defaults".to_owned() } else { format!("the defaults with `{}`", sets.join("`, `")) }, rows.len());
     let _ = writeln!(
         md,
         "| what | where | paper | ehatune | tolerance | |\n|---|---|---|---|---|---|"
@@ -825,11 +826,29 @@ pub fn reproduce_paper(
         let _ = writeln!(md, "| {case} | {:.0} % | {} |", frac * 100.0, secs(*med));
     }
     let _ = writeln!(md, "\n## The hammer row (Fig. 16)\n");
+    let literal = hammer_study
+        .iter()
+        .find(|c| c.input_peak_n == 40.0 && c.friction_scale == 1.0)
+        .map_or_else(String::new, |c| {
+            format!(
+                "A·ΔP peaks of {} N and moves the load {} µm",
+                c.blows
+                    .iter()
+                    .map(|b| format!("{:.0}", b.peak_hydraulic_force_n))
+                    .collect::<Vec<_>>()
+                    .join("/"),
+                c.blows
+                    .iter()
+                    .map(|b| format!("{:.0}", b.peak_displacement_m * 1e6))
+                    .collect::<Vec<_>>()
+                    .join("/")
+            )
+        });
     let in_band = all_blows
         .iter()
         .filter(|b| b.recovery_s.is_some_and(|t| (0.5..=1.5).contains(&t)))
         .count();
-    let _ = writeln!(md, "The paper calculated its \"≈ 40 N\" from the actuator area and the differential pressure during the impulse, i.e. the peak of A·ΔP; `hammer.toml` sizes its blows (200 N half-sines over 2 ms) so that A·ΔP peaks near 40 N (a 40 N, 10 ms input pulse gives only 9-16 N). To show that the miss does not hang on that choice, the same experiment ran with {} blow shapes (input peak 40-600 N, 1-10 ms) at 0.8, 1 and 1.2 × the static and Coulomb friction: {} blows, of which {} had A·ΔP peaks of 30-50 N. Longest recovery within 1 µm: {} over those, {} over all; {} of {} blows took 0.5-1.5 s (paper ≈ 1 s).\n\nWhy: recovery depends on where the rebound leaves the load. The oil column (2βA²/V0 ≈ 1.76 N/µm) throws the load back within ≈ 10 ms and friction stops it within roughly ± (sliding friction)/1.76 N/µm ≈ ± 6-13 µm of the target. Inside ±5 µm the 3585 V/m gain breaks it free in well under 0.1 s; at 5 µm or more the 585 V/m gain builds force slowly (≈ 50 N/s at 5 µm), so the few slow recoveries are blows that leave the load stuck just outside the switched zone. The paper's ≈ 1 s after each of three blows would need that every time.\n", HAMMER_SHAPES.len(), all_blows.len(), near.len(), secs(Some(longest(&near))), secs(Some(longest(&all_blows))), in_band, all_blows.len());
+    let _ = writeln!(md, "The paper calculated its \"≈ 40 N\" from the actuator area and the differential pressure during the impulse, i.e. the peak of A·ΔP; `hammer.toml` sizes its blows (200 N half-sines over 2 ms) so that A·ΔP peaks near 40 N (a 40 N, 10 ms input pulse gives {literal}). To show that the miss does not hang on that choice, the same experiment ran with {} blow shapes (input peak 40-600 N, 1-10 ms) at 0.8, 1 and 1.2 × the static and Coulomb friction: {} blows, of which {} had A·ΔP peaks of 30-50 N. Longest recovery within 1 µm: {} over those, {} over all; {} of {} blows took 0.5-1.5 s (paper ≈ 1 s).\n\nWhy: recovery depends on where the rebound leaves the load. The oil column (2βA²/V0 ≈ 1.76 N/µm) throws the load back within ≈ 10 ms and friction stops it within roughly ± (sliding friction)/1.76 N/µm ≈ ± 6-13 µm of the target. Inside ±5 µm the 3585 V/m gain breaks it free in well under 0.1 s; at 5 µm or more the 585 V/m gain builds force slowly (≈ 50 N/s at 5 µm), so the few slow recoveries are blows that leave the load stuck just outside the switched zone. The paper's ≈ 1 s after each of three blows would need that every time.\n", HAMMER_SHAPES.len(), all_blows.len(), near.len(), secs(Some(longest(&near))), secs(Some(longest(&all_blows))), in_band, all_blows.len());
     let _ = writeln!(md, "![hammer-study.svg](hammer-study.svg)\n\n*Every blow of the study: recovery against the measured A·ΔP peak (unrecovered drawn at 2 s).*\n");
     let _ = writeln!(
         md,

@@ -95,6 +95,8 @@ struct Search<'a> {
     cache: Vec<CachedRow>,
     /// The paper's experiments, for a calibration search.
     calibration: Option<PathBuf>,
+    /// Relative perturbation of a robust calibration and how its runs combine.
+    perturbation: (f64, crate::experiment::PerturbationStat),
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -220,7 +222,7 @@ impl Search<'_> {
             .collect();
         let results = match &self.calibration {
             None => evaluate_many(self.exp, &ctrls, &self.scenarios),
-            Some(dir) => calibrate_many(dir, &self.space, &points[cached..]),
+            Some(dir) => calibrate_many(dir, &self.space, &points[cached..], self.perturbation),
         };
         let stage = *self.stage.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
         let mut log = self.log.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
@@ -465,17 +467,21 @@ fn calibration_score(objective: f64, feasible: bool) -> ehatune_objectives::Scor
 
 /// Scores calibration candidates (points of the unit cube) by running the paper's experiments
 /// with their overrides, in parallel over candidates. A set the experiments reject (e.g.
-/// static below Coulomb friction) is infeasible with a finite penalty.
-fn calibrate_many(dir: &Path, space: &SearchSpace, points: &[Vec<f64>]) -> Vec<CandidateResult> {
+/// static below Coulomb friction) is infeasible with a finite penalty. With a perturbation
+/// p > 0 the objective is the mean (or worst) over a central composite design around the
+/// set: the set itself, each free parameter alone at (1 ± p) times its value, and every corner
+/// of the ±p box (1 + 2n + 2ⁿ paper runs).
+fn calibrate_many(
+    dir: &Path,
+    space: &SearchSpace,
+    points: &[Vec<f64>],
+    perturbation: (f64, crate::experiment::PerturbationStat),
+) -> Vec<CandidateResult> {
     use rayon::prelude::*;
     points
         .par_iter()
         .map(|u| {
-            let sets = space.overrides(&space.values(u));
-            let (objective, feasible) = match crate::paper::reproduce_paper(dir, None, &sets) {
-                Ok(r) => (crate::paper::calibration_objective(&r), true),
-                Err(_) => (1e6, false),
-            };
+            let (objective, feasible) = calibration_objective(dir, space, u, perturbation);
             CandidateResult {
                 controller: space.decode(u),
                 score: calibration_score(objective, feasible),
@@ -485,6 +491,65 @@ fn calibrate_many(dir: &Path, space: &SearchSpace, points: &[Vec<f64>]) -> Vec<C
             }
         })
         .collect()
+}
+
+/// The (robust) calibration objective of one point and whether every set of it was valid.
+pub fn calibration_objective(
+    dir: &Path,
+    space: &SearchSpace,
+    u: &[f64],
+    (perturbation, stat): (f64, crate::experiment::PerturbationStat),
+) -> (f64, bool) {
+    let nominal = space.values(u);
+    let mut sets = vec![nominal.clone()];
+    if perturbation > 0.0 {
+        let n = nominal.len();
+        // a central composite design: each parameter alone at 1 ± p, then every corner
+        for i in 0..n {
+            for f in [1.0 - perturbation, 1.0 + perturbation] {
+                let mut v = nominal.clone();
+                v[i] *= f;
+                sets.push(v);
+            }
+        }
+        for corner in 0..(1_usize << n.min(12)) {
+            let v = nominal
+                .iter()
+                .enumerate()
+                .map(|(i, x)| {
+                    x * if corner >> i & 1 == 1 {
+                        1.0 + perturbation
+                    } else {
+                        1.0 - perturbation
+                    }
+                })
+                .collect();
+            sets.push(v);
+        }
+    }
+    use rayon::prelude::*;
+    let n = sets.len() as f64;
+    // in parallel (a Nelder-Mead step scores one point at a time); gathered in order
+    let objectives: Vec<Option<f64>> = sets
+        .par_iter()
+        .map(|v| {
+            crate::paper::reproduce_paper(dir, None, &space.overrides(v))
+                .ok()
+                .map(|r| crate::paper::calibration_objective(&r))
+        })
+        .collect();
+    let (mut worst, mut sum) = (0.0_f64, 0.0);
+    for o in objectives {
+        let Some(o) = o else {
+            return (1e6, false);
+        };
+        worst = worst.max(o);
+        sum += o;
+    }
+    match stat {
+        crate::experiment::PerturbationStat::Mean => (sum / n, true),
+        crate::experiment::PerturbationStat::Worst => (worst, true),
+    }
 }
 
 /// The paper's controllers with the experiment's sample time and delay.
@@ -727,6 +792,7 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         anneal_rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1)),
         cache,
         calibration: exp.calibration_dir(),
+        perturbation: exp.calibration_perturbation(),
     };
     progress.set_message("design");
     let searched = (|| -> anyhow::Result<()> {
@@ -983,5 +1049,36 @@ impl Anneal for SearchRef<'_, '_> {
     type Float = f64;
     fn anneal(&self, p: &Vec<f64>, extent: f64) -> Result<Vec<f64>, argmin::core::Error> {
         self.0.anneal(p, extent)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::PerturbationStat;
+
+    /// The robust calibration objective: the worst over the ±p design is at least the nominal
+    /// objective and at least the mean; p = 0 is the nominal paper objective itself.
+    #[test]
+    fn robust_calibration_objective_bounds_the_nominal_one() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/paper");
+        let exp = Experiment::load(&root.join("calibrate.toml"), &[]).expect("calibrate.toml");
+        let space = SearchSpace::new(&exp.config.search, &exp.config.controller);
+        let u = vec![0.5; space.dim()];
+        let (nominal, ok) =
+            calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst));
+        assert!(ok);
+        let direct = crate::paper::calibration_objective(
+            &crate::paper::reproduce_paper(&root, None, &space.overrides(&space.values(&u)))
+                .expect("paper"),
+        );
+        assert_eq!(nominal, direct);
+        let (worst, _) = calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Worst));
+        let (mean, _) = calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Mean));
+        assert!(
+            worst >= nominal && worst >= mean,
+            "{nominal} {mean} {worst}"
+        );
+        assert!(mean > 0.0);
     }
 }

@@ -7,7 +7,7 @@
 //! [scenarios]
 //! count = 32
 //! [scenarios.vary]
-//! "friction.coulomb" = { dist = "uniform", low = 9.2, high = 13.8 }
+//! "friction.coulomb" = { dist = "uniform", low = 9.04, high = 13.56 }
 //! "friction.static" = { dist = "normal", mean = 20.5, std = 2.0, low = 16.0, high = 25.0 }
 //! "plant.bulk_modulus" = { dist = "lognormal", median = 2.1e8, sigma = 0.15 }
 //! "plant.mass" = { dist = "choice", values = [20.0, 40.0] }
