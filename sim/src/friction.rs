@@ -28,10 +28,14 @@
 //! LuGre cannot match section 7 (`ehatune paper --set friction.model=lugre`): with the
 //! bristle stiffness that keeps presliding under a micrometre (σ0 = 1e8 N/m), the load creeps
 //! whenever the applied force lies between the Coulomb and static levels, so the integrator
-//! never builds the lead that makes the K_i = 1000/1500 limit cycles (none appear), K_i = 500
-//! never reaches the target in its 20 s record, the NL-P reading never settles on target and
-//! two of the three hammer recoveries do not end.
-//! One-micrometre steps still land (8 of 8).
+//! never builds the lead that makes the K_i = 1000/1500 limit cycles (none appear). Its own
+//! calibration (`ehatune tune experiments/paper/calibrate-lugre.toml`: F_s, F_c, v_s and
+//! σ0 ≥ 5e7 N/m free) ends at F_s 28.4 N, F_c 6.7 N, v_s 1.1 mm/s, σ0 2.0e8 N/m (presliding
+//! at stiction 0.14 µm) with 12 of 14 rows: no integral limit cycles at any set, and the hammer
+//! row missed on the blow size (A·ΔP peaks 53-67 N, because the creeping load gives way more
+//! under the same blow) although its recoveries, 0.53-0.66 s, are the closest to the paper's
+//! ≈ 1 s of any model: the creep that kills the cycles is what slows the return. At 0.8 or
+//! 1.2 × its friction levels most blows never recover (the reading keeps creeping ±1 count).
 //! - `lugre`: the LuGre bristle model (presliding), integrated with its own fine step.
 //!
 //! The viscous term B·ẋ (`friction.viscous`, the paper's B = 760 N·s/m) is part of the linear

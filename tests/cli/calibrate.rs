@@ -122,3 +122,57 @@ fn the_calibration_as_shipped_reproduces_the_default_friction() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `[calibration] sets` applies fixed overrides (here the LuGre model) to every paper
+/// experiment before the free parameters, and they are part of the best set.
+#[test]
+fn lugre_calibration_applies_its_fixed_sets() {
+    let d = std::env::temp_dir().join(format!("ehatune-cal-lugre-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let out = ehatune(&[
+        "tune",
+        "experiments/paper/calibrate-lugre.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+        "--set",
+        "search.candidates=2",
+        "--set",
+        "search.iterations=1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
+            .expect("json");
+    let sets: Vec<&str> = best["calibration_sets"]
+        .as_array()
+        .expect("sets")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert_eq!(sets.first(), Some(&"friction.model=lugre"), "{sets:?}");
+    assert_eq!(sets.len(), 5, "{sets:?}");
+    let md = std::fs::read_to_string(d.join("paper/report.md")).expect("report");
+    assert!(md.contains("with the friction `lugre`"), "{}", &md[..400]);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn calibration_sets_must_apply_to_the_paper_experiments() {
+    let out = ehatune(&[
+        "tune",
+        "experiments/paper/calibrate-lugre.toml",
+        "--set",
+        "calibration.sets=[\"friction.model=sticky\"]",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("calibration.sets") && err.contains("sticky") && err.contains("p585.toml"),
+        "{err}"
+    );
+}

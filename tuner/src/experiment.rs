@@ -81,6 +81,10 @@ pub struct CalibrationConfig {
     /// fails a row costs 1/(number of sets)).
     #[serde(default)]
     pub perturbation_stat: PerturbationStat,
+    /// Fixed overrides applied to every paper experiment before the free parameters, e.g.
+    /// `["friction.model=lugre"]` to calibrate another friction model. Default none.
+    #[serde(default)]
+    pub sets: Vec<String>,
 }
 
 /// How a robust calibration combines its perturbed runs.
@@ -211,6 +215,19 @@ impl Experiment {
         let mut e = Self::from_config(config, path)?;
         e.table = table;
         crate::scenarios::validate(&e, path)?;
+        if let (Some(dir), Some(c)) = (e.calibration_dir(), &e.config.calibration) {
+            // the fixed overrides must apply to the paper's experiments
+            if !c.sets.is_empty() {
+                let probe = dir.join("p585.toml");
+                if let Err(err) = Self::load(&probe, &c.sets) {
+                    return Err(InputError::Key {
+                        path: path.to_owned(),
+                        key: "calibration.sets".into(),
+                        message: format!("does not apply to {}: {err}", probe.display()),
+                    });
+                }
+            }
+        }
         Ok(e)
     }
 
@@ -340,6 +357,14 @@ impl Experiment {
             .map_or((0.0, PerturbationStat::Worst), |c| {
                 (c.perturbation, c.perturbation_stat)
             })
+    }
+
+    /// The fixed overrides of a calibration (`[calibration] sets`).
+    pub fn calibration_fixed_sets(&self) -> Vec<String> {
+        self.config
+            .calibration
+            .as_ref()
+            .map_or_else(Vec::new, |c| c.sets.clone())
     }
 
     /// The folder of the paper's experiments for a calibration experiment.

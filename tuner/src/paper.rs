@@ -159,10 +159,29 @@ struct Runner {
 }
 
 impl Runner {
+    /// Loads a paper experiment with the global overrides, then `sets`. The two linear-plant
+    /// experiments (their file says `friction.model = "none"`: the paper's Eqs. 11 and 15) do
+    /// not take `friction.*` overrides, so a friction calibration leaves them frictionless.
     fn load(&self, file: &str, sets: &[&str]) -> anyhow::Result<Experiment> {
-        let mut all = self.global.clone();
+        let path = self.dir.join(file);
+        let frictionless = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|t| t.parse::<toml::Table>().ok())
+            .and_then(|t| {
+                t.get("friction")?
+                    .get("model")?
+                    .as_str()
+                    .map(|m| m == "none")
+            })
+            .unwrap_or(false);
+        let mut all: Vec<String> = self
+            .global
+            .iter()
+            .filter(|s| !(frictionless && s.trim_start().starts_with("friction.")))
+            .cloned()
+            .collect();
         all.extend(sets.iter().map(|s| s.to_string()));
-        Ok(Experiment::load(&self.dir.join(file), &all)?)
+        Ok(Experiment::load(&path, &all)?)
     }
 
     fn run(&self, file: &str, sets: &[&str]) -> anyhow::Result<(EpisodeMetrics, Vec<Sample>)> {
@@ -757,9 +776,13 @@ pub fn reproduce_paper(
         .collect();
     let all_blows: Vec<&Blow> = hammer_study.iter().flat_map(|c| c.blows.iter()).collect();
     let longest = |v: &[&Blow]| {
-        v.iter()
-            .map(|b| b.recovery_s.unwrap_or(f64::INFINITY))
-            .fold(0.0, f64::max)
+        let never = v.iter().filter(|b| b.recovery_s.is_none()).count();
+        let t = v.iter().filter_map(|b| b.recovery_s).fold(0.0, f64::max);
+        if never == 0 {
+            format!("{t:.3} s")
+        } else {
+            format!("{t:.3} s among the recovered, {never} never back")
+        }
     };
 
     // report
@@ -848,7 +871,7 @@ pub fn reproduce_paper(
         .iter()
         .filter(|b| b.recovery_s.is_some_and(|t| (0.5..=1.5).contains(&t)))
         .count();
-    let _ = writeln!(md, "The paper calculated its \"≈ 40 N\" from the actuator area and the differential pressure during the impulse, i.e. the peak of A·ΔP; `hammer.toml` sizes its blows (200 N half-sines over 2 ms) so that A·ΔP peaks near 40 N (a 40 N, 10 ms input pulse gives {literal}). To show that the miss does not hang on that choice, the same experiment ran with {} blow shapes (input peak 40-600 N, 1-10 ms) at 0.8, 1 and 1.2 × the static and Coulomb friction: {} blows, of which {} had A·ΔP peaks of 30-50 N. Longest recovery within 1 µm: {} over those, {} over all; {} of {} blows took 0.5-1.5 s (paper ≈ 1 s).\n\nWhy: recovery depends on where the rebound leaves the load. The oil column (2βA²/V0 ≈ 1.76 N/µm) throws the load back within ≈ 10 ms and friction stops it within roughly ± (sliding friction)/1.76 N/µm ≈ ± 6-13 µm of the target. Inside ±5 µm the 3585 V/m gain breaks it free in well under 0.1 s; at 5 µm or more the 585 V/m gain builds force slowly (≈ 50 N/s at 5 µm), so the few slow recoveries are blows that leave the load stuck just outside the switched zone. The paper's ≈ 1 s after each of three blows would need that every time.\n", HAMMER_SHAPES.len(), all_blows.len(), near.len(), secs(Some(longest(&near))), secs(Some(longest(&all_blows))), in_band, all_blows.len());
+    let _ = writeln!(md, "The paper calculated its \"≈ 40 N\" from the actuator area and the differential pressure during the impulse, i.e. the peak of A·ΔP; `hammer.toml` sizes its blows (200 N half-sines over 2 ms) so that A·ΔP peaks near 40 N (a 40 N, 10 ms input pulse gives {literal}). To show that the miss does not hang on that choice, the same experiment ran with {} blow shapes (input peak 40-600 N, 1-10 ms) at 0.8, 1 and 1.2 × the static and Coulomb friction: {} blows, of which {} had A·ΔP peaks of 30-50 N. Longest recovery within 1 µm: {} over those, {} over all; {} of {} blows took 0.5-1.5 s (paper ≈ 1 s).\n\nWhy: recovery depends on where the rebound leaves the load. The oil column (2βA²/V0 ≈ 1.76 N/µm) throws the load back within ≈ 10 ms and friction stops it within roughly ± (sliding friction)/1.76 N/µm ≈ ± 6-13 µm of the target. Inside ±5 µm the 3585 V/m gain breaks it free in well under 0.1 s; at 5 µm or more the 585 V/m gain builds force slowly (≈ 50 N/s at 5 µm), so the few slow recoveries are blows that leave the load stuck just outside the switched zone. The paper's ≈ 1 s after each of three blows would need that every time.\n", HAMMER_SHAPES.len(), all_blows.len(), near.len(), longest(&near), longest(&all_blows), in_band, all_blows.len());
     let _ = writeln!(md, "![hammer-study.svg](hammer-study.svg)\n\n*Every blow of the study: recovery against the measured A·ΔP peak (unrecovered drawn at 2 s).*\n");
     let _ = writeln!(
         md,

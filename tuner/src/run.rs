@@ -97,6 +97,8 @@ struct Search<'a> {
     calibration: Option<PathBuf>,
     /// Relative perturbation of a robust calibration and how its runs combine.
     perturbation: (f64, crate::experiment::PerturbationStat),
+    /// Fixed overrides of a calibration, before the free parameters.
+    fixed_sets: Vec<String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -222,7 +224,13 @@ impl Search<'_> {
             .collect();
         let results = match &self.calibration {
             None => evaluate_many(self.exp, &ctrls, &self.scenarios),
-            Some(dir) => calibrate_many(dir, &self.space, &points[cached..], self.perturbation),
+            Some(dir) => calibrate_many(
+                dir,
+                &self.space,
+                &points[cached..],
+                self.perturbation,
+                &self.fixed_sets,
+            ),
         };
         let stage = *self.stage.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
         let mut log = self.log.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
@@ -476,12 +484,14 @@ fn calibrate_many(
     space: &SearchSpace,
     points: &[Vec<f64>],
     perturbation: (f64, crate::experiment::PerturbationStat),
+    fixed_sets: &[String],
 ) -> Vec<CandidateResult> {
     use rayon::prelude::*;
     points
         .par_iter()
         .map(|u| {
-            let (objective, feasible) = calibration_objective(dir, space, u, perturbation);
+            let (objective, feasible) =
+                calibration_objective(dir, space, u, perturbation, fixed_sets);
             CandidateResult {
                 controller: space.decode(u),
                 score: calibration_score(objective, feasible),
@@ -499,6 +509,7 @@ pub fn calibration_objective(
     space: &SearchSpace,
     u: &[f64],
     (perturbation, stat): (f64, crate::experiment::PerturbationStat),
+    fixed_sets: &[String],
 ) -> (f64, bool) {
     let nominal = space.values(u);
     let mut sets = vec![nominal.clone()];
@@ -533,7 +544,9 @@ pub fn calibration_objective(
     let objectives: Vec<Option<f64>> = sets
         .par_iter()
         .map(|v| {
-            crate::paper::reproduce_paper(dir, None, &space.overrides(v))
+            let mut all = fixed_sets.to_vec();
+            all.extend(space.overrides(v));
+            crate::paper::reproduce_paper(dir, None, &all)
                 .ok()
                 .map(|r| crate::paper::calibration_objective(&r))
         })
@@ -793,6 +806,7 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         cache,
         calibration: exp.calibration_dir(),
         perturbation: exp.calibration_perturbation(),
+        fixed_sets: exp.calibration_fixed_sets(),
     };
     progress.set_message("design");
     let searched = (|| -> anyhow::Result<()> {
@@ -873,7 +887,9 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
         // a calibration has no controller to compare: the objective is the paper table's
         let r = calibration_result(&best_ctrl, best_row);
         best.summary = summary(&r, &r);
-        best.calibration_sets = search.space.overrides(&best_row.values);
+        best.calibration_sets = search.fixed_sets.clone();
+        best.calibration_sets
+            .extend(search.space.overrides(&best_row.values));
     } else {
         let mut ctrls = vec![best_ctrl];
         let bl = baselines(exp);
@@ -1066,15 +1082,17 @@ mod tests {
         let space = SearchSpace::new(&exp.config.search, &exp.config.controller);
         let u = vec![0.5; space.dim()];
         let (nominal, ok) =
-            calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst));
+            calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst), &[]);
         assert!(ok);
         let direct = crate::paper::calibration_objective(
             &crate::paper::reproduce_paper(&root, None, &space.overrides(&space.values(&u)))
                 .expect("paper"),
         );
         assert_eq!(nominal, direct);
-        let (worst, _) = calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Worst));
-        let (mean, _) = calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Mean));
+        let (worst, _) =
+            calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Worst), &[]);
+        let (mean, _) =
+            calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Mean), &[]);
         assert!(
             worst >= nominal && worst >= mean,
             "{nominal} {mean} {worst}"
