@@ -2,33 +2,43 @@
 
 use crate::ehatune;
 
-#[test]
-fn calibration_tune_searches_friction_and_writes_the_paper_report() {
-    let d = std::env::temp_dir().join(format!("ehatune-cal-{}", std::process::id()));
+/// Runs `ehatune tune FILE --quiet --out <tmp> [--set S]...`, asserts success, and returns the
+/// run folder and its best.json.
+fn calibrate(file: &str, tag: &str, sets: &[&str]) -> (std::path::PathBuf, serde_json::Value) {
+    let d = std::env::temp_dir().join(format!("ehatune-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
-    let out = ehatune(&[
-        "tune",
-        "experiments/paper/calibrate.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-        "--set",
-        "search.candidates=16",
-        "--set",
-        "search.iterations=6",
-        "--set",
-        "search.starts=1",
-    ]);
-    let text = String::from_utf8_lossy(&out.stdout);
+    let mut args = vec!["tune", file, "--quiet", "--out", d.to_str().expect("utf8")];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let out = ehatune(&args);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(text.contains("paper rows pass"), "{text}");
-    let best: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
-            .expect("json");
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("paper rows pass"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let best = serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
+        .expect("json");
+    (d, best)
+}
+
+#[test]
+fn calibration_tune_searches_friction_and_writes_the_paper_report() {
+    let (d, best) = calibrate(
+        "experiments/paper/calibrate.toml",
+        "cal",
+        &[
+            "search.candidates=16",
+            "search.iterations=6",
+            "search.starts=1",
+            "calibration.perturbation=0",
+        ],
+    );
     let sets: Vec<&str> = best["calibration_sets"]
         .as_array()
         .expect("sets")
@@ -73,23 +83,7 @@ fn experiment_keys_are_free_only_in_a_calibration() {
 /// cores) ends at the default friction, each value rounded to three significant digits.
 #[test]
 fn the_calibration_as_shipped_reproduces_the_default_friction() {
-    let d = std::env::temp_dir().join(format!("ehatune-cal-full-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    let out = ehatune(&[
-        "tune",
-        "experiments/paper/calibrate.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let best: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
-            .expect("json");
+    let (d, best) = calibrate("experiments/paper/calibrate.toml", "cal-full", &[]);
     let found: std::collections::BTreeMap<String, f64> = best["calibration_sets"]
         .as_array()
         .expect("sets")
@@ -127,27 +121,11 @@ fn the_calibration_as_shipped_reproduces_the_default_friction() {
 /// experiment before the free parameters, and they are part of the best set.
 #[test]
 fn lugre_calibration_applies_its_fixed_sets() {
-    let d = std::env::temp_dir().join(format!("ehatune-cal-lugre-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    let out = ehatune(&[
-        "tune",
+    let (d, best) = calibrate(
         "experiments/paper/calibrate-lugre.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-        "--set",
-        "search.candidates=2",
-        "--set",
-        "search.iterations=1",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        "cal-lugre",
+        &["search.candidates=2", "search.iterations=1"],
     );
-    let best: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
-            .expect("json");
     let sets: Vec<&str> = best["calibration_sets"]
         .as_array()
         .expect("sets")

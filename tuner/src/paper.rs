@@ -203,6 +203,11 @@ impl Runner {
     }
 }
 
+/// One value per blow, joined with "/".
+fn joined(blows: &[Blow], f: impl Fn(&Blow) -> String) -> String {
+    blows.iter().map(f).collect::<Vec<_>>().join("/")
+}
+
 /// Blow input shapes of the hammer study: (peak N, duration s).
 const HAMMER_SHAPES: [(f64, f64); 9] = [
     (40.0, 0.010),
@@ -855,16 +860,8 @@ pub fn reproduce_paper(
         .map_or_else(String::new, |c| {
             format!(
                 "A·ΔP peaks of {} N and moves the load {} µm",
-                c.blows
-                    .iter()
-                    .map(|b| format!("{:.0}", b.peak_hydraulic_force_n))
-                    .collect::<Vec<_>>()
-                    .join("/"),
-                c.blows
-                    .iter()
-                    .map(|b| format!("{:.0}", b.peak_displacement_m * 1e6))
-                    .collect::<Vec<_>>()
-                    .join("/")
+                joined(&c.blows, |b| format!("{:.0}", b.peak_hydraulic_force_n)),
+                joined(&c.blows, |b| format!("{:.0}", b.peak_displacement_m * 1e6))
             )
         });
     let in_band = all_blows
@@ -886,16 +883,10 @@ pub fn reproduce_paper(
             cells.push(case.map_or_else(String::new, |c| {
                 format!(
                     "A·ΔP {} N; back after {} s",
-                    c.blows
-                        .iter()
-                        .map(|b| format!("{:.0}", b.peak_hydraulic_force_n))
-                        .collect::<Vec<_>>()
-                        .join("/"),
-                    c.blows
-                        .iter()
-                        .map(|b| b.recovery_s.map_or("never".into(), |t| format!("{t:.2}")))
-                        .collect::<Vec<_>>()
-                        .join("/")
+                    joined(&c.blows, |b| format!("{:.0}", b.peak_hydraulic_force_n)),
+                    joined(&c.blows, |b| b
+                        .recovery_s
+                        .map_or("never".into(), |t| format!("{t:.2}")))
                 )
             }));
         }

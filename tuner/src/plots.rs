@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// A plot failure as an anyhow error naming the file.
@@ -23,6 +25,47 @@ fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .border_style(BLACK)
         .draw()
         .map_err(|e| err(path, e))
+}
+
+/// Draws the axes, grid and axis labels of a chart in the common style.
+fn mesh<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    x_label: &str,
+    y_label: &str,
+    path: &Path,
+) -> anyhow::Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))
+}
+
+/// Draws labelled reference points as filled triangles of `size` pixels.
+fn draw_marks<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    marks: &[(String, (f64, f64), usize)],
+    size: i32,
+    path: &Path,
+) -> anyhow::Result<()> {
+    for (label, p, c) in marks {
+        let col = COLORS[*c % COLORS.len()];
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(*p, size, col.filled())))
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
+    }
+    Ok(())
 }
 
 /// Colours of the series, in order (tuned, NL-P, P 585, encoder, ...).
@@ -100,15 +143,7 @@ pub fn lines(
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .x_desc(x_label)
-                .y_desc(y_label)
-                .label_style(("sans-serif", 13))
-                .axis_desc_style(("sans-serif", 15))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(|e| err(path, e))?;
+            mesh(&mut chart, x_label, y_label, path)?;
             for (y, label) in guides {
                 let s = ShapeStyle::from(&RGBColor(150, 150, 150)).stroke_width(1);
                 chart
@@ -222,15 +257,7 @@ pub fn histograms(
         .y_label_area_size(60)
         .build_cartesian_2d(lo..hi + w * 0.01, 0f64..ymax)
         .map_err(|e| err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc("scenarios")
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| err(path, e))?;
+    mesh(&mut chart, x_label, "scenarios", path)?;
     let k = series.len().max(1) as f64;
     for (j, (label, _)) in series.iter().enumerate() {
         let c = COLORS[j % COLORS.len()];
@@ -301,15 +328,7 @@ pub fn scatter(
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| err(path, e))?;
+    mesh(&mut chart, x_label, y_label, path)?;
     let grey = RGBColor(190, 190, 190);
     chart
         .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
@@ -340,14 +359,7 @@ pub fn scatter(
                 ShapeStyle::from(&black).stroke_width(2),
             )
         });
-    for (label, p, c) in marks {
-        let col = COLORS[*c % COLORS.len()];
-        chart
-            .draw_series(std::iter::once(TriangleMarker::new(*p, 9, col.filled())))
-            .map_err(|e| err(path, e))?
-            .label(label.clone())
-            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
-    }
+    draw_marks(&mut chart, marks, 9, path)?;
     legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
     root.present().map_err(|e| err(path, e))?;
     Ok(())
@@ -404,15 +416,7 @@ pub fn points(
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| err(path, e))?;
+    mesh(&mut chart, x_label, y_label, path)?;
     if let Some((lo, hi, label)) = band {
         let shade = RGBColor(255, 210, 120).mix(0.35);
         chart
@@ -435,14 +439,7 @@ pub fn points(
             .label(label.clone())
             .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
     }
-    for (label, p, c) in marks {
-        let col = COLORS[*c % COLORS.len()];
-        chart
-            .draw_series(std::iter::once(TriangleMarker::new(*p, 10, col.filled())))
-            .map_err(|e| err(path, e))?
-            .label(label.clone())
-            .legend(move |(x, y)| TriangleMarker::new((x + 8, y), 6, col.filled()));
-    }
+    draw_marks(&mut chart, marks, 10, path)?;
     legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
     root.present().map_err(|e| err(path, e))?;
     Ok(())
