@@ -13,7 +13,7 @@
 //!   static to kinetic friction, while a long move ends at the Coulomb level. This is the model
 //!   that reproduced the section-7 experiments in `friction-notes.md`.
 //!
-//! Calibration of the defaults (F_s∞ 29.4 N, F_c 11.3 N, γ 2.48 ms, D_c 276 µm; capture
+//! Calibration of the defaults (F_s∞ 29.4 N, F_c 11.3 N, γ 2.50 ms, D_c 276 µm; capture
 //! 7.5 µm/s and B 760 N·s/m kept): the output of `ehatune tune experiments/paper/calibrate.toml`,
 //! a robust fit in which each candidate is scored by the worst paper-table objective over a
 //! central composite design of ±10 % on the four parameters (25 paper runs), rounded to three
@@ -92,7 +92,7 @@ pub struct FrictionParams {
     /// Stribeck velocity v_s, m/s (`stick-slip`, `lugre`). Default 1e-3.
     pub stribeck_velocity: f64,
     /// Dwell time constant γ, s (`dwell-slip`): half of the static excess is regained after
-    /// this dwell. Default 2.48e-3 (calibrated).
+    /// this dwell. Default 2.5e-3 (calibrated).
     pub dwell_time: f64,
     /// Slip-weakening distance D_c, m (`dwell-slip`). Default 276e-6 (calibrated).
     pub slip_distance: f64,
@@ -118,7 +118,7 @@ impl Default for FrictionParams {
             coulomb: 11.3,
             static_level: 29.4,
             stribeck_velocity: 1e-3,
-            dwell_time: 2.48e-3,
+            dwell_time: 2.5e-3,
             slip_distance: 276e-6,
             capture_velocity: 7.5e-6,
             lugre_stiffness: 1e8,

@@ -10,8 +10,9 @@
 //!    the three-state stuck system (v = 0, x fixed) and a breakaway check at its end; if the
 //!    load stays stuck that is the whole sample;
 //! 2. if the load slides with a friction force that cannot change over the sample (no
-//!    Stribeck or dwell excess left to decay, constant disturbances) one exact step of the
-//!    sliding system; kept if the velocity keeps its sign and stays above the capture velocity
+//!    Stribeck term left, constant disturbances) one exact step of the sliding system; a
+//!    dwell-slip excess that decays by at most 0.5 N over the sample is held at its value at
+//!    the sample's mid-distance (a predictor step, then the step); kept if the velocity keeps its sign and stays above the capture velocity
 //!    and the rail factor and relief valve are unaffected (then it is as exact as substeps);
 //! 3. otherwise `numerics.substeps` substeps, each either a stuck step (with breakaway check) or
 //!    a sliding step (friction held, then a stop check: a sign change of v, or |v| below the
@@ -88,6 +89,10 @@ impl Numerics {
         crate::error::positive("numerics.travel_limit", self.travel_limit)
     }
 }
+
+/// The largest change of the dwell-slip excess over one sample that a whole-sample slide
+/// takes (with the mid-sample friction); a faster-decaying excess is substepped. N.
+const DWELL_SLIDE_MAX_CHANGE_N: f64 = 0.5;
 
 /// Index names for the state vector.
 pub mod idx {
@@ -294,7 +299,8 @@ impl Plant {
         let v0 = st.s[idx::V];
         let constant_friction = match fp.model {
             FrictionModel::None => true,
-            FrictionModel::DwellSlip => st.friction.excess_n < EPS_N,
+            // a decaying excess is taken with its mid-sample value (below)
+            FrictionModel::DwellSlip => true,
             // Stribeck term (F_s − F_c)·exp(−(v/v_s)²) < 1 mN beyond 4 v_s for F_s − F_c < 8 kN
             FrictionModel::StickSlip => (v0 / fp.stribeck_velocity).abs() > 4.0,
             FrictionModel::Lugre => false,
@@ -314,7 +320,21 @@ impl Plant {
         } else {
             sgn * friction::slip_level(fp, &st.friction, v0) * fp.factor_at(x0)
         };
-        let s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
+        let mut s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
+        let mut ff = ff;
+        if fp.model == FrictionModel::DwellSlip && st.friction.excess_n >= EPS_N {
+            // The excess decays with slip distance: redo the step with the friction at the
+            // sample's mid-distance (second order). Only while it changes little over the
+            // sample; otherwise substeps.
+            let dx = (s[idx::X] - x0).abs();
+            let d = st.friction.excess_n;
+            if d * (1.0 - (-dx / fp.slip_distance).exp()) > DWELL_SLIDE_MAX_CHANGE_N {
+                return false;
+            }
+            let mid = d * (-0.5 * dx / fp.slip_distance).exp();
+            ff = sgn * (fp.coulomb + mid) * fp.factor_at(x0);
+            s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
+        }
         let v1 = s[idx::V];
         let keeps_sliding = fp.model == FrictionModel::None
             || (v1 * sgn > 2.0 * fp.capture_velocity
@@ -445,5 +465,86 @@ impl Plant {
             st.f_friction_n = ff;
         }
         st.friction.stuck = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dwell-slip slide whose excess decays slowly is taken in whole samples with the
+    /// mid-sample friction: over 50 ms of sliding it agrees with the default 0.1 ms substeps to
+    /// nanometres, and with 1000 substeps per sample as well as they do; the excess it leaves
+    /// agrees to 1 mN.
+    #[test]
+    fn whole_sample_dwell_slip_slide_matches_fine_substeps() {
+        let params = PlantParams::default();
+        let friction = FrictionParams::default();
+        let fast = Plant::new(&params, &friction, &Numerics::default(), 1e-3);
+        let fine = Plant::new(
+            &params,
+            &friction,
+            &Numerics {
+                substeps: 1000,
+                whole_sample_slide: false,
+                ..Numerics::default()
+            },
+            1e-3,
+        );
+        // sliding at 5 mm/s with the pressure that drives it, 10 N of excess left
+        let mut a = fast.rest_state(0.0);
+        a.friction.stuck = false;
+        a.friction.excess_n = 10.0;
+        a.s[idx::V] = 5e-3;
+        a.s[idx::DP] = (friction.coulomb + 10.0 + friction.viscous * 5e-3) / params.area;
+        let mut b = a;
+        let (force, flow) = (Signal::constant(0.0), Signal::constant(0.0));
+        let u = 5e-3 / (params.motor_num[1] * params.displacement / params.area);
+        for k in 0..50 {
+            let t = k as f64 * 1e-3;
+            fast.advance(&mut a, u, t, &force, &flow);
+            fine.advance(&mut b, u, t, &force, &flow);
+        }
+        // the 0.1 ms substeps, for scale
+        let sub = Plant::new(
+            &params,
+            &friction,
+            &Numerics {
+                whole_sample_slide: false,
+                ..Numerics::default()
+            },
+            1e-3,
+        );
+        let mut c = fast.rest_state(0.0);
+        c.friction = b.friction;
+        c.friction.excess_n = 10.0;
+        c.s = [
+            0.0,
+            0.0,
+            (friction.coulomb + 10.0 + friction.viscous * 5e-3) / params.area,
+            5e-3,
+            0.0,
+        ];
+        for k in 0..50 {
+            sub.advance(&mut c, u, k as f64 * 1e-3, &force, &flow);
+        }
+        assert!(!a.friction.stuck && !b.friction.stuck && !c.friction.stuck);
+        // ≈ 241 µm of slide: the whole-sample step is as close to the fine reference as the
+        // default substeps are (both ≈ 8 nm, from holding friction over 0.1 ms) and within
+        // 2 nm of the substeps
+        let (whole, sub10, reference) = (a.s[idx::X], c.s[idx::X], b.s[idx::X]);
+        assert!(
+            (whole - reference).abs() <= 1.5 * (sub10 - reference).abs() + 1e-9,
+            "whole {whole} substeps {sub10} fine {reference}"
+        );
+        assert!(
+            (whole - sub10).abs() < 2e-9,
+            "whole {whole} substeps {sub10}"
+        );
+        assert!((a.friction.excess_n - b.friction.excess_n).abs() < 1e-3);
+        assert!(
+            a.friction.excess_n < 10.0 * 0.5,
+            "the excess decayed over ≈ 250 µm"
+        );
     }
 }
