@@ -523,6 +523,17 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
             (n.clone(), (x, y), i)
         })
         .collect();
+    // the y axis follows the feasible candidates and the baselines; infeasible ones far above
+    // (large cycles of unstable gains) are drawn at the top edge instead of flattening the rest
+    let y_cap = fe
+        .iter()
+        .chain(marks.iter().map(|m| &m.1))
+        .map(|p| p.1)
+        .fold(0.0_f64, f64::max)
+        .max(10.0 / 3.0)
+        * 1.5;
+    let clipped = inf.iter().filter(|p| p.1 > y_cap).count();
+    let inf: Vec<(f64, f64)> = inf.iter().map(|p| (p.0, p.1.min(y_cap))).collect();
     plots::scatter(
         &dir.join("pareto.svg"),
         &format!("{n_rows} candidates: settling vs limit cycles"),
@@ -533,7 +544,12 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
         &front,
         &marks,
     )?;
-    doc.push(Block::Img("pareto.svg".into(), "Every evaluated candidate: median settling time against the worst limit-cycle amplitude over the scenarios; the line is the Pareto front of the feasible ones.".into()));
+    let clip_note = if clipped > 0 {
+        format!(" {clipped} infeasible candidates with cycles above {y_cap:.1} µm are drawn on the top edge.")
+    } else {
+        String::new()
+    };
+    doc.push(Block::Img("pareto.svg".into(), format!("Every evaluated candidate: median settling time against the worst limit-cycle amplitude over the scenarios; the line is the Pareto front of the feasible ones.{clip_note}")));
 
     // Bode of each region of the tuned schedule
     let lin = crate::analysis::linear_model(c, controller);
