@@ -147,6 +147,16 @@ fn non_physical_values() {
         ],
         &["perturbation_stat", "median", "worst"],
     );
+    // fixed calibration overrides must apply to the paper's experiments
+    fails_with(
+        &[
+            "tune",
+            "experiments/paper/calibrate-lugre.toml",
+            "--set",
+            "calibration.sets=[\"friction.model=sticky\"]",
+        ],
+        &["calibration.sets", "sticky", "p585.toml"],
+    );
 }
 
 #[test]

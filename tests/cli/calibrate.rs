@@ -2,6 +2,16 @@
 
 use crate::ehatune;
 
+/// The best set's `KEY=VALUE` overrides from best.json.
+fn calibration_sets(best: &serde_json::Value) -> Vec<&str> {
+    best["calibration_sets"]
+        .as_array()
+        .expect("sets")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect()
+}
+
 /// Runs `ehatune tune FILE --quiet --out <tmp> [--set S]...`, asserts success, and returns the
 /// run folder and its best.json.
 fn calibrate(file: &str, tag: &str, sets: &[&str]) -> (std::path::PathBuf, serde_json::Value) {
@@ -39,12 +49,7 @@ fn calibration_tune_searches_friction_and_writes_the_paper_report() {
             "calibration.perturbation=0",
         ],
     );
-    let sets: Vec<&str> = best["calibration_sets"]
-        .as_array()
-        .expect("sets")
-        .iter()
-        .filter_map(|v| v.as_str())
-        .collect();
+    let sets = calibration_sets(&best);
     assert_eq!(sets.len(), 4);
     assert!(sets.iter().all(|s| s.starts_with("friction.")), "{sets:?}");
     assert!(
@@ -86,12 +91,10 @@ fn experiment_keys_are_free_only_in_a_calibration() {
 #[test]
 fn the_calibration_as_shipped_reproduces_the_default_friction() {
     let (d, best) = calibrate("experiments/paper/calibrate.toml", "cal-full", &[]);
-    let found: std::collections::BTreeMap<String, f64> = best["calibration_sets"]
-        .as_array()
-        .expect("sets")
-        .iter()
-        .filter_map(|v| v.as_str()?.split_once('='))
-        .map(|(k, v)| (k.to_owned(), v.parse().expect("number")))
+    let found: std::collections::BTreeMap<&str, f64> = calibration_sets(&best)
+        .into_iter()
+        .filter_map(|s| s.split_once('='))
+        .map(|(k, v)| (k, v.parse().expect("number")))
         .collect();
     let f = ehatune_sim::friction::FrictionParams::default();
     for (key, default) in [
@@ -123,31 +126,10 @@ fn lugre_calibration_applies_its_fixed_sets() {
         "cal-lugre",
         &["search.candidates=2", "search.iterations=1"],
     );
-    let sets: Vec<&str> = best["calibration_sets"]
-        .as_array()
-        .expect("sets")
-        .iter()
-        .filter_map(|v| v.as_str())
-        .collect();
+    let sets = calibration_sets(&best);
     assert_eq!(sets.first(), Some(&"friction.model=lugre"), "{sets:?}");
     assert_eq!(sets.len(), 5, "{sets:?}");
     let md = std::fs::read_to_string(d.join("paper/report.md")).expect("report");
     assert!(md.contains("with the friction `lugre`"), "{}", &md[..400]);
     let _ = std::fs::remove_dir_all(&d);
-}
-
-#[test]
-fn calibration_sets_must_apply_to_the_paper_experiments() {
-    let out = ehatune(&[
-        "tune",
-        "experiments/paper/calibrate-lugre.toml",
-        "--set",
-        "calibration.sets=[\"friction.model=sticky\"]",
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("calibration.sets") && err.contains("sticky") && err.contains("p585.toml"),
-        "{err}"
-    );
 }

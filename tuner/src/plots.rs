@@ -68,6 +68,25 @@ fn draw_marks<'a, DB: DrawingBackend + 'a>(
     Ok(())
 }
 
+/// A linear x-y chart on `root` with the common caption, margins and mesh.
+fn cartesian<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    (x, y): (std::ops::Range<f64>, std::ops::Range<f64>),
+    (x_label, y_label): (&str, &str),
+    path: &Path,
+) -> anyhow::Result<ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| err(path, e))?;
+    mesh(&mut chart, x_label, y_label, path)?;
+    Ok(chart)
+}
+
 /// Colours of the series, in order (tuned, NL-P, P 585, encoder, ...).
 pub const COLORS: [RGBColor; 6] = [
     RGBColor(214, 39, 40),
@@ -321,14 +340,7 @@ pub fn scatter(
     } else {
         (y0 - 1.0, y0 + 1.0)
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(path, e))?;
-    mesh(&mut chart, x_label, y_label, path)?;
+    let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
     let grey = RGBColor(190, 190, 190);
     chart
         .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
@@ -409,14 +421,7 @@ pub fn points(
     };
     let (x0, x1) = span(|p| p.0);
     let (y0, y1) = span(|p| p.1);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(path, e))?;
-    mesh(&mut chart, x_label, y_label, path)?;
+    let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
     if let Some((lo, hi, label)) = band {
         let shade = RGBColor(255, 210, 120).mix(0.35);
         chart
