@@ -177,7 +177,9 @@ pub enum Command {
     },
     /// Reproduce the paper: run every experiment in experiments/paper/ and write
     /// results/paper/report.md with the table of the paper's numbers against ehatune's (pass
-    /// or fail), the recreated figures, the section-6 what-ifs and a robustness table.
+    /// or fail), the recreated figures, the section-6 what-ifs, a robustness table and a study
+    /// of the hammer row over blow shapes and friction levels. The friction calibration is
+    /// `ehatune tune experiments/paper/calibrate.toml`.
     Paper {
         /// Folder of the paper's experiment files.
         #[arg(long, default_value = "experiments/paper", value_name = "DIR")]
@@ -185,7 +187,8 @@ pub enum Command {
         /// Where the report goes.
         #[arg(long, default_value = "results/paper", value_name = "DIR")]
         out: PathBuf,
-        /// Override a key in every paper experiment (e.g. --set friction.static=25). Repeatable.
+        /// Override a key in every paper experiment (e.g. --set friction.static=25; friction
+        /// keys skip the two linear-plant experiments). Repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
         /// Print the table as JSON.
