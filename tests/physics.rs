@@ -74,16 +74,7 @@ fn zero_gain_never_moves_the_load_without_disturbance() {
             ..Default::default()
         };
         let s = EpisodeSetup {
-            reference: Signal::new(
-                &SignalConfig {
-                    steps: vec![Step {
-                        time_s: 0.0,
-                        size: 0.01,
-                    }],
-                    ..Default::default()
-                },
-                vec![],
-            ),
+            reference: Signal::step(0.0, 0.01),
             ..setup(fr, SignalConfig::default())
         };
         let out = run(&s, &zero_gain(), &mut ());
@@ -229,26 +220,8 @@ fn runaway_episode_stops_early_and_is_a_finite_flagged_penalty() {
 #[test]
 fn paper_controllers_are_special_cases_of_the_scheduled_family() {
     use ehatune_sim::controller::ControllerKind::*;
-    let reference = Signal::new(
-        &SignalConfig {
-            steps: vec![Step {
-                time_s: 0.0,
-                size: 0.01,
-            }],
-            ..Default::default()
-        },
-        vec![],
-    );
-    let flow = Signal::new(
-        &SignalConfig {
-            steps: vec![Step {
-                time_s: 3.0,
-                size: 1e-8,
-            }],
-            ..Default::default()
-        },
-        vec![],
-    );
+    let reference = Signal::step(0.0, 0.01);
+    let flow = Signal::step(3.0, 1e-8);
     let s = EpisodeSetup {
         reference,
         flow,

@@ -431,15 +431,8 @@ mod tests {
                 x_meas_m: c * RES,
                 error_m: (tc - c) * RES,
                 error_counts: (tc - c) as i64,
-                v_m_s: 0.0,
-                dp_pa: 0.0,
                 u_v: 1.0,
-                saturated: false,
-                w_p_rad_s: 0.0,
-                f_friction_n: 0.0,
-                f_dis_n: 0.0,
-                q_dis_m3_s: 0.0,
-                stuck: false,
+                ..Sample::default()
             });
         }
         acc.finish(false)

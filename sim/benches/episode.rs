@@ -12,16 +12,7 @@ fn setup(model: FrictionModel) -> EpisodeSetup {
     EpisodeSetup {
         plant: Plant::new(&PlantParams::default(), &fr, &Numerics::default(), 1e-3),
         encoder: EncoderParams::default(),
-        reference: Signal::new(
-            &SignalConfig {
-                steps: vec![Step {
-                    time_s: 0.0,
-                    size: 0.01,
-                }],
-                ..Default::default()
-            },
-            vec![],
-        ),
+        reference: Signal::step(0.0, 0.01),
         force: Signal::default(),
         flow: Signal::default(),
         duration_s: 3.0,

@@ -30,7 +30,7 @@ pub struct EpisodeSetup {
 
 /// One controller sample as the outside world sees it. The plant values are those at `t_s`,
 /// before the sample's output acts; `u_v` is the voltage applied over `[t_s, t_s + T_s)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Sample {
     /// Sample index.
     pub k: usize,

@@ -15,7 +15,7 @@
 //! let setup = EpisodeSetup {
 //!     plant,
 //!     encoder: EncoderParams::default(),
-//!     reference: Signal::new(&SignalConfig { steps: vec![Step { time_s: 0.0, size: 0.01 }], ..Default::default() }, vec![]),
+//!     reference: Signal::step(0.0, 0.01), // a 10 mm step at t = 0
 //!     force: Signal::default(),
 //!     flow: Signal::default(),
 //!     duration_s: 1.0,

@@ -112,6 +112,14 @@ impl Signal {
         }
     }
 
+    /// A signal that is 0 until `time_s` and `size` from then on.
+    pub fn step(time_s: f64, size: f64) -> Self {
+        Self {
+            steps: vec![Step { time_s, size }],
+            ..Default::default()
+        }
+    }
+
     /// Builds a signal from its configuration and an already loaded table (`t_s`, value),
     /// sorted by time.
     pub fn new(cfg: &SignalConfig, table: Vec<(f64, f64)>) -> Self {
@@ -313,6 +321,27 @@ mod tests {
             }],
             csv: None,
         }
+    }
+
+    #[test]
+    fn step_constructor_is_the_one_step_configuration() {
+        let a = Signal::step(0.5, 2.0);
+        let b = Signal::new(
+            &SignalConfig {
+                steps: vec![Step {
+                    time_s: 0.5,
+                    size: 2.0,
+                }],
+                ..Default::default()
+            },
+            vec![],
+        );
+        for t in [0.0, 0.4999, 0.5, 0.7, 10.0] {
+            assert_eq!(a.value(t), b.value(t), "t = {t}");
+        }
+        assert_eq!(a.value(0.0), 0.0);
+        assert_eq!(a.value(1.0), 2.0);
+        assert_eq!(a.event_times(), vec![0.5]);
     }
 
     #[test]

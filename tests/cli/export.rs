@@ -16,21 +16,15 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn small_tune(dir: &Path) {
-    let out = ehatune(&[
+    let mut args = vec![
         "tune",
         "experiments/default.toml",
         "--quiet",
         "--out",
         dir.to_str().expect("utf8"),
-        "--set",
-        "scenarios.count=4",
-        "--set",
-        "search.candidates=24",
-        "--set",
-        "search.iterations=8",
-        "--set",
-        "search.starts=1",
-    ]);
+    ];
+    args.extend(crate::SMALL);
+    let out = ehatune(&args);
     assert!(
         out.status.success(),
         "{}",

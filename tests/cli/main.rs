@@ -14,6 +14,19 @@ mod tune;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+/// `--set` arguments that shrink the default tune to a few seconds (4 scenarios, 24 design
+/// points, one short Nelder-Mead start).
+pub const SMALL: [&str; 8] = [
+    "--set",
+    "scenarios.count=4",
+    "--set",
+    "search.candidates=24",
+    "--set",
+    "search.iterations=8",
+    "--set",
+    "search.starts=1",
+];
+
 /// Runs the binary from the repository root.
 pub fn ehatune(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ehatune"))

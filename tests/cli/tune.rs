@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::{ehatune, num};
+use crate::{ehatune, num, SMALL};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ehatune-tune-{}-{name}", std::process::id()));
@@ -24,17 +24,6 @@ fn read(dir: &Path, f: &str) -> String {
     std::fs::read_to_string(dir.join(f))
         .unwrap_or_else(|e| panic!("{}: {e}", dir.join(f).display()))
 }
-
-const SMALL: [&str; 8] = [
-    "--set",
-    "scenarios.count=4",
-    "--set",
-    "search.candidates=24",
-    "--set",
-    "search.iterations=8",
-    "--set",
-    "search.starts=1",
-];
 
 fn small(cmd: &str, exp: &str, out: &Path, threads: &str, extra: &[&str]) {
     let mut args = vec![

@@ -916,20 +916,11 @@ mod tests {
         Sample {
             k: (t_s * 1e3).round() as usize,
             t_s,
-            x_ref_m: 0.0,
             x_m,
             x_meas_m: x_m,
             error_m: -x_m,
-            error_counts: 0,
-            v_m_s: 0.0,
             dp_pa,
-            u_v: 0.0,
-            saturated: false,
-            w_p_rad_s: 0.0,
-            f_friction_n: 0.0,
-            f_dis_n: 0.0,
-            q_dis_m3_s: 0.0,
-            stuck: false,
+            ..Sample::default()
         }
     }
 
