@@ -2,65 +2,12 @@
 //! controller can apply, static errors and the linear step response.
 
 use ehatune_sim::linear::{Hydraulics, LinearModel, Margins, StepMetrics};
-use ehatune_sim::prelude::SimError;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use ehatune_sim::prelude::ControllerConfig;
 
+pub use crate::experiment::analysis::{AnalysisConfig, MarginModel};
 use crate::experiment::{Experiment, ExperimentConfig};
-
-/// Which loop the margin constraints are checked on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MarginModel {
-    /// The continuous loop L(jω) (as the paper's MATLAB analysis).
-    Continuous,
-    /// The sampled-data loop with ZOH at T_s.
-    Sampled,
-}
-
-/// The experiment's `[analysis]` table: margin constraints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AnalysisConfig {
-    /// Loop the constraints apply to. Default `continuous`.
-    pub margin_model: MarginModel,
-    /// Minimum gain margin at every region, dB. Default 10 (the paper's "acceptable").
-    pub min_gain_margin_db: f64,
-    /// Minimum phase margin at every region, degrees. Default 60.
-    pub min_phase_margin_deg: f64,
-}
-
-impl Default for AnalysisConfig {
-    fn default() -> Self {
-        Self {
-            margin_model: MarginModel::Continuous,
-            min_gain_margin_db: 10.0,
-            min_phase_margin_deg: 60.0,
-        }
-    }
-}
-
-impl AnalysisConfig {
-    /// Checks the values; errors name `analysis.<field>`.
-    pub fn validate(&self) -> Result<(), SimError> {
-        if !self.min_gain_margin_db.is_finite() {
-            return Err(SimError::invalid(
-                "analysis.min_gain_margin_db",
-                self.min_gain_margin_db,
-                "must be finite",
-            ));
-        }
-        if !self.min_phase_margin_deg.is_finite() {
-            return Err(SimError::invalid(
-                "analysis.min_phase_margin_deg",
-                self.min_phase_margin_deg,
-                "must be finite",
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// The linear loop at one gain the controller can apply.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -106,10 +53,7 @@ pub struct Analysis {
 
 /// Margins of one region under the constraint model.
 pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
-    let m = match cfg.margin_model {
-        MarginModel::Continuous => c,
-        MarginModel::Sampled => s,
-    };
+    let m = cfg.margin_model.select(c, s);
     let gm_ok = m.gain_margin_db.is_none_or(|g| g >= cfg.min_gain_margin_db);
     let pm_ok = m
         .phase_margin_deg
@@ -184,3 +128,4 @@ pub fn analyze(exp: &Experiment) -> Analysis {
         constraints: c.analysis.clone(),
     }
 }
+

@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::analysis::{analyze, Analysis};
 use crate::batch::{score_controller, with_threads, Evaluation};
+use crate::error::UsageError;
 use crate::experiment::{Experiment, InputError};
 use crate::run::{Mode, Outcome, RunOptions};
 use crate::simulate::{simulate, write_trace, SimulateReport};
@@ -197,20 +198,8 @@ pub enum Command {
     },
 }
 
-/// A usage error (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(String);
-
-impl UsageError {
-    /// A usage error with this message.
-    pub fn new(m: impl Into<String>) -> Self {
-        Self(m.into())
-    }
-}
-
 fn usage(m: &str) -> anyhow::Error {
-    UsageError(m.to_owned()).into()
+    UsageError::new(m).into()
 }
 
 /// Options of `sweep` and `tune`.

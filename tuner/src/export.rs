@@ -565,7 +565,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     let data = load_run(dir)?;
     let exp = &data.exp;
     if exp.config.calibration.is_some() {
-        return Err(crate::cli::UsageError::new(format!(
+        return Err(crate::error::UsageError::new(format!(
             "{} is a friction calibration run: it has no controller to export",
             dir.display()
         ))
@@ -574,13 +574,13 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     let c = &exp.config;
     let res = c.encoder.resolution;
     if res <= 0.0 {
-        return Err(crate::cli::UsageError::new(
+        return Err(crate::error::UsageError::new(
             "export needs a quantising encoder (encoder.resolution > 0): firmware works in counts",
         )
         .into());
     }
     if !(o.dac_scale.is_finite() && o.dac_scale > 0.0) {
-        return Err(crate::cli::UsageError::new(format!(
+        return Err(crate::error::UsageError::new(format!(
             "--dac-scale {}: must be a finite number of volts per DAC count > 0",
             o.dac_scale
         ))
@@ -597,7 +597,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
                 .with_context(|| format!("cannot read {}", path.display()))?;
             let header: Vec<String> = r.headers()?.iter().map(String::from).collect();
             let row = r.records().nth(n).ok_or_else(|| {
-                crate::cli::UsageError::new(format!(
+                crate::error::UsageError::new(format!(
                     "--candidate {n}: {} has fewer rows",
                     path.display()
                 ))
@@ -685,7 +685,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
                 viol.peak_dp * 100.0
             ));
         }
-        return Err(crate::cli::UsageError::new(format!(
+        return Err(crate::error::UsageError::new(format!(
             "candidate {index} violates the constraints ({}); pass --force to export it anyway",
             why.join(", ")
         ))

@@ -7,6 +7,7 @@ pub mod analysis;
 pub mod batch;
 pub mod bench;
 pub mod cli;
+pub mod error;
 pub mod experiment;
 pub mod export;
 pub mod paper;

@@ -657,7 +657,7 @@ fn run_dir(exp: &Experiment, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
             .map(|mut r| r.next().is_some())
             .unwrap_or(true)
     {
-        return Err(crate::cli::UsageError::new(format!(
+        return Err(crate::error::UsageError::new(format!(
             "run folder {} already exists and is not empty; choose another --out",
             dir.display()
         ))

@@ -18,161 +18,10 @@
 //! alone (keys in sorted order), so the set is the same whatever the thread count or the order
 //! in which scenarios are built or evaluated.
 
-use std::collections::BTreeMap;
-use std::path::Path;
-
 use ehatune_sim::episode::EpisodeSetup;
-use rand::{Rng, RngCore, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution as _, LogNormal, Normal};
-use serde::{Deserialize, Serialize};
 
-use crate::experiment::{apply_value, Experiment, ExperimentConfig, InputError};
-
-/// A distribution of one key.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "dist", rename_all = "lowercase", deny_unknown_fields)]
-pub enum Distribution {
-    /// Uniform on [low, high].
-    Uniform {
-        /// Lower bound.
-        low: f64,
-        /// Upper bound.
-        high: f64,
-    },
-    /// Normal, optionally truncated to [low, high] (by rejection).
-    Normal {
-        /// Mean.
-        mean: f64,
-        /// Standard deviation.
-        std: f64,
-        /// Optional lower truncation.
-        #[serde(default)]
-        low: Option<f64>,
-        /// Optional upper truncation.
-        #[serde(default)]
-        high: Option<f64>,
-    },
-    /// Log-normal with the given median and σ of the log.
-    Lognormal {
-        /// Median (e^μ).
-        median: f64,
-        /// σ of ln(x).
-        sigma: f64,
-    },
-    /// One of a list of values (any TOML value: numbers, arrays, tables), equally likely.
-    Choice {
-        /// The values.
-        values: Vec<toml::Value>,
-    },
-}
-
-fn default_count() -> usize {
-    16
-}
-
-/// The experiment's `[scenarios]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScenarioConfig {
-    /// Number of scenarios. Default 16.
-    #[serde(default = "default_count")]
-    pub count: usize,
-    /// Distribution per dotted key.
-    #[serde(default)]
-    pub vary: BTreeMap<String, Distribution>,
-}
-
-impl Default for ScenarioConfig {
-    fn default() -> Self {
-        Self {
-            count: default_count(),
-            vary: BTreeMap::new(),
-        }
-    }
-}
-
-impl Distribution {
-    /// Checks the parameters; the error is (what is wrong).
-    pub fn check(&self) -> Result<(), String> {
-        let fin = |x: f64| x.is_finite();
-        match self {
-            Distribution::Uniform { low, high } if !(fin(*low) && fin(*high) && low <= high) => {
-                Err(format!(
-                    "uniform needs finite low <= high (got {low}, {high})"
-                ))
-            }
-            Distribution::Normal {
-                mean,
-                std,
-                low,
-                high,
-            } => {
-                if !(fin(*mean) && fin(*std) && *std >= 0.0) {
-                    return Err(format!(
-                        "normal needs a finite mean and std >= 0 (got {mean}, {std})"
-                    ));
-                }
-                if low.iter().chain(high.iter()).any(|b| !b.is_finite()) {
-                    return Err("normal truncation bounds must be finite".into());
-                }
-                if let (Some(l), Some(h)) = (low, high) {
-                    if l >= h || *mean < *l || *mean > *h {
-                        return Err(format!(
-                            "normal truncation needs low < high around the mean (got {l}, {h})"
-                        ));
-                    }
-                }
-                Ok(())
-            }
-            Distribution::Lognormal { median, sigma }
-                if !(fin(*median) && *median > 0.0 && fin(*sigma) && *sigma >= 0.0) =>
-            {
-                Err(format!(
-                    "lognormal needs median > 0 and sigma >= 0 (got {median}, {sigma})"
-                ))
-            }
-            Distribution::Choice { values } if values.is_empty() => {
-                Err("choice needs at least one value".into())
-            }
-            _ => Ok(()),
-        }
-    }
-
-    fn draw(&self, rng: &mut ChaCha8Rng) -> toml::Value {
-        let f = match self {
-            Distribution::Uniform { low, high } => low + (high - low) * rng.gen::<f64>(),
-            Distribution::Normal {
-                mean,
-                std,
-                low,
-                high,
-            } => {
-                let n = Normal::new(*mean, *std)
-                    .unwrap_or_else(|_| Normal::new(*mean, 0.0).expect("std 0 is valid"));
-                let (lo, hi) = (
-                    low.unwrap_or(f64::NEG_INFINITY),
-                    high.unwrap_or(f64::INFINITY),
-                );
-                let mut x = n.sample(rng);
-                for _ in 0..1000 {
-                    if (lo..=hi).contains(&x) {
-                        break;
-                    }
-                    x = n.sample(rng);
-                }
-                x.clamp(lo, hi)
-            }
-            Distribution::Lognormal { median, sigma } => LogNormal::new(median.ln(), *sigma)
-                .map(|d| d.sample(rng))
-                .unwrap_or(*median),
-            Distribution::Choice { values } => {
-                return values[rng.gen_range(0..values.len())].clone()
-            }
-        };
-        toml::Value::Float(f)
-    }
-}
+pub use crate::experiment::scenarios::{Distribution, ScenarioConfig};
+use crate::experiment::{Experiment, InputError};
 
 /// One drawn scenario, ready to simulate with any controller.
 #[derive(Debug, Clone)]
@@ -191,25 +40,8 @@ pub struct Scenario {
 
 /// Draws scenario `index` of `exp` with seed `seed`: from (seed, index) alone.
 pub fn draw(exp: &Experiment, seed: u64, index: usize) -> Result<Scenario, InputError> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(index as u64);
-    let mut table = exp.table.clone();
-    let mut draws = Vec::with_capacity(exp.config.scenarios.vary.len());
-    for (key, dist) in &exp.config.scenarios.vary {
-        let v = dist.draw(&mut rng);
-        apply_value(&mut table, key, v.clone()).map_err(|(k, message)| InputError::Key {
-            path: exp.path.clone(),
-            key: format!("scenarios.vary.\"{k}\""),
-            message,
-        })?;
-        draws.push((key.clone(), v));
-    }
-    let noise_seed = rng.next_u64();
-    let config: ExperimentConfig =
-        crate::experiment::deserialize(toml::Value::Table(table.clone()), &exp.path)
-            .map_err(|e| relabel(e, index))?;
-    let mut e = Experiment::from_config(config, &exp.path).map_err(|e| relabel(e, index))?;
-    e.table = table;
+    let (draws, noise_seed) = exp.config.scenarios.draw_values(seed, index);
+    let e = exp.variant(&draws, index)?;
     let mut setup = e.nominal_setup();
     setup.noise_seed = noise_seed;
     Ok(Scenario {
@@ -221,45 +53,9 @@ pub fn draw(exp: &Experiment, seed: u64, index: usize) -> Result<Scenario, Input
     })
 }
 
-fn relabel(e: InputError, index: usize) -> InputError {
-    match e {
-        InputError::Key { path, key, message } => InputError::Key {
-            path,
-            key,
-            message: format!("{message} (in scenario {index} drawn from [scenarios.vary])"),
-        },
-        InputError::Invalid { path, error } => InputError::Key {
-            path,
-            key: "scenarios.vary".into(),
-            message: format!("scenario {index} draws an invalid value: {error}"),
-        },
-        other => other,
-    }
-}
-
 /// Draws scenarios `0..count` (in index order).
 pub fn draw_set(exp: &Experiment, seed: u64, count: usize) -> Result<Vec<Scenario>, InputError> {
     (0..count).map(|i| draw(exp, seed, i)).collect()
-}
-
-/// Validates the `[scenarios]` table of a loaded experiment: parameters and that draws apply.
-pub fn validate(exp: &Experiment, path: &Path) -> Result<(), InputError> {
-    let bad = |key: String, message: String| InputError::Key {
-        path: path.to_owned(),
-        key,
-        message,
-    };
-    if exp.config.scenarios.count == 0 {
-        return Err(bad(
-            "scenarios.count".into(),
-            "0: needs at least one scenario".into(),
-        ));
-    }
-    for (k, d) in &exp.config.scenarios.vary {
-        d.check()
-            .map_err(|m| bad(format!("scenarios.vary.\"{k}\""), m))?;
-    }
-    draw(exp, exp.config.seed, 0).map(|_| ())
 }
 
 #[cfg(test)]
@@ -340,3 +136,4 @@ count = 8
         assert!(e.contains("masss"), "{e}");
     }
 }
+

@@ -2,172 +2,30 @@
 //!
 //! Validation happens once, in [`Experiment::load`]; only an [`Experiment`] can be simulated.
 //! Every error is an [`InputError`] that names the file, the key and the value at fault.
+//!
+//! - [`config`]: the file's top level and its own sections;
+//! - [`analysis`], [`scenarios`], [`search`]: the `[analysis]`, `[scenarios]` and `[search]`
+//!   sections;
+//! - [`overrides`]: `--set KEY=VALUE` on dotted keys;
+//! - [`error`]: [`InputError`].
+
+pub mod analysis;
+pub mod config;
+pub mod error;
+pub mod overrides;
+pub mod scenarios;
+pub mod search;
 
 use std::path::{Path, PathBuf};
 
-use ehatune_objectives::{MetricsConfig, ObjectiveConfig};
 use ehatune_sim::prelude::*;
 use ehatune_sim::signal::parse_table;
-use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
-use crate::analysis::AnalysisConfig;
-use crate::scenarios::ScenarioConfig;
-use crate::search::SearchConfig;
+pub use config::{CalibrationConfig, Disturbances, ExperimentConfig, PerturbationStat};
+pub use error::{deserialize, InputError};
+pub use overrides::{apply_set, apply_value};
 
-/// Bad input: a missing or unreadable file, a syntax error, an unknown key, a wrong type or a
-/// non-physical value. The CLI exits with code 2 for these.
-#[derive(Debug, Error)]
-#[non_exhaustive]
-pub enum InputError {
-    /// The file could not be read.
-    #[error("cannot read experiment file {path}: {error}")]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// Why (kept out of the error chain so it prints once).
-        error: std::io::Error,
-    },
-    /// TOML syntax error (the message has line and column).
-    #[error("{path}: TOML syntax error: {message}")]
-    Syntax {
-        /// The file.
-        path: PathBuf,
-        /// The parser's message, with line and column.
-        message: String,
-    },
-    /// A key with the wrong type, an unknown key, or a bad `--set`.
-    #[error("{path}: key `{key}`: {message}")]
-    Key {
-        /// The file.
-        path: PathBuf,
-        /// Dotted key.
-        key: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// A value out of its allowed range.
-    #[error("{path}: {error}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// The simulator's check.
-        error: SimError,
-    },
-}
-
-fn dot() -> String {
-    ".".into()
-}
-
-/// The `[calibration]` table: the search's free parameters are experiment keys (e.g.
-/// `"friction.static"`) and each candidate is scored by running the paper's experiments with
-/// them ([`crate::paper::calibration_objective`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CalibrationConfig {
-    /// Folder of the paper's experiment files, relative to this file. Default `.`.
-    #[serde(default = "dot")]
-    pub experiments: String,
-    /// Relative perturbation for a robust fit, e.g. 0.1: each candidate is also scored with
-    /// every free parameter alone at (1 − p) and (1 + p) times its value and at every corner of
-    /// the ±p box (1 + 2n + 2ⁿ paper runs; 25 for four parameters), and its objective is the
-    /// worst (or mean, see `perturbation_stat`) of them, so a set that passes only on a knife
-    /// edge loses to one that keeps passing when its parameters are off. Default 0 (nominal
-    /// only).
-    #[serde(default)]
-    pub perturbation: f64,
-    /// How the perturbed runs combine: `worst` (default) or `mean` (each perturbed set that
-    /// fails a row costs 1/(number of sets)).
-    #[serde(default)]
-    pub perturbation_stat: PerturbationStat,
-    /// Fixed overrides applied to every paper experiment before the free parameters, e.g.
-    /// `["friction.model=lugre"]` to calibrate another friction model. Default none.
-    #[serde(default)]
-    pub sets: Vec<String>,
-}
-
-/// How a robust calibration combines its perturbed runs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PerturbationStat {
-    /// The worst objective over the nominal and perturbed sets.
-    #[default]
-    Worst,
-    /// The mean objective over them.
-    Mean,
-}
-
-/// Force and flow disturbances.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Disturbances {
-    /// F_dis(t), N.
-    pub force: SignalConfig,
-    /// Q_dis(t), m³/s.
-    pub flow: SignalConfig,
-}
-
-fn default_duration() -> f64 {
-    3.0
-}
-
-/// An experiment file as written (all sections optional; defaults are the paper's).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ExperimentConfig {
-    /// Name used for the results folder; default the file's stem.
-    #[serde(default)]
-    pub name: Option<String>,
-    /// One paragraph saying what the experiment shows.
-    #[serde(default)]
-    pub description: String,
-    /// Episode length, s. Default 3.
-    #[serde(default = "default_duration")]
-    pub duration_s: f64,
-    /// Seed of everything random in the experiment. Default 0.
-    #[serde(default)]
-    pub seed: u64,
-    /// Plant parameters.
-    #[serde(default)]
-    pub plant: PlantParams,
-    /// Friction.
-    #[serde(default)]
-    pub friction: FrictionParams,
-    /// Encoder.
-    #[serde(default)]
-    pub encoder: EncoderParams,
-    /// Controller.
-    #[serde(default)]
-    pub controller: ControllerConfig,
-    /// Integration settings.
-    #[serde(default)]
-    pub numerics: Numerics,
-    /// Desired position x_d(t), m.
-    #[serde(default)]
-    pub reference: SignalConfig,
-    /// Disturbances.
-    #[serde(default)]
-    pub disturbance: Disturbances,
-    /// Metric settings.
-    #[serde(default)]
-    pub metrics: MetricsConfig,
-    /// Linear analysis and margin constraints.
-    #[serde(default)]
-    pub analysis: AnalysisConfig,
-    /// Stochastic scenarios.
-    #[serde(default)]
-    pub scenarios: ScenarioConfig,
-    /// The objective over scenarios and its constraints.
-    #[serde(default)]
-    pub objective: ObjectiveConfig,
-    /// Free parameters, designs and optimizer for `sweep` and `tune`.
-    #[serde(default)]
-    pub search: SearchConfig,
-    /// Present for a friction calibration against the paper.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub calibration: Option<CalibrationConfig>,
-}
+use config::validate_metrics;
 
 /// A validated experiment with its CSV tables loaded.
 #[derive(Debug, Clone)]
@@ -214,20 +72,7 @@ impl Experiment {
         let config = deserialize(toml::Value::Table(table.clone()), path)?;
         let mut e = Self::from_config(config, path)?;
         e.table = table;
-        crate::scenarios::validate(&e, path)?;
-        if let (Some(dir), Some(c)) = (e.calibration_dir(), &e.config.calibration) {
-            // the fixed overrides must apply to the paper's experiments
-            if !c.sets.is_empty() {
-                let probe = dir.join("p585.toml");
-                if let Err(err) = Self::load(&probe, &c.sets) {
-                    return Err(InputError::Key {
-                        path: path.to_owned(),
-                        key: "calibration.sets".into(),
-                        message: format!("does not apply to {}: {err}", probe.display()),
-                    });
-                }
-            }
-        }
+        e.validate_scenarios(path)?;
         Ok(e)
     }
 
@@ -386,188 +231,74 @@ impl Experiment {
         t.dedup();
         t
     }
-}
 
-/// Splits a dotted key at dots outside double quotes (`scenarios.vary."plant.mass"`).
-fn split_key(key: &str) -> Option<Vec<String>> {
-    let mut parts = vec![String::new()];
-    let mut quoted = false;
-    for ch in key.chars() {
-        match ch {
-            '"' => {
-                quoted = !quoted;
-                parts.last_mut()?.push(ch);
-            }
-            '.' if !quoted => parts.push(String::new()),
-            _ => parts.last_mut()?.push(ch),
+    /// The experiment with `draws` (dotted key, value) applied to its table: one scenario of
+    /// it, validated. Errors say which scenario drew what.
+    pub fn variant(
+        &self,
+        draws: &[(String, toml::Value)],
+        index: usize,
+    ) -> Result<Experiment, InputError> {
+        let mut table = self.table.clone();
+        for (key, v) in draws {
+            apply_value(&mut table, key, v.clone()).map_err(|(k, message)| InputError::Key {
+                path: self.path.clone(),
+                key: format!("scenarios.vary.\"{k}\""),
+                message,
+            })?;
         }
+        let config = deserialize(toml::Value::Table(table.clone()), &self.path)
+            .map_err(|e| relabel(e, index))?;
+        let mut e = Experiment::from_config(config, &self.path).map_err(|e| relabel(e, index))?;
+        e.table = table;
+        Ok(e)
     }
-    (!quoted).then_some(parts)
-}
 
-/// Deserialises a resolved TOML value into a configuration; errors name the key.
-pub fn deserialize(value: toml::Value, path: &Path) -> Result<ExperimentConfig, InputError> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let key = e.path().to_string();
-        // toml's value deserializer appends "in `table`" lines; the key says that already
-        let raw = e.inner().to_string();
-        let lines: Vec<&str> = raw
-            .lines()
-            .map(str::trim)
-            .filter(|l| !l.is_empty() && !l.starts_with("in `"))
-            .collect();
-        InputError::Key {
+    /// Checks the `[scenarios]` section: its parameters, and that the first draw applies.
+    fn validate_scenarios(&self, path: &Path) -> Result<(), InputError> {
+        let bad = |key: String, message: String| InputError::Key {
             path: path.to_owned(),
             key,
-            message: suggest(&lines.join(" ")),
+            message,
+        };
+        let s = &self.config.scenarios;
+        if s.count == 0 {
+            return Err(bad(
+                "scenarios.count".into(),
+                "0: needs at least one scenario".into(),
+            ));
         }
-    })
+        for (k, d) in &s.vary {
+            d.check()
+                .map_err(|m| bad(format!("scenarios.vary.\"{k}\""), m))?;
+        }
+        let (draws, _) = s.draw_values(self.config.seed, 0);
+        self.variant(&draws, 0).map(|_| ())
+    }
 }
+
+fn relabel(e: InputError, index: usize) -> InputError {
+    match e {
+        InputError::Key { path, key, message } => InputError::Key {
+            path,
+            key,
+            message: format!("{message} (in scenario {index} drawn from [scenarios.vary])"),
+        },
+        InputError::Invalid { path, error } => InputError::Key {
+            path,
+            key: "scenarios.vary".into(),
+            message: format!("scenario {index} draws an invalid value: {error}"),
+        },
+        other => other,
+    }
+}
+
 
 /// Time of the last reference change of a reference signal configuration, s.
 pub fn reference_step_time(r: &SignalConfig) -> f64 {
     let steps = r.steps.iter().filter(|s| s.size != 0.0).map(|s| s.time_s);
     let ramps = r.ramps.iter().map(|r| r.end_s.unwrap_or(r.start_s));
     steps.chain(ramps).fold(0.0, f64::max)
-}
-
-fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
-    if !(m.band_m.is_finite() && m.band_m >= 0.0) {
-        return Err(SimError::invalid(
-            "metrics.band_m",
-            m.band_m,
-            "must be a finite number >= 0",
-        ));
-    }
-    if !(m.tail_s.is_finite() && m.tail_s > 0.0) {
-        return Err(SimError::invalid(
-            "metrics.tail_s",
-            m.tail_s,
-            "must be a finite number > 0",
-        ));
-    }
-    if let Some(w) = m.cycle_window_s {
-        if !(w.is_finite() && w > 0.0) {
-            return Err(SimError::invalid(
-                "metrics.cycle_window_s",
-                w,
-                "must be a finite number > 0",
-            ));
-        }
-    }
-    if !(m.cycle_min_amplitude_m.is_finite() && m.cycle_min_amplitude_m > 0.0) {
-        return Err(SimError::invalid(
-            "metrics.cycle_min_amplitude_m",
-            m.cycle_min_amplitude_m,
-            "must be > 0",
-        ));
-    }
-    if !(m.rebound_hold_s.is_finite() && m.rebound_hold_s >= 0.0) {
-        return Err(SimError::invalid(
-            "metrics.rebound_hold_s",
-            m.rebound_hold_s,
-            "must be a finite number >= 0",
-        ));
-    }
-    Ok(())
-}
-
-/// Adds "did you mean" to serde's unknown-field messages.
-fn suggest(message: &str) -> String {
-    let Some(rest) = message.strip_prefix("unknown field `") else {
-        return message.to_owned();
-    };
-    let Some((bad, tail)) = rest.split_once('`') else {
-        return message.to_owned();
-    };
-    let candidates: Vec<&str> = tail.split('`').skip(1).step_by(2).collect();
-    let best = candidates
-        .iter()
-        .map(|c| (strsim::jaro_winkler(bad, c), *c))
-        .max_by(|a, b| a.0.total_cmp(&b.0));
-    match best {
-        Some((score, c)) if score > 0.7 => format!("{message} (did you mean `{c}`?)"),
-        _ => message.to_owned(),
-    }
-}
-
-/// Applies one `KEY=VALUE` override to a TOML table. The value is read as TOML (number, bool,
-/// array, inline table) and otherwise taken as a string. Keys are dotted; `steps[0]` indexes
-/// an array.
-pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, String)> {
-    let Some((key, raw)) = set.split_once('=') else {
-        return Err((
-            set.to_owned(),
-            "--set takes KEY=VALUE, e.g. --set controller.kp=3585".into(),
-        ));
-    };
-    let key = key.trim();
-    let raw = raw.trim();
-    let value = match format!("v = {raw}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
-        Err(_) => toml::Value::String(raw.to_owned()),
-    };
-    apply_value(table, key, value)
-}
-
-/// Sets the value at a dotted key (`a.b[2].c`), creating tables on the way.
-pub fn apply_value(
-    table: &mut toml::Table,
-    key: &str,
-    value: toml::Value,
-) -> Result<(), (String, String)> {
-    let bad = |m: &str| (key.to_owned(), m.to_owned());
-    let parts = split_key(key).ok_or_else(|| bad("unbalanced quotes in key"))?;
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(bad("empty key segment"));
-    }
-    let mut cur = table;
-    for (i, part) in parts.iter().enumerate() {
-        let part = part.as_str();
-        let (name, index) = match part.split_once('[').filter(|_| !part.starts_with('"')) {
-            Some((n, rest)) => {
-                let ix = rest
-                    .strip_suffix(']')
-                    .and_then(|r| r.parse::<usize>().ok())
-                    .ok_or_else(|| bad("bad array index"))?;
-                (n, Some(ix))
-            }
-            None => (part.trim_matches('"'), None),
-        };
-        let last = i + 1 == parts.len();
-        match index {
-            None if last => {
-                cur.insert(name.to_owned(), value);
-                return Ok(());
-            }
-            None => {
-                let entry = cur
-                    .entry(name.to_owned())
-                    .or_insert_with(|| toml::Value::Table(Default::default()));
-                cur = entry
-                    .as_table_mut()
-                    .ok_or_else(|| bad(&format!("`{name}` is not a table")))?;
-            }
-            Some(ix) => {
-                let arr = cur
-                    .get_mut(name)
-                    .and_then(|v| v.as_array_mut())
-                    .ok_or_else(|| bad(&format!("`{name}` is not an array in the file")))?;
-                let len = arr.len();
-                let slot = arr
-                    .get_mut(ix)
-                    .ok_or_else(|| bad(&format!("index {ix} out of range (length {len})")))?;
-                if last {
-                    *slot = value;
-                    return Ok(());
-                }
-                cur = slot
-                    .as_table_mut()
-                    .ok_or_else(|| bad(&format!("`{name}[{ix}]` is not a table")))?;
-            }
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,69 @@
+//! The `[analysis]` section: which loop the margin constraints are checked on, and their
+//! limits. [`MarginModel::select`] is the one place a margin model picks its margins.
+
+use ehatune_sim::linear::Margins;
+use ehatune_sim::prelude::SimError;
+use serde::{Deserialize, Serialize};
+
+/// Which loop the margin constraints are checked on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MarginModel {
+    /// The continuous loop L(jω) (as the paper's MATLAB analysis).
+    Continuous,
+    /// The sampled-data loop with ZOH at T_s.
+    Sampled,
+}
+
+/// The experiment's `[analysis]` table: margin constraints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnalysisConfig {
+    /// Loop the constraints apply to. Default `continuous`.
+    pub margin_model: MarginModel,
+    /// Minimum gain margin at every region, dB. Default 10 (the paper's "acceptable").
+    pub min_gain_margin_db: f64,
+    /// Minimum phase margin at every region, degrees. Default 60.
+    pub min_phase_margin_deg: f64,
+}
+
+impl Default for AnalysisConfig {
+    fn default() -> Self {
+        Self {
+            margin_model: MarginModel::Continuous,
+            min_gain_margin_db: 10.0,
+            min_phase_margin_deg: 60.0,
+        }
+    }
+}
+
+impl AnalysisConfig {
+    /// Checks the values; errors name `analysis.<field>`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !self.min_gain_margin_db.is_finite() {
+            return Err(SimError::invalid(
+                "analysis.min_gain_margin_db",
+                self.min_gain_margin_db,
+                "must be finite",
+            ));
+        }
+        if !self.min_phase_margin_deg.is_finite() {
+            return Err(SimError::invalid(
+                "analysis.min_phase_margin_deg",
+                self.min_phase_margin_deg,
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl MarginModel {
+    /// The margins this model constrains: the continuous or the sampled-data (ZOH) ones.
+    pub fn select<'a>(self, continuous: &'a Margins, sampled: &'a Margins) -> &'a Margins {
+        match self {
+            MarginModel::Continuous => continuous,
+            MarginModel::Sampled => sampled,
+        }
+    }
+}

@@ -1,0 +1,164 @@
+//! The experiment file as written: [`ExperimentConfig`] and its own sections (the physics
+//! sections are the `sim` crate's parameter structs).
+
+use ehatune_objectives::{MetricsConfig, ObjectiveConfig};
+use ehatune_sim::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::analysis::AnalysisConfig;
+use super::scenarios::ScenarioConfig;
+use super::search::SearchConfig;
+
+fn dot() -> String {
+    ".".into()
+}
+
+/// The `[calibration]` table: the search's free parameters are experiment keys (e.g.
+/// `"friction.static"`) and each candidate is scored by running the paper's experiments with
+/// them (`reference::calibration_objective`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// Folder of the paper's experiment files, relative to this file. Default `.`.
+    #[serde(default = "dot")]
+    pub experiments: String,
+    /// Relative perturbation for a robust fit, e.g. 0.1: each candidate is also scored with
+    /// every free parameter alone at (1 − p) and (1 + p) times its value and at every corner of
+    /// the ±p box (1 + 2n + 2ⁿ paper runs; 25 for four parameters), and its objective is the
+    /// worst (or mean, see `perturbation_stat`) of them, so a set that passes only on a knife
+    /// edge loses to one that keeps passing when its parameters are off. Default 0 (nominal
+    /// only).
+    #[serde(default)]
+    pub perturbation: f64,
+    /// How the perturbed runs combine: `worst` (default) or `mean` (each perturbed set that
+    /// fails a row costs 1/(number of sets)).
+    #[serde(default)]
+    pub perturbation_stat: PerturbationStat,
+    /// Fixed overrides applied to every paper experiment before the free parameters, e.g.
+    /// `["friction.model=lugre"]` to calibrate another friction model. Default none.
+    #[serde(default)]
+    pub sets: Vec<String>,
+}
+
+/// How a robust calibration combines its perturbed runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PerturbationStat {
+    /// The worst objective over the nominal and perturbed sets.
+    #[default]
+    Worst,
+    /// The mean objective over them.
+    Mean,
+}
+
+/// Force and flow disturbances.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Disturbances {
+    /// F_dis(t), N.
+    pub force: SignalConfig,
+    /// Q_dis(t), m³/s.
+    pub flow: SignalConfig,
+}
+
+fn default_duration() -> f64 {
+    3.0
+}
+
+/// An experiment file as written (all sections optional; defaults are the paper's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Name used for the results folder; default the file's stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// One paragraph saying what the experiment shows.
+    #[serde(default)]
+    pub description: String,
+    /// Episode length, s. Default 3.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// Seed of everything random in the experiment. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Plant parameters.
+    #[serde(default)]
+    pub plant: PlantParams,
+    /// Friction.
+    #[serde(default)]
+    pub friction: FrictionParams,
+    /// Encoder.
+    #[serde(default)]
+    pub encoder: EncoderParams,
+    /// Controller.
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// Integration settings.
+    #[serde(default)]
+    pub numerics: Numerics,
+    /// Desired position x_d(t), m.
+    #[serde(default)]
+    pub reference: SignalConfig,
+    /// Disturbances.
+    #[serde(default)]
+    pub disturbance: Disturbances,
+    /// Metric settings.
+    #[serde(default)]
+    pub metrics: MetricsConfig,
+    /// Linear analysis and margin constraints.
+    #[serde(default)]
+    pub analysis: AnalysisConfig,
+    /// Stochastic scenarios.
+    #[serde(default)]
+    pub scenarios: ScenarioConfig,
+    /// The objective over scenarios and its constraints.
+    #[serde(default)]
+    pub objective: ObjectiveConfig,
+    /// Free parameters, designs and optimizer for `sweep` and `tune`.
+    #[serde(default)]
+    pub search: SearchConfig,
+    /// Present for a friction calibration against the paper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationConfig>,
+}
+
+pub(super) fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
+    if !(m.band_m.is_finite() && m.band_m >= 0.0) {
+        return Err(SimError::invalid(
+            "metrics.band_m",
+            m.band_m,
+            "must be a finite number >= 0",
+        ));
+    }
+    if !(m.tail_s.is_finite() && m.tail_s > 0.0) {
+        return Err(SimError::invalid(
+            "metrics.tail_s",
+            m.tail_s,
+            "must be a finite number > 0",
+        ));
+    }
+    if let Some(w) = m.cycle_window_s {
+        if !(w.is_finite() && w > 0.0) {
+            return Err(SimError::invalid(
+                "metrics.cycle_window_s",
+                w,
+                "must be a finite number > 0",
+            ));
+        }
+    }
+    if !(m.cycle_min_amplitude_m.is_finite() && m.cycle_min_amplitude_m > 0.0) {
+        return Err(SimError::invalid(
+            "metrics.cycle_min_amplitude_m",
+            m.cycle_min_amplitude_m,
+            "must be > 0",
+        ));
+    }
+    if !(m.rebound_hold_s.is_finite() && m.rebound_hold_s >= 0.0) {
+        return Err(SimError::invalid(
+            "metrics.rebound_hold_s",
+            m.rebound_hold_s,
+            "must be a finite number >= 0",
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,172 @@
+//! The `[scenarios]` section: how many scenarios, and a distribution per dotted key. The values
+//! of scenario `i` of seed `s` are drawn here from (s, i) alone; `crate::scenarios` turns them
+//! into episode setups.
+
+use std::collections::BTreeMap;
+
+use rand::{Rng, RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution as _, LogNormal, Normal};
+use serde::{Deserialize, Serialize};
+
+/// A distribution of one key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "dist", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Distribution {
+    /// Uniform on [low, high].
+    Uniform {
+        /// Lower bound.
+        low: f64,
+        /// Upper bound.
+        high: f64,
+    },
+    /// Normal, optionally truncated to [low, high] (by rejection).
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation.
+        std: f64,
+        /// Optional lower truncation.
+        #[serde(default)]
+        low: Option<f64>,
+        /// Optional upper truncation.
+        #[serde(default)]
+        high: Option<f64>,
+    },
+    /// Log-normal with the given median and σ of the log.
+    Lognormal {
+        /// Median (e^μ).
+        median: f64,
+        /// σ of ln(x).
+        sigma: f64,
+    },
+    /// One of a list of values (any TOML value: numbers, arrays, tables), equally likely.
+    Choice {
+        /// The values.
+        values: Vec<toml::Value>,
+    },
+}
+
+fn default_count() -> usize {
+    16
+}
+
+/// The experiment's `[scenarios]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Number of scenarios. Default 16.
+    #[serde(default = "default_count")]
+    pub count: usize,
+    /// Distribution per dotted key.
+    #[serde(default)]
+    pub vary: BTreeMap<String, Distribution>,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            count: default_count(),
+            vary: BTreeMap::new(),
+        }
+    }
+}
+
+impl Distribution {
+    /// Checks the parameters; the error is (what is wrong).
+    pub fn check(&self) -> Result<(), String> {
+        let fin = |x: f64| x.is_finite();
+        match self {
+            Distribution::Uniform { low, high } if !(fin(*low) && fin(*high) && low <= high) => {
+                Err(format!(
+                    "uniform needs finite low <= high (got {low}, {high})"
+                ))
+            }
+            Distribution::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => {
+                if !(fin(*mean) && fin(*std) && *std >= 0.0) {
+                    return Err(format!(
+                        "normal needs a finite mean and std >= 0 (got {mean}, {std})"
+                    ));
+                }
+                if low.iter().chain(high.iter()).any(|b| !b.is_finite()) {
+                    return Err("normal truncation bounds must be finite".into());
+                }
+                if let (Some(l), Some(h)) = (low, high) {
+                    if l >= h || *mean < *l || *mean > *h {
+                        return Err(format!(
+                            "normal truncation needs low < high around the mean (got {l}, {h})"
+                        ));
+                    }
+                }
+                Ok(())
+            }
+            Distribution::Lognormal { median, sigma }
+                if !(fin(*median) && *median > 0.0 && fin(*sigma) && *sigma >= 0.0) =>
+            {
+                Err(format!(
+                    "lognormal needs median > 0 and sigma >= 0 (got {median}, {sigma})"
+                ))
+            }
+            Distribution::Choice { values } if values.is_empty() => {
+                Err("choice needs at least one value".into())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// One draw of this distribution.
+    pub fn draw(&self, rng: &mut ChaCha8Rng) -> toml::Value {
+        let f = match self {
+            Distribution::Uniform { low, high } => low + (high - low) * rng.gen::<f64>(),
+            Distribution::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => {
+                let n = Normal::new(*mean, *std)
+                    .unwrap_or_else(|_| Normal::new(*mean, 0.0).expect("std 0 is valid"));
+                let (lo, hi) = (
+                    low.unwrap_or(f64::NEG_INFINITY),
+                    high.unwrap_or(f64::INFINITY),
+                );
+                let mut x = n.sample(rng);
+                for _ in 0..1000 {
+                    if (lo..=hi).contains(&x) {
+                        break;
+                    }
+                    x = n.sample(rng);
+                }
+                x.clamp(lo, hi)
+            }
+            Distribution::Lognormal { median, sigma } => LogNormal::new(median.ln(), *sigma)
+                .map(|d| d.sample(rng))
+                .unwrap_or(*median),
+            Distribution::Choice { values } => {
+                return values[rng.gen_range(0..values.len())].clone()
+            }
+        };
+        toml::Value::Float(f)
+    }
+}
+
+
+impl ScenarioConfig {
+    /// The values of scenario `index` of seed `seed` (keys in sorted order) and its noise seed:
+    /// from the ChaCha8 stream `index` of key `seed` alone.
+    pub fn draw_values(&self, seed: u64, index: usize) -> (Vec<(String, toml::Value)>, u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(index as u64);
+        let draws = self
+            .vary
+            .iter()
+            .map(|(key, dist)| (key.clone(), dist.draw(&mut rng)))
+            .collect();
+        (draws, rng.next_u64())
+    }
+}

@@ -1,0 +1,200 @@
+//! The `[search]` section: free parameters with their bounds, the design and the optimizer.
+
+use std::collections::BTreeMap;
+
+use ehatune_sim::prelude::SimError;
+use serde::{Deserialize, Serialize};
+
+/// Linear or logarithmic mapping of a bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    /// `low + u·(high − low)`.
+    #[default]
+    Linear,
+    /// `low·(high/low)^u` (needs low > 0).
+    Log,
+}
+
+/// Bounds of one free parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bound {
+    /// Lower bound, SI unit of the parameter.
+    pub low: f64,
+    /// Upper bound.
+    pub high: f64,
+    /// Mapping from the unit interval. Default linear.
+    #[serde(default)]
+    pub scale: Scale,
+}
+
+/// Sweep design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Design {
+    /// Full factorial, `grid_points` per parameter.
+    Grid,
+    /// Independent uniform points.
+    Random,
+    /// Latin hypercube.
+    Lhs,
+    /// Owen-scrambled Sobol sequence.
+    Sobol,
+}
+
+/// The optimizer `tune` runs after its initial design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Optimizer {
+    /// Nelder-Mead, multi-start from the best design points.
+    NelderMead,
+    /// Particle swarm (population evaluated in parallel).
+    ParticleSwarm,
+    /// Simulated annealing from the best design point.
+    SimulatedAnnealing,
+}
+
+/// Names of the parameters that can be free, with their units.
+pub const PARAMETERS: [(&str, &str); 8] = [
+    ("kp", "V/m"),
+    ("switched_gain", "V/m"),
+    ("switch_threshold", "m"),
+    ("ki", "V/(m·s)"),
+    ("integral_threshold", "m"),
+    ("hysteresis", "m"),
+    ("blend", "m"),
+    ("anti_windup", "V"),
+];
+
+fn d_candidates() -> usize {
+    256
+}
+fn d_grid() -> usize {
+    5
+}
+fn d_starts() -> usize {
+    3
+}
+fn d_iters() -> u64 {
+    60
+}
+fn d_particles() -> usize {
+    16
+}
+
+/// The experiment's `[search]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchConfig {
+    /// Free parameters and their bounds, by name (see [`PARAMETERS`]).
+    #[serde(default)]
+    pub free: BTreeMap<String, Bound>,
+    /// Sweep design (also `tune`'s initial design). Default `sobol`.
+    #[serde(default = "d_design")]
+    pub design: Design,
+    /// Number of design points (not for `grid`). Default 256.
+    #[serde(default = "d_candidates")]
+    pub candidates: usize,
+    /// Points per parameter for `grid`. Default 5.
+    #[serde(default = "d_grid")]
+    pub grid_points: usize,
+    /// `tune`'s optimizer. Default `nelder-mead`.
+    #[serde(default = "d_optimizer")]
+    pub optimizer: Optimizer,
+    /// Nelder-Mead starts (from the best design points). Default 3.
+    #[serde(default = "d_starts")]
+    pub starts: usize,
+    /// Iterations per optimizer run. Default 60.
+    #[serde(default = "d_iters")]
+    pub iterations: u64,
+    /// Particle-swarm population. Default 16.
+    #[serde(default = "d_particles")]
+    pub particles: usize,
+    /// Stop `tune` after this many candidate evaluations (design included). Absent = no limit.
+    #[serde(default)]
+    pub max_evaluations: Option<usize>,
+}
+
+fn d_design() -> Design {
+    Design::Sobol
+}
+fn d_optimizer() -> Optimizer {
+    Optimizer::NelderMead
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        Self {
+            free: BTreeMap::new(),
+            design: d_design(),
+            candidates: d_candidates(),
+            grid_points: d_grid(),
+            optimizer: d_optimizer(),
+            starts: d_starts(),
+            iterations: d_iters(),
+            particles: d_particles(),
+            max_evaluations: None,
+        }
+    }
+}
+
+impl SearchConfig {
+    /// Checks names and bounds; errors name `search.<key>`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (name, b) in &self.free {
+            let key = format!("search.free.{name}");
+            // a dotted name is a key of the experiment (calibration); checked by the experiment
+            if !name.contains('.') && !PARAMETERS.iter().any(|(p, _)| p == name) {
+                let names: Vec<&str> = PARAMETERS.iter().map(|p| p.0).collect();
+                return Err(SimError::invalid(
+                    key,
+                    name,
+                    format!("not a controller parameter; one of {}", names.join(", ")),
+                ));
+            }
+            if !(b.low.is_finite() && b.high.is_finite() && b.low < b.high) {
+                return Err(SimError::invalid(
+                    format!("{key}.high"),
+                    b.high,
+                    format!("bounds must be finite with low < high (low = {})", b.low),
+                ));
+            }
+            if b.low < 0.0 {
+                return Err(SimError::invalid(
+                    format!("{key}.low"),
+                    b.low,
+                    "controller parameters are >= 0",
+                ));
+            }
+            if b.scale == Scale::Log && b.low <= 0.0 {
+                return Err(SimError::invalid(
+                    format!("{key}.low"),
+                    b.low,
+                    "a log-scale bound needs low > 0",
+                ));
+            }
+        }
+        if self.candidates == 0 {
+            return Err(SimError::invalid("search.candidates", 0, "must be >= 1"));
+        }
+        if self.grid_points < 2 {
+            return Err(SimError::invalid(
+                "search.grid_points",
+                self.grid_points,
+                "must be >= 2",
+            ));
+        }
+        if self.particles < 2 {
+            return Err(SimError::invalid(
+                "search.particles",
+                self.particles,
+                "must be >= 2",
+            ));
+        }
+        if self.starts == 0 {
+            return Err(SimError::invalid("search.starts", 0, "must be >= 1"));
+        }
+        Ok(())
+    }
+}
