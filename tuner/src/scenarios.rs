@@ -61,6 +61,7 @@ pub fn draw_set(exp: &Experiment, seed: u64, count: usize) -> Result<Vec<Scenari
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     const TEXT: &str = r#"
 seed = 7

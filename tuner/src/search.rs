@@ -178,6 +178,7 @@ impl SearchSpace {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::BTreeMap;
 
     fn cfg() -> SearchConfig {
         let mut free = BTreeMap::new();
