@@ -13,10 +13,8 @@ use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::prelude::{ControllerConfig, ControllerKind, FrictionParams};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::batch::episode_metrics;
 use crate::experiment::Experiment;
 use crate::scenarios::{draw_set, Scenario};
 
@@ -111,11 +109,7 @@ pub fn workload(
 
 /// Every candidate on every scenario (parallel over episodes, in index order).
 pub fn all(exp: &Experiment, sc: &[Scenario], cs: &[ControllerConfig]) -> Vec<EpisodeMetrics> {
-    let ns = sc.len();
-    (0..cs.len() * ns)
-        .into_par_iter()
-        .map(|k| episode_metrics(&sc[k % ns], &cs[k / ns], &exp.config.metrics))
-        .collect()
+    crate::eval::episodes(cs, sc, &exp.config.metrics)
 }
 
 /// Runs the benchmark on the current rayon pool.

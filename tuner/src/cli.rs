@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
 use crate::analysis::{analyze, Analysis};
-use crate::batch::{score_controller, with_threads, Evaluation};
+use crate::eval::with_threads;
 use crate::error::UsageError;
 use crate::experiment::{Experiment, InputError};
 use crate::run::{Mode, Outcome, RunOptions};
@@ -297,7 +297,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             sets,
             json,
         } => {
-            let r = crate::paper::reproduce_paper(&experiments, Some(&out), &sets)?;
+            let r = crate::paper::reproduce_paper(&experiments, &out, &sets)?;
             if json {
                 say!("{}", serde_json::to_string_pretty(&r)?);
             } else {
@@ -376,7 +376,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let seed = seed.unwrap_or(e.config.seed);
             let set = crate::scenarios::draw_set(&e, seed, n)?;
             let ev = with_threads(threads, || {
-                score_controller(&e, &e.config.controller, &set, seed)
+                crate::simulate::simulate_scenarios(&e, &set, seed)
             })?;
             if json {
                 say!("{}", serde_json::to_string_pretty(&ev)?);
@@ -534,7 +534,7 @@ fn print_simulation(r: &SimulateReport) {
     );
 }
 
-fn print_evaluation(ev: &Evaluation) {
+fn print_evaluation(ev: &crate::simulate::ScenariosReport) {
     let a = &ev.aggregate;
     say!(
         "`{}` on {} scenarios (seed {})",
@@ -656,7 +656,7 @@ fn run_search(
         }
         let paper_dir = out.dir.join("paper");
         let r = with_threads(args.threads, || {
-            crate::paper::reproduce_paper(&dir, Some(&paper_dir), &out.best.calibration_sets)
+            crate::paper::reproduce_paper(&dir, &paper_dir, &out.best.calibration_sets)
         })??;
         say!(
             "{} of {} paper rows pass with it; report: {}",

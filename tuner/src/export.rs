@@ -16,7 +16,7 @@ use anyhow::Context;
 use ehatune_sim::prelude::{ControllerConfig, ControllerKind, Threshold};
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{evaluate_many, CandidateResult};
+use crate::eval::{evaluate_many, CandidateResult};
 use crate::report::load_run;
 use crate::scenarios::draw_set;
 use crate::search::SearchSpace;

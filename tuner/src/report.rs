@@ -12,10 +12,10 @@ use ehatune_sim::prelude::{ControllerConfig, Threshold};
 use nalgebra::Complex;
 
 use crate::analysis::regions;
-use crate::batch::evaluate;
+use crate::eval::evaluate;
 use crate::experiment::Experiment;
 use crate::plots::{self, Line};
-use crate::run::baselines;
+use crate::eval::baselines;
 use crate::scenarios::draw_set;
 
 /// One block of the report.
@@ -115,7 +115,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
             .filter_map(|v| v.as_str().map(String::from))
             .collect();
         let out = dir.join("paper");
-        crate::paper::reproduce_paper(&paper_dir, Some(&out), &sets)?;
+        crate::paper::reproduce_paper(&paper_dir, &out, &sets)?;
         return Ok(out.join("report.md"));
     }
     let RunData {

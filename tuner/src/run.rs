@@ -19,7 +19,7 @@ use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::ParticleSwarm;
 use argmin::solver::simulatedannealing::{Anneal, SimulatedAnnealing};
-use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
+use ehatune_sim::prelude::ControllerConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -27,7 +27,7 @@ use rand_distr::{Distribution as _, StandardNormal};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
-use crate::batch::{evaluate_many, CandidateResult};
+use crate::eval::{evaluate_many, CandidateResult};
 use crate::experiment::Experiment;
 use crate::scenarios::{draw_set, Scenario};
 use crate::search::{Optimizer, SearchSpace};
@@ -546,9 +546,9 @@ pub fn calibration_objective(
         .map(|v| {
             let mut all = fixed_sets.to_vec();
             all.extend(space.overrides(v));
-            crate::paper::reproduce_paper(dir, None, &all)
+            crate::reference::table(dir, &all)
                 .ok()
-                .map(|r| crate::paper::calibration_objective(&r))
+                .map(|t| crate::reference::calibration_objective(&t))
         })
         .collect();
     let (mut worst, mut sum) = (0.0_f64, 0.0);
@@ -563,36 +563,6 @@ pub fn calibration_objective(
         crate::experiment::PerturbationStat::Mean => (sum / n, true),
         crate::experiment::PerturbationStat::Worst => (worst, true),
     }
-}
-
-/// The paper's controllers with the experiment's sample time and delay.
-pub fn baselines(exp: &Experiment) -> Vec<(&'static str, ControllerConfig)> {
-    let c = &exp.config.controller;
-    let base = ControllerConfig {
-        sample_time: c.sample_time,
-        delay_samples: c.delay_samples,
-        ..Default::default()
-    };
-    vec![
-        (
-            "p585",
-            ControllerConfig {
-                kind: ControllerKind::P,
-                kp: 585.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "nl_p",
-            ControllerConfig {
-                kind: ControllerKind::NlP,
-                kp: 585.0,
-                switched_gain: 3000.0,
-                switch_threshold: 5e-6,
-                ..base
-            },
-        ),
-    ]
 }
 
 /// What a finished run reports.
@@ -686,6 +656,7 @@ pub fn resolved(exp: &Experiment) -> (String, String) {
 
 /// Runs a sweep or a tune of a validated experiment.
 pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Outcome> {
+    crate::reference::check_calibration_sets(exp)?;
     let started = std::time::SystemTime::now();
     let t0 = Instant::now();
     let c = &exp.config;
@@ -892,7 +863,7 @@ pub fn run(exp: &Experiment, mode: Mode, opts: &RunOptions) -> anyhow::Result<Ou
             .extend(search.space.overrides(&best_row.values));
     } else {
         let mut ctrls = vec![best_ctrl];
-        let bl = baselines(exp);
+        let bl = crate::eval::baselines(exp);
         ctrls.extend(bl.iter().map(|b| b.1.clone()));
         let on_tuning = evaluate_many(exp, &ctrls, &search.scenarios);
         let on_holdout = evaluate_many(exp, &ctrls, &holdout);
@@ -1084,8 +1055,8 @@ mod tests {
         let (nominal, ok) =
             calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst), &[]);
         assert!(ok);
-        let direct = crate::paper::calibration_objective(
-            &crate::paper::reproduce_paper(&root, None, &space.overrides(&space.values(&u)))
+        let direct = crate::reference::calibration_objective(
+            &crate::reference::table(&root, &space.overrides(&space.values(&u)))
                 .expect("paper"),
         );
         assert_eq!(nominal, direct);

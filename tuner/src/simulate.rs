@@ -84,3 +84,40 @@ pub fn write_trace(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write trace file {}", path.display()))?;
     Ok(())
 }
+
+/// What `simulate --scenarios N` reports: the controller scored on a scenario set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenariosReport {
+    /// Experiment name.
+    pub experiment: String,
+    /// Scenario seed.
+    pub seed: u64,
+    /// The objective value the optimizers minimise.
+    pub objective: f64,
+    /// Score details: raw weighted sum, feasibility, violations.
+    pub score: ehatune_objectives::Score,
+    /// Linear margins at every gain the controller can apply (nominal plant).
+    pub regions: Vec<crate::analysis::Region>,
+    /// Metrics over the scenarios.
+    pub aggregate: ehatune_objectives::Aggregate,
+}
+
+/// Scores the experiment's own controller on `scenarios` (drawn with `seed`).
+pub fn simulate_scenarios(
+    exp: &Experiment,
+    scenarios: &[crate::scenarios::Scenario],
+    seed: u64,
+) -> ScenariosReport {
+    let ctrl = &exp.config.controller;
+    let r = crate::eval::evaluate_many(exp, std::slice::from_ref(ctrl), scenarios)
+        .pop()
+        .expect("one controller gives one result");
+    ScenariosReport {
+        experiment: exp.name.clone(),
+        seed,
+        objective: r.score.objective,
+        score: r.score,
+        regions: crate::analysis::regions(&exp.config, ctrl),
+        aggregate: r.aggregate,
+    }
+}

@@ -1,7 +1,7 @@
 //! The `[analysis]` section: which loop the margin constraints are checked on, and their
 //! limits. [`MarginModel::select`] is the one place a margin model picks its margins.
 
-use ehatune_sim::linear::Margins;
+use ehatune_sim::linear::{LinearModel, Margins};
 use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +64,15 @@ impl MarginModel {
         match self {
             MarginModel::Continuous => continuous,
             MarginModel::Sampled => sampled,
+        }
+    }
+
+    /// The margins this model constrains at gains (`kp` V/m, `ki` V/(m·s)), computing only
+    /// those.
+    pub fn margins(self, lin: &LinearModel, kp: f64, ki: f64) -> Margins {
+        match self {
+            MarginModel::Continuous => lin.margins_continuous(kp, ki),
+            MarginModel::Sampled => lin.margins_sampled(kp, ki),
         }
     }
 }

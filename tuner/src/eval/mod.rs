@@ -1,16 +1,29 @@
-//! Parallel evaluation of a controller over a scenario set, and its score.
+//! The one evaluator: controllers × scenarios → episode metrics → scored candidates.
 //!
-//! Episodes are independent, so the set is a rayon `par_iter` gathered in index order, and
-//! aggregation runs sequentially over that order: the thread count never changes a number.
+//! Episodes are independent, so a batch of candidates × scenarios is one rayon job split per
+//! episode (a few slow candidates do not leave a core idle) and gathered in index order;
+//! aggregation runs sequentially over that order, so the thread count never changes a number.
+//! `sweep`, `tune`, `export`, reports, `bench` and the criterion bench all evaluate through
+//! [`episodes`].
+//!
+//! - [`episodes`]: the candidates × scenarios loop;
+//! - [`evaluate_many`]: scored [`CandidateResult`]s under the experiment's objective and
+//!   constraints;
+//! - [`baselines`]: the paper's controllers, the yardstick of every report.
+
+mod baselines;
+
+use std::cmp::Ordering;
 
 use ehatune_objectives::aggregate::{score, violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
-use serde::Serialize;
 
-use crate::analysis::{regions, MarginModel, Region};
+pub use baselines::baselines;
+
+use crate::analysis::linear_model;
 use crate::experiment::Experiment;
 use crate::scenarios::Scenario;
 
@@ -32,16 +45,28 @@ pub fn episode_metrics(
     acc.finish(out.diverged)
 }
 
-/// Metrics of `ctrl` on every scenario, in scenario order (parallel over scenarios).
+/// Every controller on every scenario, candidate-major (`ctrls.len() × scenarios.len()`
+/// metrics, episode `k` = controller `k / n_s` on scenario `k % n_s`), in parallel over
+/// episodes and gathered in index order.
+pub fn episodes(
+    ctrls: &[ControllerConfig],
+    scenarios: &[Scenario],
+    cfg: &MetricsConfig,
+) -> Vec<EpisodeMetrics> {
+    let ns = scenarios.len();
+    (0..ctrls.len() * ns)
+        .into_par_iter()
+        .map(|k| episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg))
+        .collect()
+}
+
+/// Metrics of `ctrl` on every scenario, in scenario order.
 pub fn evaluate(
     scenarios: &[Scenario],
     ctrl: &ControllerConfig,
     cfg: &MetricsConfig,
 ) -> Vec<EpisodeMetrics> {
-    scenarios
-        .par_iter()
-        .map(|sc| episode_metrics(sc, ctrl, cfg))
-        .collect()
+    episodes(std::slice::from_ref(ctrl), scenarios, cfg)
 }
 
 /// Runs `f` on a pool of `threads` threads, or on rayon's global pool (which honours
@@ -49,7 +74,7 @@ pub fn evaluate(
 pub fn with_threads<R: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> R + Send,
-) -> anyhow::Result<R> {
+) -> Result<R, rayon::ThreadPoolBuildError> {
     match threads {
         Some(n) => Ok(rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -59,59 +84,14 @@ pub fn with_threads<R: Send>(
     }
 }
 
-/// A controller scored on a scenario set.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Evaluation {
-    /// Experiment name.
-    pub experiment: String,
-    /// Scenario seed.
-    pub seed: u64,
-    /// The objective value the optimizers minimise.
-    pub objective: f64,
-    /// Score details: raw weighted sum, feasibility, violations.
-    pub score: Score,
-    /// Linear margins at every gain the controller can apply (nominal plant).
-    pub regions: Vec<Region>,
-    /// Metrics over the scenarios.
-    pub aggregate: Aggregate,
-}
+/// (GM dB, PM deg) of one region, under the experiment's margin model.
+pub type RegionMargins = (Option<f64>, Option<f64>);
 
-/// Scores `ctrl` on `scenarios` under the experiment's objective and constraints.
-pub fn score_controller(
-    exp: &Experiment,
-    ctrl: &ControllerConfig,
-    scenarios: &[Scenario],
-    seed: u64,
-) -> Evaluation {
-    let episodes = evaluate(scenarios, ctrl, &exp.config.metrics);
-    let c = &exp.config;
-    let regs = regions(c, ctrl);
-    let margins: Vec<(Option<f64>, Option<f64>)> = regs
-        .iter()
-        .map(|r| {
-            let m = match c.analysis.margin_model {
-                MarginModel::Continuous => &r.continuous,
-                MarginModel::Sampled => &r.sampled,
-            };
-            (m.gain_margin_db, m.phase_margin_deg)
-        })
-        .collect();
-    let (s, agg) = score_episodes(exp, &episodes, &margins);
-    Evaluation {
-        experiment: exp.name.clone(),
-        seed,
-        objective: s.objective,
-        score: s,
-        regions: regs,
-        aggregate: agg,
-    }
-}
-
-/// Aggregates and scores episodes of one controller given its (GM dB, PM deg) per region.
+/// Aggregates and scores episodes of one controller given its margins per region.
 pub fn score_episodes(
     exp: &Experiment,
     episodes: &[EpisodeMetrics],
-    margins: &[(Option<f64>, Option<f64>)],
+    margins: &[RegionMargins],
 ) -> (Score, Aggregate) {
     let c = &exp.config;
     let o = &c.objective;
@@ -133,19 +113,14 @@ pub fn score_episodes(
 }
 
 /// (GM dB, PM deg) per region of `ctrl` under the experiment's margin model only.
-pub fn constraint_margins(
-    exp: &Experiment,
-    ctrl: &ControllerConfig,
-) -> Vec<(Option<f64>, Option<f64>)> {
+pub fn constraint_margins(exp: &Experiment, ctrl: &ControllerConfig) -> Vec<RegionMargins> {
     let c = &exp.config;
-    let lin = crate::analysis::linear_model(c, ctrl);
+    let lin = linear_model(c, ctrl);
+    let model = c.analysis.margin_model;
     ctrl.regions()
         .into_iter()
         .map(|(kp, ki)| {
-            let m = match c.analysis.margin_model {
-                MarginModel::Continuous => lin.margins_continuous(kp, ki),
-                MarginModel::Sampled => lin.margins_sampled(kp, ki),
-            };
+            let m = model.margins(&lin, kp, ki);
             (m.gain_margin_db, m.phase_margin_deg)
         })
         .collect()
@@ -166,20 +141,15 @@ pub struct CandidateResult {
     pub min_phase_margin_deg: Option<f64>,
 }
 
-/// Evaluates many candidates on the same scenarios (common random numbers): the
-/// candidates × scenarios episodes are one parallel job split per episode, so a few slow
-/// candidates do not leave a core idle; results come back in candidate order.
+/// Evaluates many candidates on the same scenarios (common random numbers); results come back
+/// in candidate order.
 pub fn evaluate_many(
     exp: &Experiment,
     ctrls: &[ControllerConfig],
     scenarios: &[Scenario],
 ) -> Vec<CandidateResult> {
     let ns = scenarios.len();
-    let cfg = &exp.config.metrics;
-    let episodes: Vec<EpisodeMetrics> = (0..ctrls.len() * ns)
-        .into_par_iter()
-        .map(|k| episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg))
-        .collect();
+    let episodes = episodes(ctrls, scenarios, &exp.config.metrics);
     ctrls
         .par_iter()
         .enumerate()
@@ -200,4 +170,10 @@ pub fn evaluate_many(
             }
         })
         .collect()
+}
+
+/// The order every selection of a best candidate uses: feasible before infeasible, then the
+/// lower objective (total order, so ties and signed zeros are resolved the same everywhere).
+pub fn rank(a: (bool, f64), b: (bool, f64)) -> Ordering {
+    (!a.0).cmp(&!b.0).then(a.1.total_cmp(&b.1))
 }
