@@ -48,7 +48,7 @@ echo "new:  $NEW_BIN"; outputs "$NEW_BIN" "$work/new"
 # Text that legitimately differs between two runs: the run folder's path (old/ vs new/), wall
 # times and the commit. Everything else must match byte for byte.
 normalise() { sed -E -e "s#$work/(old|new)#RUN#g" -e 's/in [0-9]+\.[0-9]+ ?s/in T s/g' \
-  -e 's/[0-9.]+ candidates\/s/N candidates\/s/g' -e 's/commit [0-9a-f]{7,40}/commit C/g' "$1"; }
+  -e 's/[0-9.]+ candidates\/s/N candidates\/s/g' -e 's/commit [0-9a-f]{7,40}(-dirty)?/commit C/g' "$1"; }
 status=0 n=0
 while IFS= read -r f; do
   rel="${f#"$work/old/"}"

@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::metric::Metric;
 use crate::metrics::EpisodeMetrics;
 
 /// Statistics of one metric over the scenarios.
@@ -41,6 +42,19 @@ pub enum Stat {
     Worst,
     /// CVaR at the objective's `cvar_alpha`.
     Cvar,
+}
+
+impl Stat {
+    /// Its name in files (`mean`, `median`, `p`, `worst`, `cvar`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stat::Mean => "mean",
+            Stat::Median => "median",
+            Stat::P => "p",
+            Stat::Worst => "worst",
+            Stat::Cvar => "cvar",
+        }
+    }
 }
 
 impl Stats {
@@ -89,80 +103,20 @@ impl Stats {
     }
 }
 
-/// Names of the aggregated metrics, as used in objective terms and outputs.
-pub const METRICS: [&str; 13] = [
-    "settling_time_s",
-    "rise_time_s",
-    "overshoot_pct",
-    "max_abs_error_tail_m",
-    "mean_abs_error_tail_m",
-    "iae_m_s",
-    "itae_m_s2",
-    "control_effort_v2_s",
-    "peak_u_v",
-    "saturation_fraction",
-    "peak_dp_pa",
-    "recovery_time_s",
-    "limit_cycle_amplitude_m",
-];
+/// Names of the aggregated metrics, as used in objective terms and outputs (the names of
+/// [`Metric::ALL`]).
+pub const METRICS: [&str; 13] = {
+    let mut names = [""; 13];
+    let mut i = 0;
+    while i < 13 {
+        names[i] = Metric::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 
 /// Names of the rates (fractions of scenarios).
 pub const RATES: [&str; 3] = ["unsettled_rate", "limit_cycle_rate", "diverged_rate"];
-
-/// Penalised value of a metric of one episode (finite).
-fn value(m: &EpisodeMetrics, name: &str, duration_s: f64, travel_m: f64) -> f64 {
-    finite_or(raw_value(m, name, duration_s, travel_m))
-}
-
-fn raw_value(m: &EpisodeMetrics, name: &str, duration_s: f64, travel_m: f64) -> f64 {
-    let dur = |o: Option<f64>| o.unwrap_or(duration_s);
-    if m.diverged {
-        return match name {
-            "settling_time_s" | "rise_time_s" | "recovery_time_s" => duration_s,
-            "max_abs_error_tail_m" | "mean_abs_error_tail_m" | "limit_cycle_amplitude_m" => {
-                travel_m
-            }
-            "overshoot_pct" => 100.0 * travel_m / 1e-6,
-            "saturation_fraction" => 1.0,
-            _ => finite_or(match name {
-                "iae_m_s" => m.iae_m_s,
-                "itae_m_s2" => m.itae_m_s2,
-                "control_effort_v2_s" => m.control_effort_v2_s,
-                "peak_u_v" => m.peak_u_v,
-                _ => m.peak_dp_pa,
-            }),
-        };
-    }
-    match name {
-        "settling_time_s" => dur(m.settling_time_s),
-        "rise_time_s" => dur(m.rise_time_s),
-        "overshoot_pct" => m.overshoot_pct,
-        "max_abs_error_tail_m" => m.max_abs_error_tail_m,
-        "mean_abs_error_tail_m" => m.mean_abs_error_tail_m,
-        "iae_m_s" => m.iae_m_s,
-        "itae_m_s2" => m.itae_m_s2,
-        "control_effort_v2_s" => m.control_effort_v2_s,
-        "peak_u_v" => m.peak_u_v,
-        "saturation_fraction" => m.saturation_fraction,
-        "peak_dp_pa" => m.peak_dp_pa,
-        "recovery_time_s" => {
-            if m.recovery_times_s.is_empty() {
-                0.0
-            } else {
-                dur(m.recovery_time_s)
-            }
-        }
-        _ => m.limit_cycle_amplitude_m,
-    }
-}
-
-fn finite_or(x: f64) -> f64 {
-    if x.is_finite() {
-        x.min(1e12)
-    } else {
-        1e12
-    }
-}
 
 /// Metrics over a scenario set.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -189,14 +143,14 @@ impl Aggregate {
         alpha: f64,
     ) -> Self {
         let n = episodes.len().max(1) as f64;
-        let metrics = METRICS
+        let metrics = Metric::ALL
             .iter()
-            .map(|name| {
+            .map(|metric| {
                 let v: Vec<f64> = episodes
                     .iter()
-                    .map(|m| value(m, name, duration_s, travel_m))
+                    .map(|m| metric.value(m, duration_s, travel_m))
                     .collect();
-                (name.to_string(), Stats::of(&v, pct, alpha))
+                (metric.name().to_string(), Stats::of(&v, pct, alpha))
             })
             .collect();
         let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| {
@@ -214,6 +168,16 @@ impl Aggregate {
     /// Statistics of a metric by name.
     pub fn stats(&self, name: &str) -> Option<&Stats> {
         self.metrics.get(name)
+    }
+
+    /// Statistics of a metric.
+    pub fn stats_of(&self, metric: Metric) -> Option<&Stats> {
+        self.metrics.get(metric.name())
+    }
+
+    /// One statistic of a metric.
+    pub fn stat(&self, metric: Metric, stat: Stat) -> Option<f64> {
+        self.stats_of(metric).map(|s| s.get(stat))
     }
 
     /// A metric statistic or a rate by name.

@@ -7,7 +7,9 @@
 //! must meet.
 
 pub mod aggregate;
+pub mod metric;
 pub mod metrics;
 
 pub use aggregate::{Aggregate, ObjectiveConfig, Score, Stat, Stats};
+pub use metric::Metric;
 pub use metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConfig};

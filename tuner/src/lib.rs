@@ -15,6 +15,7 @@ pub mod reference;
 pub mod plots;
 pub mod report;
 pub mod run;
+pub mod runfolder;
 pub mod scenarios;
 pub mod search;
 pub mod simulate;

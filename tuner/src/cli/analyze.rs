@@ -1,0 +1,92 @@
+//! `ehatune analyze`.
+
+use clap::Args as ClapArgs;
+
+use super::args::ExperimentArgs;
+use super::output::opt;
+use crate::analysis::{analyze, Analysis};
+use crate::experiment::Experiment;
+
+/// Arguments of `analyze`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// The experiment.
+    #[command(flatten)]
+    exp: ExperimentArgs,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `analyze`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let a = analyze(&e);
+    if args.json {
+        say!("{}", serde_json::to_string_pretty(&a)?);
+    } else {
+        print_analysis(&a);
+    }
+    Ok(())
+}
+
+fn print_analysis(a: &Analysis) {
+    say!("linear analysis of `{}`", a.experiment);
+    let h = &a.hydraulics;
+    say!(
+        "  hydraulics: κ_h = {:.1} m/m³, ω_nh = {:.1} rad/s, ζ_h = {:.4}, oil-column stiffness {:.3} N/µm",
+        h.kappa_h,
+        h.omega_nh_rad_s,
+        h.zeta_h,
+        a.hydraulic_stiffness_n_per_m * 1e-6
+    );
+    say!();
+    say!(
+        "  {:>10} {:>12} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | ok",
+        "K_p V/m",
+        "K_i V/(m·s)",
+        "GM dB",
+        "PM °",
+        "ω_gc r/s",
+        "ω_pc r/s",
+        "GM(z) dB",
+        "PM(z) °"
+    );
+    for r in &a.regions {
+        let c = &r.continuous;
+        let s = &r.sampled;
+        say!(
+            "  {:>10.1} {:>12.1} | {:>9} {:>9} {:>10} {:>10} | {:>9} {:>9} | {}",
+            r.gain_v_per_m,
+            r.integral_gain_v_per_m_s,
+            opt(c.gain_margin_db, 1.0, "", 2),
+            opt(c.phase_margin_deg, 1.0, "", 2),
+            opt(c.gain_crossover_rad_s, 1.0, "", 2),
+            opt(c.phase_crossover_rad_s, 1.0, "", 1),
+            opt(s.gain_margin_db, 1.0, "", 2),
+            opt(s.phase_margin_deg, 1.0, "", 2),
+            if r.meets_constraints { "yes" } else { "NO" }
+        );
+    }
+    say!(
+        "  constraints ({:?} loop): GM ≥ {} dB, PM ≥ {}° — {}",
+        a.constraints.margin_model,
+        a.constraints.min_gain_margin_db,
+        a.constraints.min_phase_margin_deg,
+        if a.margins_ok { "met" } else { "NOT met" }
+    );
+    say!();
+    say!(
+        "  static error: {:.4} µm per 1e-7 m³/s flow step, {:.4} µm per 1000 N force step",
+        a.ess_per_unit_flow_m_per_m3_s * 1e-7 * 1e6,
+        a.ess_per_unit_force_m_per_n * 1e3 * 1e6
+    );
+    let s = &a.linear_step;
+    say!(
+        "  linear {:.4} mm step: rise (10-90 %) {}, settling (2 %) {}, overshoot {:.3} %",
+        a.linear_step_size_m * 1e3,
+        opt(s.rise_time_s, 1.0, "s", 3),
+        opt(s.settling_time_s, 1.0, "s", 3),
+        s.overshoot_pct
+    );
+}

@@ -1,0 +1,69 @@
+//! `ehatune bench`.
+
+use clap::Args as ClapArgs;
+
+use super::args::usage;
+use crate::eval::with_threads;
+
+/// Arguments of `bench`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Candidates.
+    #[arg(long, default_value_t = 64)]
+    candidates: usize,
+    /// Friction scenarios.
+    #[arg(long, default_value_t = 16)]
+    scenarios: usize,
+    /// Episode length, s.
+    #[arg(long, default_value_t = 3.0)]
+    duration: f64,
+    /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Skip the accuracy comparison (it runs the workload again at a 10× finer step).
+    #[arg(long)]
+    no_accuracy: bool,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `bench`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    let Args {
+        candidates,
+        scenarios,
+        duration,
+        threads,
+        no_accuracy,
+        json,
+    } = args;
+    if candidates == 0
+        || scenarios == 0
+        || threads == Some(0)
+        || !(duration.is_finite() && duration > 0.0 && duration <= 600.0)
+    {
+        return Err(usage("--candidates, --scenarios and --threads take whole numbers >= 1, --duration a time in (0, 600] s"));
+    }
+    let r = with_threads(threads, || {
+        crate::bench::bench(candidates, scenarios, duration, !no_accuracy)
+    })??;
+    if json {
+        say!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        say!(
+            "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {} threads: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
+            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, r.threads, r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
+        );
+        if let Some(a) = &r.accuracy {
+            say!(
+                "accuracy vs {}: settling within 2 ms on {:.1} % of episodes (max difference {:.1} ms), final encoder reading identical on {:.1} %",
+                a.reference,
+                a.settling_within_2ms_fraction * 100.0,
+                a.max_settling_difference_s * 1e3,
+                a.final_reading_identical_fraction * 100.0
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,98 @@
+//! `ehatune export`.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use crate::export::{ExportOptions, ExportOutcome, Format};
+
+/// Output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    /// C99 header and source.
+    C,
+    /// JSON.
+    Json,
+    /// TOML.
+    Toml,
+}
+
+impl From<FormatArg> for Format {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::C => Format::C,
+            FormatArg::Json => Format::Json,
+            FormatArg::Toml => Format::Toml,
+        }
+    }
+}
+
+/// Arguments of `export`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// The run folder.
+    run_dir: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "c")]
+    format: FormatArg,
+    /// Output file (json, toml) or folder (c). Default: RUN_DIR/firmware/.
+    #[arg(long, value_name = "PATH")]
+    out: Option<PathBuf>,
+    /// Export this row of evaluations.csv instead of the best.
+    #[arg(long, value_name = "N")]
+    candidate: Option<usize>,
+    /// DAC scale, volts per DAC count (default: ±10 V on a 16-bit signed DAC).
+    #[arg(long, value_name = "V", default_value_t = 10.0 / 32767.0)]
+    dac_scale: f64,
+    /// Also generate the integer-only fixed-point step (C).
+    #[arg(long)]
+    fixed_point: bool,
+    /// Export even if the candidate violates the experiment's constraints.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Runs `export`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    let o = ExportOptions {
+        format: args.format.into(),
+        out: args.out,
+        candidate: args.candidate,
+        dac_scale: args.dac_scale,
+        fixed_point: args.fixed_point,
+        force: args.force,
+    };
+    let r = crate::export::export(&args.run_dir, &o)?;
+    print_export(&r);
+    Ok(())
+}
+
+/// Prints the files written and what rounding changed.
+pub fn print_export(r: &ExportOutcome) {
+    for f in &r.files {
+        say!("firmware: {}", f.display());
+    }
+    for c in &r.checks {
+        if c.changes.is_empty() {
+            say!(
+                "  {}: every metric, constraint and threshold count unchanged on the run's scenarios{}",
+                c.representation,
+                if c.negligible > 0 { format!(" ({} differ by ≤ 1e-6 relative)", c.negligible) } else { String::new() }
+            );
+        } else {
+            say!(
+                "  {}: {} metric(s) change on the run's scenarios:",
+                c.representation,
+                c.changes.len()
+            );
+            for ch in c.changes.iter().take(8) {
+                say!(
+                    "    {:<36} {:.6e} → {:.6e}",
+                    ch.metric,
+                    ch.tuned,
+                    ch.exported
+                );
+            }
+        }
+    }
+}

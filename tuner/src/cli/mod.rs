@@ -1,0 +1,104 @@
+//! The `ehatune` command line: the only code that knows clap or prints.
+//!
+//! One file per command, each with its `Args` and an `exec` that validates them, calls the
+//! library and prints; shared argument groups in [`args`], output helpers in [`output`], the
+//! progress bar and signal handler in [`progress`]. Exit codes: 0 success, 1 failure, 2 usage
+//! or invalid input, 130 interrupted ([`exit_code`]).
+
+#[macro_use]
+mod output;
+mod analyze;
+mod args;
+mod bench;
+mod export;
+mod paper;
+mod progress;
+mod report;
+mod reproduce;
+mod search;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::UsageError;
+use crate::experiment::InputError;
+use crate::run::Interrupted;
+
+/// Tune the position controller of an Electro-Hydraulic Actuator.
+///
+/// Experiments are TOML files (see experiments/); every key can be overridden with
+/// --set KEY=VALUE using its dotted path. Units are SI (m, s, N, Pa, V).
+#[derive(Debug, Parser)]
+#[command(name = "ehatune", version, about, long_about)]
+pub struct Cli {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Linear analysis: margins at every gain the controller can apply, static errors, the
+    /// linear step response.
+    Analyze(analyze::Args),
+    /// Simulate the nominal episode of an experiment (or, with --scenarios N, N stochastic
+    /// scenarios in parallel) and print its metrics.
+    Simulate(simulate::Args),
+    /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
+    /// every candidate to evaluations.csv.
+    Sweep(search::SweepArgs),
+    /// Tune the gain-scheduled controller: the [search] design, then the optimizer; writes
+    /// evaluations.csv, history.csv, best.json, manifest.json, report.md/.html and the
+    /// firmware export to the run folder.
+    Tune(search::TuneArgs),
+    /// Write report.md, report.html and SVG plots for a run folder (done automatically at the
+    /// end of sweep and tune).
+    Report(report::Args),
+    /// Re-run a run folder's manifest into a new folder and check that evaluations.csv and
+    /// best.json come out byte for byte the same (exit 0), or name the first difference (exit 1).
+    Reproduce(reproduce::Args),
+    /// Export a run's best controller (or --candidate N) to firmware configuration: C header
+    /// and source, JSON or TOML, in SI and firmware units (counts, DAC counts), after checking
+    /// what rounding to float32 (and fixed point) changes on the run's scenarios.
+    Export(export::Args),
+    /// Measure episode throughput on the standard workload (random gain-scheduled candidates ×
+    /// friction scenarios, 10 mm steps) after an untimed warm-up, and the accuracy of the fast
+    /// integration against a 10× finer reference on the same episodes.
+    Bench(bench::Args),
+    /// Reproduce the paper: run every experiment in experiments/paper/ and write
+    /// results/paper/report.md with the table of the paper's numbers against ehatune's (pass
+    /// or fail), the recreated figures, the section-6 what-ifs, a robustness table and a study
+    /// of the hammer row over blow shapes and friction levels. The friction calibration is
+    /// `ehatune tune experiments/paper/calibrate.toml`.
+    Paper(paper::Args),
+}
+
+/// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.chain().any(|c| c.downcast_ref::<Interrupted>().is_some()) {
+        return 130;
+    }
+    if e.chain().any(|c| {
+        c.downcast_ref::<InputError>().is_some() || c.downcast_ref::<UsageError>().is_some()
+    }) {
+        2
+    } else {
+        1
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Analyze(a) => analyze::exec(a),
+        Command::Simulate(a) => simulate::exec(a),
+        Command::Sweep(a) => search::sweep(a),
+        Command::Tune(a) => search::tune(a),
+        Command::Report(a) => report::exec(a),
+        Command::Reproduce(a) => reproduce::exec(a),
+        Command::Export(a) => export::exec(a),
+        Command::Bench(a) => bench::exec(a),
+        Command::Paper(a) => paper::exec(a),
+    }
+}

@@ -1,0 +1,63 @@
+//! The progress bar of long runs, and the SIGINT/SIGTERM handler.
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::run::Progress;
+use crate::search::INTERRUPTED;
+
+/// A progress bar on stderr (hidden with `--quiet` or when stderr is not a terminal).
+pub struct Bar(ProgressBar);
+
+impl Bar {
+    /// A bar, or a hidden one.
+    pub fn new(quiet: bool) -> Self {
+        if quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            Self(ProgressBar::hidden())
+        } else {
+            Self(ProgressBar::new(0))
+        }
+    }
+}
+
+impl Progress for Bar {
+    fn start(&self, total: u64) {
+        if self.0.is_hidden() {
+            return;
+        }
+        self.0.set_length(total);
+        self.0.set_style(
+            ProgressStyle::with_template(
+                "{msg:>12} [{bar:32}] {pos}/{len} candidates · {per_sec} · ETA {eta}",
+            )
+            .map(|s| s.progress_chars("=> "))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+    }
+
+    fn stage(&self, name: &str) {
+        self.0.set_message(name.to_owned());
+    }
+
+    fn position(&self, done: u64) {
+        self.0.set_position(done);
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+
+    fn note(&self, message: &str) {
+        self.0.suspend(|| eprintln!("{message}"));
+    }
+}
+
+/// Installs the SIGINT/SIGTERM handler: the first signal asks the search to stop after the
+/// current batch; a second exits at once with code 130.
+pub fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping after the current batch (press Ctrl-C again to abort now)...");
+    });
+}

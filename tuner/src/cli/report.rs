@@ -1,0 +1,19 @@
+//! `ehatune report`.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+/// Arguments of `report`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// The run folder (results/<experiment>/<run-id>).
+    run_dir: PathBuf,
+}
+
+/// Runs `report`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    let p = crate::report::write_report(&args.run_dir)?;
+    say!("report: {}", p.display());
+    Ok(())
+}

@@ -1,0 +1,216 @@
+//! `ehatune sweep` and `ehatune tune`: run the search, print the outcome, export the firmware
+//! and write the report.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args as ClapArgs;
+
+use super::args::{check_threads, usage, RunArgs};
+use super::export::print_export;
+use super::output::opt;
+use super::progress::{install_interrupt_handler, Bar};
+use crate::eval::with_threads;
+use crate::experiment::{Experiment, InputError};
+use crate::export::{ExportOptions, Format};
+use crate::run::{Mode, Outcome, RunOptions};
+use crate::runfolder::{self, Status, Summary};
+
+/// Arguments of `sweep`.
+#[derive(Debug, ClapArgs)]
+pub struct SweepArgs {
+    /// Experiment file (TOML); not needed with --resume.
+    #[arg(required_unless_present = "resume")]
+    experiment: Option<PathBuf>,
+    /// Override a key of the experiment by its dotted path. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Run options.
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// Arguments of `tune`.
+#[derive(Debug, ClapArgs)]
+pub struct TuneArgs {
+    /// Experiment file (default: experiments/default.toml).
+    #[arg(default_value = "experiments/default.toml")]
+    experiment: PathBuf,
+    /// Override a key of the experiment by its dotted path. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Run options.
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// Runs `sweep`.
+pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
+    let path = args.experiment.unwrap_or_default();
+    run_search(&path, &args.sets, &args.run, Mode::Sweep)
+}
+
+/// Runs `tune`.
+pub fn tune(args: TuneArgs) -> anyhow::Result<()> {
+    run_search(&args.experiment, &args.sets, &args.run, Mode::Tune)
+}
+
+/// The experiment to run and its folder: from the file, or from the manifest of the run to
+/// resume (`None` when that run is already complete).
+fn experiment_and_folder(
+    path: &Path,
+    sets: &[String],
+    args: &RunArgs,
+    mode: Mode,
+) -> anyhow::Result<Option<(Experiment, Option<PathBuf>)>> {
+    let Some(dir) = &args.resume else {
+        return Ok(Some((Experiment::load(path, sets)?, args.out.clone())));
+    };
+    if !sets.is_empty() {
+        return Err(usage(
+            "--resume continues the run as its manifest describes it; --set cannot change it",
+        ));
+    }
+    let (exp, m) = runfolder::load_manifest(dir)?;
+    if m.command != mode {
+        let c = m.command.command();
+        return Err(usage(&format!(
+            "{} is a `{c}` run; resume it with `ehatune {c} --resume`",
+            dir.display(),
+        )));
+    }
+    if m.status == Status::Complete {
+        say!(
+            "{} is already complete ({} evaluations); nothing to resume",
+            dir.display(),
+            m.evaluations
+        );
+        return Ok(None);
+    }
+    Ok(Some((exp, Some(dir.clone()))))
+}
+
+fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyhow::Result<()> {
+    check_threads(args.threads)?;
+    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode)? else {
+        return Ok(());
+    };
+    if e.config.search.free.is_empty() {
+        return Err(InputError::Key {
+            path: e.path.clone(),
+            key: "search.free".into(),
+            message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
+        }
+        .into());
+    }
+    install_interrupt_handler();
+    let opts = RunOptions {
+        out: out_dir,
+        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
+        resume: args.resume.is_some(),
+    };
+    let bar = Bar::new(args.quiet);
+    let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
+    if let Some(dir) = e.calibration_dir() {
+        return calibration_outcome(&out, &dir, args.threads);
+    }
+    print_outcome(&out);
+    if out.best.feasible && e.config.encoder.resolution > 0.0 {
+        for format in [Format::C, Format::Json] {
+            let o = ExportOptions {
+                format,
+                out: None,
+                candidate: None,
+                dac_scale: 10.0 / 32767.0,
+                fixed_point: true,
+                force: false,
+            };
+            match with_threads(args.threads, || crate::export::export(&out.dir, &o))? {
+                Ok(r) => print_export(&r),
+                Err(err) => eprintln!("warning: firmware export skipped: {err:#}"),
+            }
+        }
+    }
+    let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
+    say!("report: {}", report.display());
+    Ok(())
+}
+
+/// A calibration: the paper report of the best set, no controller report or export.
+fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> anyhow::Result<()> {
+    say!(
+        "{} candidates in {:.1} s → {}",
+        out.evaluations,
+        out.wall_s,
+        out.dir.display()
+    );
+    say!(
+        "best friction (row {}, {}), objective {:.4}:",
+        out.best.index,
+        out.best.stage,
+        out.best.objective
+    );
+    for (k, v) in &out.best.parameters {
+        say!("  {k:<26} {v:.6e}");
+    }
+    let paper_dir = out.dir.join("paper");
+    let r = with_threads(threads, || {
+        crate::paper::reproduce_paper(paper, &paper_dir, &out.best.calibration_sets)
+    })??;
+    say!(
+        "{} of {} paper rows pass with it; report: {}",
+        r.rows.iter().filter(|x| x.pass).count(),
+        r.rows.len(),
+        paper_dir.join("report.md").display()
+    );
+    say!(
+        "use it: ehatune paper --set {}",
+        out.best.calibration_sets.join(" --set ")
+    );
+    Ok(())
+}
+
+fn print_outcome(o: &Outcome) {
+    let b = &o.best;
+    say!(
+        "{} candidates in {:.1} s → {}",
+        o.evaluations,
+        o.wall_s,
+        o.dir.display()
+    );
+    if !b.feasible {
+        say!("NO candidate met the constraints; the least violating one is reported below.");
+    }
+    say!("best (row {}, {}):", b.index, b.stage);
+    for (k, v) in &b.parameters {
+        say!("  {k:<20} {v:.6e}");
+    }
+    say!();
+    say!(
+        "  {:<10} {:>11} {:>11} {:>10} {:>10} {:>9} {:>8} {:>8}",
+        "",
+        "objective",
+        "holdout",
+        "settle p50",
+        "settle p90",
+        "cycles",
+        "GM dB",
+        "PM °"
+    );
+    let row = |name: &str, s: &Summary| {
+        say!(
+            "  {:<10} {:>11.4} {:>11.4} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
+            name,
+            s.objective,
+            s.holdout_objective,
+            s.settling_time_s_median,
+            s.settling_time_s_p90,
+            s.limit_cycle_rate * 100.0,
+            opt(s.min_gain_margin_db, 1.0, "", 1),
+            opt(s.min_phase_margin_deg, 1.0, "", 1)
+        );
+    };
+    row("tuned", &b.summary);
+    for (k, s) in &b.baselines {
+        row(k, s);
+    }
+}

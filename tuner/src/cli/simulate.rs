@@ -1,0 +1,196 @@
+//! `ehatune simulate`: the nominal episode, or N scenarios.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args as ClapArgs;
+
+use super::args::{usage, ExperimentArgs};
+use super::output::opt;
+use crate::eval::with_threads;
+use crate::experiment::Experiment;
+use crate::simulate::{simulate, simulate_scenarios, write_trace, ScenariosReport, SimulateReport};
+
+/// Arguments of `simulate`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// The experiment.
+    #[command(flatten)]
+    exp: ExperimentArgs,
+    /// Write every controller sample of the nominal episode to this CSV file.
+    #[arg(long, value_name = "FILE.csv")]
+    trace: Option<PathBuf>,
+    /// Run the controller on N stochastic scenarios drawn from [scenarios.vary] and print
+    /// each metric's aggregates and the objective, instead of the nominal episode.
+    #[arg(long, value_name = "N")]
+    scenarios: Option<usize>,
+    /// Scenario seed (default: the experiment's `seed`).
+    #[arg(long, value_name = "S")]
+    seed: Option<u64>,
+    /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
+    /// depend on it.
+    #[arg(long, value_name = "K")]
+    threads: Option<usize>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `simulate`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    match args.scenarios {
+        Some(n) => scenarios(&args, n),
+        None => nominal(&args),
+    }
+}
+
+/// `simulate --scenarios N`.
+fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
+    if args.trace.is_some() {
+        return Err(usage(
+            "--trace records the nominal episode; drop --scenarios to use it",
+        ));
+    }
+    if n == 0 || args.threads == Some(0) {
+        return Err(usage("--scenarios and --threads take a whole number >= 1"));
+    }
+    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let seed = args.seed.unwrap_or(e.config.seed);
+    let set = crate::scenarios::draw_set(&e, seed, n)?;
+    let ev = with_threads(args.threads, || simulate_scenarios(&e, &set, seed))?;
+    if args.json {
+        say!("{}", serde_json::to_string_pretty(&ev)?);
+    } else {
+        print_evaluation(&ev);
+    }
+    Ok(())
+}
+
+/// The nominal episode, with an optional trace.
+fn nominal(args: &Args) -> anyhow::Result<()> {
+    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let trace = &args.trace;
+    let (r, samples) = simulate(&e, trace.is_some());
+    if let Some(p) = trace {
+        write_trace(p, &samples).context("writing the trace")?;
+    }
+    if args.json {
+        say!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print_simulation(&r);
+        if let Some(p) = trace {
+            say!("trace: {} ({} samples)", p.display(), samples.len());
+        }
+    }
+    Ok(())
+}
+
+fn print_simulation(r: &SimulateReport) {
+    let m = &r.metrics;
+    say!(
+        "nominal episode of `{}`{}",
+        r.experiment,
+        if m.diverged { " — DIVERGED" } else { "" }
+    );
+    say!(
+        "  rise time (10-90 %)      {}",
+        opt(m.rise_time_s, 1.0, "s", 3)
+    );
+    say!(
+        "  settling (±{:.2} µm)      {}",
+        r.band_m * 1e6,
+        opt(m.settling_time_s, 1.0, "s", 3)
+    );
+    say!("  overshoot                {:.3} %", m.overshoot_pct);
+    say!("  final error (reading)    {:.3} µm", m.final_error_m * 1e6);
+    say!(
+        "  final position (true)    {:.6} mm",
+        r.final_position_m * 1e3
+    );
+    say!(
+        "  tail |e| mean / max      {:.3} / {:.3} µm",
+        m.mean_abs_error_tail_m * 1e6,
+        m.max_abs_error_tail_m * 1e6
+    );
+    say!(
+        "  limit cycle              {}",
+        if m.limit_cycle {
+            format!(
+                "YES: {:.1} µm peak-to-peak, period {}, {} reversals",
+                m.limit_cycle_amplitude_m * 1e6,
+                opt(m.limit_cycle_period_s, 1.0, "s", 2),
+                m.reversals
+            )
+        } else {
+            format!("no ({} reversals)", m.reversals)
+        }
+    );
+    if !m.recovery_times_s.is_empty() {
+        let list: Vec<String> = m
+            .recovery_times_s
+            .iter()
+            .map(|t| opt(*t, 1.0, "s", 3))
+            .collect();
+        say!("  recovery per event       {}", list.join(", "));
+    }
+    say!(
+        "  peak |u| / saturated     {:.3} V / {:.1} %",
+        m.peak_u_v,
+        m.saturation_fraction * 100.0
+    );
+    say!("  peak |ΔP|                {:.3} MPa", m.peak_dp_pa * 1e-6);
+    say!(
+        "  IAE / effort             {:.3e} m·s / {:.3} V²·s",
+        m.iae_m_s,
+        m.control_effort_v2_s
+    );
+}
+
+fn print_evaluation(ev: &ScenariosReport) {
+    let a = &ev.aggregate;
+    say!(
+        "`{}` on {} scenarios (seed {})",
+        ev.experiment,
+        a.scenarios,
+        ev.seed
+    );
+    say!(
+        "  {:<26} {:>12} {:>12} {:>12} {:>12} {:>12}",
+        "metric",
+        "mean",
+        "median",
+        "p",
+        "worst",
+        "cvar"
+    );
+    for name in ehatune_objectives::aggregate::METRICS {
+        if let Some(s) = a.stats(name) {
+            say!(
+                "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",
+                name,
+                s.mean,
+                s.median,
+                s.p,
+                s.worst,
+                s.cvar
+            );
+        }
+    }
+    say!(
+        "  unsettled {:.1} %, limit cycle {:.1} %, diverged {:.1} %",
+        a.unsettled_rate * 100.0,
+        a.limit_cycle_rate * 100.0,
+        a.diverged_rate * 100.0
+    );
+    let v = &ev.score.violations;
+    say!(
+        "  objective {:.6} (terms {:.6}); constraints {} (GM short {:.2} dB, PM short {:.2}°, saturation over {:.3}, pressure over {:.3})",
+        ev.objective,
+        ev.score.raw,
+        if ev.score.feasible { "met" } else { "NOT met" },
+        v.gain_margin_db,
+        v.phase_margin_deg,
+        v.saturation_fraction,
+        v.peak_dp
+    );
+}

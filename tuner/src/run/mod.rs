@@ -1,0 +1,306 @@
+//! `ehatune sweep` and `ehatune tune`: a search over the experiment's free parameters, written
+//! to a run folder as it goes.
+//!
+//! A run draws the tuning and held-out scenarios, creates (or, resuming, reopens) the run
+//! folder, writes the manifest, evaluates the design in batches of 64, then (tune) the
+//! optimizer, and finally scores the best row against the paper's controllers. Every row
+//! reaches `evaluations.csv` as its batch finishes, so an interrupted run keeps what it did;
+//! a resumed one replays the rows on disk and ends byte-identical to an uninterrupted run.
+//! Progress reaches the caller through [`Progress`]; nothing here prints.
+
+mod best;
+
+use std::path::PathBuf;
+use std::time::{Instant, SystemTime};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+pub use crate::runfolder::Mode;
+
+use crate::eval::CandidateResult;
+use crate::experiment::search::Optimizer;
+use crate::experiment::Experiment;
+use crate::runfolder::evaluations::{self, EvaluationsWriter};
+use crate::runfolder::history::HistoryWriter;
+use crate::runfolder::{self as folder, Best, Manifest, Status};
+use crate::scenarios::draw_set;
+use crate::search::{
+    optimize, BudgetReached, CachedRow, Observer, Problem, Row, SearchSpace, StopRequested,
+};
+
+/// Options of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// The run folder; default `results/<experiment>/<utc-time>`.
+    pub out: Option<PathBuf>,
+    /// Worker threads actually used (for the manifest).
+    pub threads: usize,
+    /// Continue the run in `out` (which must hold its manifest and evaluations.csv).
+    pub resume: bool,
+}
+
+/// What a long run tells whoever watches it (the CLI draws a progress bar).
+pub trait Progress: Sync {
+    /// The run will evaluate about `total` candidates.
+    fn start(&self, _total: u64) {}
+    /// A stage begins (`design`, `nelder-mead`, ...).
+    fn stage(&self, _name: &str) {}
+    /// Candidates evaluated so far.
+    fn position(&self, _done: u64) {}
+    /// The search is over (or stopped).
+    fn finish(&self) {}
+    /// Something worth saying that is not an error (a torn row discarded on resume).
+    fn note(&self, _message: &str) {}
+}
+
+/// No progress shown.
+pub struct NoProgress;
+
+impl Progress for NoProgress {}
+
+/// The run was stopped by SIGINT or SIGTERM; what was finished is on disk.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted after {evaluations} evaluations; continue with: ehatune {command} --resume {dir}"
+)]
+pub struct Interrupted {
+    /// Evaluations on disk.
+    pub evaluations: usize,
+    /// `tune` or `sweep`.
+    pub command: &'static str,
+    /// The run folder.
+    pub dir: String,
+}
+
+/// Seed of the held-out scenario set.
+pub fn holdout_seed(seed: u64) -> u64 {
+    seed.wrapping_add(0x9E37_79B9_7F4A_7C15)
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The run folder.
+    pub dir: PathBuf,
+    /// `best.json`'s content.
+    pub best: Best,
+    /// Every evaluation.
+    pub rows: Vec<Row>,
+    /// Candidates evaluated.
+    pub evaluations: usize,
+    /// Wall time, s.
+    pub wall_s: f64,
+}
+
+/// Writes each row and batch to the run folder and moves the progress.
+struct RunObserver<'p> {
+    evaluations: EvaluationsWriter,
+    history: HistoryWriter,
+    progress: &'p dyn Progress,
+}
+
+impl Observer for RunObserver<'_> {
+    fn evaluated(&mut self, row: &Row, result: &CandidateResult) -> anyhow::Result<()> {
+        self.evaluations.write(row, result)
+    }
+
+    fn batch_done(&mut self, evaluations: usize, stage: &str, best: f64) -> anyhow::Result<()> {
+        self.evaluations.flush()?;
+        self.history.line(evaluations, stage, best)?;
+        self.progress.position(evaluations as u64);
+        Ok(())
+    }
+}
+
+/// What every manifest of one run shares.
+struct ManifestBase<'a> {
+    exp: &'a Experiment,
+    mode: Mode,
+    threads: usize,
+    toml_text: String,
+    sha: String,
+    started: SystemTime,
+    t0: Instant,
+    resumed_from: Option<usize>,
+}
+
+impl ManifestBase<'_> {
+    fn manifest(&self, status: Status, evaluations: usize, episodes: usize) -> Manifest {
+        let wall_s = self.t0.elapsed().as_secs_f64();
+        let c = &self.exp.config;
+        Manifest {
+            arch: std::env::consts::ARCH.into(),
+            command: self.mode,
+            episodes,
+            episodes_per_s: episodes as f64 / wall_s.max(1e-9),
+            evaluations,
+            experiment: serde_json::to_value(c).unwrap_or_default(),
+            experiment_file: self.exp.path.display().to_string(),
+            experiment_name: self.exp.name.clone(),
+            experiment_sha256: self.sha.clone(),
+            experiment_toml: self.toml_text.clone(),
+            finished_utc: folder::utc_stamp(SystemTime::now()),
+            git_commit: folder::git_commit(),
+            holdout_seed: holdout_seed(c.seed),
+            os: std::env::consts::OS.into(),
+            resumed_from_evaluations: self.resumed_from,
+            rustc: env!("EHATUNE_RUSTC_VERSION").into(),
+            scenarios: c.scenarios.count,
+            seed: c.seed,
+            started_utc: folder::utc_stamp(self.started),
+            status,
+            threads: self.threads,
+            tool: "ehatune".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            wall_s,
+        }
+    }
+
+    fn write(&self, dir: &std::path::Path, status: Status, evaluations: usize, episodes: usize) -> anyhow::Result<()> {
+        folder::write_json_sorted(
+            &dir.join(folder::MANIFEST),
+            &self.manifest(status, evaluations, episodes),
+        )
+    }
+}
+
+/// Candidate evaluations the run plans (for the progress bar).
+fn planned(exp: &Experiment, mode: Mode, space: &SearchSpace, design: usize) -> usize {
+    let s = &exp.config.search;
+    design
+        + match (mode, s.optimizer) {
+            (Mode::Sweep, _) => 0,
+            (Mode::Tune, Optimizer::NelderMead) => {
+                s.starts * (s.iterations as usize * 2 + space.dim() + 1)
+            }
+            (Mode::Tune, Optimizer::ParticleSwarm) => s.particles * (s.iterations as usize + 1),
+            (Mode::Tune, Optimizer::SimulatedAnnealing) => s.iterations as usize + 1,
+        }
+}
+
+/// The rows on disk of a resumed run and a writer appending after them; or a new file.
+fn open_evaluations(
+    dir: &std::path::Path,
+    space: &SearchSpace,
+    resume: bool,
+    progress: &dyn Progress,
+) -> anyhow::Result<(Vec<CachedRow>, EvaluationsWriter)> {
+    let header = evaluations::header(&space.names);
+    let path = dir.join(folder::EVALUATIONS);
+    if !resume {
+        return Ok((vec![], EvaluationsWriter::create(&path, &header)?));
+    }
+    let recovered = evaluations::recover_rows(&path, &header, &space.names)?;
+    if recovered.discarded_bytes > 0 {
+        progress.note(&format!(
+            "resume: discarded {} bytes of a torn last row of {}",
+            recovered.discarded_bytes,
+            path.display()
+        ));
+    }
+    let mut w = EvaluationsWriter::append(&path)?;
+    w.flush()?;
+    Ok((recovered.rows, w))
+}
+
+/// The design in batches of 64, then (tune) the optimizer, until the budget.
+fn search(problem: &Problem<'_>, design: &[Vec<f64>], mode: Mode, seed: u64) -> anyhow::Result<()> {
+    for chunk in design.chunks(64) {
+        match problem.batch(chunk) {
+            Ok(_) => {}
+            Err(e) if e.is::<BudgetReached>() => break,
+            Err(e) => return Err(e),
+        }
+    }
+    if mode == Mode::Tune && problem.space.dim() > 0 && problem.evaluated() < problem.budget {
+        optimize(problem, seed)?;
+    }
+    Ok(())
+}
+
+/// Runs a sweep or a tune of a validated experiment.
+pub fn run(
+    exp: &Experiment,
+    mode: Mode,
+    opts: &RunOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<Outcome> {
+    crate::reference::check_calibration_sets(exp)?;
+    let started = SystemTime::now();
+    let t0 = Instant::now();
+    let c = &exp.config;
+    let seed = c.seed;
+    let n_s = c.scenarios.count;
+    let scenarios = draw_set(exp, seed, n_s)?;
+    let holdout = draw_set(exp, holdout_seed(seed), n_s)?;
+    let space = SearchSpace::new(&c.search, &c.controller);
+    let design = space.design(&c.search, seed);
+    let dir = if opts.resume {
+        opts.out
+            .clone()
+            .ok_or_else(|| anyhow::anyhow!("resume needs the run folder"))?
+    } else {
+        folder::create(&exp.name, &opts.out)?
+    };
+    let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
+    progress.start(planned(exp, mode, &space, design.len()).min(budget) as u64);
+    let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, progress)?;
+    let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
+    let (toml_text, sha) = folder::resolved(exp);
+    let base = ManifestBase {
+        exp,
+        mode,
+        threads: opts.threads,
+        toml_text,
+        sha,
+        started,
+        t0,
+        resumed_from: opts.resume.then_some(cache.len()),
+    };
+    base.write(&dir, Status::Running, cache.len(), 0)?;
+    let observer = RunObserver {
+        evaluations,
+        history,
+        progress,
+    };
+    let problem = Problem::new(
+        exp,
+        space,
+        scenarios,
+        budget,
+        cache,
+        ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1),
+        Box::new(observer),
+    );
+    progress.stage("design");
+    let searched = search(&problem, &design, mode, seed);
+    progress.finish();
+    if let Err(e) = searched {
+        if !e.is::<StopRequested>() {
+            return Err(e);
+        }
+        let n = problem.evaluated();
+        let fresh = n.saturating_sub(problem.cached());
+        base.write(&dir, Status::Interrupted, n, fresh * n_s)?;
+        return Err(Interrupted {
+            evaluations: n,
+            command: mode.command(),
+            dir: dir.display().to_string(),
+        }
+        .into());
+    }
+    let rows = problem.rows()?;
+    let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
+    let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
+    folder::write_json(&dir.join(folder::BEST), &best)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    base.write(&dir, Status::Complete, rows.len(), rows.len() * n_s + extra_episodes)?;
+    Ok(Outcome {
+        dir,
+        best,
+        evaluations: rows.len(),
+        rows,
+        wall_s,
+    })
+}

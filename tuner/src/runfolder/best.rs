@@ -1,0 +1,69 @@
+//! `best.json`: the best candidate, its scores and the baselines'.
+
+use std::collections::BTreeMap;
+
+use ehatune_sim::prelude::ControllerConfig;
+use serde::{Deserialize, Serialize};
+
+/// Summary of one controller on the tuning and held-out sets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Summary {
+    /// Objective on the tuning scenarios.
+    pub objective: f64,
+    /// Objective on the held-out scenarios.
+    pub holdout_objective: f64,
+    /// Whether the constraints hold.
+    pub feasible: bool,
+    /// Settling time median over the tuning scenarios, s (penalised: duration if unsettled).
+    pub settling_time_s_median: f64,
+    /// Settling time p90, s.
+    pub settling_time_s_p90: f64,
+    /// Fraction of tuning scenarios with a limit cycle.
+    pub limit_cycle_rate: f64,
+    /// Fraction not settled.
+    pub unsettled_rate: f64,
+    /// Smallest gain margin over the controller's regions, dB.
+    pub min_gain_margin_db: Option<f64>,
+    /// Smallest phase margin, degrees.
+    pub min_phase_margin_deg: Option<f64>,
+}
+
+
+/// `best.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    /// Experiment name.
+    pub experiment: String,
+    /// Row of `evaluations.csv`.
+    pub index: usize,
+    /// Stage that found it.
+    pub stage: String,
+    /// Free parameters by name, SI.
+    pub parameters: BTreeMap<String, f64>,
+    /// The full controller, as `[controller]` of an experiment file.
+    pub controller: ControllerConfig,
+    /// Objective on the tuning scenarios.
+    pub objective: f64,
+    /// Objective on the held-out scenarios.
+    pub holdout_objective: f64,
+    /// False when no candidate met the constraints (this is then the least bad one).
+    pub feasible: bool,
+    /// Details on the tuning and held-out sets.
+    pub summary: Summary,
+    /// The paper's controllers on the same scenarios: `p585` and `nl_p`.
+    pub baselines: BTreeMap<String, Summary>,
+    /// For a calibration: the best parameters as `--set` overrides of the paper experiments.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub calibration_sets: Vec<String>,
+}
+
+impl Best {
+    /// The summary of `name`: `tuned` (the best) or a baseline (`p585`, `nl_p`).
+    pub fn summary_of(&self, name: &str) -> Option<&Summary> {
+        if name == "tuned" {
+            Some(&self.summary)
+        } else {
+            self.baselines.get(name)
+        }
+    }
+}

@@ -1,0 +1,231 @@
+//! The run folder, `results/<experiment>/<run-id>/`: the only code that reads or writes its
+//! files. Everyone else asks this module, through typed structs.
+//!
+//! - `manifest.json` ([`Manifest`]): the resolved experiment, its SHA-256, seeds, versions,
+//!   threads, timings, status;
+//! - `evaluations.csv` ([`evaluations`]): one row per evaluated candidate, columns by name;
+//! - `history.csv` ([`history`]): the best objective after each batch;
+//! - `best.json` ([`Best`]): the best candidate, its objective on the tuning and held-out
+//!   scenarios, and the paper's controllers as baselines;
+//! - `export_check.json` ([`ExportCheck`]): what the firmware rounding changed.
+//!
+//! JSON files are written to a temporary file and renamed, so a kill never leaves half a file.
+
+pub mod best;
+pub mod evaluations;
+pub mod export_check;
+pub mod history;
+pub mod manifest;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ehatune_sim::prelude::ControllerConfig;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+pub use best::{Best, Summary};
+pub use export_check::{Change, Check, ExportCheck, Fixed};
+pub use manifest::{Manifest, Mode, Status};
+
+use crate::error::UsageError;
+use crate::experiment::Experiment;
+
+/// The files of a run folder.
+pub const MANIFEST: &str = "manifest.json";
+/// See [`MANIFEST`].
+pub const BEST: &str = "best.json";
+/// See [`MANIFEST`].
+pub const EVALUATIONS: &str = "evaluations.csv";
+/// See [`MANIFEST`].
+pub const HISTORY: &str = "history.csv";
+/// See [`MANIFEST`].
+pub const EXPORT_CHECK: &str = "export_check.json";
+
+/// A run read back from its folder.
+#[derive(Debug, Clone)]
+pub struct RunData {
+    /// The experiment, rebuilt from the manifest's resolved TOML.
+    pub exp: Experiment,
+    /// The manifest.
+    pub manifest: Manifest,
+    /// best.json.
+    pub best: Best,
+}
+
+impl RunData {
+    /// The best controller.
+    pub fn controller(&self) -> &ControllerConfig {
+        &self.best.controller
+    }
+}
+
+fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not valid JSON of an ehatune run folder (hand-edited, or from another version?)",
+            path.display()
+        )
+    })
+}
+
+/// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
+pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
+    let manifest: Manifest = read_json(&dir.join(MANIFEST))?;
+    let exp = Experiment::from_str(
+        &manifest.experiment_toml,
+        Path::new(&manifest.experiment_file),
+        &[],
+    )?;
+    Ok((exp, manifest))
+}
+
+/// Reads a run folder back: the experiment from the manifest, and best.json.
+pub fn load(dir: &Path) -> anyhow::Result<RunData> {
+    let (exp, manifest) = load_manifest(dir)?;
+    let best = read_json(&dir.join(BEST))?;
+    Ok(RunData {
+        exp,
+        manifest,
+        best,
+    })
+}
+
+/// export_check.json, if the run has one that reads.
+pub fn export_check(dir: &Path) -> Option<ExportCheck> {
+    read_json(&dir.join(EXPORT_CHECK)).ok()
+}
+
+/// Writes `v` as pretty JSON (and a newline) to a temporary file and renames it into place.
+pub fn write_json(path: &Path, v: &impl Serialize) -> anyhow::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    let mut text = serde_json::to_string_pretty(v)?;
+    text.push('\n');
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Writes `v` as [`write_json`] does, with every object's keys in sorted order.
+pub fn write_json_sorted(path: &Path, v: &impl Serialize) -> anyhow::Result<()> {
+    write_json(path, &serde_json::to_value(v)?)
+}
+
+/// Canonical TOML of the resolved experiment and its SHA-256.
+pub fn resolved(exp: &Experiment) -> (String, String) {
+    let text = toml::to_string(&exp.config).unwrap_or_default();
+    let hash = Sha256::digest(text.as_bytes());
+    (text, hash.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The commit the binary was built from (when built from a git checkout).
+pub fn git_commit() -> Option<String> {
+    let c = env!("EHATUNE_GIT_COMMIT");
+    (!c.is_empty()).then(|| c.to_owned())
+}
+
+/// `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn utc_stamp(t: std::time::SystemTime) -> String {
+    let secs = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // civil-from-days (Howard Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+
+/// Creates the run folder: `out`, or `results/<name>/<UTC time>` (with `-2`, `-3`, ... if
+/// taken). An existing non-empty folder is a usage error.
+pub fn create(name: &str, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    let dir = match out {
+        Some(d) => d.clone(),
+        None => {
+            let stamp: String = utc_stamp(std::time::SystemTime::now())
+                .chars()
+                .filter(|c| c.is_ascii_digit() || *c == 'T')
+                .collect();
+            let base = Path::new("results").join(name);
+            let mut d = base.join(&stamp);
+            let mut k = 2;
+            while d.exists() {
+                d = base.join(format!("{stamp}-{k}"));
+                k += 1;
+            }
+            d
+        }
+    };
+    if dir.exists()
+        && std::fs::read_dir(&dir)
+            .map(|mut r| r.next().is_some())
+            .unwrap_or(true)
+    {
+        return Err(UsageError::new(format!(
+            "run folder {} already exists and is not empty; choose another --out",
+            dir.display()
+        ))
+        .into());
+    }
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create run folder {}", dir.display()))?;
+    Ok(dir)
+}
+
+
+/// The first line where `a`'s and `b`'s evaluations.csv or best.json differ, described with
+/// both paths (what `reproduce` reports), or `None` when both are byte-identical.
+pub fn first_difference(a: &Path, b: &Path) -> anyhow::Result<Option<String>> {
+    for f in [EVALUATIONS, BEST] {
+        let x = std::fs::read_to_string(a.join(f))
+            .with_context(|| format!("cannot read {}", a.join(f).display()))?;
+        let y = std::fs::read_to_string(b.join(f))
+            .with_context(|| format!("cannot read {}", b.join(f).display()))?;
+        if x == y {
+            continue;
+        }
+        let (i, (lx, ly)) = x
+            .lines()
+            .chain(std::iter::repeat(""))
+            .zip(y.lines().chain(std::iter::repeat("")))
+            .enumerate()
+            .find(|(_, (p, q))| p != q)
+            .unwrap_or((0, ("", "")));
+        let what = if f == EVALUATIONS {
+            format!("row {}", i.saturating_sub(1))
+        } else {
+            format!("line {}", i + 1)
+        };
+        return Ok(Some(format!(
+            "{f} differs at {what} (line {} of the file)\n  {}: {lx}\n  {}: {ly}",
+            i + 1,
+            a.join(f).display(),
+            b.join(f).display()
+        )));
+    }
+    Ok(None)
+}
+
+/// Rows of a run's evaluations.csv (0 if unreadable).
+pub fn evaluation_rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join(EVALUATIONS))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}

@@ -1,0 +1,35 @@
+//! Searching the gain-scheduled controller family (or, for a calibration, experiment keys).
+//!
+//! - [`space`]: the free parameters, the unit cube ↔ controller mapping, the sweep designs
+//!   (grid, random, Latin hypercube, Sobol);
+//! - [`problem`]: [`Problem`], the one evaluation context every stage drives: a batch of cube
+//!   points in, objectives out, rows reported to an [`Observer`];
+//! - [`optimizers`]: Nelder-Mead (multi-start), particle swarm, simulated annealing, through
+//!   argmin;
+//! - [`calibration`]: candidates scored by the paper table instead of scenarios.
+//!
+//! # The contract of an optimizer
+//!
+//! A new optimizer is one function in [`optimizers`] (and a variant of
+//! [`crate::experiment::search::Optimizer`]). It must
+//! 1. be **deterministic given its costs**: any randomness comes from a generator seeded from
+//!    the experiment's seed, never from time or thread ids, so `--threads` and `--resume`
+//!    never change a row;
+//! 2. **evaluate only through [`Problem::batch`]** (argmin solvers through [`ProblemRef`]'s
+//!    `cost`/`bulk_cost`), so rows reach evaluations.csv in order, resumed runs replay the
+//!    rows on disk, and a population is evaluated in parallel as one batch;
+//! 3. **stop on the budget and on the interrupt**: `batch` returns [`BudgetReached`] when
+//!    `search.max_evaluations` is spent (a normal end) and [`StopRequested`] once
+//!    [`INTERRUPTED`] is set (passed up so the run is marked interrupted);
+//! 4. name its stage with [`Problem::set_stage`] (it is the `stage` column).
+
+pub mod calibration;
+pub mod optimizers;
+pub mod problem;
+pub mod space;
+
+pub use optimizers::optimize;
+pub use problem::{
+    BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row, StopRequested, INTERRUPTED,
+};
+pub use space::SearchSpace;

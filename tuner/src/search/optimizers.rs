@@ -1,0 +1,123 @@
+//! The optimizers `tune` runs after its design, one function each. Each keeps the contract
+//! of [`crate::search`]: deterministic given its costs, evaluates only through
+//! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on the interrupt flag
+//! (both come back from `batch` as errors, which [`finish`] turns into a normal end for the
+//! budget).
+
+use argmin::core::Executor;
+use argmin::solver::neldermead::NelderMead;
+use argmin::solver::particleswarm::ParticleSwarm;
+use argmin::solver::simulatedannealing::SimulatedAnnealing;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::problem::{BudgetReached, Problem, ProblemRef, Row};
+use super::space::SearchSpace;
+use crate::eval::rank;
+use crate::experiment::search::Optimizer;
+
+/// Runs the experiment's optimizer on `problem` (after its design).
+pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
+    match problem.experiment().config.search.optimizer {
+        Optimizer::NelderMead => nelder_mead(problem),
+        Optimizer::ParticleSwarm => particle_swarm(problem, seed),
+        Optimizer::SimulatedAnnealing => annealing(problem, seed),
+    }
+}
+
+/// The budget ends a solver normally; any other error (the interrupt) goes on up.
+fn finish(r: Result<(), argmin::core::Error>) -> anyhow::Result<()> {
+    match r {
+        Err(e) if e.is::<BudgetReached>() => Ok(()),
+        other => other,
+    }
+}
+
+/// Multi-start Nelder-Mead from the best distinct design points, feasible first.
+fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
+    let cfg = &problem.experiment().config.search;
+    problem.set_stage("nelder-mead");
+    let mut order: Vec<(bool, f64, Vec<f64>)> = problem
+        .rows()?
+        .iter()
+        .map(|r| (r.feasible, r.objective, unit(&problem.space, &r.values)))
+        .collect();
+    order.sort_by(|a, b| rank((a.0, a.1), (b.0, b.1)));
+    order.dedup_by(|a, b| a.2 == b.2);
+    for (_, _, u0) in order.into_iter().take(cfg.starts) {
+        let solver = NelderMead::new(simplex(&u0, 0.1)).with_sd_tolerance(1e-6)?;
+        let r = Executor::new(ProblemRef(problem), solver)
+            .configure(|s| s.max_iters(cfg.iterations))
+            .run()
+            .map(|_| ());
+        finish(r)?;
+        if problem.evaluated() >= problem.budget {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Particle swarm over the whole cube (each generation is one batch).
+fn particle_swarm(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
+    let cfg = &problem.experiment().config.search;
+    let d = problem.space.dim();
+    problem.set_stage("particle-swarm");
+    let solver = ParticleSwarm::new((vec![0.0; d], vec![1.0; d]), cfg.particles)
+        .with_rng_generator(ChaCha8Rng::seed_from_u64(seed));
+    let r = Executor::new(ProblemRef(problem), solver)
+        .configure(|s| s.max_iters(cfg.iterations))
+        .run()
+        .map(|_| ());
+    finish(r)
+}
+
+/// Simulated annealing from the best design point.
+fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
+    let cfg = &problem.experiment().config.search;
+    problem.set_stage("annealing");
+    let u0 = Row::best(&problem.rows()?)
+        .map(|r| unit(&problem.space, &r.values))
+        .unwrap_or_else(|| vec![0.5; problem.space.dim()]);
+    let solver = SimulatedAnnealing::new_with_rng(1.0, ChaCha8Rng::seed_from_u64(seed ^ 0x5A))?;
+    let r = Executor::new(ProblemRef(problem), solver)
+        .configure(|s| s.param(u0).max_iters(cfg.iterations))
+        .run()
+        .map(|_| ());
+    finish(r)
+}
+
+/// The unit-cube point of SI values (inverse of the decode mapping).
+fn unit(space: &SearchSpace, values: &[f64]) -> Vec<f64> {
+    // bisection on each coordinate keeps this exact for linear and log scales alike
+    (0..values.len())
+        .map(|j| {
+            let (mut lo, mut hi) = (0.0f64, 1.0f64);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                let mut u = vec![0.0; values.len()];
+                u[j] = mid;
+                if space.values(&u)[j] < values[j] {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        })
+        .collect()
+}
+
+fn simplex(u0: &[f64], step: f64) -> Vec<Vec<f64>> {
+    let mut s = vec![u0.to_vec()];
+    for j in 0..u0.len() {
+        let mut p = u0.to_vec();
+        p[j] = if p[j] + step <= 1.0 {
+            p[j] + step
+        } else {
+            p[j] - step
+        };
+        s.push(p);
+    }
+    s
+}
