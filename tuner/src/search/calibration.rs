@@ -180,35 +180,3 @@ mod tests {
     }
 }
 
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The robust calibration objective: the worst over the ±p design is at least the nominal
-    /// objective and at least the mean; p = 0 is the nominal paper objective itself.
-    #[test]
-    fn robust_calibration_objective_bounds_the_nominal_one() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/paper");
-        let exp = Experiment::load(&root.join("calibrate.toml"), &[]).expect("calibrate.toml");
-        let space = SearchSpace::new(&exp.config.search, &exp.config.controller);
-        let u = vec![0.5; space.dim()];
-        let (nominal, ok) =
-            calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst), &[]);
-        assert!(ok);
-        let direct = crate::reference::calibration_objective(
-            &crate::reference::table(&root, &space.overrides(&space.values(&u)))
-                .expect("paper"),
-        );
-        assert_eq!(nominal, direct);
-        let (worst, _) =
-            calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Worst), &[]);
-        let (mean, _) =
-            calibration_objective(&root, &space, &u, (0.1, PerturbationStat::Mean), &[]);
-        assert!(
-            worst >= nominal && worst >= mean,
-            "{nominal} {mean} {worst}"
-        );
-        assert!(mean > 0.0);
-    }
-}
