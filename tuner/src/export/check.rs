@@ -1,0 +1,71 @@
+//! The quantisation check: what rounding to the firmware's representation changes on the run's
+//! scenarios (metrics, constraints, threshold counts).
+
+use ehatune_sim::prelude::Threshold;
+
+use crate::eval::CandidateResult;
+use crate::runfolder::{Change, Check};
+
+/// Compares the tuned result `a` with the result `b` of the representation `name`.
+pub fn compare(name: &str, a: &CandidateResult, b: &CandidateResult, res: f64) -> Check {
+    let mut changes = vec![];
+    let mut negligible = 0;
+    let mut push = |m: &str, x: f64, y: f64| {
+        if x.to_bits() != y.to_bits() {
+            if (x - y).abs() <= 1e-6 * x.abs().max(y.abs()) {
+                negligible += 1;
+            } else {
+                changes.push(Change {
+                    metric: m.into(),
+                    tuned: x,
+                    exported: y,
+                });
+            }
+        }
+    };
+    let counts = |m: f64| Threshold::new(m, res).max_counts.unwrap_or(i64::MAX) as f64;
+    let (p, q) = (&a.controller, &b.controller);
+    push(
+        "switch threshold (counts)",
+        counts(p.switch_threshold),
+        counts(q.switch_threshold),
+    );
+    push(
+        "leave threshold (counts)",
+        counts(p.switch_threshold + p.hysteresis),
+        counts(q.switch_threshold + q.hysteresis),
+    );
+    push(
+        "integral threshold (counts)",
+        counts(p.integral_threshold),
+        counts(q.integral_threshold),
+    );
+    push("objective", a.score.objective, b.score.objective);
+    push(
+        "feasible",
+        f64::from(u8::from(a.score.feasible)),
+        f64::from(u8::from(b.score.feasible)),
+    );
+    push(
+        "limit_cycle_rate",
+        a.aggregate.limit_cycle_rate,
+        b.aggregate.limit_cycle_rate,
+    );
+    push(
+        "unsettled_rate",
+        a.aggregate.unsettled_rate,
+        b.aggregate.unsettled_rate,
+    );
+    for (k, s) in &a.aggregate.metrics {
+        if let Some(t) = b.aggregate.metrics.get(k) {
+            push(&format!("{k} (mean)"), s.mean, t.mean);
+            push(&format!("{k} (worst)"), s.worst, t.worst);
+        }
+    }
+    Check {
+        representation: name.into(),
+        changes,
+        negligible,
+    }
+}
+

@@ -1,0 +1,334 @@
+//! `ehatune export`: a run's best (or any) controller as firmware configuration.
+//!
+//! Before writing, the values are rounded to what the firmware holds (float32, and the Q
+//! format of the integer-only step) and the run's scenarios re-simulated with them; what
+//! changes is returned and saved in `export_check.json`.
+//!
+//! - [`values`]: the controller in SI and firmware units, with a checksum;
+//! - [`fixed`]: the Q format;
+//! - [`c`]: the C99 header and source from templates;
+//! - [`check`]: the quantisation check.
+
+pub mod c;
+pub mod check;
+pub mod fixed;
+pub mod values;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ehatune_objectives::aggregate::Violations;
+use ehatune_sim::prelude::ControllerConfig;
+
+pub use c::{header, source};
+pub use fixed::Fixed;
+pub use values::{ExportValues, FirmwareValues, SiValues, SCHEMA_VERSION};
+
+use crate::error::UsageError;
+use crate::eval::evaluate_many;
+use crate::experiment::Experiment;
+use crate::runfolder::{self as folder, evaluations, Check, ExportCheck, RunData};
+use crate::scenarios::draw_set;
+use crate::search::SearchSpace;
+
+/// Output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// C99 header and source.
+    C,
+    /// JSON.
+    Json,
+    /// TOML.
+    Toml,
+}
+
+/// Options of `export`.
+#[derive(Debug, Clone)]
+pub struct ExportOptions {
+    /// Format.
+    pub format: Format,
+    /// Output file (json, toml) or folder (c); default RUN_DIR/firmware/.
+    pub out: Option<PathBuf>,
+    /// A row of evaluations.csv instead of the best.
+    pub candidate: Option<usize>,
+    /// DAC scale, V per count.
+    pub dac_scale: f64,
+    /// Also generate the fixed-point step.
+    pub fixed_point: bool,
+    /// Export even if the candidate violates the constraints.
+    pub force: bool,
+}
+
+/// What `export` did.
+#[derive(Debug, Clone)]
+pub struct ExportOutcome {
+    /// Files written.
+    pub files: Vec<PathBuf>,
+    /// The values.
+    pub values: ExportValues,
+    /// Quantisation checks.
+    pub checks: Vec<Check>,
+}
+
+/// Exports a run's best (or `candidate`) controller.
+pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
+    let data = folder::load(dir)?;
+    check_exportable(dir, &data.exp, o)?;
+    let (index, ctrl) = candidate(dir, &data, o.candidate)?;
+    let v = values(dir, &data, &ctrl, index, o.dac_scale);
+    let fixed = if o.fixed_point {
+        Some(Fixed::new(&v)?)
+    } else {
+        None
+    };
+    let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), index, o.force)?;
+    let files = write_files(dir, o, &v, fixed.as_ref())?;
+    let check = ExportCheck {
+        candidate: index,
+        checks,
+        fixed_point: fixed,
+    };
+    let check_path = dir.join(folder::EXPORT_CHECK);
+    std::fs::write(
+        &check_path,
+        serde_json::to_string_pretty(&serde_json::to_value(&check)?)? + "\n",
+    )
+    .with_context(|| format!("cannot write {}", check_path.display()))?;
+    Ok(ExportOutcome {
+        files,
+        values: v,
+        checks: check.checks,
+    })
+}
+
+/// Refuses what cannot be exported: a calibration, an ideal encoder, a bad DAC scale.
+fn check_exportable(dir: &Path, exp: &Experiment, o: &ExportOptions) -> Result<(), UsageError> {
+    if exp.config.calibration.is_some() {
+        return Err(UsageError::new(format!(
+            "{} is a friction calibration run: it has no controller to export",
+            dir.display()
+        )));
+    }
+    if exp.config.encoder.resolution <= 0.0 {
+        return Err(UsageError::new(
+            "export needs a quantising encoder (encoder.resolution > 0): firmware works in counts",
+        ));
+    }
+    if !(o.dac_scale.is_finite() && o.dac_scale > 0.0) {
+        return Err(UsageError::new(format!(
+            "--dac-scale {}: must be a finite number of volts per DAC count > 0",
+            o.dac_scale
+        )));
+    }
+    Ok(())
+}
+
+/// The row to export and its controller: the best, or row `n` of evaluations.csv.
+fn candidate(
+    dir: &Path,
+    data: &RunData,
+    n: Option<usize>,
+) -> anyhow::Result<(usize, ControllerConfig)> {
+    let Some(n) = n else {
+        return Ok((data.best.index, data.controller().clone()));
+    };
+    let c = &data.exp.config;
+    let space = SearchSpace::new(&c.search, &c.controller);
+    let values = evaluations::candidate_values(&dir.join(folder::EVALUATIONS), n, &space.names)?;
+    Ok((n, space.controller(&values)))
+}
+
+/// The export values of `ctrl`, stamped with the run.
+fn values(
+    dir: &Path,
+    data: &RunData,
+    ctrl: &ControllerConfig,
+    index: usize,
+    dac_scale: f64,
+) -> ExportValues {
+    let c = &data.exp.config;
+    let mut v = ExportValues::new(ctrl, c.plant.u_max, c.encoder.resolution, dac_scale);
+    v.experiment = data.exp.name.clone();
+    v.experiment_sha256 = data.manifest.experiment_sha256.clone();
+    v.run_id = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    v.candidate = index;
+    v.checksum = v.compute_checksum();
+    v
+}
+
+/// `ctrl` with every value rounded to float32.
+fn as_float32(ctrl: &ControllerConfig) -> ControllerConfig {
+    let f32c = |x: f64| x as f32 as f64;
+    ControllerConfig {
+        kp: f32c(ctrl.kp),
+        ki: f32c(ctrl.ki),
+        switched_gain: f32c(ctrl.switched_gain),
+        switch_threshold: f32c(ctrl.switch_threshold),
+        integral_threshold: f32c(ctrl.integral_threshold),
+        hysteresis: f32c(ctrl.hysteresis),
+        blend: f32c(ctrl.blend),
+        anti_windup: ctrl.anti_windup.map(f32c),
+        ..ctrl.clone()
+    }
+}
+
+/// Re-simulates the run's scenarios with the tuned, float32 and fixed-point controllers;
+/// refuses (unless `force`) a candidate that violates the constraints.
+fn quantisation_checks(
+    data: &RunData,
+    ctrl: &ControllerConfig,
+    v: &ExportValues,
+    fixed: Option<&Fixed>,
+    index: usize,
+    force: bool,
+) -> anyhow::Result<Vec<Check>> {
+    let exp = &data.exp;
+    let c = &exp.config;
+    let res = c.encoder.resolution;
+    let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
+    let mut ctrls = vec![ctrl.clone(), as_float32(ctrl)];
+    if let Some(x) = fixed {
+        ctrls.push(x.as_controller(v));
+    }
+    let results = evaluate_many(exp, &ctrls, &scenarios);
+    if !results[0].score.feasible && !force {
+        return Err(UsageError::new(format!(
+            "candidate {index} violates the constraints ({}); pass --force to export it anyway",
+            violation_text(exp, &results[0].score.violations)
+        ))
+        .into());
+    }
+    let mut checks = vec![check::compare("float32", &results[0], &results[1], res)];
+    if let Some(x) = fixed {
+        checks.push(check::compare(
+            &format!("Q{}", x.q),
+            &results[0],
+            &results[2],
+            res,
+        ));
+    }
+    Ok(checks)
+}
+
+/// What a violation is, in words.
+fn violation_text(exp: &Experiment, viol: &Violations) -> String {
+    let a = &exp.config.analysis;
+    let mut why = vec![];
+    if viol.gain_margin_db > 0.0 {
+        why.push(format!(
+            "gain margin {:.2} dB short of {} dB",
+            viol.gain_margin_db, a.min_gain_margin_db
+        ));
+    }
+    if viol.phase_margin_deg > 0.0 {
+        why.push(format!(
+            "phase margin {:.2}° short of {}°",
+            viol.phase_margin_deg, a.min_phase_margin_deg
+        ));
+    }
+    if viol.saturation_fraction > 0.0 {
+        why.push(format!(
+            "saturated {:.3} of the time over the limit",
+            viol.saturation_fraction
+        ));
+    }
+    if viol.peak_dp > 0.0 {
+        why.push(format!(
+            "peak pressure {:.1} % over the limit",
+            viol.peak_dp * 100.0
+        ));
+    }
+    why.join(", ")
+}
+
+/// Writes the export in its format; returns the files.
+fn write_files(
+    dir: &Path,
+    o: &ExportOptions,
+    v: &ExportValues,
+    fixed: Option<&Fixed>,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let fw = dir.join("firmware");
+    let write = |p: &Path, text: String| {
+        std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))
+    };
+    if o.format == Format::C {
+        let out = o.out.clone().unwrap_or(fw);
+        std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+        let h = out.join("ehatune_controller.h");
+        let s = out.join("ehatune_controller.c");
+        write(&h, header(v, fixed))?;
+        write(&s, source(v, fixed))?;
+        return Ok(vec![h, s]);
+    }
+    let ext = if o.format == Format::Json { "json" } else { "toml" };
+    let out = o
+        .out
+        .clone()
+        .unwrap_or_else(|| fw.join(format!("controller.{ext}")));
+    if let Some(p) = out.parent() {
+        std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
+    }
+    let text = if o.format == Format::Json {
+        serde_json::to_string_pretty(v)? + "\n"
+    } else {
+        toml::to_string(v)?
+    };
+    write(&out, text)?;
+    Ok(vec![out])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use c::lit;
+    use ehatune_sim::prelude::ControllerKind;
+
+    #[test]
+    fn json_round_trip_gives_the_same_controller() {
+        let c = ControllerConfig {
+            kind: ControllerKind::Scheduled,
+            kp: 1234.567,
+            ki: 987.6,
+            anti_windup: Some(0.75),
+            hysteresis: 1.5e-6,
+            ..Default::default()
+        };
+        let v = ExportValues::new(&c, 10.0, 1e-6, 10.0 / 32767.0);
+        let back: ExportValues = serde_json::from_str(&serde_json::to_string(&v).unwrap()).unwrap();
+        assert!(back.verify());
+        assert_eq!(back.controller(), c);
+        let mut tampered = back.clone();
+        tampered.si.kp_v_per_m += 1.0;
+        assert!(!tampered.verify());
+    }
+
+    #[test]
+    fn firmware_units_and_literals() {
+        let c = ControllerConfig {
+            kind: ControllerKind::NlP,
+            ..Default::default()
+        };
+        let v = ExportValues::new(&c, 10.0, 1e-6, 1e-3);
+        assert_eq!(v.firmware.switch_max_counts, 4);
+        assert!((v.firmware.kp_dac_per_count - 0.585).abs() < 1e-12);
+        assert_eq!(lit(585.0), "585.0");
+        assert_eq!(lit(5e-6).parse::<f64>().unwrap(), 5e-6);
+        let f = Fixed::new(&v).unwrap();
+        assert!(f.q >= 8 && f.q <= 24);
+    }
+
+    #[test]
+    fn fixed_point_refuses_what_would_overflow() {
+        let c = ControllerConfig {
+            kp: 1e9,
+            ..Default::default()
+        };
+        let v = ExportValues::new(&c, 10.0, 1e-6, 1e-9);
+        let e = Fixed::new(&v).unwrap_err().to_string();
+        assert!(e.contains("fractional bits"), "{e}");
+    }
+}

@@ -1,0 +1,305 @@
+//! The report's text and tables, one function per section.
+
+use ehatune_sim::prelude::Threshold;
+
+use super::render::Block;
+use super::Run;
+use crate::analysis::regions;
+use crate::runfolder::{self, Summary};
+
+fn f(v: f64, d: usize) -> String {
+    format!("{v:.d$}")
+}
+
+fn opt(v: Option<f64>, d: usize, unit: &str) -> String {
+    v.map(|x| format!("{x:.d$}{unit}"))
+        .unwrap_or_else(|| "∞".into())
+}
+
+/// A number as JSON writes it (what the report showed when it read the JSON files).
+fn json_num(x: f64) -> String {
+    serde_json::Value::from(x).to_string()
+}
+
+/// The heading and the experiment's description.
+pub fn title(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let c = &run.exp.config;
+    doc.push(Block::H(1, format!("ehatune report: `{}`", run.exp.name)));
+    if !c.description.is_empty() {
+        doc.push(Block::P(c.description.clone()));
+    }
+}
+
+/// The experiment in a paragraph: plant, scenarios, objective, constraints, search, effort.
+pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let c = &run.exp.config;
+    let m = run.manifest;
+    let seed = m.seed;
+    let res = c.encoder.resolution;
+    let vary: Vec<String> = c.scenarios.vary.keys().map(|k| format!("`{k}`")).collect();
+    let terms: Vec<String> = c
+        .objective
+        .terms
+        .iter()
+        .map(|t| format!("{} × {} ({:?})", t.weight, t.metric, t.stat).to_lowercase())
+        .collect();
+    doc.push(Block::H(2, "Experiment".into()));
+    doc.push(Block::P(format!(
+        "Plant: the paper's EHA (M = {} kg, A = {:.3e} m², V₀ = {:.2e} m³, β = {:.2e} Pa, ±{} V), friction `{:?}` (F_c {} N, F_s {} N, B {} N·s/m), encoder {} µm. \
+         {} scenarios (seed {seed}; held-out set: seed {}) of {} s drawing {}. Objective: {}; constraints {:?}: GM ≥ {} dB and PM ≥ {}° ({:?} loop) at every gain of the schedule, \
+         saturation ≤ {} of the time. Search: {:?} design of {} points over {}, then {:?} ({} start(s) × {} iterations). \
+         The run made {} evaluations ({} episodes) in {:.1} s on {} threads.",
+        c.plant.mass, c.plant.area, c.plant.volume, c.plant.bulk_modulus, c.plant.u_max,
+        c.friction.model, c.friction.coulomb, c.friction.static_level, c.friction.viscous, res * 1e6,
+        c.scenarios.count, m.holdout_seed, c.duration_s,
+        if vary.is_empty() { "nothing (every scenario nominal)".to_owned() } else { vary.join(", ") },
+        terms.join(" + "), c.objective.constraints, c.analysis.min_gain_margin_db, c.analysis.min_phase_margin_deg, c.analysis.margin_model,
+        c.objective.max_saturation_fraction, c.search.design, c.search.candidates,
+        c.search.free.keys().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", "),
+        c.search.optimizer, c.search.starts, c.search.iterations,
+        m.evaluations, m.episodes, m.wall_s, m.threads,
+    )));
+
+}
+
+/// The best gains with their firmware units.
+pub fn best_controller(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let controller = &run.best.controller;
+    let res = run.exp.config.encoder.resolution;
+    doc.push(Block::H(2, "Best controller".into()));
+    if !run.best.feasible {
+        doc.push(Block::P(
+            "**No candidate met the constraints.** The least violating one is shown.".into(),
+        ));
+    }
+    let counts = |m: f64| match Threshold::new(m, res).max_counts {
+        Some(n) => format!("|e| ≤ {n} counts"),
+        None => "ideal encoder".into(),
+    };
+    let rows = vec![
+        vec![
+            "coarse gain `kp`".into(),
+            f(controller.kp, 1),
+            "V/m".into(),
+            format!("{:.6} V/count", controller.kp * res),
+        ],
+        vec![
+            "switched gain `switched_gain`".into(),
+            f(controller.switched_gain, 1),
+            "V/m".into(),
+            format!("{:.6} V/count", controller.switched_gain * res),
+        ],
+        vec![
+            "switch threshold".into(),
+            format!("{:.3}", controller.switch_threshold * 1e6),
+            "µm".into(),
+            counts(controller.switch_threshold),
+        ],
+        vec![
+            "integral gain `ki`".into(),
+            f(controller.ki, 1),
+            "V/(m·s)".into(),
+            format!("{:.6} V/(count·s)", controller.ki * res),
+        ],
+        vec![
+            "integral threshold".into(),
+            format!("{:.3}", controller.integral_threshold * 1e6),
+            "µm".into(),
+            counts(controller.integral_threshold),
+        ],
+        vec![
+            "hysteresis / blend".into(),
+            format!(
+                "{:.3} / {:.3}",
+                controller.hysteresis * 1e6,
+                controller.blend * 1e6
+            ),
+            "µm".into(),
+            String::new(),
+        ],
+        vec![
+            "anti-windup".into(),
+            controller
+                .anti_windup
+                .map(|a| f(a, 3))
+                .unwrap_or_else(|| "none".into()),
+            "V".into(),
+            String::new(),
+        ],
+        vec![
+            "sample time".into(),
+            f(controller.sample_time * 1e3, 3),
+            "ms".into(),
+            String::new(),
+        ],
+    ];
+    doc.push(Block::Table(
+        vec![
+            "parameter".into(),
+            "value".into(),
+            "unit".into(),
+            "firmware".into(),
+        ],
+        rows,
+    ));
+
+}
+
+/// (min GM dB, min PM °) over the regions of `k`, under the experiment's margin model.
+fn min_margins(run: &Run<'_>, k: &ehatune_sim::prelude::ControllerConfig) -> (f64, f64) {
+    let c = &run.exp.config;
+    let model = c.analysis.margin_model;
+    let regs = regions(c, k);
+    let gm = regs
+        .iter()
+        .filter_map(|r| model.select(&r.continuous, &r.sampled).gain_margin_db)
+        .fold(f64::INFINITY, f64::min);
+    let pm = regs
+        .iter()
+        .filter_map(|r| model.select(&r.continuous, &r.sampled).phase_margin_deg)
+        .fold(f64::INFINITY, f64::min);
+    (gm, pm)
+}
+
+/// The tuned controller against the paper's on the same scenarios.
+pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let c = &run.exp.config;
+    let summary = |name: &str| run.best.summary_of(name).cloned().unwrap_or_default();
+    let mut rows = vec![];
+    for (i, (name, k)) in run.ctrls.iter().enumerate() {
+        let worst = run.per[i]
+            .iter()
+            .map(|m| {
+                if m.diverged {
+                    f64::INFINITY
+                } else {
+                    m.max_abs_error_tail_m
+                }
+            })
+            .fold(0.0, f64::max);
+        let (gm, pm) = min_margins(run, k);
+        let s: Summary = summary(name);
+        rows.push(vec![
+            name.clone(),
+            f(s.objective, 4),
+            f(s.holdout_objective, 4),
+            f(s.settling_time_s_median, 4),
+            f(s.settling_time_s_p90, 4),
+            format!("{:.1} %", s.limit_cycle_rate * 100.0),
+            format!("{:.1}", worst * 1e6),
+            f(gm, 1),
+            f(pm, 1),
+        ]);
+    }
+    doc.push(Block::H(2, "Against the paper's controllers".into()));
+    doc.push(Block::P(format!("Each controller on the same {} tuning scenarios (and the objective on the held-out set). Settling is into ±{} µm and staying; unsettled scenarios count as the episode length.", c.scenarios.count, c.metrics.band_m * 1e6)));
+    doc.push(Block::Table(
+        [
+            "controller",
+            "objective",
+            "held-out",
+            "settling p50 (s)",
+            "settling p90 (s)",
+            "limit cycles",
+            "worst tail error (µm)",
+            "min GM (dB)",
+            "min PM (°)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
+}
+
+/// Margins of every region of the tuned schedule, continuous and sampled-data.
+pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let regs = regions(&run.exp.config, &run.best.controller);
+    let mrows: Vec<Vec<String>> = regs
+        .iter()
+        .map(|r| {
+            vec![
+                f(r.gain_v_per_m, 1),
+                f(r.integral_gain_v_per_m_s, 1),
+                opt(r.continuous.gain_margin_db, 2, ""),
+                opt(r.continuous.phase_margin_deg, 2, ""),
+                opt(r.sampled.gain_margin_db, 2, ""),
+                opt(r.sampled.phase_margin_deg, 2, ""),
+            ]
+        })
+        .collect();
+    doc.push(Block::Table(
+        [
+            "K_p (V/m)",
+            "K_i (V/(m·s))",
+            "GM (dB)",
+            "PM (°)",
+            "GM ZOH (dB)",
+            "PM ZOH (°)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        mrows,
+    ));
+
+}
+
+/// What rounding the exported controller changed (when the run was exported).
+pub fn firmware(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let Some(check) = runfolder::export_check(run.dir) else {
+        return;
+    };
+    doc.push(Block::H(2, "Firmware export".into()));
+    doc.push(Block::P(format!(
+        "`firmware/` holds the exported controller (candidate {}). Before writing, its values were rounded to what the firmware holds and the {} tuning scenarios re-simulated:",
+        check.candidate, run.exp.config.scenarios.count
+    )));
+    let mut rows = vec![];
+    for ch in &check.checks {
+        let changes = ch.changes.len();
+        let detail: Vec<String> = ch
+            .changes
+            .iter()
+            .take(4)
+            .map(|x| {
+                format!(
+                    "{}: {} → {}",
+                    x.metric,
+                    json_num(x.tuned),
+                    json_num(x.exported)
+                )
+            })
+            .collect();
+        rows.push(vec![
+            ch.representation.clone(),
+            if changes == 0 {
+                "none".to_owned()
+            } else {
+                format!("{changes}: {}", detail.join("; "))
+            },
+            ch.negligible.to_string(),
+        ]);
+    }
+    doc.push(Block::Table(
+        [
+            "representation",
+            "metrics, constraints or threshold counts that change",
+            "rounding-noise differences (≤ 1e-6 rel.)",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
+}
+
+/// How to reproduce the run.
+pub fn reproduce(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let m = run.manifest;
+    doc.push(Block::H(2, "Reproduce".into()));
+    doc.push(Block::P(format!(
+        "Experiment SHA-256 `{}`, ehatune {} (commit {}). `ehatune reproduce {}` re-runs this manifest and checks that evaluations.csv and best.json come out byte for byte.",
+        m.experiment_sha256,
+        m.version,
+        m.git_commit.as_deref().unwrap_or("unknown"),
+        run.dir.display()
+    )));
+}
