@@ -2,5 +2,6 @@
 
 mod convergence;
 mod experiments;
+mod layers;
 mod paper;
 mod physics;

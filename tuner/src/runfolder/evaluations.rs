@@ -71,6 +71,9 @@ impl Column {
             Column::LimitCycleRate => "limit_cycle_rate".into(),
             Column::UnsettledRate => "unsettled_rate".into(),
             Column::DivergedRate => "diverged_rate".into(),
+            // the percentile column has always been called p90 (the default percentile; it
+            // holds `objective.percentile`'s)
+            Column::Stat(m, Stat::P) => format!("{}_p90", m.name()),
             Column::Stat(m, s) => format!("{}_{}", m.name(), s.name()),
         }
     }

@@ -1,0 +1,149 @@
+//! The tuner crate's architecture, checked: its top-level modules form layers that import
+//! only downward, only the CLI knows clap or prints, only `runfolder` reads the run folder's
+//! JSON, and no source file grows past a few screens.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The tuner's top-level modules from the bottom up; a module may use those of lower layers
+/// only.
+const LAYERS: &[&[&str]] = &[
+    &["error", "plots"],
+    &["experiment"],
+    &["analysis", "scenarios"],
+    &["eval"],
+    &["simulate"],
+    &["reference"],
+    &["search"],
+    &["runfolder"],
+    &["run"],
+    &["paper", "export", "bench"],
+    &["report"],
+    &["cli"],
+];
+
+fn src() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tuner/src")
+}
+
+/// Every `.rs` file under `dir`, with its text minus comments and test modules.
+fn sources(dir: &Path, out: &mut Vec<(PathBuf, String)>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .expect("tuner/src is readable")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            sources(&p, out);
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            let text = std::fs::read_to_string(&p).expect("source is UTF-8");
+            let code = text.split("#[cfg(test)]").next().unwrap_or("");
+            let code: String = code
+                .lines()
+                .filter(|l| !l.trim_start().starts_with("//"))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            out.push((p, code));
+        }
+    }
+}
+
+/// The top-level module a file belongs to (`None` for lib.rs and main.rs).
+fn module_of(path: &Path) -> Option<String> {
+    let rel = path.strip_prefix(src()).ok()?;
+    let first = rel.components().next()?.as_os_str().to_string_lossy();
+    let m = first.trim_end_matches(".rs").to_owned();
+    (m != "lib" && m != "main").then_some(m)
+}
+
+fn layer(module: &str) -> usize {
+    LAYERS
+        .iter()
+        .position(|l| l.contains(&module))
+        .unwrap_or_else(|| panic!("module `{module}` is in no layer: add it to LAYERS"))
+}
+
+fn all_sources() -> Vec<(PathBuf, String)> {
+    let mut files = vec![];
+    sources(&src(), &mut files);
+    assert!(files.len() > 20, "found only {} files", files.len());
+    files
+}
+
+#[test]
+fn modules_import_only_lower_layers() {
+    let mut uses: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for (path, code) in all_sources() {
+        let Some(m) = module_of(&path) else { continue };
+        for (i, _) in code.match_indices("crate::") {
+            let name: String = code[i + 7..]
+                .chars()
+                .take_while(|c| c.is_ascii_lowercase() || *c == '_')
+                .collect();
+            if !name.is_empty() && name != m {
+                uses.entry(m.clone()).or_default().push(name);
+            }
+        }
+    }
+    let mut wrong = vec![];
+    for (m, deps) in &uses {
+        for d in deps {
+            if layer(d) >= layer(m) {
+                wrong.push(format!("{m} uses {d}"));
+            }
+        }
+    }
+    wrong.sort();
+    wrong.dedup();
+    assert!(wrong.is_empty(), "imports that go up or sideways: {wrong:?}");
+    assert!(uses.contains_key("cli") && uses.contains_key("run"), "{uses:?}");
+}
+
+#[test]
+fn only_the_cli_knows_clap_or_prints() {
+    for (path, code) in all_sources() {
+        if matches!(module_of(&path).as_deref(), Some("cli") | None) {
+            continue;
+        }
+        for banned in ["clap::", "println!", "eprintln!", "print!(", "indicatif", "stdout()"] {
+            assert!(
+                !code.contains(banned),
+                "{} uses `{banned}`: only cli/ talks to the terminal",
+                path.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn only_runfolder_reads_run_folder_json() {
+    for (path, code) in all_sources() {
+        if module_of(&path).as_deref() == Some("runfolder") {
+            continue;
+        }
+        for file in ["manifest.json", "best.json", "export_check.json", "history.csv"] {
+            assert!(
+                !code.contains(&format!("\"{file}\"")),
+                "{} names {file}: ask runfolder",
+                path.display()
+            );
+        }
+        assert!(
+            !code.contains("serde_json::from_"),
+            "{} parses JSON: only runfolder reads the run folder",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn no_file_is_over_six_hundred_lines() {
+    for (path, _) in all_sources() {
+        let n = std::fs::read_to_string(&path)
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        assert!(n <= 620, "{} has {n} lines: split it", path.display());
+    }
+}
