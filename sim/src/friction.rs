@@ -128,7 +128,49 @@ impl Default for FrictionParams {
     }
 }
 
+/// What the plant's integrator needs to know of each model; the plant asks these questions
+/// and never matches on the model itself, so a new model is added here.
+impl FrictionModel {
+    /// Viscous damping only: no stick phase, no Coulomb level.
+    pub fn is_viscous_only(self) -> bool {
+        self == FrictionModel::None
+    }
+
+    /// The model has a state that evolves within a sample (LuGre's bristles), so every
+    /// sample is integrated in `numerics.lugre_substeps` fine substeps.
+    pub fn needs_fine_substeps(self) -> bool {
+        self == FrictionModel::Lugre
+    }
+
+    /// A stiction excess that builds while stuck and decays with slip distance (dwell-slip).
+    pub fn has_slip_memory(self) -> bool {
+        self == FrictionModel::DwellSlip
+    }
+}
+
 impl FrictionParams {
+    /// Whether the sliding friction level is constant (to within 1 mN) at velocity `v`, m/s,
+    /// so a whole sample can be one exact step. Dwell-slip's decaying excess is taken at its
+    /// mid-sample value by the caller.
+    pub fn constant_while_sliding(&self, v: f64) -> bool {
+        match self.model {
+            FrictionModel::None | FrictionModel::DwellSlip => true,
+            // Stribeck term (F_s − F_c)·exp(−(v/v_s)²) < 1 mN beyond 4 v_s for F_s − F_c < 8 kN
+            FrictionModel::StickSlip => (v / self.stribeck_velocity).abs() > 4.0,
+            FrictionModel::Lugre => false,
+        }
+    }
+
+    /// The force a stuck load must exceed to break away, N (before the rail factor), given
+    /// the dwell-slip excess `excess_n`.
+    pub fn breakaway_level(&self, excess_n: f64) -> f64 {
+        match self.model {
+            FrictionModel::DwellSlip => self.coulomb + excess_n,
+            FrictionModel::StickSlip | FrictionModel::Lugre => self.static_level,
+            FrictionModel::None => 0.0,
+        }
+    }
+
     /// Checks every value; errors name the key (`friction.<field>`).
     pub fn validate(&self) -> Result<(), SimError> {
         non_negative("friction.viscous", self.viscous)?;

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::discretize::Discrete;
 use crate::error::SimError;
-use crate::friction::{self, FrictionModel, FrictionParams, FrictionState};
+use crate::friction::{self, FrictionParams, FrictionState};
 use crate::params::PlantParams;
 use crate::signal::Signal;
 
@@ -183,7 +183,7 @@ impl Plant {
         let hi = ts / numerics.impulse_substeps.max(numerics.substeps) as f64;
         let a3 = a.view((0, 0), (3, 3)).into_owned();
         let b3 = b.view((0, 0), (3, 2)).into_owned();
-        let fine = (friction.model == FrictionModel::Lugre)
+        let fine = (friction.model.needs_fine_substeps())
             .then(|| Discrete::new(&a, &b, ts / numerics.lugre_substeps as f64));
         Self {
             params: params.clone(),
@@ -234,7 +234,7 @@ impl Plant {
     /// Advances the plant over one sample `[t0, t0 + T_s)` with motor voltage `u` held.
     #[inline]
     pub fn advance(&self, st: &mut PlantState, u: f64, t0: f64, force: &Signal, flow: &Signal) {
-        if self.friction.model == FrictionModel::Lugre {
+        if self.friction.model.needs_fine_substeps() {
             self.advance_lugre(st, u, t0, force, flow);
             return;
         }
@@ -297,15 +297,9 @@ impl Plant {
         const EPS_N: f64 = 1e-3;
         let fp = &self.friction;
         let v0 = st.s[idx::V];
-        let constant_friction = match fp.model {
-            FrictionModel::None => true,
-            // a decaying excess is taken with its mid-sample value (below)
-            FrictionModel::DwellSlip => true,
-            // Stribeck term (F_s − F_c)·exp(−(v/v_s)²) < 1 mN beyond 4 v_s for F_s − F_c < 8 kN
-            FrictionModel::StickSlip => (v0 / fp.stribeck_velocity).abs() > 4.0,
-            FrictionModel::Lugre => false,
-        };
-        if v0 == 0.0 && fp.model != FrictionModel::None || !constant_friction {
+        // a decaying dwell-slip excess is taken with its mid-sample value (below)
+        let constant_friction = fp.constant_while_sliding(v0);
+        if v0 == 0.0 && !fp.model.is_viscous_only() || !constant_friction {
             return false;
         }
         if !(force.constant_on(t0, t1) && flow.constant_on(t0, t1)) {
@@ -315,14 +309,14 @@ impl Plant {
         let q = flow.value(t0);
         let x0 = st.s[idx::X];
         let sgn = v0.signum();
-        let ff = if fp.model == FrictionModel::None {
+        let ff = if fp.model.is_viscous_only() {
             0.0
         } else {
             sgn * friction::slip_level(fp, &st.friction, v0) * fp.factor_at(x0)
         };
         let mut s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
         let mut ff = ff;
-        if fp.model == FrictionModel::DwellSlip && st.friction.excess_n >= EPS_N {
+        if fp.model.has_slip_memory() && st.friction.excess_n >= EPS_N {
             // The excess decays with slip distance: redo the step with the friction at the
             // sample's mid-distance (second order). Only while it changes little over the
             // sample; otherwise substeps.
@@ -336,11 +330,10 @@ impl Plant {
             s = self.slip_sample.apply(&st.s, &[u, q, f - ff]);
         }
         let v1 = s[idx::V];
-        let keeps_sliding = fp.model == FrictionModel::None
+        let keeps_sliding = fp.model.is_viscous_only()
             || (v1 * sgn > 2.0 * fp.capture_velocity
                 && fp.factor_at(s[idx::X]) == fp.factor_at(x0)
-                && (fp.model != FrictionModel::StickSlip
-                    || (v1 / fp.stribeck_velocity).abs() > 4.0));
+                && fp.constant_while_sliding(v1));
         let relief_ok = self
             .params
             .relief_pressure
@@ -348,7 +341,7 @@ impl Plant {
         if !(keeps_sliding && relief_ok && s.iter().all(|x| x.is_finite())) {
             return false;
         }
-        if fp.model == FrictionModel::DwellSlip {
+        if fp.model.has_slip_memory() {
             st.friction.excess_n *= (-(s[idx::X] - x0).abs() / fp.slip_distance).exp();
         }
         st.s = s;
@@ -367,12 +360,7 @@ impl Plant {
     /// Breakaway level for a given excess, with the rail factor at `x`.
     #[inline]
     fn static_level(&self, excess: f64, x: f64) -> f64 {
-        let base = match self.friction.model {
-            FrictionModel::DwellSlip => self.friction.coulomb + excess,
-            FrictionModel::StickSlip | FrictionModel::Lugre => self.friction.static_level,
-            FrictionModel::None => 0.0,
-        };
-        base * self.friction.factor_at(x)
+        self.friction.breakaway_level(excess) * self.friction.factor_at(x)
     }
 
     #[inline]
@@ -389,7 +377,7 @@ impl Plant {
     ) {
         let fp = &self.friction;
         let area = self.params.area;
-        if fp.model == FrictionModel::None {
+        if fp.model.is_viscous_only() {
             st.s = slip.apply(&st.s, &[u, q, f]);
             st.s[idx::DP] = self.relieve(st.s[idx::DP]);
             st.f_friction_n = 0.0;
@@ -400,7 +388,7 @@ impl Plant {
             s3[2] = self.relieve(s3[2]);
             st.s[..3].copy_from_slice(&s3);
             st.friction.dwell_s += h;
-            if fp.model == FrictionModel::DwellSlip {
+            if fp.model.has_slip_memory() {
                 st.friction.excess_n =
                     friction::dwell_excess(fp, st.friction.excess_at_stick_n, st.friction.dwell_s);
             }
@@ -419,7 +407,7 @@ impl Plant {
         let ff = sgn * level;
         let mut s = slip.apply(&st.s, &[u, q, f - ff]);
         s[idx::DP] = self.relieve(s[idx::DP]);
-        if fp.model == FrictionModel::DwellSlip {
+        if fp.model.has_slip_memory() {
             st.friction.excess_n *= (-(s[idx::X] - x0).abs() / fp.slip_distance).exp();
         }
         let v1 = s[idx::V];
