@@ -97,8 +97,14 @@ fn modules_import_only_lower_layers() {
     }
     wrong.sort();
     wrong.dedup();
-    assert!(wrong.is_empty(), "imports that go up or sideways: {wrong:?}");
-    assert!(uses.contains_key("cli") && uses.contains_key("run"), "{uses:?}");
+    assert!(
+        wrong.is_empty(),
+        "imports that go up or sideways: {wrong:?}"
+    );
+    assert!(
+        uses.contains_key("cli") && uses.contains_key("run"),
+        "{uses:?}"
+    );
 }
 
 #[test]
@@ -107,7 +113,14 @@ fn only_the_cli_knows_clap_or_prints() {
         if matches!(module_of(&path).as_deref(), Some("cli") | None) {
             continue;
         }
-        for banned in ["clap::", "println!", "eprintln!", "print!(", "indicatif", "stdout()"] {
+        for banned in [
+            "clap::",
+            "println!",
+            "eprintln!",
+            "print!(",
+            "indicatif",
+            "stdout()",
+        ] {
             assert!(
                 !code.contains(banned),
                 "{} uses `{banned}`: only cli/ talks to the terminal",
@@ -123,7 +136,12 @@ fn only_runfolder_reads_run_folder_json() {
         if module_of(&path).as_deref() == Some("runfolder") {
             continue;
         }
-        for file in ["manifest.json", "best.json", "export_check.json", "history.csv"] {
+        for file in [
+            "manifest.json",
+            "best.json",
+            "export_check.json",
+            "history.csv",
+        ] {
             assert!(
                 !code.contains(&format!("\"{file}\"")),
                 "{} names {file}: ask runfolder",

@@ -2,12 +2,13 @@
 
 use crate::ehatune;
 
-fn write(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("ehatune-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+/// `text` as file `name` in a temp folder of its own; the folder goes with the result.
+fn write(name: &str, text: &str) -> (crate::TempDir, std::path::PathBuf) {
+    let dir = crate::TempDir::new(&format!("bad-{name}"));
+    std::fs::create_dir_all(&*dir).expect("temp dir");
     let p = dir.join(name);
     std::fs::write(&p, text).expect("write");
-    p
+    (dir, p)
 }
 
 fn fails_with(args: &[&str], needles: &[&str]) {
@@ -30,7 +31,7 @@ fn missing_file() {
 
 #[test]
 fn toml_syntax_error_names_line() {
-    let p = write("syntax.toml", "[plant]\nmass = = 3\n");
+    let (_dir, p) = write("syntax.toml", "[plant]\nmass = = 3\n");
     fails_with(
         &["analyze", p.to_str().expect("utf8")],
         &["syntax.toml", "line 2"],
@@ -39,7 +40,7 @@ fn toml_syntax_error_names_line() {
 
 #[test]
 fn unknown_key_with_suggestion() {
-    let p = write("unknown.toml", "[controller]\nkpp = 3\n");
+    let (_dir, p) = write("unknown.toml", "[controller]\nkpp = 3\n");
     fails_with(
         &["simulate", p.to_str().expect("utf8")],
         &["unknown.toml", "controller.kpp", "did you mean `kp`"],

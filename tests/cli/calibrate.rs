@@ -14,9 +14,8 @@ fn calibration_sets(best: &serde_json::Value) -> Vec<&str> {
 
 /// Runs `ehatune tune FILE --quiet --out <tmp> [--set S]...`, asserts success, and returns the
 /// run folder and its best.json.
-fn calibrate(file: &str, tag: &str, sets: &[&str]) -> (std::path::PathBuf, serde_json::Value) {
-    let d = std::env::temp_dir().join(format!("ehatune-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+fn calibrate(file: &str, tag: &str, sets: &[&str]) -> (crate::TempDir, serde_json::Value) {
+    let d = crate::TempDir::new(tag);
     let mut args = vec!["tune", file, "--quiet", "--out", d.to_str().expect("utf8")];
     for s in sets {
         args.extend(["--set", s]);

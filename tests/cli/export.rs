@@ -9,10 +9,8 @@ use ehatune_sim::prelude::*;
 
 use crate::ehatune;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ehatune-export-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> crate::TempDir {
+    crate::TempDir::new(&format!("export-{name}"))
 }
 
 fn small_tune(dir: &Path) {

@@ -36,6 +36,38 @@ pub fn ehatune(args: &[&str]) -> Output {
         .expect("the ehatune binary runs")
 }
 
+/// A folder under the system temp folder for one test, removed with everything in it when
+/// dropped (so `cargo test` leaves nothing behind).
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// `ehatune-<pid>-<name>` under the temp folder, empty.
+    pub fn new(name: &str) -> Self {
+        let d = std::env::temp_dir().join(format!("ehatune-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        Self(d)
+    }
+}
+
+impl std::ops::Deref for TempDir {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for TempDir {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// The repository root.
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")

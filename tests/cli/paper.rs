@@ -6,8 +6,7 @@ use crate::ehatune;
 
 #[test]
 fn paper_table_rows_pass_and_the_report_renders() {
-    let out_dir = std::env::temp_dir().join(format!("ehatune-paper-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out_dir);
+    let out_dir = crate::TempDir::new("paper");
     let out = ehatune(&["paper", "--json", "--out", out_dir.to_str().expect("utf8")]);
     assert!(
         out.status.success(),

@@ -1,16 +1,14 @@
 //! Interruption and recovery: SIGINT, SIGTERM and SIGKILL mid-run, a torn last row, and
 //! resuming to byte-identical results.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::{ehatune, root};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ehatune-robust-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> crate::TempDir {
+    crate::TempDir::new(&format!("robust-{name}"))
 }
 
 const SWEEP: [&str; 4] = [
@@ -66,7 +64,7 @@ fn signal(child: &Child, sig: &str) {
     assert!(ok.success());
 }
 
-fn reference(name: &str) -> PathBuf {
+fn reference(name: &str) -> crate::TempDir {
     let d = tmp(&format!("reference-{name}"));
     let args = sweep_args(&d);
     let out = ehatune(&args.iter().map(String::as_str).collect::<Vec<_>>());
@@ -225,5 +223,66 @@ fn an_interrupted_tune_resumes_to_the_same_result() {
     assert_eq!(
         std::fs::read(a.join("history.csv")).ok(),
         std::fs::read(d.join("history.csv")).ok()
+    );
+}
+
+/// Resume appends rows in this version's layout and finds its columns by name: an
+/// evaluations.csv whose header has a column this ehatune does not write (an old or edited
+/// run) is refused with the column named, not silently misread.
+#[test]
+fn resume_refuses_a_header_with_a_foreign_column() {
+    let d = tmp("header");
+    let out = ehatune(&[
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf8"),
+        "--set",
+        "search.candidates=16",
+        "--set",
+        "scenarios.count=2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // as if interrupted, with a column inserted after `stage` in the header and every row
+    let m = std::fs::read_to_string(d.join("manifest.json")).expect("manifest");
+    std::fs::write(
+        d.join("manifest.json"),
+        m.replace("\"status\": \"complete\"", "\"status\": \"interrupted\""),
+    )
+    .expect("write");
+    let csv = std::fs::read_to_string(d.join("evaluations.csv")).expect("csv");
+    let edited: String = csv
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let (a, b) = l
+                .split_once(",design,")
+                .or_else(|| l.split_once(",stage,"))
+                .expect("a stage field");
+            let mid = if i == 0 {
+                ",stage,wall_ms,"
+            } else {
+                ",design,12,"
+            };
+            format!("{a}{mid}{b}\n")
+        })
+        .collect();
+    std::fs::write(d.join("evaluations.csv"), &edited).expect("write");
+    let out = ehatune(&["sweep", "--resume", d.to_str().expect("utf8"), "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("does not match") && err.contains("`wall_ms`"),
+        "the error names the foreign column: {err}"
+    );
+    // nothing was appended to or cut from the file
+    assert_eq!(
+        std::fs::read_to_string(d.join("evaluations.csv")).expect("csv"),
+        edited
     );
 }

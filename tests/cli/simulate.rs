@@ -43,8 +43,8 @@ fn simulate_static_errors_without_friction_within_1_pct() {
 
 #[test]
 fn trace_has_one_row_per_sample_and_documented_columns() {
-    let dir = std::env::temp_dir().join(format!("ehatune-trace-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let dir = crate::TempDir::new("trace");
+    std::fs::create_dir_all(&*dir).expect("temp dir");
     let path = dir.join("t.csv");
     let out = ehatune(&[
         "simulate",

@@ -1,14 +1,12 @@
 //! `sweep` and `tune`: results folder, determinism across thread counts, the best.json
 //! contract, and the tuned controller against the paper's on held-out scenarios.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::{ehatune, num, SMALL};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ehatune-tune-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> crate::TempDir {
+    crate::TempDir::new(&format!("tune-{name}"))
 }
 
 fn run_ok(args: &[&str]) {

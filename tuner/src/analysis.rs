@@ -128,4 +128,3 @@ pub fn analyze(exp: &Experiment) -> Analysis {
         constraints: c.analysis.clone(),
     }
 }
-

@@ -4,15 +4,15 @@
 //! simulation behind `ehatune analyze` and `ehatune simulate`, and the command-line front end.
 
 pub mod analysis;
-pub mod eval;
 pub mod bench;
 pub mod cli;
 pub mod error;
+pub mod eval;
 pub mod experiment;
 pub mod export;
 pub mod paper;
-pub mod reference;
 pub mod plots;
+pub mod reference;
 pub mod report;
 pub mod run;
 pub mod runfolder;

@@ -137,4 +137,3 @@ count = 8
         assert!(e.contains("masss"), "{e}");
     }
 }
-

@@ -33,4 +33,3 @@ pub fn baselines(exp: &Experiment) -> Vec<(&'static str, ControllerConfig)> {
         ),
     ]
 }
-

@@ -7,7 +7,7 @@
 //! - [`analysis`], [`scenarios`], [`search`]: the `[analysis]`, `[scenarios]` and `[search]`
 //!   sections;
 //! - [`overrides`]: `--set KEY=VALUE` on dotted keys;
-//! - [`error`]: [`InputError`].
+//! - [`error`]: the input errors ([`InputError`]).
 
 pub mod analysis;
 pub mod config;
@@ -292,7 +292,6 @@ fn relabel(e: InputError, index: usize) -> InputError {
         other => other,
     }
 }
-
 
 /// Time of the last reference change of a reference signal configuration, s.
 pub fn reference_step_time(r: &SignalConfig) -> f64 {

@@ -155,7 +155,6 @@ impl Distribution {
     }
 }
 
-
 impl ScenarioConfig {
     /// The values of scenario `index` of seed `seed` (keys in sorted order) and its noise seed:
     /// from the ChaCha8 stream `index` of key `seed` alone.

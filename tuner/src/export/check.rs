@@ -68,4 +68,3 @@ pub fn compare(name: &str, a: &CandidateResult, b: &CandidateResult, res: f64) -
         negligible,
     }
 }
-

@@ -257,14 +257,19 @@ fn write_files(
     };
     if o.format == Format::C {
         let out = o.out.clone().unwrap_or(fw);
-        std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+        std::fs::create_dir_all(&out)
+            .with_context(|| format!("cannot create {}", out.display()))?;
         let h = out.join("ehatune_controller.h");
         let s = out.join("ehatune_controller.c");
         write(&h, header(v, fixed))?;
         write(&s, source(v, fixed))?;
         return Ok(vec![h, s]);
     }
-    let ext = if o.format == Format::Json { "json" } else { "toml" };
+    let ext = if o.format == Format::Json {
+        "json"
+    } else {
+        "toml"
+    };
     let out = o
         .out
         .clone()

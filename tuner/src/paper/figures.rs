@@ -132,21 +132,33 @@ fn nl_p_micro_steps_and_hammer(out: &Path, traces: &Traces) -> anyhow::Result<()
     let l15 = vec![
         Line {
             label: "target".into(),
-            points: traces.micro_steps.iter().map(|x| (x.t_s, x.x_ref_m * 1e6)).collect(),
+            points: traces
+                .micro_steps
+                .iter()
+                .map(|x| (x.t_s, x.x_ref_m * 1e6))
+                .collect(),
             color: 3,
             steps: true,
             dashed: true,
         },
         Line {
             label: "true position".into(),
-            points: traces.micro_steps.iter().map(|x| (x.t_s, x.x_m * 1e6)).collect(),
+            points: traces
+                .micro_steps
+                .iter()
+                .map(|x| (x.t_s, x.x_m * 1e6))
+                .collect(),
             color: 2,
             steps: false,
             dashed: false,
         },
         Line {
             label: "encoder".into(),
-            points: traces.micro_steps.iter().map(|x| (x.t_s, x.x_meas_m * 1e6)).collect(),
+            points: traces
+                .micro_steps
+                .iter()
+                .map(|x| (x.t_s, x.x_meas_m * 1e6))
+                .collect(),
             color: 0,
             steps: true,
             dashed: false,

@@ -61,14 +61,7 @@ pub fn reproduce_paper(
     let robustness = sections::robustness(&r)?;
     let hammer_study = study::hammer_study(&r)?;
     let friction = r.load("nl-p.toml", &[])?.config.friction;
-    let mut md = markdown(
-        experiments,
-        sets,
-        &friction,
-        &rows,
-        &whatif,
-        &robustness,
-    );
+    let mut md = markdown(experiments, sets, &friction, &rows, &whatif, &robustness);
     study::report(out, &hammer_study, &mut md)?;
     std::fs::write(out.join("report.md"), md)
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;

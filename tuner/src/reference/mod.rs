@@ -213,7 +213,6 @@ pub fn joined(blows: &[Blow], f: impl Fn(&Blow) -> String) -> String {
     blows.iter().map(f).collect::<Vec<_>>().join("/")
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

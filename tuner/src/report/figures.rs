@@ -284,8 +284,16 @@ pub fn bode(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
             "K_p {:.0}, K_i {:.0}: GM {} PM {}",
             r.gain_v_per_m,
             r.integral_gain_v_per_m_s,
-            opt(model.select(&r.continuous, &r.sampled).gain_margin_db, 1, " dB"),
-            opt(model.select(&r.continuous, &r.sampled).phase_margin_deg, 1, "°")
+            opt(
+                model.select(&r.continuous, &r.sampled).gain_margin_db,
+                1,
+                " dB"
+            ),
+            opt(
+                model.select(&r.continuous, &r.sampled).phase_margin_deg,
+                1,
+                "°"
+            )
         );
         let l: Vec<Complex<f64>> = ws
             .iter()
@@ -371,4 +379,3 @@ pub fn bode(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     ));
     Ok(())
 }
-

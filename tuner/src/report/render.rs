@@ -120,4 +120,3 @@ pub fn render_html(doc: &[Block], dir: &Path, name: &str) -> anyhow::Result<Stri
     s.push_str("</body></html>\n");
     Ok(s)
 }
-

@@ -59,7 +59,6 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
         c.search.optimizer, c.search.starts, c.search.iterations,
         m.evaluations, m.episodes, m.wall_s, m.threads,
     )));
-
 }
 
 /// The best gains with their firmware units.
@@ -142,7 +141,6 @@ pub fn best_controller(run: &Run<'_>, doc: &mut Vec<Block>) {
         ],
         rows,
     ));
-
 }
 
 /// (min GM dB, min PM °) over the regions of `k`, under the experiment's margin model.
@@ -240,7 +238,6 @@ pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
         .to_vec(),
         mrows,
     ));
-
 }
 
 /// What rounding the exported controller changed (when the run was exported).

@@ -157,7 +157,13 @@ impl ManifestBase<'_> {
         }
     }
 
-    fn write(&self, dir: &std::path::Path, status: Status, evaluations: usize, episodes: usize) -> anyhow::Result<()> {
+    fn write(
+        &self,
+        dir: &std::path::Path,
+        status: Status,
+        evaluations: usize,
+        episodes: usize,
+    ) -> anyhow::Result<()> {
         folder::write_json_sorted(
             &dir.join(folder::MANIFEST),
             &self.manifest(status, evaluations, episodes),
@@ -295,7 +301,12 @@ pub fn run(
     let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
     folder::write_json(&dir.join(folder::BEST), &best)?;
     let wall_s = t0.elapsed().as_secs_f64();
-    base.write(&dir, Status::Complete, rows.len(), rows.len() * n_s + extra_episodes)?;
+    base.write(
+        &dir,
+        Status::Complete,
+        rows.len(),
+        rows.len() * n_s + extra_episodes,
+    )?;
     Ok(Outcome {
         dir,
         best,

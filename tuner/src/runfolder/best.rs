@@ -28,7 +28,6 @@ pub struct Summary {
     pub min_phase_margin_deg: Option<f64>,
 }
 
-
 /// `best.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Best {

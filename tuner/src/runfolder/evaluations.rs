@@ -167,9 +167,10 @@ fn positions(path: &Path, header: &[&str], names: &[&str]) -> anyhow::Result<Vec
     names
         .iter()
         .map(|n| {
-            header.iter().position(|h| h == n).ok_or_else(|| {
-                anyhow::anyhow!("{}: no column `{n}` in the header", path.display())
-            })
+            header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| anyhow::anyhow!("{}: no column `{n}` in the header", path.display()))
         })
         .collect()
 }
@@ -248,7 +249,10 @@ fn check_header(path: &Path, header: &[&str], expected: &str, whole: bool) -> an
         _ => {
             let mut parts = vec![];
             if !extra.is_empty() {
-                parts.push(format!("columns this experiment does not write: `{}`", extra.join("`, `")));
+                parts.push(format!(
+                    "columns this experiment does not write: `{}`",
+                    extra.join("`, `")
+                ));
             }
             if !missing.is_empty() {
                 parts.push(format!("missing columns: `{}`", missing.join("`, `")));

@@ -152,7 +152,6 @@ pub fn utc_stamp(t: std::time::SystemTime) -> String {
     )
 }
 
-
 /// Creates the run folder: `out`, or `results/<name>/<UTC time>` (with `-2`, `-3`, ... if
 /// taken). An existing non-empty folder is a usage error.
 pub fn create(name: &str, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
@@ -188,7 +187,6 @@ pub fn create(name: &str, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
         .with_context(|| format!("cannot create run folder {}", dir.display()))?;
     Ok(dir)
 }
-
 
 /// The first line where `a`'s and `b`'s evaluations.csv or best.json differ, described with
 /// both paths (what `reproduce` reports), or `None` when both are byte-identical.

@@ -59,7 +59,6 @@ fn calibration_score(objective: f64, feasible: bool) -> ehatune_objectives::Scor
     }
 }
 
-
 /// Scores calibration candidates (points of the unit cube) by running the paper's experiments
 /// with their overrides, in parallel over candidates. A set the experiments reject (e.g.
 /// static below Coulomb friction) is infeasible with a finite penalty. With a perturbation
@@ -164,8 +163,7 @@ mod tests {
             calibration_objective(&root, &space, &u, (0.0, PerturbationStat::Worst), &[]);
         assert!(ok);
         let direct = crate::reference::calibration_objective(
-            &crate::reference::table(&root, &space.overrides(&space.values(&u)))
-                .expect("paper"),
+            &crate::reference::table(&root, &space.overrides(&space.values(&u))).expect("paper"),
         );
         assert_eq!(nominal, direct);
         let (worst, _) =
@@ -179,4 +177,3 @@ mod tests {
         assert!(mean > 0.0);
     }
 }
-

@@ -277,7 +277,7 @@ impl CostFunction for ProblemRef<'_, '_> {
         P: std::borrow::Borrow<Vec<f64>> + argmin::core::SyncAlias,
     {
         let pts: Vec<Vec<f64>> = params.iter().map(|p| p.borrow().clone()).collect();
-        Ok(self.0.batch(&pts)?)
+        self.0.batch(&pts)
     }
 }
 
@@ -287,6 +287,6 @@ impl Anneal for ProblemRef<'_, '_> {
     type Float = f64;
 
     fn anneal(&self, p: &Vec<f64>, extent: f64) -> Result<Vec<f64>, argmin::core::Error> {
-        Ok(self.0.anneal_step(p, extent)?)
+        self.0.anneal_step(p, extent)
     }
 }

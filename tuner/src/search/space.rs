@@ -6,13 +6,11 @@
 //! base is 585 + 3000 V/m inside ±5 µm with no integral). Optimizers see a vector in the unit
 //! cube; [`SearchSpace::decode`] is the one place it becomes a controller.
 
-
 use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 pub use crate::experiment::search::{Bound, Design, Optimizer, Scale, SearchConfig, PARAMETERS};
-
 
 /// The free parameters (in name order) over a fixed base controller.
 #[derive(Debug, Clone, PartialEq)]
@@ -291,4 +289,3 @@ mod tests {
             .contains("search.free.gain"));
     }
 }
-
