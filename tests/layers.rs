@@ -165,3 +165,24 @@ fn no_file_is_over_six_hundred_lines() {
         assert!(n <= 620, "{} has {n} lines: split it", path.display());
     }
 }
+
+/// CONTRIBUTING.md tells a newcomer which files to touch; every file it names exists.
+#[test]
+fn the_files_contributing_names_exist() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("CONTRIBUTING.md")).expect("CONTRIBUTING.md");
+    let mut named = 0;
+    for (i, part) in text.split('`').enumerate() {
+        let looks_like_path = part.contains('/')
+            && !part.contains(' ')
+            && (part.ends_with(".rs") || part.ends_with(".md") || part.ends_with(".sh"));
+        if i % 2 == 1 && looks_like_path {
+            named += 1;
+            assert!(
+                root.join(part).exists(),
+                "CONTRIBUTING.md names {part}, which is gone"
+            );
+        }
+    }
+    assert!(named >= 12, "only {named} files named");
+}

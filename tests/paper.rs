@@ -1,4 +1,4 @@
-//! The paper's numbers (design.md's table) that the linear model and the frictionless
+//! The paper's numbers (the table in docs/paper.md) that the linear model and the frictionless
 //! simulation must reproduce. Tolerances are stated per assertion.
 
 use ehatune_tests::{load, metrics};

@@ -114,7 +114,7 @@ fn friction_dissipates_energy_load_comes_to_rest() {
 #[test]
 fn lugre_presliding_deflection_is_well_under_a_micrometre() {
     // below the Coulomb level LuGre only deflects its bristles (F/σ0 ≈ 0.08 µm here); between
-    // Coulomb and static it creeps, the known LuGre drift (friction-notes.md)
+    // Coulomb and static it creeps, the known LuGre drift (docs/friction.md)
     let fr = FrictionParams {
         model: FrictionModel::Lugre,
         ..Default::default()

@@ -402,10 +402,9 @@ pub fn violations(
         pm = pm.max(min_pm_deg - p.unwrap_or(-180.0));
     }
     let sat = a
-        .stats("saturation_fraction")
-        .map(|s| s.worst)
+        .stat(Metric::SaturationFraction, Stat::Worst)
         .unwrap_or(0.0);
-    let dp = a.stats("peak_dp_pa").map(|s| s.worst).unwrap_or(0.0);
+    let dp = a.stat(Metric::PeakDp, Stat::Worst).unwrap_or(0.0);
     Violations {
         gain_margin_db: gm.clamp(0.0, 1e3),
         phase_margin_deg: pm.clamp(0.0, 1e3),

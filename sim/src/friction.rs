@@ -11,7 +11,7 @@
 //!   the excess is `D(t_d) = D_0 + (F_s∞ − F_c − D_0)·t_d/(t_d + γ)`; while sliding the friction
 //!   is `F_c + D` and `dD/dx = −D/D_c`. A micrometre breakaway therefore sees no drop from
 //!   static to kinetic friction, while a long move ends at the Coulomb level. This is the model
-//!   that reproduced the section-7 experiments in `friction-notes.md`.
+//!   that reproduced the section-7 experiments (see `docs/friction.md`).
 //!
 //! Calibration of the defaults (F_s∞ 29.4 N, F_c 11.3 N, γ 2.50 ms, D_c 276 µm; capture
 //! 7.5 µm/s and B 760 N·s/m kept): the output of `ehatune tune experiments/paper/calibrate.toml`,
@@ -20,9 +20,9 @@
 //! digits. With it K_i = 500 is on target at 3.11 s (paper ≈ 3.5 s), K_i = 1000 and 1500 hunt
 //! ±1 µm (periods 6.95 s and 5.68 s), NL-P is on target at 1.29 s (paper ≈ 1.5 s), P 585 ends
 //! 2 counts off, 8 of 8 one-micrometre steps land, and 13 of the table's 14 rows pass at every
-//! point of the 3⁴ grid at ±10 %. It started from friction-notes' set (F_c 11.5 N,
+//! point of the 3⁴ grid at ±10 %. It started from the set found by an earlier independent study (F_c 11.5 N,
 //! F_s∞ 20.5 N, γ 6 ms, D_c 150 µm), whose K_i = 500 reaches the target at 2.3 s. The hammer
-//! row (≈ 1 s recovery) is reproduced by no set tried, as friction-notes also found: see the
+//! row (≈ 1 s recovery) is reproduced by no set tried, as that study also found: see the
 //! hammer study in the `ehatune paper` report.
 //!
 //! LuGre cannot match section 7 (`ehatune paper --set friction.model=lugre`): with the

@@ -1,13 +1,27 @@
 //! # ehatune-sim
 //!
-//! The Electro-Hydraulic Actuator of Habibi et al. (the paper in `shared/paper/`) as a fast,
-//! deterministic closed-loop simulator: the identified motor/pump G_V(s) (Eq. 2), the oil
+//! The Electro-Hydraulic Actuator of the paper *Effect of controller in reducing steady-state
+//! error due to flow and force disturbances in the electrohydraulic actuator system*
+//! (summarised in the repository's `docs/paper.md`) as a fast, deterministic closed-loop
+//! simulator: the identified motor/pump G_V(s) (Eq. 2), the oil
 //! column (Eq. 3), the load on its rails (Eq. 5) with stick-slip, dwell-time and LuGre friction,
 //! flow and force disturbances, the 1 µm encoder and the paper's discrete controllers. The
 //! [`linear`] module gives the paper's transfer functions, frequency responses, margins and
 //! static errors.
 //!
 //! Units are SI throughout (m, s, N, Pa, V, rad/s).
+//!
+//! # Modules
+//!
+//! - [`params`]: the plant's physical parameters (defaults: the paper's Nomenclature);
+//! - [`friction`]: the friction models and what the integrator needs to know of each;
+//! - [`plant`]: the plant's state and its exact step over one controller sample;
+//! - [`discretize`]: zero-order-hold discretisation (matrix exponential);
+//! - [`signal`]: references and disturbances (steps, ramps, half-sine impulses, tables);
+//! - [`controller`]: the encoder and the discrete controllers (P, PI, NL-I, NL-P, scheduled);
+//! - [`episode`]: the closed-loop episode (allocation-free, observed sample by sample);
+//! - [`linear`]: transfer functions, frequency responses, margins, static errors;
+//! - [`error`]: validation errors naming the key and the value.
 //!
 //! ```
 //! use ehatune_sim::prelude::*;

@@ -148,7 +148,8 @@ fn hysteresis_blend_and_anti_windup_match_in_c_too() {
         ),
     ];
     for (name, ctrl) in variants {
-        let exe = compile(&ctrl, &tmp(name));
+        let dir = tmp(name);
+        let exe = compile(&ctrl, &dir);
         compare_with_simulation(&ctrl, &exe);
     }
 }

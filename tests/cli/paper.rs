@@ -1,4 +1,4 @@
-//! `ehatune paper`: every row of design.md's table within its stated tolerance, except the
+//! `ehatune paper`: every row of the paper's table (docs/paper.md) within its stated tolerance, except the
 //! hammer recovery time (≈ 1 s in the paper), which no friction model tried reproduces; that
 //! row is asserted to its documented miss instead (recovered, but in well under 1 s).
 

@@ -1,7 +1,33 @@
 //! # ehatune-tuner
 //!
-//! Experiments (TOML files with `--set` overrides), the linear analysis and single-episode
-//! simulation behind `ehatune analyze` and `ehatune simulate`, and the command-line front end.
+//! Everything between an experiment file and a tuned, verified, exported controller: reading
+//! experiments, drawing scenarios, evaluating candidates on them, searching, the run folder,
+//! the outputs (report, paper reproduction, firmware export, benchmark) and the `ehatune`
+//! command line. It builds on `ehatune-sim` (the plant and controllers) and
+//! `ehatune-objectives` (what an episode is worth).
+//!
+//! # Layers
+//!
+//! Each module uses only the modules of the layers above it in this list (a test,
+//! `tests/layers.rs`, keeps it so), and only [`cli`] knows clap or prints:
+//!
+//! | layer | module | what it owns |
+//! |---|---|---|
+//! | 0 | [`error`], [`plots`] | usage errors; SVG charts |
+//! | 1 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
+//! | 2 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
+//! | 3 | [`eval`] | the one candidates × scenarios evaluator, baselines |
+//! | 4 | [`simulate`] | one nominal episode, or one controller on N scenarios |
+//! | 5 | [`reference`] | the paper's table and the calibration objective |
+//! | 6 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
+//! | 7 | [`runfolder`] | the on-disk format of a run, typed |
+//! | 8 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
+//! | 9 | [`paper`], [`export`], [`bench`] | the paper report, firmware export, benchmark |
+//! | 10 | [`report`] | a run's report |
+//! | 11 | [`cli`] | one file per command |
+//!
+//! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
+//! CONTRIBUTING.md at the repository root.
 
 pub mod analysis;
 pub mod bench;

@@ -163,7 +163,7 @@ fn print_evaluation(ev: &ScenariosReport) {
         "worst",
         "cvar"
     );
-    for name in ehatune_objectives::aggregate::METRICS {
+    for name in ehatune_objectives::Metric::ALL.map(|m| m.name()) {
         if let Some(s) = a.stats(name) {
             say!(
                 "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",

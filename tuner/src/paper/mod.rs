@@ -91,7 +91,7 @@ fn markdown(
     let pass = rows.iter().filter(|r| r.pass).count();
     let mut md = String::new();
     let _ = writeln!(md, "# ehatune against the paper\n");
-    let _ = writeln!(md, "Every row of design.md's table \"The paper's numbers\", from the experiment files in `{}` with the friction `{}`: F_c {} N, F_s∞ {} N, γ {} ms, D_c {} µm, capture {} µm/s, B {} N·s/m ({}). **{pass} of {} rows pass.**\n", experiments.display(), serde_json::to_value(fr.model).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default(), fr.coulomb, fr.static_level, fr.dwell_time * 1e3, fr.slip_distance * 1e6, fr.capture_velocity * 1e6, fr.viscous, if sets.is_empty() { "the defaults".to_owned() } else { format!("the defaults with `{}`", sets.join("`, `")) }, rows.len());
+    let _ = writeln!(md, "Every row of the paper's table (docs/paper.md in the ehatune repository), from the experiment files in `{}` with the friction `{}`: F_c {} N, F_s∞ {} N, γ {} ms, D_c {} µm, capture {} µm/s, B {} N·s/m ({}). **{pass} of {} rows pass.**\n", experiments.display(), serde_json::to_value(fr.model).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default(), fr.coulomb, fr.static_level, fr.dwell_time * 1e3, fr.slip_distance * 1e6, fr.capture_velocity * 1e6, fr.viscous, if sets.is_empty() { "the defaults".to_owned() } else { format!("the defaults with `{}`", sets.join("`, `")) }, rows.len());
     let _ = writeln!(
         md,
         "| what | where | paper | ehatune | tolerance | |\n|---|---|---|---|---|---|"
