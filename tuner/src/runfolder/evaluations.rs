@@ -317,3 +317,52 @@ pub fn for_each_row(
     }
     Ok(n)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(name: &str, text: &str) -> PathBuf {
+        let p = std::env::temp_dir().join(format!("ehatune-eval-{}-{name}", std::process::id()));
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+
+    #[test]
+    fn recovered_rows_are_read_by_column_name_and_a_torn_row_is_cut() {
+        let names = vec!["kp".to_owned()];
+        let h = header(&names);
+        let n = COLUMNS.len();
+        let row = |i: usize, kp: &str, obj: &str, feasible: &str| {
+            let mut f = vec![i.to_string(), "design".into(), kp.into(), obj.into(), "0".into()];
+            f.push(feasible.into());
+            f.extend((3..n).map(|_| "0".to_owned()));
+            f.join(",")
+        };
+        let whole = format!("{h}\n{}\n{}\n", row(0, "500", "2.5", "true"), row(1, "600", "1.5", "false"));
+        let text = format!("{whole}2,design,70");
+        let p = file("torn", &text);
+        let r = recover_rows(&p, &h, &names).expect("recovers");
+        assert_eq!(r.rows.len(), 2);
+        assert_eq!(r.rows[1].values_text, vec!["600".to_owned()]);
+        assert_eq!((r.rows[0].objective, r.rows[0].feasible), (2.5, true));
+        assert_eq!((r.rows[1].objective, r.rows[1].feasible), (1.5, false));
+        assert_eq!(r.discarded_bytes, "2,design,70".len());
+        assert_eq!(std::fs::read_to_string(&p).expect("read"), whole);
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn a_header_with_other_columns_is_refused_with_them_named() {
+        let names = vec!["kp".to_owned()];
+        let h = header(&names);
+        let p = file("foreign", &format!("{}\n", h.replace("stage,", "stage,wall_ms,")));
+        let e = recover_rows(&p, &h, &names).expect_err("refused").to_string();
+        assert!(e.contains("`wall_ms`") && e.contains("does not match"), "{e}");
+        let p2 = file("missing", &format!("{}\n", h.replace(",feasible", "")));
+        let e = recover_rows(&p2, &h, &names).expect_err("refused").to_string();
+        assert!(e.contains("missing columns: `feasible`"), "{e}");
+        let _ = std::fs::remove_file(&p);
+        let _ = std::fs::remove_file(&p2);
+    }
+}
