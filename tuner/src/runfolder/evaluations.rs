@@ -334,12 +334,22 @@ mod tests {
         let h = header(&names);
         let n = COLUMNS.len();
         let row = |i: usize, kp: &str, obj: &str, feasible: &str| {
-            let mut f = vec![i.to_string(), "design".into(), kp.into(), obj.into(), "0".into()];
+            let mut f = vec![
+                i.to_string(),
+                "design".into(),
+                kp.into(),
+                obj.into(),
+                "0".into(),
+            ];
             f.push(feasible.into());
             f.extend((3..n).map(|_| "0".to_owned()));
             f.join(",")
         };
-        let whole = format!("{h}\n{}\n{}\n", row(0, "500", "2.5", "true"), row(1, "600", "1.5", "false"));
+        let whole = format!(
+            "{h}\n{}\n{}\n",
+            row(0, "500", "2.5", "true"),
+            row(1, "600", "1.5", "false")
+        );
         let text = format!("{whole}2,design,70");
         let p = file("torn", &text);
         let r = recover_rows(&p, &h, &names).expect("recovers");
@@ -356,11 +366,21 @@ mod tests {
     fn a_header_with_other_columns_is_refused_with_them_named() {
         let names = vec!["kp".to_owned()];
         let h = header(&names);
-        let p = file("foreign", &format!("{}\n", h.replace("stage,", "stage,wall_ms,")));
-        let e = recover_rows(&p, &h, &names).expect_err("refused").to_string();
-        assert!(e.contains("`wall_ms`") && e.contains("does not match"), "{e}");
+        let p = file(
+            "foreign",
+            &format!("{}\n", h.replace("stage,", "stage,wall_ms,")),
+        );
+        let e = recover_rows(&p, &h, &names)
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            e.contains("`wall_ms`") && e.contains("does not match"),
+            "{e}"
+        );
         let p2 = file("missing", &format!("{}\n", h.replace(",feasible", "")));
-        let e = recover_rows(&p2, &h, &names).expect_err("refused").to_string();
+        let e = recover_rows(&p2, &h, &names)
+            .expect_err("refused")
+            .to_string();
         assert!(e.contains("missing columns: `feasible`"), "{e}");
         let _ = std::fs::remove_file(&p);
         let _ = std::fs::remove_file(&p2);
