@@ -176,7 +176,7 @@ fn the_files_contributing_names_exist() {
         let looks_like_path = part.contains('/')
             && !part.contains(' ')
             && (part.ends_with(".rs") || part.ends_with(".md") || part.ends_with(".sh"));
-        if i % 2 == 1 && looks_like_path {
+        if i % 2 == 1 && looks_like_path && !part.contains("NAME") {
             named += 1;
             assert!(
                 root.join(part).exists(),

@@ -6,6 +6,7 @@ use ehatune_sim::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::analysis::AnalysisConfig;
+use super::fit::FitConfig;
 use super::scenarios::ScenarioConfig;
 use super::search::SearchConfig;
 
@@ -120,6 +121,9 @@ pub struct ExperimentConfig {
     /// Present for a friction calibration against the paper.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationConfig>,
+    /// Present for a fit of plant and friction keys to measured traces (`ehatune fit`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<FitConfig>,
 }
 
 pub(super) fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {

@@ -12,6 +12,8 @@
 pub mod analysis;
 pub mod config;
 pub mod error;
+pub mod fit;
+mod includes;
 pub mod overrides;
 pub mod scenarios;
 pub mod search;
@@ -56,12 +58,9 @@ impl Experiment {
     /// As [`Experiment::load`], from the file's text (`path` names it in errors and anchors
     /// relative CSV paths).
     pub fn from_str(text: &str, path: &Path, sets: &[String]) -> Result<Self, InputError> {
-        let mut table: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| InputError::Syntax {
-                    path: path.to_owned(),
-                    message: e.to_string().trim().to_owned(),
-                })?;
+        let table = parse_toml(text, path)?;
+        let mut chain = vec![path.canonicalize().unwrap_or_else(|_| path.to_owned())];
+        let mut table = includes::resolve(table, path, &mut chain)?;
         for s in sets {
             apply_set(&mut table, s).map_err(|(key, message)| InputError::Key {
                 path: path.to_owned(),
@@ -116,6 +115,16 @@ impl Experiment {
                 )));
             }
         }
+        if let Some(fit) = &c.fit {
+            fit.validate().map_err(invalid)?;
+            if c.calibration.is_some() {
+                return Err(invalid(SimError::invalid(
+                    "fit",
+                    "[fit] and [calibration]",
+                    "an experiment is a fit to traces or a calibration to the paper, not both",
+                )));
+            }
+        }
         for name in c.search.free.keys() {
             if name.contains('.') != c.calibration.is_some() {
                 let allowed = if c.calibration.is_some() {
@@ -163,6 +172,17 @@ impl Experiment {
             Ok(toml::Value::Table(t)) => t,
             _ => toml::Table::new(),
         };
+        if let Some(fit) = &config.fit {
+            for key in fit.free.keys() {
+                if !is_number_at(&table, key) {
+                    return Err(InputError::Key {
+                        path: path.to_owned(),
+                        key: format!("fit.free.\"{key}\""),
+                        message: format!("`{key}` is not a numeric key of the experiment"),
+                    });
+                }
+            }
+        }
         Ok(Self {
             config,
             path: path.to_owned(),
@@ -291,6 +311,29 @@ fn relabel(e: InputError, index: usize) -> InputError {
         },
         other => other,
     }
+}
+
+/// Parses TOML text; the error names the file, line and column.
+fn parse_toml(text: &str, path: &Path) -> Result<toml::Table, InputError> {
+    text.parse()
+        .map_err(|e: toml::de::Error| InputError::Syntax {
+            path: path.to_owned(),
+            message: e.to_string().trim().to_owned(),
+        })
+}
+
+/// Whether the dotted `key` of `table` holds a number.
+fn is_number_at(table: &toml::Table, key: &str) -> bool {
+    let mut cur = table;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, p) in parts.iter().enumerate() {
+        match cur.get(*p) {
+            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
+            Some(toml::Value::Float(_) | toml::Value::Integer(_)) => return i + 1 == parts.len(),
+            _ => return false,
+        }
+    }
+    false
 }
 
 /// Time of the last reference change of a reference signal configuration, s.

@@ -1,0 +1,197 @@
+//! The `[fit]` section: which experiment keys a fit identifies from measured traces, the
+//! traces (and held-out ones), and the weights of the loss.
+//!
+//! ```toml
+//! [fit]
+//! free = { "friction.coulomb" = { low = 2.0, high = 40.0 },
+//!          "plant.bulk_modulus" = { low = 5e7, high = 2e9, scale = "log" } }
+//! traces = [ { csv = "data/step-10mm.csv" },
+//!            { csv = "data/step-20um.csv", set = { "controller.kind" = "nl-p" } } ]
+//! holdout = [ { csv = "data/hold.csv" } ]
+//! ```
+
+use std::collections::BTreeMap;
+
+use ehatune_sim::prelude::SimError;
+use serde::{Deserialize, Serialize};
+
+use super::search::{Bound, Scale};
+
+/// The sections whose numeric keys a fit may identify.
+pub const FITTABLE_SECTIONS: [&str; 4] = ["plant", "friction", "encoder", "disturbance"];
+
+/// How a trace is replayed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TraceMode {
+    /// The experiment's controller (with the trace's `set`) closes the loop on the simulated
+    /// plant; the trace's `x_ref_m` is the reference.
+    #[default]
+    ClosedLoop,
+    /// The recorded `u_v` drives the plant (not implemented yet: refused at load).
+    OpenLoop,
+}
+
+/// One measured trace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TraceSpec {
+    /// CSV file, relative to the experiment file: `t_s`, `x_ref_m`, `x_meas_m` required;
+    /// `u_v`, `f_dis_n`, `q_dis_m3_s` optional; other columns ignored.
+    pub csv: String,
+    /// Overrides for this trace (the controller that ran on the rig), e.g.
+    /// `{ "controller.kind" = "nl-p" }`.
+    #[serde(default)]
+    pub set: BTreeMap<String, toml::Value>,
+    /// Column names of this file for the standard ones, e.g. `{ x_meas_m = "pos" }`.
+    #[serde(default)]
+    pub columns: BTreeMap<String, String>,
+    /// `closed-loop` (default).
+    #[serde(default)]
+    pub mode: TraceMode,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Weights of the loss terms (each term is dimensionless; see `crate::fit::loss`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossWeights {
+    /// RMS reading error over the large-motion part, per encoder count. Default 1.
+    #[serde(default = "one")]
+    pub rms: f64,
+    /// Rise-time difference, per 10 ms. Default 1.
+    #[serde(default = "one")]
+    pub rise: f64,
+    /// Settling-time difference, per 10 ms. Default 1.
+    #[serde(default = "one")]
+    pub settling: f64,
+    /// Final-offset difference, per encoder count. Default 1.
+    #[serde(default = "one")]
+    pub final_offset: f64,
+    /// Limit-cycle amplitude difference, per encoder count. Default 1.
+    #[serde(default = "one")]
+    pub cycle: f64,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        Self {
+            rms: 1.0,
+            rise: 1.0,
+            settling: 1.0,
+            final_offset: 1.0,
+            cycle: 1.0,
+        }
+    }
+}
+
+/// The `[fit]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitConfig {
+    /// The keys to identify, by dotted path, with their bounds.
+    pub free: BTreeMap<String, Bound>,
+    /// The traces the loss is computed on.
+    pub traces: Vec<TraceSpec>,
+    /// Traces kept out of the fit, to check its predictions.
+    #[serde(default)]
+    pub holdout: Vec<TraceSpec>,
+    /// Weights of the loss terms.
+    #[serde(default)]
+    pub loss: LossWeights,
+    /// Relative sample-time tolerance of the traces' time column. Default 1e-3.
+    #[serde(default = "default_tolerance")]
+    pub time_tolerance: f64,
+}
+
+fn default_tolerance() -> f64 {
+    1e-3
+}
+
+impl FitConfig {
+    /// Checks names, bounds and weights; errors name `fit.<key>`. That each free key is a
+    /// numeric key of the experiment is checked by the experiment.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if self.free.is_empty() {
+            return Err(SimError::invalid(
+                "fit.free",
+                "{}",
+                "no free keys: add e.g. \"friction.coulomb\" = { low = 2.0, high = 40.0 }",
+            ));
+        }
+        for (name, b) in &self.free {
+            let key = format!("fit.free.\"{name}\"");
+            let section = name.split('.').next().unwrap_or("");
+            if !FITTABLE_SECTIONS.contains(&section) || !name.contains('.') {
+                return Err(SimError::invalid(
+                    key,
+                    name,
+                    format!(
+                        "a fit identifies keys of the sections {}",
+                        FITTABLE_SECTIONS.join(", ")
+                    ),
+                ));
+            }
+            if !(b.low.is_finite() && b.high.is_finite() && b.low < b.high) {
+                return Err(SimError::invalid(
+                    format!("{key}.high"),
+                    b.high,
+                    format!("bounds must be finite with low < high (low = {})", b.low),
+                ));
+            }
+            if b.scale == Scale::Log && b.low <= 0.0 {
+                return Err(SimError::invalid(
+                    format!("{key}.low"),
+                    b.low,
+                    "a log-scale bound needs low > 0",
+                ));
+            }
+        }
+        if self.traces.is_empty() {
+            return Err(SimError::invalid(
+                "fit.traces",
+                "[]",
+                "needs at least one trace, e.g. [{ csv = \"data/step.csv\" }]",
+            ));
+        }
+        for (i, t) in self.traces.iter().chain(&self.holdout).enumerate() {
+            if t.mode == TraceMode::OpenLoop {
+                return Err(SimError::invalid(
+                    format!("fit trace {i} ({}).mode", t.csv),
+                    "open-loop",
+                    "open-loop replay is not implemented yet; use closed-loop",
+                ));
+            }
+        }
+        let w = &self.loss;
+        for (k, v) in [
+            ("rms", w.rms),
+            ("rise", w.rise),
+            ("settling", w.settling),
+            ("final_offset", w.final_offset),
+            ("cycle", w.cycle),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::invalid(
+                    format!("fit.loss.{k}"),
+                    v,
+                    "must be a finite weight >= 0",
+                ));
+            }
+        }
+        if !(self.time_tolerance.is_finite()
+            && self.time_tolerance > 0.0
+            && self.time_tolerance < 0.5)
+        {
+            return Err(SimError::invalid(
+                "fit.time_tolerance",
+                self.time_tolerance,
+                "must be a fraction of the sample time in (0, 0.5)",
+            ));
+        }
+        Ok(())
+    }
+}
