@@ -13,7 +13,7 @@ const LAYERS: &[&[&str]] = &[
     &["analysis", "scenarios"],
     &["eval"],
     &["simulate"],
-    &["reference"],
+    &["reference", "fit"],
     &["search"],
     &["runfolder"],
     &["run"],

@@ -18,7 +18,7 @@
 //! | 2 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
 //! | 3 | [`eval`] | the one candidates × scenarios evaluator, baselines |
 //! | 4 | [`simulate`] | one nominal episode, or one controller on N scenarios |
-//! | 5 | [`reference`] | the paper's table and the calibration objective |
+//! | 5 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
 //! | 6 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
 //! | 7 | [`runfolder`] | the on-disk format of a run, typed |
 //! | 8 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
@@ -36,6 +36,7 @@ pub mod error;
 pub mod eval;
 pub mod experiment;
 pub mod export;
+pub mod fit;
 pub mod paper;
 pub mod plots;
 pub mod reference;

@@ -52,6 +52,10 @@ pub enum Command {
     /// evaluations.csv, history.csv, best.json, manifest.json, report.md/.html and the
     /// firmware export to the run folder.
     Tune(search::TuneArgs),
+    /// Fit plant and friction keys ([fit] free) to measured traces: each trace replayed
+    /// closed-loop, the design then the optimizer on the loss; writes the run folder,
+    /// fitted.toml (include it from a tune experiment), fit.json and a report.
+    Fit(search::FitArgs),
     /// Write report.md, report.html and SVG plots for a run folder (done automatically at the
     /// end of sweep and tune).
     Report(report::Args),
@@ -95,6 +99,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(a) => simulate::exec(a),
         Command::Sweep(a) => search::sweep(a),
         Command::Tune(a) => search::tune(a),
+        Command::Fit(a) => search::fit(a),
         Command::Report(a) => report::exec(a),
         Command::Reproduce(a) => reproduce::exec(a),
         Command::Export(a) => export::exec(a),

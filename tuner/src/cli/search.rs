@@ -43,6 +43,27 @@ pub struct TuneArgs {
     run: RunArgs,
 }
 
+/// Arguments of `fit`.
+#[derive(Debug, ClapArgs)]
+pub struct FitArgs {
+    /// Fit experiment file (TOML with a [fit] section), e.g. experiments/fit/fit.toml; not
+    /// needed with --resume.
+    #[arg(required_unless_present = "resume")]
+    pub experiment: Option<PathBuf>,
+    /// Override a key of the experiment by its dotted path. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Run options.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// Runs `fit`.
+pub fn fit(args: FitArgs) -> anyhow::Result<()> {
+    let path = args.experiment.unwrap_or_default();
+    run_search(&path, &args.sets, &args.run, Mode::Fit)
+}
+
 /// Runs `sweep`.
 pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
     let path = args.experiment.unwrap_or_default();
@@ -94,7 +115,7 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
     let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode)? else {
         return Ok(());
     };
-    if e.config.search.free.is_empty() {
+    if mode != Mode::Fit && e.config.search.free.is_empty() {
         return Err(InputError::Key {
             path: e.path.clone(),
             key: "search.free".into(),
@@ -112,6 +133,12 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
     if let Some(dir) = e.calibration_dir() {
         return calibration_outcome(&out, &dir, args.threads);
+    }
+    if mode == Mode::Fit {
+        print_fit(&out)?;
+        let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
+        say!("report: {}", report.display());
+        return Ok(());
     }
     print_outcome(&out);
     if out.best.feasible && e.config.encoder.resolution > 0.0 {
@@ -132,6 +159,58 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
     }
     let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
     say!("report: {}", report.display());
+    Ok(())
+}
+
+/// The fitted values with their intervals, and the held-out check.
+fn print_fit(out: &Outcome) -> anyhow::Result<()> {
+    let f = runfolder::fit_summary(&out.dir)?;
+    say!(
+        "{} candidates in {:.1} s → {}",
+        out.evaluations,
+        out.wall_s,
+        out.dir.display()
+    );
+    say!(
+        "fitted (row {}, {}), loss {:.4}:",
+        out.best.index,
+        out.best.stage,
+        f.loss
+    );
+    for p in &f.parameters {
+        say!(
+            "  {:<26} {:>12.5e}   interval {:.4e} .. {:.4e}{}",
+            p.name,
+            p.value,
+            p.interval_low,
+            p.interval_high,
+            p.warning
+                .as_ref()
+                .map(|w| format!("   ({w})"))
+                .unwrap_or_default()
+        );
+    }
+    for (what, traces) in [("trace", &f.traces), ("held-out", &f.holdout)] {
+        for t in traces {
+            match &t.loss {
+                Some(l) => say!(
+                    "  {what:<9} {:<28} loss {:>8.3}  rms {:.2} counts  settling {:.3} s (measured {:.3} s)  final {:+.0} counts (measured {:+.0})",
+                    t.csv,
+                    l.total,
+                    l.rms_counts,
+                    l.simulated.settling_s,
+                    l.measured.settling_s,
+                    l.simulated.final_offset_counts,
+                    l.measured.final_offset_counts
+                ),
+                None => say!("  {what:<9} {:<28} invalid with its overrides", t.csv),
+            }
+        }
+    }
+    say!(
+        "fitted.toml: {} (include it from a tune experiment)",
+        out.dir.join(runfolder::FITTED).display()
+    );
     Ok(())
 }
 

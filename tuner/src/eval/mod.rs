@@ -141,6 +141,30 @@ pub struct CandidateResult {
     pub min_phase_margin_deg: Option<f64>,
 }
 
+impl CandidateResult {
+    /// A result scored without scenarios (a calibration or a fit): only the objective and
+    /// feasibility are set.
+    pub fn score_only(controller: ControllerConfig, objective: f64, feasible: bool) -> Self {
+        Self {
+            controller,
+            score: Score {
+                objective,
+                raw: objective,
+                feasible,
+                violations: ehatune_objectives::aggregate::Violations {
+                    gain_margin_db: 0.0,
+                    phase_margin_deg: 0.0,
+                    saturation_fraction: 0.0,
+                    peak_dp: 0.0,
+                },
+            },
+            aggregate: Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
+            min_gain_margin_db: None,
+            min_phase_margin_deg: None,
+        }
+    }
+}
+
 /// Evaluates many candidates on the same scenarios (common random numbers); results come back
 /// in candidate order.
 pub fn evaluate_many(

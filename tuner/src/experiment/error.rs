@@ -38,6 +38,18 @@ pub enum InputError {
         /// What is wrong.
         message: String,
     },
+    /// A bad measured trace: the file, the line (1 = the header) and the column at fault.
+    #[error("{path}: line {line}, column `{column}`: {message}")]
+    Trace {
+        /// The CSV file.
+        path: PathBuf,
+        /// Line of the file, 1-based (the header is line 1).
+        line: u64,
+        /// The column (as named in the file).
+        column: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A value out of its allowed range.
     #[error("{path}: {error}")]
     Invalid {

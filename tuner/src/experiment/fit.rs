@@ -3,11 +3,14 @@
 //!
 //! ```toml
 //! [fit]
-//! free = { "friction.coulomb" = { low = 2.0, high = 40.0 },
-//!          "plant.bulk_modulus" = { low = 5e7, high = 2e9, scale = "log" } }
-//! traces = [ { csv = "data/step-10mm.csv" },
-//!            { csv = "data/step-20um.csv", set = { "controller.kind" = "nl-p" } } ]
-//! holdout = [ { csv = "data/hold.csv" } ]
+//! traces = [
+//!   { csv = "data/step-10mm.csv" },
+//!   { csv = "data/step-20um.csv", set = { "controller.kind" = "nl-p" } },
+//! ]
+//! holdout = [{ csv = "data/hold.csv" }]
+//! [fit.free]
+//! "friction.coulomb" = { low = 2.0, high = 40.0 }
+//! "plant.bulk_modulus" = { low = 5e7, high = 2e9, scale = "log" }
 //! ```
 
 use std::collections::BTreeMap;
@@ -54,6 +57,12 @@ pub struct TraceSpec {
 fn one() -> f64 {
     1.0
 }
+fn fifth() -> f64 {
+    0.2
+}
+fn half() -> f64 {
+    0.5
+}
 
 /// Weights of the loss terms (each term is dimensionless; see `crate::fit::loss`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,17 +71,21 @@ pub struct LossWeights {
     /// RMS reading error over the large-motion part, per encoder count. Default 1.
     #[serde(default = "one")]
     pub rms: f64,
-    /// Rise-time difference, per 10 ms. Default 1.
+    /// RMS hydraulic-force error A·ΔP (traces with `dp_pa`), per newton. Default 1.
     #[serde(default = "one")]
+    pub force: f64,
+    /// Rise-time difference, per 10 ms. Default 0.2.
+    #[serde(default = "fifth")]
     pub rise: f64,
-    /// Settling-time difference, per 10 ms. Default 1.
-    #[serde(default = "one")]
+    /// Settling-time difference, per 10 ms. Default 0.2 (encoder noise moves a settling time
+    /// by tens of milliseconds).
+    #[serde(default = "fifth")]
     pub settling: f64,
-    /// Final-offset difference, per encoder count. Default 1.
-    #[serde(default = "one")]
+    /// Final-offset difference, per encoder count. Default 0.5.
+    #[serde(default = "half")]
     pub final_offset: f64,
-    /// Limit-cycle amplitude difference, per encoder count. Default 1.
-    #[serde(default = "one")]
+    /// Limit-cycle amplitude difference, per encoder count. Default 0.5.
+    #[serde(default = "half")]
     pub cycle: f64,
 }
 
@@ -80,10 +93,11 @@ impl Default for LossWeights {
     fn default() -> Self {
         Self {
             rms: 1.0,
-            rise: 1.0,
-            settling: 1.0,
-            final_offset: 1.0,
-            cycle: 1.0,
+            force: 1.0,
+            rise: 0.2,
+            settling: 0.2,
+            final_offset: 0.5,
+            cycle: 0.5,
         }
     }
 }
@@ -169,6 +183,7 @@ impl FitConfig {
         let w = &self.loss;
         for (k, v) in [
             ("rms", w.rms),
+            ("force", w.force),
             ("rise", w.rise),
             ("settling", w.settling),
             ("final_offset", w.final_offset),

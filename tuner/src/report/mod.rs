@@ -6,6 +6,7 @@
 //! and tables, [`figures`] the plots, [`render`] turns blocks into Markdown and HTML.
 
 pub mod figures;
+pub mod fit;
 pub mod render;
 pub mod sections;
 
@@ -46,6 +47,18 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
         crate::paper::reproduce_paper(&paper_dir, &out, &data.best.calibration_sets)?;
         return Ok(out.join("report.md"));
     }
+    if data.manifest.command == runfolder::Mode::Fit {
+        let run = Run {
+            dir,
+            exp: &data.exp,
+            manifest: &data.manifest,
+            best: &data.best,
+            ctrls: vec![],
+            per: vec![],
+        };
+        let doc = fit::blocks(dir, &data, &run)?;
+        return write_docs(dir, &data.exp.name, &doc);
+    }
     let exp = &data.exp;
     let c = &exp.config;
     let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
@@ -76,11 +89,15 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     sections::margins(&run, &mut doc);
     sections::firmware(&run, &mut doc);
     sections::reproduce(&run, &mut doc);
+    write_docs(dir, &exp.name, &doc)
+}
 
+/// Writes report.md and report.html of `doc`; returns the path of report.md.
+fn write_docs(dir: &Path, name: &str, doc: &[Block]) -> anyhow::Result<PathBuf> {
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, render_md(&doc))
+    std::fs::write(&md_path, render_md(doc))
         .with_context(|| format!("cannot write {}", md_path.display()))?;
-    let html = render_html(&doc, dir, &exp.name)?;
+    let html = render_html(doc, dir, name)?;
     std::fs::write(dir.join("report.html"), html)
         .with_context(|| format!("cannot write {}", dir.join("report.html").display()))?;
     Ok(md_path)

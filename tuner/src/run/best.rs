@@ -48,6 +48,12 @@ pub fn summarise(problem: &Problem<'_>, best_row: &Row, holdout: &[Scenario]) ->
         baselines: Default::default(),
         calibration_sets: vec![],
     };
+    if problem.fit().is_some() {
+        // a fit has no controller to compare: the objective is the loss on the traces
+        let r = calibration_result(&best_ctrl, best_row);
+        best.summary = summary(&r, &r);
+        return (best, 0);
+    }
     if let Some(cal) = problem.calibration() {
         // a calibration has no controller to compare: the objective is the paper table's
         let r = calibration_result(&best_ctrl, best_row);

@@ -9,6 +9,7 @@
 //! Progress reaches the caller through [`Progress`]; nothing here prints.
 
 mod best;
+mod fit;
 
 use std::path::PathBuf;
 use std::time::{Instant, SystemTime};
@@ -177,11 +178,9 @@ fn planned(exp: &Experiment, mode: Mode, space: &SearchSpace, design: usize) -> 
     design
         + match (mode, s.optimizer) {
             (Mode::Sweep, _) => 0,
-            (Mode::Tune, Optimizer::NelderMead) => {
-                s.starts * (s.iterations as usize * 2 + space.dim() + 1)
-            }
-            (Mode::Tune, Optimizer::ParticleSwarm) => s.particles * (s.iterations as usize + 1),
-            (Mode::Tune, Optimizer::SimulatedAnnealing) => s.iterations as usize + 1,
+            (_, Optimizer::NelderMead) => s.starts * (s.iterations as usize * 2 + space.dim() + 1),
+            (_, Optimizer::ParticleSwarm) => s.particles * (s.iterations as usize + 1),
+            (_, Optimizer::SimulatedAnnealing) => s.iterations as usize + 1,
         }
 }
 
@@ -219,7 +218,7 @@ fn search(problem: &Problem<'_>, design: &[Vec<f64>], mode: Mode, seed: u64) -> 
             Err(e) => return Err(e),
         }
     }
-    if mode == Mode::Tune && problem.space.dim() > 0 && problem.evaluated() < problem.budget {
+    if mode != Mode::Sweep && problem.space.dim() > 0 && problem.evaluated() < problem.budget {
         optimize(problem, seed)?;
     }
     Ok(())
@@ -240,8 +239,11 @@ pub fn run(
     let n_s = c.scenarios.count;
     let scenarios = draw_set(exp, seed, n_s)?;
     let holdout = draw_set(exp, holdout_seed(seed), n_s)?;
-    let space = SearchSpace::new(&c.search, &c.controller);
-    let design = space.design(&c.search, seed);
+    let search_cfg = fit::search_config(exp, mode)?;
+    let space = SearchSpace::new(&search_cfg, &c.controller);
+    let design = space.design(&search_cfg, seed);
+    // traces are read and checked before anything is written
+    let loaded_fit = fit::load(exp, mode)?;
     let dir = if opts.resume {
         opts.out
             .clone()
@@ -270,7 +272,7 @@ pub fn run(
         history,
         progress,
     };
-    let problem = Problem::new(
+    let mut problem = Problem::new(
         exp,
         space,
         scenarios,
@@ -279,6 +281,9 @@ pub fn run(
         ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1),
         Box::new(observer),
     );
+    if let Some(f) = loaded_fit {
+        problem = problem.with_fit(f);
+    }
     progress.stage("design");
     let searched = search(&problem, &design, mode, seed);
     progress.finish();
@@ -300,6 +305,7 @@ pub fn run(
     let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
     let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
     folder::write_json(&dir.join(folder::BEST), &best)?;
+    let extra_episodes = extra_episodes + fit::finish(&problem, best_row, &dir)?;
     let wall_s = t0.elapsed().as_secs_f64();
     base.write(
         &dir,

@@ -11,6 +11,8 @@ pub enum Mode {
     Sweep,
     /// The design, then the optimizer.
     Tune,
+    /// A tune of experiment keys against measured traces.
+    Fit,
 }
 
 impl Mode {
@@ -19,6 +21,7 @@ impl Mode {
         match self {
             Mode::Sweep => "sweep",
             Mode::Tune => "tune",
+            Mode::Fit => "fit",
         }
     }
 }
@@ -41,7 +44,7 @@ pub enum Status {
 pub struct Manifest {
     /// `std::env::consts::ARCH`.
     pub arch: String,
-    /// `sweep` or `tune`.
+    /// `sweep`, `tune` or `fit`.
     pub command: Mode,
     /// Episodes simulated by this process (not those replayed on resume).
     pub episodes: usize,

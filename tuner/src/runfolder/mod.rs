@@ -7,13 +7,15 @@
 //! - `history.csv` ([`history`]): the best objective after each batch;
 //! - `best.json` ([`Best`]): the best candidate, its objective on the tuning and held-out
 //!   scenarios, and the paper's controllers as baselines;
-//! - `export_check.json` ([`ExportCheck`]): what the firmware rounding changed.
+//! - `export_check.json` ([`ExportCheck`]): what the firmware rounding changed;
+//! - for a fit, `fit.json` ([`fit::FitSummary`]) and `fitted.toml`.
 //!
 //! JSON files are written to a temporary file and renamed, so a kill never leaves half a file.
 
 pub mod best;
 pub mod evaluations;
 pub mod export_check;
+pub mod fit;
 pub mod history;
 pub mod manifest;
 
@@ -42,6 +44,10 @@ pub const EVALUATIONS: &str = "evaluations.csv";
 pub const HISTORY: &str = "history.csv";
 /// See [`MANIFEST`].
 pub const EXPORT_CHECK: &str = "export_check.json";
+/// A fit's intervals and per-trace losses.
+pub const FIT: &str = "fit.json";
+/// A fit's result as an experiment fragment.
+pub const FITTED: &str = "fitted.toml";
 
 /// A run read back from its folder.
 #[derive(Debug, Clone)]
@@ -92,6 +98,11 @@ pub fn load(dir: &Path) -> anyhow::Result<RunData> {
         manifest,
         best,
     })
+}
+
+/// fit.json of a fit run.
+pub fn fit_summary(dir: &Path) -> anyhow::Result<fit::FitSummary> {
+    read_json(&dir.join(FIT))
 }
 
 /// export_check.json, if the run has one that reads.

@@ -36,27 +36,7 @@ impl Calibration {
 
 /// A calibration row as a candidate result (no scenarios were run for it).
 pub fn calibration_result(ctrl: &ControllerConfig, row: &Row) -> CandidateResult {
-    CandidateResult {
-        controller: ctrl.clone(),
-        score: calibration_score(row.objective, row.feasible),
-        aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
-        min_gain_margin_db: None,
-        min_phase_margin_deg: None,
-    }
-}
-
-fn calibration_score(objective: f64, feasible: bool) -> ehatune_objectives::Score {
-    ehatune_objectives::Score {
-        objective,
-        raw: objective,
-        feasible,
-        violations: ehatune_objectives::aggregate::Violations {
-            gain_margin_db: 0.0,
-            phase_margin_deg: 0.0,
-            saturation_fraction: 0.0,
-            peak_dp: 0.0,
-        },
-    }
+    CandidateResult::score_only(ctrl.clone(), row.objective, row.feasible)
 }
 
 /// Scores calibration candidates (points of the unit cube) by running the paper's experiments
@@ -75,13 +55,7 @@ pub fn calibrate_many(
         .map(|u| {
             let (objective, feasible) =
                 calibration_objective(&cal.dir, space, u, cal.perturbation, &cal.fixed_sets);
-            CandidateResult {
-                controller: space.decode(u),
-                score: calibration_score(objective, feasible),
-                aggregate: ehatune_objectives::Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
-                min_gain_margin_db: None,
-                min_phase_margin_deg: None,
-            }
+            CandidateResult::score_only(space.decode(u), objective, feasible)
         })
         .collect()
 }

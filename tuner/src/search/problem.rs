@@ -14,6 +14,7 @@ use super::calibration::{calibrate_many, Calibration};
 use super::space::SearchSpace;
 use crate::eval::{evaluate_many, rank, CandidateResult};
 use crate::experiment::Experiment;
+use crate::fit::Fit;
 use crate::scenarios::Scenario;
 
 /// One logged evaluation (what best selection and reports need).
@@ -93,6 +94,7 @@ pub struct Problem<'a> {
     anneal_rng: Mutex<ChaCha8Rng>,
     cache: Vec<CachedRow>,
     calibration: Option<Calibration>,
+    fit: Option<Fit>,
 }
 
 fn poisoned<T>(_: T) -> anyhow::Error {
@@ -125,7 +127,19 @@ impl<'a> Problem<'a> {
             anneal_rng: Mutex::new(anneal_rng),
             cache,
             calibration: Calibration::of(exp),
+            fit: None,
         }
+    }
+
+    /// The same problem scoring candidates by their loss on measured traces.
+    pub fn with_fit(mut self, fit: Fit) -> Self {
+        self.fit = Some(fit);
+        self
+    }
+
+    /// The fit, for a fit problem.
+    pub fn fit(&self) -> Option<&Fit> {
+        self.fit.as_ref()
     }
 
     /// The experiment.
@@ -219,9 +233,14 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
-    /// The candidates of `points` scored: on the scenarios, or by the paper table for a
-    /// calibration.
+    /// The candidates of `points` scored: on the scenarios, by the paper table for a
+    /// calibration, or by the loss on measured traces for a fit.
     fn evaluate(&self, points: &[Vec<f64>]) -> Vec<CandidateResult> {
+        if let Some(fit) = &self.fit {
+            let values: Vec<Vec<f64>> = points.iter().map(|u| self.space.values(u)).collect();
+            let ctrls = points.iter().map(|u| self.space.decode(u)).collect();
+            return fit.evaluate(self.exp, &values, ctrls);
+        }
         match &self.calibration {
             None => {
                 let ctrls: Vec<ControllerConfig> =

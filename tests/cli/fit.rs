@@ -1,0 +1,211 @@
+//! `ehatune fit`: traces generated at known values (a rig unlike the paper's, with encoder
+//! noise) are fitted back, the fit predicts a held-out trace, and every bad input is refused
+//! with exit 2 before anything is written.
+
+use std::path::Path;
+
+use crate::{ehatune, root, TempDir};
+
+/// The example's files in a temp folder, with its traces regenerated there from truth.toml
+/// exactly as experiments/fit/make-data.sh does.
+fn example(name: &str) -> TempDir {
+    let d = TempDir::new(name);
+    std::fs::create_dir_all(d.join("data")).expect("dir");
+    for f in ["rig.toml", "truth.toml", "fit.toml"] {
+        std::fs::copy(root().join("experiments/fit").join(f), d.join(f)).expect("copy");
+    }
+    let truth = d.join("truth.toml");
+    let sim = |sets: &[&str], out: &str| {
+        let mut args = vec!["simulate", truth.to_str().expect("utf8")];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let trace = d.join("data").join(out);
+        args.extend(["--trace", trace.to_str().expect("utf8")]);
+        let o = ehatune(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    sim(
+        &[
+            "duration_s=2.0",
+            "reference.steps=[{ time_s = 0.1, size = 0.01 }]",
+            "seed=1",
+        ],
+        "step-10mm.csv",
+    );
+    sim(
+        &[
+            "duration_s=1.5",
+            "reference.steps=[{ time_s = 0.1, size = 2e-5 }]",
+            "seed=2",
+            "controller.kind=nl-p",
+            "controller.switched_gain=2500",
+            "controller.switch_threshold=5e-6",
+        ],
+        "step-20um.csv",
+    );
+    sim(
+        &[
+            "duration_s=2.0",
+            "reference.ramps=[{ start_s = 0.1, end_s = 1.1, rate = 0.005 }]",
+            "seed=4",
+        ],
+        "ramp-5mm-s.csv",
+    );
+    sim(
+        &[
+            "duration_s=2.0",
+            "reference.steps=[{ time_s = 0.1, size = 0.005 }]",
+            "seed=3",
+        ],
+        "hold-5mm.csv",
+    );
+    d
+}
+
+fn fit(dir: &Path, out: &Path, sets: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "fit".to_owned(),
+        dir.join("fit.toml").to_str().expect("utf8").to_owned(),
+        "--quiet".into(),
+        "--out".into(),
+        out.to_str().expect("utf8").to_owned(),
+    ];
+    for s in sets {
+        args.extend(["--set".to_owned(), s.to_string()]);
+    }
+    ehatune(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json")
+}
+
+#[test]
+fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
+    let d = example("fit-recover");
+    let out = d.join("run");
+    let o = fit(&d, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f = json(&out.join("fit.json"));
+    // the hidden values of truth.toml, and the tolerance each is recovered to
+    for (key, truth, tol) in [
+        ("friction.coulomb", 17.0, 0.10),
+        ("friction.static", 38.0, 0.10),
+        ("friction.viscous", 1100.0, 0.05),
+        ("plant.bulk_modulus", 1.5e8, 0.02),
+    ] {
+        let p = f["parameters"]
+            .as_array()
+            .expect("parameters")
+            .iter()
+            .find(|p| p["name"] == key)
+            .unwrap_or_else(|| panic!("{key} in fit.json"));
+        let v = p["value"].as_f64().expect("value");
+        assert!(
+            (v / truth - 1.0).abs() <= tol,
+            "{key}: fitted {v}, truth {truth} (±{:.0} %)",
+            tol * 100.0
+        );
+        let (lo, hi) = (
+            p["interval_low"].as_f64().expect("lo"),
+            p["interval_high"].as_f64().expect("hi"),
+        );
+        assert!(lo <= v && v <= hi, "{key}: {lo} <= {v} <= {hi}");
+    }
+    // the held-out 5 mm step: settling within 20 ms, final reading within 1 count
+    let h = &f["holdout"][0]["loss"];
+    let (s_sim, s_meas) = (
+        h["simulated"]["settling_s"].as_f64().expect("s"),
+        h["measured"]["settling_s"].as_f64().expect("m"),
+    );
+    assert!(
+        (s_sim - s_meas).abs() <= 0.020,
+        "held-out settling {s_sim} vs {s_meas}"
+    );
+    let (f_sim, f_meas) = (
+        h["simulated"]["final_offset_counts"].as_f64().expect("f"),
+        h["measured"]["final_offset_counts"].as_f64().expect("f"),
+    );
+    assert!(
+        (f_sim - f_meas).abs() <= 1.0,
+        "held-out final offset {f_sim} vs {f_meas} counts"
+    );
+    // fitted.toml is an experiment fragment an experiment can include
+    std::fs::copy(out.join("fitted.toml"), d.join("fitted.toml")).expect("copy");
+    std::fs::write(
+        d.join("uses-fit.toml"),
+        "include = [\"rig.toml\", \"fitted.toml\"]\n",
+    )
+    .expect("w");
+    let a = ehatune(&[
+        "analyze",
+        d.join("uses-fit.toml").to_str().expect("utf8"),
+        "--json",
+    ]);
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    // the run folder reproduces like a tune's
+    let r = ehatune(&[
+        "reproduce",
+        out.to_str().expect("utf8"),
+        "--out",
+        d.join("again").to_str().expect("utf8"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(out.join("report.md").exists() && out.join("fit_trace0_zoom.svg").exists());
+}
+
+#[test]
+fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
+    let d = example("fit-bad");
+    let good = std::fs::read_to_string(d.join("data/step-10mm.csv")).expect("csv");
+    let mut lines: Vec<String> = good.lines().map(String::from).collect();
+    let mut nan = lines.clone();
+    nan[5] = nan[5].replacen(",0,", ",NaN,", 1);
+    std::fs::write(d.join("data/nan.csv"), nan.join("\n") + "\n").expect("w");
+    lines.remove(7);
+    std::fs::write(d.join("data/gap.csv"), lines.join("\n") + "\n").expect("w");
+    std::fs::write(d.join("data/nocol.csv"), "t_s,x_ref_m\n0,0\n0.001,0\n").expect("w");
+    let cases: [(&str, &str); 8] = [
+        ("fit.traces=[{ csv = \"data/missing.csv\" }]", "missing.csv"),
+        ("fit.traces=[{ csv = \"data/nan.csv\" }]", "line 6"),
+        ("fit.traces=[{ csv = \"data/gap.csv\" }]", "sample time"),
+        ("fit.traces=[{ csv = \"data/nocol.csv\" }]", "`x_meas_m`"),
+        ("fit.traces=[]", "fit.traces"),
+        (
+            "fit.traces=[{ csv = \"data/step-10mm.csv\", mode = \"open-loop\" }]",
+            "open-loop",
+        ),
+        (
+            "fit.free.\"friction.model\"={ low = 1.0, high = 2.0 }",
+            "friction.model",
+        ),
+        (
+            "fit.free.\"controller.kp\"={ low = 1.0, high = 2.0 }",
+            "controller.kp",
+        ),
+    ];
+    for (i, (set, says)) in cases.iter().enumerate() {
+        let out = d.join(format!("run{i}"));
+        let o = fit(&d, &out, &[set]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(says), "{set}: the error names {says}: {err}");
+        assert!(!out.exists(), "{set}: nothing written");
+    }
+    // an experiment without [fit]
+    let o = ehatune(&[
+        "fit",
+        "experiments/default.toml",
+        "--out",
+        d.join("nofit").to_str().expect("utf8"),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("[fit]"));
+    assert!(!d.join("nofit").exists());
+}

@@ -1,0 +1,191 @@
+//! Fitting what a rig's nameplate does not say (friction, effective bulk modulus, damping,
+//! leakage) to measured traces.
+//!
+//! Each trace is replayed closed-loop on the experiment's plant with the candidate's values:
+//! the trace's `x_ref_m` is the reference, the experiment's `[controller]` with the trace's
+//! `set` closes the loop, recorded `f_dis_n`/`q_dis_m3_s` act as disturbances, and the
+//! simulated encoder reading is compared with `x_meas_m` ([`loss`]). A fit is a search like a
+//! tune (the same problem, designs, optimizers, run folder): only the evaluator differs.
+//!
+//! - [`trace`]: reading and checking measured CSV traces;
+//! - [`loss`]: the loss and its features;
+//! - [`Fit`]: the loaded traces and the evaluator;
+//! - [`sensitivity`]: the interval and identifiability of each fitted parameter.
+
+pub mod loss;
+pub mod sensitivity;
+pub mod trace;
+
+use ehatune_sim::episode::{run, Recorder, Sample};
+use ehatune_sim::prelude::{Signal, SignalConfig};
+use rayon::prelude::*;
+
+use crate::eval::CandidateResult;
+use crate::experiment::fit::FitConfig;
+use crate::experiment::{Experiment, InputError};
+use loss::{measured_features, Features, ReplayObserver, TraceLoss};
+use trace::Trace;
+
+/// The traces of a fit experiment, loaded and checked, with their measured features.
+#[derive(Debug, Clone)]
+pub struct Fit {
+    /// The fitted keys, in the order of the search space.
+    pub names: Vec<String>,
+    /// Traces the loss is computed on.
+    pub traces: Vec<Trace>,
+    /// Held-out traces.
+    pub holdout: Vec<Trace>,
+    measured: Vec<Features>,
+    measured_holdout: Vec<Features>,
+}
+
+/// The `[fit]` section of `exp` (a fit experiment has one).
+pub fn config(exp: &Experiment) -> Option<&FitConfig> {
+    exp.config.fit.as_ref()
+}
+
+impl Fit {
+    /// Loads the traces of `exp`'s `[fit]` section (`None` if it has none); every bad trace
+    /// is an [`InputError`] naming the file, line and column.
+    pub fn load(exp: &Experiment) -> Result<Option<Fit>, InputError> {
+        let Some(cfg) = config(exp) else {
+            return Ok(None);
+        };
+        let c = &exp.config;
+        let ts = c.controller.sample_time;
+        let dir = exp.path.parent().unwrap_or(std::path::Path::new("."));
+        let read = |specs: &[crate::experiment::fit::TraceSpec]| -> Result<Vec<Trace>, InputError> {
+            specs
+                .iter()
+                .map(|s| trace::read(dir, s, ts, cfg.time_tolerance))
+                .collect()
+        };
+        let traces = read(&cfg.traces)?;
+        let holdout = read(&cfg.holdout)?;
+        let res = c.encoder.resolution;
+        let feats = |ts_: &[Trace]| -> Vec<Features> {
+            ts_.iter()
+                .map(|t| measured_features(t, &c.metrics, ts, res))
+                .collect()
+        };
+        Ok(Some(Fit {
+            names: cfg.free.keys().cloned().collect(),
+            measured: feats(&traces),
+            measured_holdout: feats(&holdout),
+            traces,
+            holdout,
+        }))
+    }
+
+    /// The experiment of one replay: `exp` with the fitted `values` and the trace's overrides,
+    /// and the episode setup that replays `trace` on it. `None` if the values are invalid for
+    /// the experiment (e.g. static below Coulomb friction).
+    fn replay_setup(
+        &self,
+        exp: &Experiment,
+        values: &[f64],
+        trace: &Trace,
+    ) -> Option<(Experiment, ehatune_sim::episode::EpisodeSetup)> {
+        let mut draws: Vec<(String, toml::Value)> = self
+            .names
+            .iter()
+            .zip(values)
+            .map(|(n, v)| (n.clone(), toml::Value::Float(*v)))
+            .collect();
+        draws.extend(trace.spec.set.iter().map(|(k, v)| (k.clone(), v.clone())));
+        let e = exp.variant(&draws, 0).ok()?;
+        let mut setup = e.nominal_setup();
+        let none = SignalConfig::default();
+        setup.reference = Signal::new(&none, trace.table(&trace.x_ref_m));
+        if let Some(f) = &trace.f_dis_n {
+            setup.force = Signal::new(&none, trace.table(f));
+        }
+        if let Some(q) = &trace.q_dis_m3_s {
+            setup.flow = Signal::new(&none, trace.table(q));
+        }
+        setup.duration_s = trace.duration_s();
+        Some((e, setup))
+    }
+
+    /// The loss of replaying `trace` (with measured features `measured`) at `values`.
+    pub fn replay(
+        &self,
+        exp: &Experiment,
+        values: &[f64],
+        trace: &Trace,
+        measured: &Features,
+    ) -> Option<TraceLoss> {
+        let (e, setup) = self.replay_setup(exp, values, trace)?;
+        let c = &e.config;
+        let mut obs = ReplayObserver::new(
+            trace,
+            &c.metrics,
+            c.controller.sample_time,
+            c.encoder.resolution,
+            c.plant.area,
+        );
+        let out = run(&setup, &c.controller, &mut obs);
+        let w = config(exp).map(|f| f.loss.clone()).unwrap_or_default();
+        Some(obs.finish(out.diverged, measured, &w))
+    }
+
+    /// Every sample of a replay of `trace` at `values` (for plots).
+    pub fn samples(&self, exp: &Experiment, values: &[f64], trace: &Trace) -> Vec<Sample> {
+        let Some((e, setup)) = self.replay_setup(exp, values, trace) else {
+            return vec![];
+        };
+        let mut r = Recorder::default();
+        run(&setup, &e.config.controller, &mut r);
+        r.samples
+    }
+
+    /// The losses of each trace at each of `candidates` (SI values), `holdout` or not: in
+    /// parallel over candidates × traces, gathered in order. `None` marks invalid values.
+    pub fn losses(
+        &self,
+        exp: &Experiment,
+        candidates: &[Vec<f64>],
+        holdout: bool,
+    ) -> Vec<Vec<Option<TraceLoss>>> {
+        let (traces, measured) = if holdout {
+            (&self.holdout, &self.measured_holdout)
+        } else {
+            (&self.traces, &self.measured)
+        };
+        let nt = traces.len();
+        let flat: Vec<Option<TraceLoss>> = (0..candidates.len() * nt)
+            .into_par_iter()
+            .map(|k| self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt]))
+            .collect();
+        flat.chunks(nt.max(1)).map(<[_]>::to_vec).collect()
+    }
+
+    /// The total loss of each candidate (1e6 and infeasible where its values are invalid).
+    pub fn objectives(&self, exp: &Experiment, candidates: &[Vec<f64>]) -> Vec<(f64, bool)> {
+        self.losses(exp, candidates, false)
+            .iter()
+            .map(|per| {
+                if per.iter().any(Option::is_none) {
+                    return (1e6, false);
+                }
+                (per.iter().flatten().map(|l| l.total).sum(), true)
+            })
+            .collect()
+    }
+
+    /// Candidates as search results (the objective is the loss; no scenarios were run).
+    pub fn evaluate(
+        &self,
+        exp: &Experiment,
+        candidates: &[Vec<f64>],
+        controllers: Vec<ehatune_sim::prelude::ControllerConfig>,
+    ) -> Vec<CandidateResult> {
+        self.objectives(exp, candidates)
+            .into_iter()
+            .zip(controllers)
+            .map(|((objective, feasible), controller)| {
+                CandidateResult::score_only(controller, objective, feasible)
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,110 @@
+//! How well each fitted parameter is pinned down: a loss **slice** through the optimum.
+//!
+//! For each parameter the loss is evaluated at the fitted point with that parameter alone
+//! moved by ±0.5, 1, 2, 5, 10, 20, 35 and 50 % (within its bounds), the others held at their fitted
+//! values. The interval is the range around the optimum over which the loss stays below
+//! [`THRESHOLD_FACTOR`] × the best loss + [`THRESHOLD_FLOOR`]: the values the traces cannot
+//! tell from the fit. It is a conditional (slice) interval, not a profile: holding the others
+//! fixed makes it narrower than a profile wherever two parameters trade off, which is why a
+//! parameter whose loss hardly moves over ±50 % is flagged as weakly identified. A slice costs
+//! 16 replays per parameter and trace, against a profile's re-optimisation at every point.
+
+use serde::{Deserialize, Serialize};
+
+use super::Fit;
+use crate::experiment::search::Bound;
+use crate::experiment::Experiment;
+
+/// Relative moves of the slice, each side.
+pub const STEPS: [f64; 8] = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5];
+/// A loss within this factor of the best (plus the floor) is indistinguishable from it.
+pub const THRESHOLD_FACTOR: f64 = 1.25;
+/// See [`THRESHOLD_FACTOR`].
+pub const THRESHOLD_FLOOR: f64 = 0.1;
+
+/// One fitted parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FittedParameter {
+    /// Dotted key.
+    pub name: String,
+    /// Fitted value, SI.
+    pub value: f64,
+    /// Search bounds.
+    pub low: f64,
+    /// See `low`.
+    pub high: f64,
+    /// Lower end of the interval.
+    pub interval_low: f64,
+    /// Upper end of the interval.
+    pub interval_high: f64,
+    /// What limits the identification, if anything.
+    pub warning: Option<String>,
+}
+
+/// The interval and identifiability of every parameter at `best` (loss `best_loss`).
+pub fn slices(
+    fit: &Fit,
+    exp: &Experiment,
+    best: &[f64],
+    bounds: &[&Bound],
+    best_loss: f64,
+) -> Vec<FittedParameter> {
+    let threshold = THRESHOLD_FACTOR * best_loss + THRESHOLD_FLOOR;
+    let mut candidates = vec![];
+    for (j, b) in bounds.iter().enumerate() {
+        for sign in [-1.0, 1.0] {
+            for s in STEPS {
+                let mut v = best.to_vec();
+                v[j] = (best[j] * (1.0 + sign * s)).clamp(b.low, b.high);
+                candidates.push(v);
+            }
+        }
+    }
+    let losses = fit.objectives(exp, &candidates);
+    let n = STEPS.len();
+    bounds
+        .iter()
+        .enumerate()
+        .map(|(j, b)| {
+            let side = |k: usize| {
+                // walk outward while the loss stays below the threshold
+                let mut edge = best[j];
+                let mut open = true;
+                for i in 0..n {
+                    let idx = j * 2 * n + k * n + i;
+                    let (l, ok) = losses[idx];
+                    if ok && l <= threshold {
+                        edge = candidates[idx][j];
+                    } else {
+                        open = false;
+                        break;
+                    }
+                }
+                (edge, open)
+            };
+            let ((lo, lo_open), (hi, hi_open)) = (side(0), side(1));
+            let span = b.high - b.low;
+            let warning = if (best[j] - b.low).abs() <= 0.01 * span
+                || (b.high - best[j]).abs() <= 0.01 * span
+            {
+                Some("at a bound of its search range: widen the bounds".to_owned())
+            } else if lo_open && hi_open {
+                Some(format!(
+                    "weakly identified: the loss changes less than {:.0} % over ±50 %",
+                    (THRESHOLD_FACTOR - 1.0) * 100.0
+                ))
+            } else {
+                None
+            };
+            FittedParameter {
+                name: fit.names[j].clone(),
+                value: best[j],
+                low: b.low,
+                high: b.high,
+                interval_low: lo,
+                interval_high: hi,
+                warning,
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,273 @@
+//! Measured traces: a CSV with a header, sampled at the controller's sample time.
+//!
+//! Columns `t_s`, `x_ref_m`, `x_meas_m` are required; `u_v`, `f_dis_n`, `q_dis_m3_s` and
+//! `dp_pa` (the chamber pressure difference) are optional; any other column is ignored. A trace's `columns` table maps these names to the
+//! file's own (`{ x_meas_m = "pos" }`). Times must be uniformly spaced by the sample time
+//! (within `fit.time_tolerance` of it) and are shifted to start at 0.
+
+use std::path::{Path, PathBuf};
+
+use crate::experiment::fit::TraceSpec;
+use crate::experiment::InputError;
+
+/// The standard columns: (name, required).
+pub const COLUMNS: [(&str, bool); 7] = [
+    ("t_s", true),
+    ("x_ref_m", true),
+    ("x_meas_m", true),
+    ("u_v", false),
+    ("f_dis_n", false),
+    ("q_dis_m3_s", false),
+    ("dp_pa", false),
+];
+
+/// A measured trace, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// The file.
+    pub path: PathBuf,
+    /// How it is replayed.
+    pub spec: TraceSpec,
+    /// Sample times from 0, s.
+    pub t_s: Vec<f64>,
+    /// Reference, m.
+    pub x_ref_m: Vec<f64>,
+    /// Encoder reading, m.
+    pub x_meas_m: Vec<f64>,
+    /// Motor voltage, V, if recorded.
+    pub u_v: Option<Vec<f64>>,
+    /// Force disturbance, N, if recorded.
+    pub f_dis_n: Option<Vec<f64>>,
+    /// Flow disturbance, m³/s, if recorded.
+    pub q_dis_m3_s: Option<Vec<f64>>,
+    /// Chamber pressure difference, Pa, if recorded (a pressure transducer makes the
+    /// friction force visible: see `crate::fit::loss`).
+    pub dp_pa: Option<Vec<f64>>,
+}
+
+impl Trace {
+    /// Samples.
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// Whether it has no samples (never, once read).
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    /// Its length, s.
+    pub fn duration_s(&self) -> f64 {
+        self.t_s.last().copied().unwrap_or(0.0)
+    }
+
+    /// (t, value) pairs of a column, for a signal table.
+    pub fn table(&self, values: &[f64]) -> Vec<(f64, f64)> {
+        self.t_s
+            .iter()
+            .copied()
+            .zip(values.iter().copied())
+            .collect()
+    }
+}
+
+/// Reads and checks the trace of `spec` (relative to `dir`) for sample time `ts`.
+pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, InputError> {
+    let path = dir.join(&spec.csv);
+    let bad = |line: u64, column: &str, message: String| InputError::Trace {
+        path: path.clone(),
+        line,
+        column: column.to_owned(),
+        message,
+    };
+    let text = std::fs::read_to_string(&path).map_err(|error| InputError::Read {
+        path: path.clone(),
+        error,
+    })?;
+    let mut r = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| bad(1, "", format!("no header: {e}")))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if header.iter().all(|h| h.is_empty()) {
+        return Err(bad(1, "", "empty file: needs a header and rows".into()));
+    }
+    let mut pos: Vec<Option<usize>> = vec![];
+    for (name, required) in COLUMNS {
+        let file_name = spec.columns.get(name).map(String::as_str).unwrap_or(name);
+        let p = header.iter().position(|h| h == file_name);
+        if p.is_none() && required {
+            return Err(bad(
+                1,
+                file_name,
+                format!("missing (the header has: {})", header.join(", ")),
+            ));
+        }
+        pos.push(p);
+    }
+    let mut cols: Vec<Vec<f64>> = vec![vec![]; COLUMNS.len()];
+    for rec in r.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            bad(line, "", e.to_string())
+        })?;
+        let line = rec.position().map_or(0, |p| p.line());
+        for (j, p) in pos.iter().enumerate() {
+            let Some(i) = *p else { continue };
+            let name = &header[i];
+            let field = rec.get(i).unwrap_or("");
+            let v: f64 = field
+                .parse()
+                .map_err(|_| bad(line, name, format!("`{field}` is not a number")))?;
+            if !v.is_finite() {
+                return Err(bad(line, name, format!("{field} is not a finite number")));
+            }
+            cols[j].push(v);
+        }
+    }
+    if cols[0].len() < 2 {
+        return Err(bad(
+            2,
+            &header[pos[0].unwrap_or(0)],
+            format!("{} rows: needs at least 2 samples", cols[0].len()),
+        ));
+    }
+    check_times(&cols[0], ts, tol, |row, m| {
+        bad(row as u64 + 2, &header[pos[0].unwrap_or(0)], m)
+    })?;
+    let t0 = cols[0][0];
+    let t_s = cols[0].iter().map(|t| t - t0).collect();
+    let mut it = cols.into_iter().skip(1);
+    let mut next = || it.next().unwrap_or_default();
+    let (x_ref_m, x_meas_m) = (next(), next());
+    let opt = |v: Vec<f64>, j: usize| pos[j].map(|_| v);
+    let (u, f, q, dp) = (next(), next(), next(), next());
+    Ok(Trace {
+        path: path.clone(),
+        spec: spec.clone(),
+        t_s,
+        x_ref_m,
+        x_meas_m,
+        u_v: opt(u, 3),
+        f_dis_n: opt(f, 4),
+        q_dis_m3_s: opt(q, 5),
+        dp_pa: opt(dp, 6),
+    })
+}
+
+/// Times must increase by `ts` (± `tol`·ts) from row to row; `err(row, message)` names the
+/// offending data row (0-based).
+fn check_times(
+    t: &[f64],
+    ts: f64,
+    tol: f64,
+    err: impl Fn(usize, String) -> InputError,
+) -> Result<(), InputError> {
+    for (i, w) in t.windows(2).enumerate() {
+        let dt = w[1] - w[0];
+        if dt <= 0.0 {
+            let what = if dt == 0.0 { "duplicate" } else { "earlier" };
+            return Err(err(
+                i + 1,
+                format!("time {} is {what} than the row before ({})", w[1], w[0]),
+            ));
+        }
+        if (dt - ts).abs() > tol * ts {
+            return Err(err(
+                i + 1,
+                format!(
+                    "samples {dt:.6e} s apart: traces must be sampled at the controller's sample time {ts} s (± {:.1e} s)",
+                    tol * ts
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(csv: &str) -> TraceSpec {
+        TraceSpec {
+            csv: csv.into(),
+            set: Default::default(),
+            columns: Default::default(),
+            mode: Default::default(),
+        }
+    }
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("ehatune-trace-{}", std::process::id()));
+        std::fs::create_dir_all(&d).expect("dir");
+        std::fs::write(d.join(name), text).expect("write");
+        d
+    }
+
+    fn err(name: &str, text: &str) -> String {
+        let d = write(name, text);
+        let e = read(&d, &spec(name), 1e-3, 1e-3)
+            .expect_err("bad")
+            .to_string();
+        let _ = std::fs::remove_file(d.join(name));
+        e
+    }
+
+    #[test]
+    fn a_good_trace_reads_shifted_with_optional_columns() {
+        let d = write("good.csv", "t_s,x_ref_m,x_meas_m,u_v,note\n1.000,0,0,0.5,a\n1.001,1e-3,0,1.0,b\n1.002,1e-3,1e-6,1.5,c\n");
+        let t = read(&d, &spec("good.csv"), 1e-3, 1e-3).expect("reads");
+        assert_eq!(t.len(), 3);
+        assert!((t.t_s[2] - 2e-3).abs() < 1e-12);
+        assert_eq!(t.u_v.as_deref(), Some(&[0.5, 1.0, 1.5][..]));
+        assert!(t.f_dis_n.is_none());
+        let _ = std::fs::remove_file(d.join("good.csv"));
+    }
+
+    #[test]
+    fn bad_traces_name_the_line_and_the_column() {
+        let e = err("nan.csv", "t_s,x_ref_m,x_meas_m\n0,0,0\n0.001,NaN,0\n");
+        assert!(
+            e.contains("line 3") && e.contains("`x_ref_m`") && e.contains("finite"),
+            "{e}"
+        );
+        let e = err("dup.csv", "t_s,x_ref_m,x_meas_m\n0,0,0\n0,0,0\n");
+        assert!(e.contains("line 3") && e.contains("duplicate"), "{e}");
+        let e = err(
+            "unsorted.csv",
+            "t_s,x_ref_m,x_meas_m\n0,0,0\n0.001,0,0\n0.0,0,0\n",
+        );
+        assert!(e.contains("line 4") && e.contains("earlier"), "{e}");
+        let e = err("rate.csv", "t_s,x_ref_m,x_meas_m\n0,0,0\n0.002,0,0\n");
+        assert!(e.contains("line 3") && e.contains("sample time"), "{e}");
+        let e = err("missing.csv", "t_s,x_ref_m\n0,0\n0.001,0\n");
+        assert!(
+            e.contains("line 1") && e.contains("`x_meas_m`") && e.contains("missing"),
+            "{e}"
+        );
+        let e = err("empty.csv", "");
+        assert!(e.contains("empty") || e.contains("missing"), "{e}");
+        let e = err("text.csv", "t_s,x_ref_m,x_meas_m\n0,0,zero\n0.001,0,0\n");
+        assert!(
+            e.contains("line 2") && e.contains("`zero` is not a number"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn columns_can_be_renamed() {
+        let d = write("renamed.csv", "time,target,pos\n0,0,0\n0.001,0,1e-6\n");
+        let mut s = spec("renamed.csv");
+        for (a, b) in [("t_s", "time"), ("x_ref_m", "target"), ("x_meas_m", "pos")] {
+            s.columns.insert(a.into(), b.into());
+        }
+        let t = read(&d, &s, 1e-3, 1e-3).expect("reads");
+        assert_eq!(t.x_meas_m, vec![0.0, 1e-6]);
+        let _ = std::fs::remove_file(d.join("renamed.csv"));
+    }
+}

@@ -1,0 +1,237 @@
+//! The report of a fit run: per trace, the measured and the simulated reading (whole trace,
+//! and zoomed to ±10 counts around the final target) with the residual; the fitted parameters
+//! with their intervals and identifiability; the held-out check; convergence.
+
+use std::path::Path;
+
+use super::figures;
+use super::render::Block;
+use super::Run;
+use crate::fit::loss::TraceLoss;
+use crate::fit::trace::Trace;
+use crate::fit::Fit;
+use crate::plots::{self, Line};
+use crate::runfolder::fit::{FitSummary, TraceResult};
+use crate::runfolder::{self, RunData};
+
+fn e4(x: f64) -> String {
+    format!("{x:.4e}")
+}
+
+/// The blocks of a fit report (plots written into `dir`).
+pub fn blocks(dir: &Path, data: &RunData, run: &Run<'_>) -> anyhow::Result<Vec<Block>> {
+    let exp = &data.exp;
+    let summary = runfolder::fit_summary(dir)?;
+    let fit = Fit::load(exp)?.ok_or_else(|| anyhow::anyhow!("{}: not a fit run", dir.display()))?;
+    let mut doc = vec![Block::H(1, format!("ehatune fit: `{}`", exp.name))];
+    if !exp.config.description.is_empty() {
+        doc.push(Block::P(exp.config.description.clone()));
+    }
+    doc.push(Block::P(format!(
+        "{} traces fitted, {} held out; {} candidates evaluated ({} replays) in {:.1} s on {} threads. Loss at the fit: {:.4} (the sum over the traces of the weighted RMS reading and force errors and feature differences).",
+        fit.traces.len(),
+        fit.holdout.len(),
+        data.manifest.evaluations,
+        data.manifest.episodes,
+        data.manifest.wall_s,
+        data.manifest.threads,
+        summary.loss
+    )));
+    parameters(&summary, &mut doc);
+    doc.push(Block::H(2, "Traces".into()));
+    traces_table(&summary.traces, &mut doc);
+    doc.push(Block::H(2, "Held-out traces".into()));
+    if summary.holdout.is_empty() {
+        doc.push(Block::P("None: add `holdout = [...]` to `[fit]` to check the fit's predictions on traces it did not see.".into()));
+    } else {
+        traces_table(&summary.holdout, &mut doc);
+    }
+    let values: Vec<f64> = summary.parameters.iter().map(|p| p.value).collect();
+    doc.push(Block::H(2, "Measured against simulated".into()));
+    for (i, t) in fit.traces.iter().chain(&fit.holdout).enumerate() {
+        let held = i >= fit.traces.len();
+        trace_plots(dir, data, &fit, &values, t, i, held, &mut doc)?;
+    }
+    figures::convergence(run, &mut doc)?;
+    Ok(doc)
+}
+
+/// The fitted values with bounds, intervals and warnings.
+fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
+    doc.push(Block::H(2, "Fitted parameters".into()));
+    doc.push(Block::P("Interval: the values that keep the loss within 25 % (+0.1) of the fit's when the parameter alone moves (a slice through the optimum; it is narrower than a profile where two parameters trade off). `fitted.toml` holds the values as an experiment fragment to `include`.".into()));
+    let rows = s
+        .parameters
+        .iter()
+        .map(|p| {
+            vec![
+                format!("`{}`", p.name),
+                e4(p.value),
+                format!("{} .. {}", e4(p.interval_low), e4(p.interval_high)),
+                format!("{} .. {}", e4(p.low), e4(p.high)),
+                p.warning.clone().unwrap_or_else(|| "identified".into()),
+            ]
+        })
+        .collect();
+    doc.push(Block::Table(
+        [
+            "key",
+            "fitted",
+            "interval",
+            "search bounds",
+            "identifiability",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
+}
+
+/// One row per trace: loss terms and features, simulated against measured.
+fn traces_table(traces: &[TraceResult], doc: &mut Vec<Block>) {
+    let cell = |l: &Option<TraceLoss>, f: &dyn Fn(&TraceLoss) -> String| {
+        l.as_ref().map_or_else(|| "invalid".to_owned(), f)
+    };
+    let rows = traces
+        .iter()
+        .map(|t| {
+            vec![
+                format!("`{}`", t.csv),
+                cell(&t.loss, &|l| format!("{:.3}", l.total)),
+                cell(&t.loss, &|l| format!("{:.2}", l.rms_counts)),
+                cell(&t.loss, &|l| format!("{:.2}", l.rms_force_n)),
+                cell(&t.loss, &|l| {
+                    format!("{:.3} / {:.3}", l.simulated.rise_s, l.measured.rise_s)
+                }),
+                cell(&t.loss, &|l| {
+                    format!(
+                        "{:.3} / {:.3}",
+                        l.simulated.settling_s, l.measured.settling_s
+                    )
+                }),
+                cell(&t.loss, &|l| {
+                    format!(
+                        "{:+.1} / {:+.1}",
+                        l.simulated.final_offset_counts, l.measured.final_offset_counts
+                    )
+                }),
+            ]
+        })
+        .collect();
+    doc.push(Block::Table(
+        [
+            "trace",
+            "loss",
+            "RMS reading error (counts)",
+            "RMS A·ΔP error (N)",
+            "rise (s) sim / meas",
+            "settling ±3 counts (s) sim / meas",
+            "final offset (counts) sim / meas",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+    ));
+}
+
+/// The trace's plots: whole, zoomed around the final target, and the residual.
+#[allow(clippy::too_many_arguments)]
+fn trace_plots(
+    dir: &Path,
+    data: &RunData,
+    fit: &Fit,
+    values: &[f64],
+    t: &Trace,
+    i: usize,
+    held: bool,
+    doc: &mut Vec<Block>,
+) -> anyhow::Result<()> {
+    let sim = fit.samples(&data.exp, values, t);
+    let count = crate::fit::loss::count_m(data.exp.config.encoder.resolution);
+    let target = t.x_ref_m.last().copied().unwrap_or(0.0);
+    let name = format!("{}{}", t.spec.csv, if held { " (held out)" } else { "" });
+    let meas = |f: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> {
+        (0..t.len()).map(|k| (t.t_s[k], f(k))).collect()
+    };
+    let simp = |f: &dyn Fn(&ehatune_sim::episode::Sample) -> f64| -> Vec<(f64, f64)> {
+        sim.iter().map(|s| (s.t_s, f(s))).collect()
+    };
+    let line = |label: &str, points, color, steps, dashed| Line {
+        label: label.to_owned(),
+        points,
+        color,
+        steps,
+        dashed,
+    };
+    let whole = vec![
+        line("reference", meas(&|k| t.x_ref_m[k] * 1e3), 3, true, true),
+        line(
+            "measured reading",
+            meas(&|k| t.x_meas_m[k] * 1e3),
+            0,
+            true,
+            false,
+        ),
+        line(
+            "simulated reading",
+            simp(&|s| s.x_meas_m * 1e3),
+            1,
+            true,
+            true,
+        ),
+    ];
+    let f_whole = format!("fit_trace{i}.svg");
+    plots::lines(
+        &dir.join(&f_whole),
+        &format!("{name}: measured and simulated at the fitted values"),
+        "time (s)",
+        "position (mm)",
+        &whole,
+        None,
+        &vec![],
+        false,
+    )?;
+    let zoom = vec![
+        line(
+            "measured reading",
+            meas(&|k| (t.x_meas_m[k] - target) / count),
+            0,
+            true,
+            false,
+        ),
+        line(
+            "simulated reading",
+            simp(&|s| (s.x_meas_m - target) / count),
+            1,
+            true,
+            true,
+        ),
+        line(
+            "residual (simulated − measured)",
+            sim.iter()
+                .filter_map(|s| {
+                    t.x_meas_m
+                        .get(s.k)
+                        .map(|m| (s.t_s, (s.x_meas_m - m) / count))
+                })
+                .collect(),
+            2,
+            false,
+            false,
+        ),
+    ];
+    let f_zoom = format!("fit_trace{i}_zoom.svg");
+    plots::lines(
+        &dir.join(&f_zoom),
+        &format!("{name}: ±10 counts around the final target, and the residual"),
+        "time (s)",
+        "reading − final target (counts)",
+        &zoom,
+        Some((-10.0, 10.0)),
+        &vec![(0.0, String::new())],
+        false,
+    )?;
+    doc.push(Block::Img(f_whole, format!("`{}`: the measured encoder reading, the simulated one at the fitted values and the reference.", t.spec.csv)));
+    doc.push(Block::Img(f_zoom, format!("`{}` zoomed to ±10 counts of the final target, with the residual (simulated − measured reading).", t.spec.csv)));
+    Ok(())
+}

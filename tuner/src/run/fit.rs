@@ -1,0 +1,81 @@
+//! The fit-specific parts of a run: its search space comes from `[fit] free`, its traces are
+//! loaded before the run folder is made, and it ends with `fitted.toml` and `fit.json`.
+
+use std::path::Path;
+
+use crate::error::UsageError;
+use crate::experiment::search::SearchConfig;
+use crate::experiment::Experiment;
+use crate::fit::sensitivity::slices;
+use crate::fit::Fit;
+use crate::runfolder::fit::{write_fitted, FitSummary, TraceResult};
+use crate::runfolder::{self as folder, Mode};
+use crate::search::{Problem, Row};
+
+/// The search settings of a run: a fit searches `[fit] free` with the `[search]` design and
+/// optimizer.
+pub fn search_config(exp: &Experiment, mode: Mode) -> Result<SearchConfig, UsageError> {
+    let c = &exp.config;
+    if mode != Mode::Fit {
+        return Ok(c.search.clone());
+    }
+    let fit = c.fit.as_ref().ok_or_else(|| {
+        UsageError::new(format!(
+            "{} has no [fit] section: `ehatune fit` needs the keys to fit and the traces (see experiments/fit/)",
+            exp.path.display()
+        ))
+    })?;
+    Ok(SearchConfig {
+        free: fit.free.clone(),
+        ..c.search.clone()
+    })
+}
+
+/// The traces of a fit run, checked (none for the other runs).
+pub fn load(exp: &Experiment, mode: Mode) -> anyhow::Result<Option<Fit>> {
+    if mode != Mode::Fit {
+        return Ok(None);
+    }
+    Ok(Fit::load(exp)?)
+}
+
+/// For a fit: the intervals, the per-trace and held-out losses at the best row, `fit.json`
+/// and `fitted.toml`. Returns the replays it ran.
+pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: &Path) -> anyhow::Result<usize> {
+    let Some(fit) = problem.fit() else {
+        return Ok(0);
+    };
+    let exp = problem.experiment();
+    let Some(cfg) = exp.config.fit.as_ref() else {
+        return Ok(0);
+    };
+    let bounds: Vec<_> = fit.names.iter().filter_map(|n| cfg.free.get(n)).collect();
+    let best = &best_row.values;
+    let parameters = slices(fit, exp, best, &bounds, best_row.objective);
+    let per = |holdout: bool| -> Vec<TraceResult> {
+        let specs = if holdout { &cfg.holdout } else { &cfg.traces };
+        let losses = fit.losses(exp, std::slice::from_ref(best), holdout);
+        specs
+            .iter()
+            .zip(losses.into_iter().next().unwrap_or_default())
+            .map(|(s, loss)| TraceResult {
+                csv: s.csv.clone(),
+                loss,
+            })
+            .collect()
+    };
+    let summary = FitSummary {
+        loss: best_row.objective,
+        parameters,
+        traces: per(false),
+        holdout: per(true),
+    };
+    folder::write_json(&dir.join(folder::FIT), &summary)?;
+    write_fitted(
+        &dir.join(folder::FITTED),
+        &summary,
+        &exp.path.display().to_string(),
+    )?;
+    let n = fit.traces.len() + fit.holdout.len();
+    Ok(n * (1 + 2 * crate::fit::sensitivity::STEPS.len() * fit.names.len()))
+}
