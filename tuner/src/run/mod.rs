@@ -244,6 +244,8 @@ pub fn run(
     let design = space.design(&search_cfg, seed);
     // traces are read and checked before anything is written
     let loaded_fit = fit::load(exp, mode)?;
+    // episodes per candidate: its scenarios, or for a fit its traces
+    let per_candidate = loaded_fit.as_ref().map_or(n_s, |f| f.traces.len());
     let dir = if opts.resume {
         opts.out
             .clone()
@@ -293,7 +295,7 @@ pub fn run(
         }
         let n = problem.evaluated();
         let fresh = n.saturating_sub(problem.cached());
-        base.write(&dir, Status::Interrupted, n, fresh * n_s)?;
+        base.write(&dir, Status::Interrupted, n, fresh * per_candidate)?;
         return Err(Interrupted {
             evaluations: n,
             command: mode.command(),
@@ -311,7 +313,7 @@ pub fn run(
         &dir,
         Status::Complete,
         rows.len(),
-        rows.len() * n_s + extra_episodes,
+        rows.len() * per_candidate + extra_episodes,
     )?;
     Ok(Outcome {
         dir,
