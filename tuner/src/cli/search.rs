@@ -1,5 +1,5 @@
-//! `ehatune sweep` and `ehatune tune`: run the search, print the outcome, export the firmware
-//! and write the report.
+//! `ehatune sweep`, `ehatune tune` and `ehatune fit`: run the search, print the outcome,
+//! export the firmware (tune, sweep) and write the report.
 
 use std::path::{Path, PathBuf};
 

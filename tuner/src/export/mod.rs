@@ -73,6 +73,13 @@ pub struct ExportOutcome {
 /// Exports a run's best (or `candidate`) controller.
 pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     let data = folder::load(dir)?;
+    if data.manifest.command == folder::Mode::Fit {
+        return Err(UsageError::new(format!(
+            "{} is a fit run: its result is fitted.toml (a plant, not a controller); tune on it and export that run",
+            dir.display()
+        ))
+        .into());
+    }
     check_exportable(dir, &data.exp, o)?;
     let (index, ctrl) = candidate(dir, &data, o.candidate)?;
     let v = values(dir, &data, &ctrl, index, o.dac_scale);

@@ -226,7 +226,7 @@ mod tests {
         assert!((t.t_s[2] - 2e-3).abs() < 1e-12);
         assert_eq!(t.u_v.as_deref(), Some(&[0.5, 1.0, 1.5][..]));
         assert!(t.f_dis_n.is_none());
-        let _ = std::fs::remove_file(d.join("good.csv"));
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
@@ -268,6 +268,6 @@ mod tests {
         }
         let t = read(&d, &s, 1e-3, 1e-3).expect("reads");
         assert_eq!(t.x_meas_m, vec![0.0, 1e-6]);
-        let _ = std::fs::remove_file(d.join("renamed.csv"));
+        let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -1,5 +1,5 @@
-//! `ehatune sweep` and `ehatune tune`: a search over the experiment's free parameters, written
-//! to a run folder as it goes.
+//! `ehatune sweep`, `ehatune tune` and `ehatune fit`: a search over the experiment's free
+//! parameters, written to a run folder as it goes.
 //!
 //! A run draws the tuning and held-out scenarios, creates (or, resuming, reopens) the run
 //! folder, writes the manifest, evaluates the design in batches of 64, then (tune) the
