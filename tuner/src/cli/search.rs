@@ -162,15 +162,20 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
     Ok(())
 }
 
-/// The fitted values with their intervals, and the held-out check.
-fn print_fit(out: &Outcome) -> anyhow::Result<()> {
-    let f = runfolder::fit_summary(&out.dir)?;
+/// How many candidates, how long, where.
+fn print_head(out: &Outcome) {
     say!(
         "{} candidates in {:.1} s → {}",
         out.evaluations,
         out.wall_s,
         out.dir.display()
     );
+}
+
+/// The fitted values with their intervals, and the held-out check.
+fn print_fit(out: &Outcome) -> anyhow::Result<()> {
+    let f = runfolder::fit_summary(&out.dir)?;
+    print_head(out);
     say!(
         "fitted (row {}, {}), loss {:.4}:",
         out.best.index,
@@ -216,12 +221,7 @@ fn print_fit(out: &Outcome) -> anyhow::Result<()> {
 
 /// A calibration: the paper report of the best set, no controller report or export.
 fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> anyhow::Result<()> {
-    say!(
-        "{} candidates in {:.1} s → {}",
-        out.evaluations,
-        out.wall_s,
-        out.dir.display()
-    );
+    print_head(out);
     say!(
         "best friction (row {}, {}), objective {:.4}:",
         out.best.index,
@@ -250,12 +250,7 @@ fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> a
 
 fn print_outcome(o: &Outcome) {
     let b = &o.best;
-    say!(
-        "{} candidates in {:.1} s → {}",
-        o.evaluations,
-        o.wall_s,
-        o.dir.display()
-    );
+    print_head(o);
     if !b.feasible {
         say!("NO candidate met the constraints; the least violating one is reported below.");
     }
