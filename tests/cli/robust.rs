@@ -286,3 +286,56 @@ fn resume_refuses_a_header_with_a_foreign_column() {
         edited
     );
 }
+
+/// Ctrl-C inside Nelder-Mead (many short starts, so the signal lands mid-solver, where argmin
+/// unwraps a cost error) ends like Ctrl-C in the design: exit 130, an "interrupted" manifest,
+/// and a resume identical to an uninterrupted run. It used to panic (exit 101).
+#[test]
+fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
+    let args = |dir: &Path| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "tune",
+            "experiments/default.toml",
+            "--quiet",
+            "--threads",
+            "1",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        a.push(dir.to_str().expect("utf8").to_owned());
+        for kv in [
+            "scenarios.count=8",
+            "search.candidates=64",
+            "search.starts=60",
+            "search.iterations=2",
+        ] {
+            a.extend(["--set".to_owned(), kv.to_owned()]);
+        }
+        a
+    };
+    let r = tmp("nm-ref");
+    let out = ehatune(&args(&r).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (i, after) in [80, 150].into_iter().enumerate() {
+        let d = tmp(&format!("nm-int{i}"));
+        let mut child = spawn(&args(&d));
+        wait_rows(&mut child, &d, after);
+        signal(&child, "-INT");
+        let out = child.wait_with_output().expect("exits");
+        assert_eq!(
+            out.status.code(),
+            Some(130),
+            "interrupted inside Nelder-Mead: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(manifest(&d)["status"], "interrupted");
+        resume("tune", &d);
+        same(&r, &d);
+    }
+}

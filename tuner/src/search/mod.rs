@@ -20,7 +20,10 @@
 //!    rows on disk, and a population is evaluated in parallel as one batch;
 //! 3. **stop on the budget and on the interrupt**: `batch` returns [`BudgetReached`] when
 //!    `search.max_evaluations` is spent (a normal end) and [`StopRequested`] once
-//!    [`INTERRUPTED`] is set (passed up so the run is marked interrupted);
+//!    [`INTERRUPTED`] is set. Through [`ProblemRef`] a solver never sees these errors (argmin's
+//!    Nelder-Mead unwraps some): it gets [`problem::HALTED_COST`] until its run returns, and the
+//!    optimizer then asks [`Problem::halted`] and passes a stop up (the run is marked
+//!    interrupted) or ends normally on the budget;
 //! 4. name its stage with [`Problem::set_stage`] (it is the `stage` column).
 
 pub mod calibration;

@@ -11,7 +11,7 @@ use argmin::solver::simulatedannealing::SimulatedAnnealing;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::problem::{BudgetReached, Problem, ProblemRef, Row};
+use super::problem::{BudgetReached, Halt, Problem, ProblemRef, Row, StopRequested};
 use super::space::SearchSpace;
 use crate::eval::rank;
 use crate::experiment::search::Optimizer;
@@ -25,8 +25,12 @@ pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     }
 }
 
-/// The budget ends a solver normally; any other error (the interrupt) goes on up.
-fn finish(r: Result<(), argmin::core::Error>) -> anyhow::Result<()> {
+/// After a solver's run: the budget ends it normally, the interrupt (recorded by the problem
+/// or returned) goes on up as [`StopRequested`], any other error too.
+fn finish(problem: &Problem<'_>, r: Result<(), argmin::core::Error>) -> anyhow::Result<()> {
+    if problem.halted() == Some(Halt::Stop) {
+        return Err(StopRequested.into());
+    }
     match r {
         Err(e) if e.is::<BudgetReached>() => Ok(()),
         other => other,
@@ -50,8 +54,8 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
             .configure(|s| s.max_iters(cfg.iterations))
             .run()
             .map(|_| ());
-        finish(r)?;
-        if problem.evaluated() >= problem.budget {
+        finish(problem, r)?;
+        if problem.evaluated() >= problem.budget || problem.halted().is_some() {
             break;
         }
     }
@@ -69,7 +73,7 @@ fn particle_swarm(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
         .configure(|s| s.max_iters(cfg.iterations))
         .run()
         .map(|_| ());
-    finish(r)
+    finish(problem, r)
 }
 
 /// Simulated annealing from the best design point.
@@ -84,7 +88,7 @@ fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
         .configure(|s| s.param(u0).max_iters(cfg.iterations))
         .run()
         .map(|_| ());
-    finish(r)
+    finish(problem, r)
 }
 
 /// The unit-cube point of SI values (inverse of the decode mapping).

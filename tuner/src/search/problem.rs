@@ -95,6 +95,7 @@ pub struct Problem<'a> {
     cache: Vec<CachedRow>,
     calibration: Option<Calibration>,
     fit: Option<Fit>,
+    halt: Mutex<Option<Halt>>,
 }
 
 fn poisoned<T>(_: T) -> anyhow::Error {
@@ -128,6 +129,7 @@ impl<'a> Problem<'a> {
             cache,
             calibration: Calibration::of(exp),
             fit: None,
+            halt: Mutex::new(None),
         }
     }
 
@@ -266,6 +268,30 @@ impl<'a> Problem<'a> {
         Ok((c.objective, c.feasible))
     }
 
+    /// Some argmin solvers unwrap an error from the cost function mid-iteration (Nelder-Mead's
+    /// shrink step does), so a budget or stop error never reaches them: it is recorded, and
+    /// they get [`HALTED_COST`] until their current run returns. [`Problem::halted`] then
+    /// says why.
+    fn halting(&self, r: anyhow::Result<Vec<f64>>, n: usize) -> anyhow::Result<Vec<f64>> {
+        let halt = match &r {
+            Err(e) if e.is::<StopRequested>() => Halt::Stop,
+            Err(e) if e.is::<BudgetReached>() => Halt::Budget,
+            _ => return r,
+        };
+        if let Ok(mut h) = self.halt.lock() {
+            // a stop outranks the budget
+            if *h != Some(Halt::Stop) {
+                *h = Some(halt);
+            }
+        }
+        Ok(vec![HALTED_COST; n])
+    }
+
+    /// Why a solver's run was halted, if it was.
+    pub fn halted(&self) -> Option<Halt> {
+        self.halt.lock().ok().and_then(|h| *h)
+    }
+
     /// A Gaussian step of the annealing neighbourhood, kept inside the cube.
     fn anneal_step(&self, p: &[f64], extent: f64) -> anyhow::Result<Vec<f64>> {
         let mut rng = self.anneal_rng.lock().map_err(poisoned)?;
@@ -288,7 +314,7 @@ impl CostFunction for ProblemRef<'_, '_> {
     type Output = f64;
 
     fn cost(&self, p: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.0.batch(std::slice::from_ref(p))?[0])
+        Ok(self.0.halting(self.0.batch(std::slice::from_ref(p)), 1)?[0])
     }
 
     fn bulk_cost<P>(&self, params: &[P]) -> Result<Vec<f64>, argmin::core::Error>
@@ -296,8 +322,21 @@ impl CostFunction for ProblemRef<'_, '_> {
         P: std::borrow::Borrow<Vec<f64>> + argmin::core::SyncAlias,
     {
         let pts: Vec<Vec<f64>> = params.iter().map(|p| p.borrow().clone()).collect();
-        self.0.batch(&pts)
+        self.0.halting(self.0.batch(&pts), pts.len())
     }
+}
+
+/// The cost argmin sees once the search has halted (never logged, never compared with a real
+/// one: the solver is stopped as soon as it returns).
+pub const HALTED_COST: f64 = 1e300;
+
+/// Why the search stopped inside a solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Halt {
+    /// `search.max_evaluations` is spent: a normal end.
+    Budget,
+    /// [`INTERRUPTED`] was set: the run ends interrupted.
+    Stop,
 }
 
 impl Anneal for ProblemRef<'_, '_> {
