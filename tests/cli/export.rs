@@ -330,3 +330,38 @@ fn infeasible_candidates_need_force() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A DAC scale that rounds the command range to nothing (or overflows it) would write dead
+/// firmware: refused with exit 2, naming the safe range, and nothing written.
+#[test]
+fn dac_scales_that_kill_the_command_are_refused() {
+    let d = tmp("dac");
+    small_tune(&d);
+    for (scale, fixed) in [
+        ("20", true),
+        ("1e30", false),
+        ("1e-30", true),
+        ("0.5", false),
+    ] {
+        let out_dir = d.join(format!("fw-{scale}"));
+        let mut args = vec![
+            "export",
+            d.to_str().expect("utf8"),
+            "--dac-scale",
+            scale,
+            "--out",
+            out_dir.to_str().expect("utf8"),
+        ];
+        if fixed {
+            args.push("--fixed-point");
+        }
+        let out = ehatune(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--dac-scale {scale}: {err}");
+        assert!(
+            err.contains("--dac-scale") && err.contains("V per count"),
+            "{err}"
+        );
+        assert!(!out_dir.exists(), "--dac-scale {scale}: nothing written");
+    }
+}

@@ -31,6 +31,11 @@ use crate::runfolder::{self as folder, evaluations, Check, ExportCheck, RunData}
 use crate::scenarios::draw_set;
 use crate::search::SearchSpace;
 
+/// Fewest DAC counts the ±u_max command may span (8 bits).
+pub const MIN_DAC_COUNTS: f64 = 127.0;
+/// Most DAC counts it may span (31 bits).
+pub const MAX_DAC_COUNTS: f64 = 2_147_483_647.0;
+
 /// Output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
@@ -124,6 +129,17 @@ fn check_exportable(dir: &Path, exp: &Experiment, o: &ExportOptions) -> Result<(
     if !(o.dac_scale.is_finite() && o.dac_scale > 0.0) {
         return Err(UsageError::new(format!(
             "--dac-scale {}: must be a finite number of volts per DAC count > 0",
+            o.dac_scale
+        )));
+    }
+    // the command range ±u_max must span 8 to 31 bits of DAC counts: fewer rounds the
+    // command (and small gains) to nothing, more overflows the firmware's integers
+    let u_max = exp.config.plant.u_max;
+    let counts = (u_max / o.dac_scale).floor();
+    let (lo, hi) = (u_max / MAX_DAC_COUNTS, u_max / MIN_DAC_COUNTS);
+    if !(MIN_DAC_COUNTS..=MAX_DAC_COUNTS).contains(&counts) {
+        return Err(UsageError::new(format!(
+            "--dac-scale {}: the ±{u_max} V command would be {counts:.0} DAC counts; a scale between {lo:.3e} and {hi:.3e} V per count gives {MIN_DAC_COUNTS:.0} to {MAX_DAC_COUNTS:.0} counts (8 to 31 bits)",
             o.dac_scale
         )));
     }
