@@ -131,9 +131,10 @@ fn only_the_cli_knows_clap_or_prints() {
 }
 
 #[test]
-fn only_runfolder_reads_run_folder_json() {
+fn only_the_owners_of_a_format_parse_it() {
     for (path, code) in all_sources() {
-        if module_of(&path).as_deref() == Some("runfolder") {
+        // runfolder owns the run folder's files, export the firmware files it writes
+        if matches!(module_of(&path).as_deref(), Some("runfolder" | "export")) {
             continue;
         }
         for file in [

@@ -365,3 +365,80 @@ fn dac_scales_that_kill_the_command_are_refused() {
         assert!(!out_dir.exists(), "--dac-scale {scale}: nothing written");
     }
 }
+
+/// Tuned gains load back: `--controller RUN_DIR` (its best, or `--candidate N`) and
+/// `--controller` an exported JSON give `analyze` and `simulate` the same controller; an
+/// edited export is refused by its checksum.
+#[test]
+fn tuned_gains_load_back_into_analyze_and_simulate() {
+    let d = tmp("load-back");
+    small_tune(&d);
+    let run = d.to_str().expect("utf8");
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("best.json")).expect("best"))
+            .expect("json");
+    let kp = best["controller"]["kp"].as_f64().expect("kp");
+    let a = crate::json(&[
+        "analyze",
+        "experiments/default.toml",
+        "--controller",
+        run,
+        "--json",
+    ]);
+    assert_eq!(crate::num(&a, "/regions/0/gain_v_per_m"), kp);
+    let min_gm = a["regions"]
+        .as_array()
+        .expect("regions")
+        .iter()
+        .filter_map(|r| r["continuous"]["gain_margin_db"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best["summary"]["min_gain_margin_db"].as_f64(), Some(min_gm));
+    let from_run = crate::json(&[
+        "simulate",
+        "experiments/default.toml",
+        "--controller",
+        run,
+        "--json",
+    ]);
+    let fw = d.join("firmware/controller.json");
+    let fw_s = fw.to_str().expect("utf8");
+    let from_fw = crate::json(&[
+        "simulate",
+        "experiments/default.toml",
+        "--controller",
+        fw_s,
+        "--json",
+    ]);
+    assert_eq!(
+        from_run, from_fw,
+        "the export holds the tuned controller exactly"
+    );
+    let row3 = crate::json(&[
+        "analyze",
+        "experiments/default.toml",
+        "--controller",
+        run,
+        "--candidate",
+        "3",
+        "--json",
+    ]);
+    assert!(crate::num(&row3, "/regions/0/gain_v_per_m") > 0.0);
+    // an edited export
+    let text = std::fs::read_to_string(&fw).expect("json");
+    let edited = d.join("edited.json");
+    std::fs::write(
+        &edited,
+        text.replacen("\"kp_v_per_m\": ", "\"kp_v_per_m\": 1", 1),
+    )
+    .expect("w");
+    let out = ehatune(&[
+        "simulate",
+        "experiments/default.toml",
+        "--controller",
+        edited.to_str().expect("utf8"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("checksum"));
+    let out = ehatune(&["analyze", "experiments/default.toml", "--candidate", "3"]);
+    assert_eq!(out.status.code(), Some(2), "--candidate needs --controller");
+}

@@ -5,7 +5,6 @@ use clap::Args as ClapArgs;
 use super::args::ExperimentArgs;
 use super::output::opt;
 use crate::analysis::{analyze, Analysis};
-use crate::experiment::Experiment;
 
 /// Arguments of `analyze`.
 #[derive(Debug, ClapArgs)]
@@ -20,7 +19,7 @@ pub struct Args {
 
 /// Runs `analyze`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
-    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let e = args.exp.load()?;
     let a = analyze(&e);
     if args.json {
         say!("{}", serde_json::to_string_pretty(&a)?);

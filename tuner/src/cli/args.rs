@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::error::UsageError;
+use crate::experiment::Experiment;
+use crate::export::load_controller;
 
 /// Options shared by commands that read an experiment.
 #[derive(Debug, Args)]
@@ -15,6 +17,24 @@ pub struct ExperimentArgs {
     /// --set friction.model=none, --set encoder.resolution=0. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Use this controller instead of the experiment's [controller]: a run folder (its best,
+    /// or --candidate N) or a file written by `ehatune export --format json|toml`.
+    #[arg(long, value_name = "RUN_DIR|FILE")]
+    pub controller: Option<PathBuf>,
+    /// With --controller RUN_DIR: this row of its evaluations.csv instead of the best.
+    #[arg(long, value_name = "N", requires = "controller")]
+    pub candidate: Option<usize>,
+}
+
+impl ExperimentArgs {
+    /// The experiment with its overrides and, with --controller, the loaded controller.
+    pub fn load(&self) -> anyhow::Result<Experiment> {
+        let e = Experiment::load(&self.experiment, &self.sets)?;
+        match &self.controller {
+            None => Ok(e),
+            Some(p) => Ok(e.with_controller(load_controller(p, self.candidate)?)?),
+        }
+    }
 }
 
 /// Options of `sweep` and `tune`.

@@ -8,7 +8,6 @@ use clap::Args as ClapArgs;
 use super::args::{usage, ExperimentArgs};
 use super::output::opt;
 use crate::eval::with_threads;
-use crate::experiment::Experiment;
 use crate::simulate::{simulate, simulate_scenarios, write_trace, ScenariosReport, SimulateReport};
 
 /// Arguments of `simulate`.
@@ -54,7 +53,7 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
     if n == 0 || args.threads == Some(0) {
         return Err(usage("--scenarios and --threads take a whole number >= 1"));
     }
-    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let e = args.exp.load()?;
     let seed = args.seed.unwrap_or(e.config.seed);
     let set = crate::scenarios::draw_set(&e, seed, n)?;
     let ev = with_threads(args.threads, || simulate_scenarios(&e, &set, seed))?;
@@ -68,7 +67,7 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
 
 /// The nominal episode, with an optional trace.
 fn nominal(args: &Args) -> anyhow::Result<()> {
-    let e = Experiment::load(&args.exp.experiment, &args.exp.sets)?;
+    let e = args.exp.load()?;
     let trace = &args.trace;
     let (r, samples) = simulate(&e, trace.is_some());
     if let Some(p) = trace {

@@ -194,6 +194,20 @@ impl Experiment {
         })
     }
 
+    /// The experiment with `ctrl` as its `[controller]` (checked), e.g. a tuned one loaded
+    /// back from a run or an export.
+    pub fn with_controller(mut self, ctrl: ControllerConfig) -> Result<Self, InputError> {
+        ctrl.validate().map_err(|error| InputError::Invalid {
+            path: self.path.clone(),
+            error,
+        })?;
+        if let Ok(v) = toml::Value::try_from(&ctrl) {
+            self.table.insert("controller".into(), v);
+        }
+        self.config.controller = ctrl;
+        Ok(self)
+    }
+
     /// The nominal episode setup (no randomness).
     pub fn nominal_setup(&self) -> EpisodeSetup {
         let c = &self.config;

@@ -113,6 +113,54 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     })
 }
 
+/// A controller to load back: a run folder's best (or row `candidate` of its
+/// evaluations.csv), or a file `export --format json|toml` wrote (its checksum must match).
+pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<ControllerConfig> {
+    if path.is_dir() {
+        let data = folder::load(path)?;
+        if data.manifest.command == folder::Mode::Fit {
+            return Err(UsageError::new(format!(
+                "{} is a fit run: it holds a plant (fitted.toml), not a controller",
+                path.display()
+            ))
+            .into());
+        }
+        return Ok(self::candidate(path, &data, candidate)?.1);
+    }
+    if candidate.is_some() {
+        return Err(UsageError::new(
+            "--candidate N picks a row of a run folder; --controller names a file",
+        )
+        .into());
+    }
+    let text =
+        std::fs::read_to_string(path).map_err(|error| crate::experiment::InputError::Read {
+            path: path.to_owned(),
+            error,
+        })?;
+    let bad = |m: String| UsageError::new(format!("{}: {m}", path.display()));
+    let v: ExportValues =
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => serde_json::from_str(&text)
+                .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
+            Some("toml") => toml::from_str(&text)
+                .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
+            _ => return Err(bad(
+                "--controller takes a run folder or a .json/.toml file written by `ehatune export`"
+                    .into(),
+            )
+            .into()),
+        };
+    if !v.verify() {
+        return Err(bad(format!(
+            "its checksum {} does not match its values (edited by hand?); export it again",
+            v.checksum
+        ))
+        .into());
+    }
+    Ok(v.controller())
+}
+
 /// Refuses what cannot be exported: a calibration, an ideal encoder, a bad DAC scale.
 fn check_exportable(dir: &Path, exp: &Experiment, o: &ExportOptions) -> Result<(), UsageError> {
     if exp.config.calibration.is_some() {
