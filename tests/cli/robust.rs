@@ -98,6 +98,20 @@ fn resume(cmd: &str, dir: &Path) {
     );
 }
 
+/// `tune experiments/default.toml --quiet [flags] --out DIR --set KV...`.
+fn tune_args(dir: &Path, flags: &[&str], sets: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = ["tune", "experiments/default.toml", "--quiet"]
+        .iter()
+        .chain(flags)
+        .map(|s| s.to_string())
+        .collect();
+    a.extend(["--out".to_owned(), dir.to_str().expect("utf8").to_owned()]);
+    for kv in sets {
+        a.extend(["--set".to_owned(), kv.to_string()]);
+    }
+    a
+}
+
 fn manifest(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).expect("manifest"))
         .expect("json")
@@ -183,21 +197,17 @@ fn a_torn_last_row_is_discarded_on_resume() {
 
 #[test]
 fn an_interrupted_tune_resumes_to_the_same_result() {
-    let tune_args = |dir: &Path| -> Vec<String> {
-        let mut a: Vec<String> = ["tune", "experiments/default.toml", "--quiet", "--out"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        a.push(dir.to_str().expect("utf8").to_owned());
-        for kv in [
-            "scenarios.count=16",
-            "search.candidates=256",
-            "search.iterations=150",
-            "search.starts=3",
-        ] {
-            a.extend(["--set".to_owned(), kv.to_owned()]);
-        }
-        a
+    let tune_args = |dir: &Path| {
+        tune_args(
+            dir,
+            &[],
+            &[
+                "scenarios.count=16",
+                "search.candidates=256",
+                "search.iterations=150",
+                "search.starts=3",
+            ],
+        )
     };
     let a = tmp("tune-ref");
     assert!(
@@ -292,28 +302,17 @@ fn resume_refuses_a_header_with_a_foreign_column() {
 /// and a resume identical to an uninterrupted run. It used to panic (exit 101).
 #[test]
 fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
-    let args = |dir: &Path| -> Vec<String> {
-        let mut a: Vec<String> = [
-            "tune",
-            "experiments/default.toml",
-            "--quiet",
-            "--threads",
-            "1",
-            "--out",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        a.push(dir.to_str().expect("utf8").to_owned());
-        for kv in [
-            "scenarios.count=8",
-            "search.candidates=64",
-            "search.starts=60",
-            "search.iterations=2",
-        ] {
-            a.extend(["--set".to_owned(), kv.to_owned()]);
-        }
-        a
+    let args = |dir: &Path| {
+        tune_args(
+            dir,
+            &["--threads", "1"],
+            &[
+                "scenarios.count=8",
+                "search.candidates=64",
+                "search.starts=60",
+                "search.iterations=2",
+            ],
+        )
     };
     let r = tmp("nm-ref");
     let out = ehatune(&args(&r).iter().map(String::as_str).collect::<Vec<_>>());

@@ -183,17 +183,7 @@ fn print_fit(out: &Outcome) -> anyhow::Result<()> {
         f.loss
     );
     for p in &f.parameters {
-        say!(
-            "  {:<26} {:>12.5e}   interval {:.4e} .. {:.4e}{}",
-            p.name,
-            p.value,
-            p.interval_low,
-            p.interval_high,
-            p.warning
-                .as_ref()
-                .map(|w| format!("   ({w})"))
-                .unwrap_or_default()
-        );
+        say!("  {:<26} {}", p.name, p.describe());
     }
     for (what, traces) in [("trace", &f.traces), ("held-out", &f.holdout)] {
         for t in traces {

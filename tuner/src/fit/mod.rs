@@ -21,7 +21,7 @@ use ehatune_sim::prelude::{Signal, SignalConfig};
 use rayon::prelude::*;
 
 use crate::eval::CandidateResult;
-use crate::experiment::fit::FitConfig;
+use crate::experiment::fit::{FitConfig, LossWeights};
 use crate::experiment::{Experiment, InputError};
 use loss::{measured_features, Features, ReplayObserver, TraceLoss};
 use trace::Trace;
@@ -37,6 +37,7 @@ pub struct Fit {
     pub holdout: Vec<Trace>,
     measured: Vec<Features>,
     measured_holdout: Vec<Features>,
+    weights: LossWeights,
 }
 
 /// The `[fit]` section of `exp` (a fit experiment has one).
@@ -74,6 +75,7 @@ impl Fit {
             measured_holdout: feats(&holdout),
             traces,
             holdout,
+            weights: cfg.loss.clone(),
         }))
     }
 
@@ -125,8 +127,7 @@ impl Fit {
             c.plant.area,
         );
         let out = run(&setup, &c.controller, &mut obs);
-        let w = config(exp).map(|f| f.loss.clone()).unwrap_or_default();
-        Some(obs.finish(out.diverged, measured, &w))
+        Some(obs.finish(out.diverged, measured, &self.weights))
     }
 
     /// Every sample of a replay of `trace` at `values` (for plots).

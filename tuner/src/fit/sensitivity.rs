@@ -41,6 +41,22 @@ pub struct FittedParameter {
     pub warning: Option<String>,
 }
 
+impl FittedParameter {
+    /// `value  (interval lo .. hi): warning`, as the console and fitted.toml show it.
+    pub fn describe(&self) -> String {
+        format!(
+            "{:.6e}  (interval {:.4e} .. {:.4e}){}",
+            self.value,
+            self.interval_low,
+            self.interval_high,
+            self.warning
+                .as_ref()
+                .map(|w| format!(": {w}"))
+                .unwrap_or_default()
+        )
+    }
+}
+
 /// The interval and identifiability of every parameter at `best` (loss `best_loss`).
 pub fn slices(
     fit: &Fit,

@@ -6,7 +6,6 @@ use ehatune_objectives::Metric;
 use crate::eval::{baselines, evaluate_many, CandidateResult};
 use crate::runfolder::{Best, Summary};
 use crate::scenarios::Scenario;
-use crate::search::calibration::calibration_result;
 use crate::search::{Problem, Row};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
@@ -48,19 +47,15 @@ pub fn summarise(problem: &Problem<'_>, best_row: &Row, holdout: &[Scenario]) ->
         baselines: Default::default(),
         calibration_sets: vec![],
     };
-    if problem.fit().is_some() {
-        // a fit has no controller to compare: the objective is the loss on the traces
-        let r = calibration_result(&best_ctrl, best_row);
+    if problem.fit().is_some() || problem.calibration().is_some() {
+        // no controller to compare: the objective is the traces' loss or the paper table's
+        let r = CandidateResult::score_only(best_ctrl, best_row.objective, best_row.feasible);
         best.summary = summary(&r, &r);
-        return (best, 0);
-    }
-    if let Some(cal) = problem.calibration() {
-        // a calibration has no controller to compare: the objective is the paper table's
-        let r = calibration_result(&best_ctrl, best_row);
-        best.summary = summary(&r, &r);
-        best.calibration_sets = cal.fixed_sets.clone();
-        best.calibration_sets
-            .extend(space.overrides(&best_row.values));
+        if let Some(cal) = problem.calibration() {
+            best.calibration_sets = cal.fixed_sets.clone();
+            best.calibration_sets
+                .extend(space.overrides(&best_row.values));
+        }
         return (best, 0);
     }
     let mut ctrls = vec![best_ctrl];

@@ -45,17 +45,7 @@ pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::
         summary.loss
     );
     for p in &summary.parameters {
-        text.push_str(&format!(
-            "# {} = {:.6e}  (interval {:.4e} .. {:.4e}){}\n",
-            p.name,
-            p.value,
-            p.interval_low,
-            p.interval_high,
-            p.warning
-                .as_ref()
-                .map(|w| format!(": {w}"))
-                .unwrap_or_default()
-        ));
+        text.push_str(&format!("# {} = {}\n", p.name, p.describe()));
     }
     text.push('\n');
     text.push_str(&toml::to_string(&table)?);

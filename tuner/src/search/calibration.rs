@@ -4,10 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
-use super::problem::Row;
 use super::space::SearchSpace;
 use crate::eval::CandidateResult;
 use crate::experiment::{Experiment, PerturbationStat};
@@ -32,11 +30,6 @@ impl Calibration {
             fixed_sets: exp.calibration_fixed_sets(),
         })
     }
-}
-
-/// A calibration row as a candidate result (no scenarios were run for it).
-pub fn calibration_result(ctrl: &ControllerConfig, row: &Row) -> CandidateResult {
-    CandidateResult::score_only(ctrl.clone(), row.objective, row.feasible)
 }
 
 /// Scores calibration candidates (points of the unit cube) by running the paper's experiments

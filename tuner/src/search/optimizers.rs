@@ -1,8 +1,7 @@
 //! The optimizers `tune` runs after its design, one function each. Each keeps the contract
 //! of [`crate::search`]: deterministic given its costs, evaluates only through
 //! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on the interrupt flag
-//! (both come back from `batch` as errors, which [`finish`] turns into a normal end for the
-//! budget).
+//! ([`ProblemRef`] turns both into halted costs; [`finish`] passes an interrupt up).
 
 use argmin::core::Executor;
 use argmin::solver::neldermead::NelderMead;
@@ -11,7 +10,7 @@ use argmin::solver::simulatedannealing::SimulatedAnnealing;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::problem::{BudgetReached, Halt, Problem, ProblemRef, Row, StopRequested};
+use super::problem::{Halt, Problem, ProblemRef, Row, StopRequested};
 use super::space::SearchSpace;
 use crate::eval::rank;
 use crate::experiment::search::Optimizer;
@@ -25,16 +24,13 @@ pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     }
 }
 
-/// After a solver's run: the budget ends it normally, the interrupt (recorded by the problem
-/// or returned) goes on up as [`StopRequested`], any other error too.
+/// After a solver's run: an interrupt the problem recorded goes on up as [`StopRequested`];
+/// a spent budget is a normal end (the solver only saw halted costs); any other error goes up.
 fn finish(problem: &Problem<'_>, r: Result<(), argmin::core::Error>) -> anyhow::Result<()> {
     if problem.halted() == Some(Halt::Stop) {
         return Err(StopRequested.into());
     }
-    match r {
-        Err(e) if e.is::<BudgetReached>() => Ok(()),
-        other => other,
-    }
+    r
 }
 
 /// Multi-start Nelder-Mead from the best distinct design points, feasible first.
