@@ -9,6 +9,7 @@ use super::args::{check_threads, usage, RunArgs};
 use super::export::print_export;
 use super::output::opt;
 use super::progress::{install_interrupt_handler, Bar};
+use crate::analysis::robust::{describe_at, short};
 use crate::eval::with_threads;
 use crate::experiment::{Experiment, InputError};
 use crate::export::{ExportOptions, Format};
@@ -140,7 +141,7 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
         say!("report: {}", report.display());
         return Ok(());
     }
-    print_outcome(&out);
+    print_outcome(&out, &e);
     if out.best.feasible && e.config.encoder.resolution > 0.0 {
         for format in [Format::C, Format::Json] {
             let o = ExportOptions {
@@ -238,7 +239,7 @@ fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> a
     Ok(())
 }
 
-fn print_outcome(o: &Outcome) {
+fn print_outcome(o: &Outcome, e: &Experiment) {
     let b = &o.best;
     print_head(o);
     if !b.feasible {
@@ -260,12 +261,20 @@ fn print_outcome(o: &Outcome) {
         "GM dB",
         "PM °"
     );
+    // an infeasible controller's objective carries the penalty: show the objective itself
+    let obj = |x: f64, raw: f64, feasible: bool| {
+        if feasible {
+            format!("{x:.4}")
+        } else {
+            format!("✗ {raw:.4}")
+        }
+    };
     let row = |name: &str, s: &Summary| {
         say!(
-            "  {:<10} {:>11.4} {:>11.4} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
+            "  {:<10} {:>11} {:>11} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
             name,
-            s.objective,
-            s.holdout_objective,
+            obj(s.objective, s.raw_objective, s.feasible),
+            obj(s.holdout_objective, s.holdout_raw_objective, s.feasible),
             s.settling_time_s_median,
             s.settling_time_s_p90,
             s.limit_cycle_rate * 100.0,
@@ -277,4 +286,28 @@ fn print_outcome(o: &Outcome) {
     for (k, s) in &b.baselines {
         row(k, s);
     }
+    if b.baselines.values().any(|s| !s.feasible) {
+        say!("  ✗ violates the constraints (objective shown without the penalty)");
+    }
+    say!("  {}", margins_note(e, &b.summary));
+}
+
+/// What the GM and PM columns are: the loop, and the worst over which plants (and where).
+fn margins_note(e: &Experiment, s: &Summary) -> String {
+    let model = e.config.analysis.margin_model.label();
+    let b = e.plant_box();
+    if !b.is_uncertain() {
+        return format!("GM, PM: smallest over the schedule's regions, {model} loop, nominal plant");
+    }
+    let sides: Vec<String> = b
+        .parameters
+        .iter()
+        .map(|p| format!("{} {}…{}", p.key, short(p.low), short(p.high)))
+        .collect();
+    format!(
+        "GM, PM: worst over the schedule's regions and the uncertain plant ({}), {model} loop\n  tuned: worst GM at {}; worst PM at {}",
+        sides.join(", "),
+        describe_at(&s.min_gain_margin_at),
+        describe_at(&s.min_phase_margin_at)
+    )
 }

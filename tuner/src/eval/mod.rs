@@ -23,7 +23,7 @@ use rayon::prelude::*;
 
 pub use baselines::baselines;
 
-use crate::analysis::linear_model;
+use crate::analysis::robust::{robust_margins, RobustMargins};
 use crate::experiment::Experiment;
 use crate::scenarios::Scenario;
 
@@ -112,18 +112,10 @@ pub fn score_episodes(
     (score(o, &agg, v), agg)
 }
 
-/// (GM dB, PM deg) per region of `ctrl` under the experiment's margin model only.
-pub fn constraint_margins(exp: &Experiment, ctrl: &ControllerConfig) -> Vec<RegionMargins> {
-    let c = &exp.config;
-    let lin = linear_model(c, ctrl);
-    let model = c.analysis.margin_model;
-    ctrl.regions()
-        .into_iter()
-        .map(|(kp, ki)| {
-            let m = model.margins(&lin, kp, ki);
-            (m.gain_margin_db, m.phase_margin_deg)
-        })
-        .collect()
+/// The margins of `ctrl` the constraints check: under the experiment's margin model, the
+/// worst over its uncertain plant ([`robust_margins`]).
+pub fn constraint_margins(exp: &Experiment, ctrl: &ControllerConfig) -> RobustMargins {
+    robust_margins(exp, ctrl, exp.config.analysis.margin_model)
 }
 
 /// One candidate's result on a scenario set.
@@ -135,10 +127,13 @@ pub struct CandidateResult {
     pub score: Score,
     /// Metrics over the scenarios.
     pub aggregate: Aggregate,
-    /// Smallest gain margin over the regions, dB (None = infinite).
+    /// Smallest gain margin over the regions and the uncertain plant, dB (None = infinite).
     pub min_gain_margin_db: Option<f64>,
-    /// Smallest phase margin over the regions, degrees.
+    /// Smallest phase margin over the regions and the uncertain plant, degrees.
     pub min_phase_margin_deg: Option<f64>,
+    /// The margins per region over the uncertain plant, with where the worst occur (`None`
+    /// for a result scored without scenarios).
+    pub margins: Option<RobustMargins>,
 }
 
 impl CandidateResult {
@@ -161,6 +156,7 @@ impl CandidateResult {
             aggregate: Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
             min_gain_margin_db: None,
             min_phase_margin_deg: None,
+            margins: None,
         }
     }
 }
@@ -178,7 +174,8 @@ pub fn evaluate_many(
         .par_iter()
         .enumerate()
         .map(|(i, ctrl)| {
-            let margins = constraint_margins(exp, ctrl);
+            let robust = constraint_margins(exp, ctrl);
+            let margins = robust.per_region();
             let (score, aggregate) = score_episodes(exp, &episodes[i * ns..(i + 1) * ns], &margins);
             let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);
             let pm = margins
@@ -191,6 +188,7 @@ pub fn evaluate_many(
                 aggregate,
                 min_gain_margin_db: gm,
                 min_phase_margin_deg: pm,
+                margins: Some(robust),
             }
         })
         .collect()

@@ -59,6 +59,14 @@ impl AnalysisConfig {
 }
 
 impl MarginModel {
+    /// Its name in prose: "continuous" or "sampled-data (ZOH)".
+    pub fn label(self) -> &'static str {
+        match self {
+            MarginModel::Continuous => "continuous",
+            MarginModel::Sampled => "sampled-data (ZOH)",
+        }
+    }
+
     /// The margins this model constrains: the continuous or the sampled-data (ZOH) ones.
     pub fn select<'a>(self, continuous: &'a Margins, sampled: &'a Margins) -> &'a Margins {
         match self {

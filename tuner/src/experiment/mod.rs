@@ -6,6 +6,7 @@
 //! - [`config`]: the file's top level and its own sections;
 //! - [`analysis`], [`scenarios`], [`search`]: the `[analysis]`, `[scenarios]` and `[search]`
 //!   sections;
+//! - [`uncertain`]: the box of plant parameters the scenarios draw;
 //! - [`overrides`]: `--set KEY=VALUE` on dotted keys;
 //! - [`error`]: the input errors ([`InputError`]).
 
@@ -17,6 +18,7 @@ mod includes;
 pub mod overrides;
 pub mod scenarios;
 pub mod search;
+pub mod uncertain;
 
 use std::path::{Path, PathBuf};
 
@@ -43,6 +45,9 @@ pub struct Experiment {
     reference: Signal,
     force: Signal,
     flow: Signal,
+    /// The box of plant parameters the scenarios draw (see [`uncertain`]); a scenario's
+    /// variant is one plant, its own nominal.
+    plant_box: uncertain::PlantBox,
 }
 
 impl Experiment {
@@ -69,14 +74,22 @@ impl Experiment {
             })?;
         }
         let config = deserialize(toml::Value::Table(table.clone()), path)?;
-        let mut e = Self::from_config(config, path)?;
+        let mut e = Self::build(config, path)?;
         e.table = table;
         e.validate_scenarios(path)?;
+        e.plant_box = uncertain::PlantBox::new(&e)?;
         Ok(e)
     }
 
     /// Validates a configuration (`path` names it in errors and anchors relative CSV paths).
     pub fn from_config(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
+        let mut e = Self::build(config, path)?;
+        e.plant_box = uncertain::PlantBox::new(&e)?;
+        Ok(e)
+    }
+
+    /// [`Experiment::from_config`] with the nominal plant as its only plant.
+    fn build(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
         let invalid = |error| InputError::Invalid {
             path: path.to_owned(),
             error,
@@ -184,14 +197,20 @@ impl Experiment {
             }
         }
         Ok(Self {
-            config,
             path: path.to_owned(),
             name,
             table,
             reference,
             force,
             flow,
+            plant_box: uncertain::PlantBox::nominal(&config),
+            config,
         })
+    }
+
+    /// The box of plant parameters the scenarios draw, over which margins must hold.
+    pub fn plant_box(&self) -> &uncertain::PlantBox {
+        &self.plant_box
     }
 
     /// The experiment with `ctrl` as its `[controller]` (checked), e.g. a tuned one loaded
@@ -283,7 +302,7 @@ impl Experiment {
         }
         let config = deserialize(toml::Value::Table(table.clone()), &self.path)
             .map_err(|e| relabel(e, index))?;
-        let mut e = Experiment::from_config(config, &self.path).map_err(|e| relabel(e, index))?;
+        let mut e = Experiment::build(config, &self.path).map_err(|e| relabel(e, index))?;
         e.table = table;
         Ok(e)
     }

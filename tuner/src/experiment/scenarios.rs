@@ -119,6 +119,37 @@ impl Distribution {
         }
     }
 
+    /// The numeric range this distribution draws from: `uniform` its bounds, `normal` its
+    /// truncation bounds or else mean ± 3σ, `lognormal` median·e^(±3σ), a `choice` of numbers
+    /// its smallest and largest; `None` for a choice of non-numbers.
+    pub fn range(&self) -> Option<(f64, f64)> {
+        match self {
+            Distribution::Uniform { low, high } => Some((*low, *high)),
+            Distribution::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => Some((
+                low.unwrap_or(mean - 3.0 * std),
+                high.unwrap_or(mean + 3.0 * std),
+            )),
+            Distribution::Lognormal { median, sigma } => {
+                Some((median * (-3.0 * sigma).exp(), median * (3.0 * sigma).exp()))
+            }
+            Distribution::Choice { values } => {
+                let xs: Option<Vec<f64>> = values
+                    .iter()
+                    .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+                    .collect();
+                let xs = xs?;
+                let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                lo.is_finite().then_some((lo, hi))
+            }
+        }
+    }
+
     /// One draw of this distribution.
     pub fn draw(&self, rng: &mut ChaCha8Rng) -> toml::Value {
         let f = match self {

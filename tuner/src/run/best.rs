@@ -14,12 +14,26 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
         objective: t.score.objective,
         holdout_objective: h.score.objective,
         feasible: t.score.feasible,
+        raw_objective: t.score.raw,
+        holdout_raw_objective: h.score.raw,
         settling_time_s_median: s.map(|s| s.median).unwrap_or(0.0),
         settling_time_s_p90: s.map(|s| s.p).unwrap_or(0.0),
         limit_cycle_rate: t.aggregate.limit_cycle_rate,
         unsettled_rate: t.aggregate.unsettled_rate,
         min_gain_margin_db: t.min_gain_margin_db,
         min_phase_margin_deg: t.min_phase_margin_deg,
+        min_gain_margin_at: t
+            .margins
+            .as_ref()
+            .and_then(|m| m.min_gain_margin())
+            .map(|w| w.1.at.clone())
+            .unwrap_or_default(),
+        min_phase_margin_at: t
+            .margins
+            .as_ref()
+            .and_then(|m| m.min_phase_margin())
+            .map(|w| w.1.at.clone())
+            .unwrap_or_default(),
     }
 }
 

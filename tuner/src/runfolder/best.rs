@@ -14,6 +14,12 @@ pub struct Summary {
     pub holdout_objective: f64,
     /// Whether the constraints hold.
     pub feasible: bool,
+    /// The objective before any constraint penalty, on the tuning scenarios.
+    #[serde(default)]
+    pub raw_objective: f64,
+    /// The objective before any constraint penalty, on the held-out scenarios.
+    #[serde(default)]
+    pub holdout_raw_objective: f64,
     /// Settling time median over the tuning scenarios, s (penalised: duration if unsettled).
     pub settling_time_s_median: f64,
     /// Settling time p90, s.
@@ -22,10 +28,18 @@ pub struct Summary {
     pub limit_cycle_rate: f64,
     /// Fraction not settled.
     pub unsettled_rate: f64,
-    /// Smallest gain margin over the controller's regions, dB.
+    /// Smallest gain margin over the controller's regions and the uncertain plant, under the
+    /// experiment's margin model, dB (`None`: infinite).
     pub min_gain_margin_db: Option<f64>,
-    /// Smallest phase margin, degrees.
+    /// Smallest phase margin over the regions and the uncertain plant, degrees.
     pub min_phase_margin_deg: Option<f64>,
+    /// Where the smallest gain margin occurs: the uncertain plant parameters (empty: the
+    /// nominal plant).
+    #[serde(default)]
+    pub min_gain_margin_at: BTreeMap<String, f64>,
+    /// Where the smallest phase margin occurs.
+    #[serde(default)]
+    pub min_phase_margin_at: BTreeMap<String, f64>,
 }
 
 /// `best.json`.

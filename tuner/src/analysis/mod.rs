@@ -1,6 +1,8 @@
 //! `ehatune analyze`: the linear model of an experiment, its margins at every gain the
 //! controller can apply, static errors and the linear step response.
 
+pub mod robust;
+
 use ehatune_sim::linear::{Hydraulics, LinearModel, Margins, StepMetrics};
 use serde::Serialize;
 

@@ -1,0 +1,167 @@
+//! The uncertain plant of an experiment: the box of linear-plant parameters its scenarios
+//! draw, and the plants of that box at which margins are evaluated.
+//!
+//! Every `[scenarios.vary]` key with a numeric range ([`Distribution::range`]) that changes
+//! the linear model (a plant parameter or `friction.viscous`) spans one side of the box. A key
+//! whose ends leave the linear model unchanged (friction levels, disturbances, references) is
+//! not a side. The evaluation points are the nominal plant, every corner, and three interior
+//! points (¼, ½, ¾) of every edge; `crate::analysis::robust` searches the margins over them.
+
+use super::scenarios::Distribution;
+use super::{Experiment, ExperimentConfig, InputError};
+use ehatune_sim::prelude::PlantParams;
+use serde::Serialize;
+
+/// One side of the uncertain-plant box.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UncertainParameter {
+    /// Its dotted key.
+    pub key: String,
+    /// Lowest value the scenarios draw.
+    pub low: f64,
+    /// Highest value the scenarios draw.
+    pub high: f64,
+}
+
+/// One plant of the box: its coordinates and its linear-model parameters.
+#[derive(Debug, Clone)]
+pub struct PlantPoint {
+    /// Value of each box side (`None` for the nominal plant).
+    pub values: Option<Vec<f64>>,
+    /// The plant.
+    pub plant: PlantParams,
+    /// Its viscous friction coefficient B, N·s/m.
+    pub viscous: f64,
+}
+
+/// An edge of the box: two corners differing in `axis`, and its interior points.
+#[derive(Debug, Clone)]
+pub struct Edge {
+    /// The side along which the edge runs.
+    pub axis: usize,
+    /// Point indices at t = 0, ¼, ½, ¾, 1 along the edge.
+    pub points: [usize; 5],
+}
+
+/// The box of plant parameters the scenarios draw.
+#[derive(Debug, Clone)]
+pub struct PlantBox {
+    /// The sides of the box (empty: the plant is not uncertain).
+    pub parameters: Vec<UncertainParameter>,
+    /// Nominal plant first, then the 2^d corners, then the edge-interior points.
+    pub points: Vec<PlantPoint>,
+    /// The d·2^(d−1) edges.
+    pub edges: Vec<Edge>,
+}
+
+impl PlantBox {
+    /// The box of a plant that is not uncertain: its nominal plant alone.
+    pub fn nominal(c: &ExperimentConfig) -> Self {
+        Self {
+            parameters: Vec::new(),
+            points: vec![PlantPoint {
+                values: None,
+                plant: c.plant.clone(),
+                viscous: c.friction.viscous,
+            }],
+            edges: Vec::new(),
+        }
+    }
+
+    /// The box of `exp`'s scenarios and its evaluation points. An end of a range that gives an
+    /// invalid plant is an error naming the key.
+    pub fn new(exp: &Experiment) -> Result<Self, InputError> {
+        let mut b = Self::nominal(&exp.config);
+        let nominal = b.points[0].clone();
+        for (k, d) in &exp.config.scenarios.vary {
+            let Some((low, high)) = Distribution::range(d) else {
+                continue;
+            };
+            if low >= high {
+                continue;
+            }
+            let p = UncertainParameter {
+                key: k.clone(),
+                low,
+                high,
+            };
+            let one = std::slice::from_ref(&p);
+            let lo = Self::plant_at(exp, one, &[low])?;
+            let hi = Self::plant_at(exp, one, &[high])?;
+            let same = |q: &PlantPoint| q.plant == nominal.plant && q.viscous == nominal.viscous;
+            if !(same(&lo) && same(&hi)) {
+                b.parameters.push(p);
+            }
+        }
+        let d = b.parameters.len();
+        if d == 0 {
+            return Ok(b);
+        }
+        for c in 0..(1usize << d) {
+            let v = b.corner_values(c);
+            b.points.push(Self::plant_at(exp, &b.parameters, &v)?);
+        }
+        for c in 0..(1usize << d) {
+            for axis in (0..d).filter(|j| c >> j & 1 == 0) {
+                let mut pts = [1 + c, 0, 0, 0, 1 + (c | 1 << axis)];
+                for (k, t) in [0.25, 0.5, 0.75].into_iter().enumerate() {
+                    let mut v = b.corner_values(c);
+                    v[axis] = b.lerp(axis, t);
+                    b.points.push(Self::plant_at(exp, &b.parameters, &v)?);
+                    pts[k + 1] = b.points.len() - 1;
+                }
+                b.edges.push(Edge { axis, points: pts });
+            }
+        }
+        Ok(b)
+    }
+
+    /// Whether the plant is uncertain at all (a box with at least one side).
+    pub fn is_uncertain(&self) -> bool {
+        !self.parameters.is_empty()
+    }
+
+    /// Side `j` at fraction `t` of its range.
+    pub fn lerp(&self, j: usize, t: f64) -> f64 {
+        let p = &self.parameters[j];
+        p.low + t * (p.high - p.low)
+    }
+
+    /// The coordinates of corner `c` (bit j set: side j at its high end).
+    fn corner_values(&self, c: usize) -> Vec<f64> {
+        self.parameters
+            .iter()
+            .enumerate()
+            .map(|(j, p)| if c >> j & 1 == 1 { p.high } else { p.low })
+            .collect()
+    }
+
+    /// The plant of `exp` with `params` set to `values`.
+    pub fn plant_at(
+        exp: &Experiment,
+        params: &[UncertainParameter],
+        values: &[f64],
+    ) -> Result<PlantPoint, InputError> {
+        let draws: Vec<(String, toml::Value)> = params
+            .iter()
+            .zip(values)
+            .map(|(p, v)| (p.key.clone(), toml::Value::Float(*v)))
+            .collect();
+        let e = exp.variant(&draws, 0).map_err(|e| InputError::Key {
+            path: exp.path.clone(),
+            key: params
+                .iter()
+                .map(|p| format!("scenarios.vary.\"{}\"", p.key))
+                .collect::<Vec<_>>()
+                .join(", "),
+            message: format!(
+                "the plant at the end of its range ({values:?}) is invalid: {e}"
+            ),
+        })?;
+        Ok(PlantPoint {
+            values: Some(values.to_vec()),
+            plant: e.config.plant,
+            viscous: e.config.friction.viscous,
+        })
+    }
+}
