@@ -47,7 +47,11 @@ pub struct Analysis {
     pub linear_step: StepMetrics,
     /// Size of that step, m.
     pub linear_step_size_m: f64,
-    /// Whether every region meets the margin constraints.
+    /// The margins over the uncertain plant the scenarios draw (absent when no scenario
+    /// varies the linear plant).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robust: Option<robust::RobustMargins>,
+    /// Whether every region meets the margin constraints, at every plant of the box.
     pub margins_ok: bool,
     /// The constraints checked.
     pub constraints: AnalysisConfig,
@@ -56,11 +60,13 @@ pub struct Analysis {
 /// Margins of one region under the constraint model.
 pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
     let m = cfg.margin_model.select(c, s);
-    let gm_ok = m.gain_margin_db.is_none_or(|g| g >= cfg.min_gain_margin_db);
-    let pm_ok = m
-        .phase_margin_deg
-        .is_some_and(|p| p >= cfg.min_phase_margin_deg);
-    gm_ok && pm_ok
+    meets(cfg, m.gain_margin_db, m.phase_margin_deg)
+}
+
+/// Whether a gain margin (dB, `None` = infinite) and a phase margin (degrees, `None` = no
+/// crossover) meet the constraints.
+pub fn meets(cfg: &AnalysisConfig, gm: Option<f64>, pm: Option<f64>) -> bool {
+    gm.is_none_or(|g| g >= cfg.min_gain_margin_db) && pm.is_some_and(|p| p >= cfg.min_phase_margin_deg)
 }
 
 /// The linearised EHA of an experiment's nominal plant for controller `ctrl` (its sample time
@@ -115,13 +121,25 @@ pub fn analyze(exp: &Experiment) -> Analysis {
             0.01
         }
     };
+    let robust = exp
+        .plant_box()
+        .is_uncertain()
+        .then(|| robust::robust_margins(exp, &c.controller, c.analysis.margin_model));
+    let margins_ok = match &robust {
+        Some(r) => r
+            .per_region()
+            .iter()
+            .all(|m| meets(&c.analysis, m.0, m.1)),
+        None => regions.iter().all(|r| r.meets_constraints),
+    };
     let dt = 1e-4;
     let y = lin.step_response(outer.0, outer.1, size, c.duration_s.max(1.0), dt);
     Analysis {
         experiment: exp.name.clone(),
         hydraulics: lin.hydraulics(),
         hydraulic_stiffness_n_per_m: c.plant.hydraulic_stiffness(),
-        margins_ok: regions.iter().all(|r| r.meets_constraints),
+        robust,
+        margins_ok,
         ess_per_unit_flow_m_per_m3_s: lin.ess_per_unit_flow(inner.0, inner.1),
         ess_per_unit_force_m_per_n: lin.ess_per_unit_force(inner.0, inner.1),
         linear_step: ehatune_sim::linear::step_metrics(&y, dt, size),

@@ -237,6 +237,22 @@ impl RobustMargins {
     }
 }
 
+/// The linear model of `ctrl` on the plant of the box at `at` (empty: the nominal plant).
+pub fn linear_model_at(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    at: &BTreeMap<String, f64>,
+) -> Option<LinearModel> {
+    let bx = exp.plant_box();
+    let p = if at.is_empty() {
+        bx.points[0].clone()
+    } else {
+        let values: Option<Vec<f64>> = bx.parameters.iter().map(|q| at.get(&q.key).copied()).collect();
+        PlantBox::plant_at(exp, &bx.parameters, &values?).ok()?
+    };
+    Some(LinearModel::new(&p.plant, p.viscous, ctrl.sample_time, ctrl.delay_samples))
+}
+
 /// "at mass 25 kg, bulk_modulus 1.68e8" style description of a box point.
 pub fn describe_at(at: &BTreeMap<String, f64>) -> String {
     if at.is_empty() {

@@ -4,7 +4,8 @@ use clap::Args as ClapArgs;
 
 use super::args::ExperimentArgs;
 use super::output::opt;
-use crate::analysis::{analyze, Analysis};
+use crate::analysis::robust::{describe_at, short, RobustMargins};
+use crate::analysis::{analyze, meets, Analysis, AnalysisConfig};
 
 /// Arguments of `analyze`.
 #[derive(Debug, ClapArgs)]
@@ -67,9 +68,17 @@ fn print_analysis(a: &Analysis) {
             if r.meets_constraints { "yes" } else { "NO" }
         );
     }
+    if let Some(r) = &a.robust {
+        print_robust(r, &a.constraints);
+    }
     say!(
-        "  constraints ({:?} loop): GM ≥ {} dB, PM ≥ {}° — {}",
-        a.constraints.margin_model,
+        "  constraints ({} loop{}): GM ≥ {} dB, PM ≥ {}° — {}",
+        a.constraints.margin_model.label(),
+        if a.robust.is_some() {
+            ", every plant of the box"
+        } else {
+            ""
+        },
         a.constraints.min_gain_margin_db,
         a.constraints.min_phase_margin_deg,
         if a.margins_ok { "met" } else { "NOT met" }
@@ -88,4 +97,37 @@ fn print_analysis(a: &Analysis) {
         opt(s.settling_time_s, 1.0, "s", 3),
         s.overshoot_pct
     );
+}
+
+fn print_robust(r: &RobustMargins, cfg: &AnalysisConfig) {
+    let sides: Vec<String> = r
+        .parameters
+        .iter()
+        .map(|p| format!("{} {}…{}", p.key, short(p.low), short(p.high)))
+        .collect();
+    say!();
+    say!(
+        "  over the uncertain plant ({}), {} loop, {} plants per region:",
+        sides.join(", "),
+        r.margin_model.label(),
+        r.plants_evaluated
+    );
+    for g in &r.regions {
+        let ok = meets(cfg, g.worst_gain_margin.value, g.worst_phase_margin.value);
+        say!(
+            "  {:>10.1} {:>12.1} | worst GM {:>7} dB at {}",
+            g.gain_v_per_m,
+            g.integral_gain_v_per_m_s,
+            opt(g.worst_gain_margin.value, 1.0, "", 2),
+            describe_at(&g.worst_gain_margin.at)
+        );
+        say!(
+            "  {:>10} {:>12} | worst PM {:>7} °  at {} | {}",
+            "",
+            "",
+            opt(g.worst_phase_margin.value, 1.0, "", 2),
+            describe_at(&g.worst_phase_margin.at),
+            if ok { "yes" } else { "NO" }
+        );
+    }
 }

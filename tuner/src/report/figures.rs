@@ -7,7 +7,10 @@ use nalgebra::Complex;
 
 use super::render::Block;
 use super::Run;
-use crate::analysis::regions;
+use std::collections::BTreeMap;
+
+use crate::analysis::robust::{linear_model_at, robust_margins};
+use crate::analysis::MarginModel;
 use crate::experiment::Experiment;
 use crate::plots::{self, Line};
 use crate::runfolder::{self, evaluations, history};
@@ -268,77 +271,84 @@ pub fn pareto(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Bode magnitude and phase of the loop in each region of the tuned schedule.
+/// Bode magnitude and phase of the loop in each region of the tuned schedule, under the margin
+/// model in use, at the nominal plant (solid) and at the plant of its worst gain margin
+/// (dashed).
 pub fn bode(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     let c = &run.exp.config;
     let model = c.analysis.margin_model;
     let controller = &run.best.controller;
-    let lin = crate::analysis::linear_model(c, controller);
-    let regs = regions(c, controller);
+    let robust = robust_margins(run.exp, controller, model);
+    let w_max = match model {
+        MarginModel::Continuous => 2e4,
+        MarginModel::Sampled => std::f64::consts::PI / controller.sample_time * (1.0 - 1e-9),
+    };
     let ws: Vec<f64> = (0..400)
-        .map(|i| 0.5 * (2e4f64 / 0.5).powf(i as f64 / 399.0))
+        .map(|i| 0.5 * (w_max / 0.5).powf(i as f64 / 399.0))
         .collect();
     let (mut mag, mut ph) = (vec![], vec![]);
-    for (i, r) in regs.iter().enumerate() {
-        let label = format!(
-            "K_p {:.0}, K_i {:.0}: GM {} PM {}",
-            r.gain_v_per_m,
-            r.integral_gain_v_per_m_s,
-            opt(
-                model.select(&r.continuous, &r.sampled).gain_margin_db,
-                1,
-                " dB"
-            ),
-            opt(
-                model.select(&r.continuous, &r.sampled).phase_margin_deg,
-                1,
-                "°"
-            )
-        );
-        let l: Vec<Complex<f64>> = ws
-            .iter()
-            .map(|&w| {
-                lin.loop_continuous(
-                    Complex::new(0.0, w),
-                    r.gain_v_per_m,
-                    r.integral_gain_v_per_m_s,
-                )
-            })
-            .collect();
-        mag.push(Line {
-            label: label.clone(),
-            points: ws
+    for (i, r) in robust.regions.iter().enumerate() {
+        let (kp, ki) = (r.gain_v_per_m, r.integral_gain_v_per_m_s);
+        let plants = [
+            (BTreeMap::new(), false),
+            (r.worst_gain_margin.at.clone(), true),
+        ];
+        for (at, dashed) in plants {
+            if dashed && !run.exp.plant_box().is_uncertain() {
+                continue;
+            }
+            let Some(lin) = linear_model_at(run.exp, controller, &at) else {
+                continue;
+            };
+            let m = model.margins(&lin, kp, ki);
+            let label = format!(
+                "K_p {kp:.0}, K_i {ki:.0}{}: GM {} PM {}",
+                if dashed { ", worst plant" } else { "" },
+                opt(m.gain_margin_db, 1, " dB"),
+                opt(m.phase_margin_deg, 1, "°")
+            );
+            let l: Vec<Complex<f64>> = ws
+                .iter()
+                .map(|&w| match model {
+                    MarginModel::Continuous => lin.loop_continuous(Complex::new(0.0, w), kp, ki),
+                    MarginModel::Sampled => lin.loop_sampled(w, kp, ki),
+                })
+                .collect();
+            mag.push(Line {
+                label: label.clone(),
+                points: ws
+                    .iter()
+                    .zip(&l)
+                    .map(|(w, v)| (*w, 20.0 * v.norm().log10()))
+                    .collect(),
+                color: i,
+                steps: false,
+                dashed,
+            });
+            let mut prev = 0.0;
+            let phase: Vec<(f64, f64)> = ws
                 .iter()
                 .zip(&l)
-                .map(|(w, v)| (*w, 20.0 * v.norm().log10()))
-                .collect(),
-            color: i,
-            steps: false,
-            dashed: false,
-        });
-        let mut prev = 0.0;
-        let phase: Vec<(f64, f64)> = ws
-            .iter()
-            .zip(&l)
-            .map(|(w, v)| {
-                let mut a = v.arg().to_degrees();
-                while a - prev > 180.0 {
-                    a -= 360.0;
-                }
-                while prev - a > 180.0 {
-                    a += 360.0;
-                }
-                prev = a;
-                (*w, a)
-            })
-            .collect();
-        ph.push(Line {
-            label,
-            points: phase,
-            color: i,
-            steps: false,
-            dashed: false,
-        });
+                .map(|(w, v)| {
+                    let mut a = v.arg().to_degrees();
+                    while a - prev > 180.0 {
+                        a -= 360.0;
+                    }
+                    while prev - a > 180.0 {
+                        a += 360.0;
+                    }
+                    prev = a;
+                    (*w, a)
+                })
+                .collect();
+            ph.push(Line {
+                label,
+                points: phase,
+                color: i,
+                steps: false,
+                dashed,
+            });
+        }
     }
     plots::lines(
         &run.dir.join("bode_mag.svg"),
@@ -372,7 +382,12 @@ pub fn bode(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         ],
         true,
     )?;
-    doc.push(Block::Img("bode_mag.svg".into(), "Bode magnitude of the linearised loop in each region of the tuned schedule; the gain margin is the distance below 0 dB at the −180° crossing.".into()));
+    let worst = if run.exp.plant_box().is_uncertain() {
+        " Solid: the nominal plant; dashed: the plant of the uncertain-plant box where that region's gain margin is smallest."
+    } else {
+        ""
+    };
+    doc.push(Block::Img("bode_mag.svg".into(), format!("Bode magnitude of the linearised {} loop in each region of the tuned schedule; the gain margin is the distance below 0 dB at the −180° crossing.{worst}", model.label())));
     doc.push(Block::Img(
         "bode_phase.svg".into(),
         "Bode phase; the phase margin is the distance above −180° at the 0 dB crossing.".into(),

@@ -4,7 +4,7 @@ use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
 use super::Run;
-use crate::analysis::regions;
+use crate::analysis::robust::{describe_at, robust_margins, short};
 use crate::runfolder::{self, Summary};
 
 fn f(v: f64, d: usize) -> String {
@@ -143,28 +143,12 @@ pub fn best_controller(run: &Run<'_>, doc: &mut Vec<Block>) {
     ));
 }
 
-/// (min GM dB, min PM °) over the regions of `k`, under the experiment's margin model.
-fn min_margins(run: &Run<'_>, k: &ehatune_sim::prelude::ControllerConfig) -> (f64, f64) {
-    let c = &run.exp.config;
-    let model = c.analysis.margin_model;
-    let regs = regions(c, k);
-    let gm = regs
-        .iter()
-        .filter_map(|r| model.select(&r.continuous, &r.sampled).gain_margin_db)
-        .fold(f64::INFINITY, f64::min);
-    let pm = regs
-        .iter()
-        .filter_map(|r| model.select(&r.continuous, &r.sampled).phase_margin_deg)
-        .fold(f64::INFINITY, f64::min);
-    (gm, pm)
-}
-
 /// The tuned controller against the paper's on the same scenarios.
 pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
     let c = &run.exp.config;
     let summary = |name: &str| run.best.summary_of(name).cloned().unwrap_or_default();
     let mut rows = vec![];
-    for (i, (name, k)) in run.ctrls.iter().enumerate() {
+    for (i, (name, _)) in run.ctrls.iter().enumerate() {
         let worst = run.per[i]
             .iter()
             .map(|m| {
@@ -175,22 +159,28 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
                 }
             })
             .fold(0.0, f64::max);
-        let (gm, pm) = min_margins(run, k);
         let s: Summary = summary(name);
+        let obj = |x: f64, raw: f64| {
+            if s.feasible {
+                f(x, 4)
+            } else {
+                format!("✗ {}", f(raw, 4))
+            }
+        };
         rows.push(vec![
             name.clone(),
-            f(s.objective, 4),
-            f(s.holdout_objective, 4),
+            obj(s.objective, s.raw_objective),
+            obj(s.holdout_objective, s.holdout_raw_objective),
             f(s.settling_time_s_median, 4),
             f(s.settling_time_s_p90, 4),
             format!("{:.1} %", s.limit_cycle_rate * 100.0),
             format!("{:.1}", worst * 1e6),
-            f(gm, 1),
-            f(pm, 1),
+            opt(s.min_gain_margin_db, 1, ""),
+            opt(s.min_phase_margin_deg, 1, ""),
         ]);
     }
     doc.push(Block::H(2, "Against the paper's controllers".into()));
-    doc.push(Block::P(format!("Each controller on the same {} tuning scenarios (and the objective on the held-out set). Settling is into ±{} µm and staying; unsettled scenarios count as the episode length.", c.scenarios.count, c.metrics.band_m * 1e6)));
+    doc.push(Block::P(format!("Each controller on the same {} tuning scenarios (and the objective on the held-out set). Settling is into ±{} µm and staying; unsettled scenarios count as the episode length. ✗: violates the constraints (its objective is shown without the penalty). {}", c.scenarios.count, c.metrics.band_m * 1e6, margins_what(run))));
     doc.push(Block::Table(
         [
             "controller",
@@ -209,30 +199,63 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
     ));
 }
 
-/// Margins of every region of the tuned schedule, continuous and sampled-data.
-pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
-    let regs = regions(&run.exp.config, &run.best.controller);
-    let mrows: Vec<Vec<String>> = regs
+/// What the margin columns are: the loop and the plants they are the worst over.
+pub fn margins_what(run: &Run<'_>) -> String {
+    let c = &run.exp.config;
+    let b = run.exp.plant_box();
+    let model = c.analysis.margin_model.label();
+    if !b.is_uncertain() {
+        return format!("Margins: the smallest over the schedule's regions, {model} loop, nominal plant.");
+    }
+    let sides: Vec<String> = b
+        .parameters
         .iter()
-        .map(|r| {
+        .map(|p| format!("`{}` {} to {}", p.key, short(p.low), short(p.high)))
+        .collect();
+    format!(
+        "Margins: the worst over the schedule's regions and over the uncertain plant the scenarios draw ({}), {model} loop: what the constraints check.",
+        sides.join(", ")
+    )
+}
+
+/// Margins of every region of the tuned schedule under the margin model: at the nominal
+/// plant and the worst over the uncertain plant, with where.
+pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let c = &run.exp.config;
+    let r = robust_margins(run.exp, &run.best.controller, c.analysis.margin_model);
+    let mrows: Vec<Vec<String>> = r
+        .regions
+        .iter()
+        .map(|g| {
             vec![
-                f(r.gain_v_per_m, 1),
-                f(r.integral_gain_v_per_m_s, 1),
-                opt(r.continuous.gain_margin_db, 2, ""),
-                opt(r.continuous.phase_margin_deg, 2, ""),
-                opt(r.sampled.gain_margin_db, 2, ""),
-                opt(r.sampled.phase_margin_deg, 2, ""),
+                f(g.gain_v_per_m, 1),
+                f(g.integral_gain_v_per_m_s, 1),
+                opt(g.nominal.gain_margin_db, 2, ""),
+                opt(g.nominal.phase_margin_deg, 2, ""),
+                opt(g.worst_gain_margin.value, 2, ""),
+                describe_at(&g.worst_gain_margin.at),
+                opt(g.worst_phase_margin.value, 2, ""),
+                describe_at(&g.worst_phase_margin.at),
             ]
         })
         .collect();
+    doc.push(Block::P(format!(
+        "Margins of every region of the tuned schedule, {} loop, at the nominal plant and the worst over {} plants of the uncertain-plant box per region (corners, edge points, refinements); constraints GM ≥ {} dB, PM ≥ {}°.",
+        c.analysis.margin_model.label(),
+        r.plants_evaluated,
+        c.analysis.min_gain_margin_db,
+        c.analysis.min_phase_margin_deg
+    )));
     doc.push(Block::Table(
         [
             "K_p (V/m)",
             "K_i (V/(m·s))",
-            "GM (dB)",
-            "PM (°)",
-            "GM ZOH (dB)",
-            "PM ZOH (°)",
+            "GM nominal (dB)",
+            "PM nominal (°)",
+            "worst GM (dB)",
+            "at",
+            "worst PM (°)",
+            "at",
         ]
         .map(String::from)
         .to_vec(),
