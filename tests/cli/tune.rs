@@ -240,3 +240,88 @@ fn report_is_written_and_reproduce_detects_an_edited_row() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("evaluations.csv differs at row 3"), "{err}");
 }
+
+/// The console, best.json, report.md and the firmware export state the same margins: the
+/// worst over the schedule and the uncertain plant; `analyze` at that plant gives it again.
+#[test]
+fn console_best_json_report_and_export_agree_on_the_margins() {
+    let d = tmp("margins");
+    let mut args = vec!["tune", "experiments/default.toml", "--threads", "2"];
+    let out_dir = d.to_str().expect("utf8").to_owned();
+    args.extend(["--out", &out_dir]);
+    args.extend(SMALL);
+    let out = ehatune(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let console = String::from_utf8_lossy(&out.stdout).into_owned();
+    let best: serde_json::Value = serde_json::from_str(&read(&d, "best.json")).expect("best");
+    let gm = num(&best, "/summary/min_gain_margin_db");
+    let pm = num(&best, "/summary/min_phase_margin_deg");
+    assert!(
+        gm >= 10.0 && pm >= 60.0,
+        "a feasible best meets the robust constraint: {gm} {pm}"
+    );
+    let at = &best["summary"]["min_gain_margin_at"];
+    let mass = num(at, "/plant.mass");
+    let beta = num(at, "/plant.bulk_modulus");
+    assert_eq!(
+        (mass, beta),
+        (25.0, 1.68e8),
+        "the heaviest, softest plant has the smallest gain margin"
+    );
+    // console: the tuned row's GM and PM columns
+    let row = console
+        .lines()
+        .find(|l| l.trim_start().starts_with("tuned "))
+        .expect("tuned row");
+    let cols: Vec<&str> = row.split_whitespace().collect();
+    let n = cols.len();
+    assert_eq!(cols[n - 2], format!("{gm:.1}"), "{row}");
+    assert_eq!(cols[n - 1], format!("{pm:.1}"), "{row}");
+    assert!(console.contains("worst over the schedule's regions and the uncertain plant"));
+    // report: the tuned row of the comparison table, and the margins table's worst values
+    let report = read(&d, "report.md");
+    let trow = report
+        .lines()
+        .find(|l| l.starts_with("| tuned |"))
+        .expect("report row");
+    let cells: Vec<&str> = trow.split('|').map(str::trim).collect();
+    assert_eq!(cells[cells.len() - 3], format!("{gm:.1}"), "{trow}");
+    assert_eq!(cells[cells.len() - 2], format!("{pm:.1}"), "{trow}");
+    assert!(
+        report.contains(&format!("| {gm:.2} |")),
+        "margins table has {gm:.2}"
+    );
+    // export: JSON and the C header
+    let j: serde_json::Value =
+        serde_json::from_str(&read(&d, "firmware/controller.json")).expect("export");
+    assert_eq!(num(&j, "/margins/min_gain_margin_db"), gm);
+    assert_eq!(num(&j, "/margins/min_phase_margin_deg"), pm);
+    let h = read(&d, "firmware/ehatune_controller.h");
+    assert!(
+        h.contains(&format!("#define EHATUNE_MIN_GAIN_MARGIN_DB {gm:?}")),
+        "{h}"
+    );
+    // analyze at that plant: its nominal margin there is the worst the run reported
+    let a = crate::json(&[
+        "analyze",
+        "experiments/default.toml",
+        "--controller",
+        &out_dir,
+        "--set",
+        "plant.mass=25",
+        "--set",
+        "plant.bulk_modulus=1.68e8",
+        "--json",
+    ]);
+    let worst_nominal = a["regions"]
+        .as_array()
+        .expect("regions")
+        .iter()
+        .map(|r| num(r, "/continuous/gain_margin_db"))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(worst_nominal, gm);
+}

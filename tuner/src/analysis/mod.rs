@@ -66,7 +66,8 @@ pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
 /// Whether a gain margin (dB, `None` = infinite) and a phase margin (degrees, `None` = no
 /// crossover) meet the constraints.
 pub fn meets(cfg: &AnalysisConfig, gm: Option<f64>, pm: Option<f64>) -> bool {
-    gm.is_none_or(|g| g >= cfg.min_gain_margin_db) && pm.is_some_and(|p| p >= cfg.min_phase_margin_deg)
+    gm.is_none_or(|g| g >= cfg.min_gain_margin_db)
+        && pm.is_some_and(|p| p >= cfg.min_phase_margin_deg)
 }
 
 /// The linearised EHA of an experiment's nominal plant for controller `ctrl` (its sample time
@@ -126,10 +127,7 @@ pub fn analyze(exp: &Experiment) -> Analysis {
         .is_uncertain()
         .then(|| robust::robust_margins(exp, &c.controller, c.analysis.margin_model));
     let margins_ok = match &robust {
-        Some(r) => r
-            .per_region()
-            .iter()
-            .all(|m| meets(&c.analysis, m.0, m.1)),
+        Some(r) => r.per_region().iter().all(|m| meets(&c.analysis, m.0, m.1)),
         None => regions.iter().all(|r| r.meets_constraints),
     };
     let dt = 1e-4;

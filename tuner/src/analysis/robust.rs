@@ -11,10 +11,12 @@
 //! and at three interior points (¼, ½, ¾) of every edge. Along an edge where an interior point
 //! is lower than both its neighbours (a margin that is not monotone in that parameter), a
 //! golden-section search in that bracket refines the minimum to 1 % of the edge. For the EHA
-//! the margins fall monotonically with the mass and rise with the bulk modulus and damping (the
-//! hydraulic natural frequency ω_nh = √(2β_eA²/(M·V_0)) sets the phase crossover), so the
-//! minimum is at a corner and the edge points confirm it; the tests compare the search with a
-//! dense grid over the box.
+//! the gain margin falls with the mass and the oil volume and rises with the bulk modulus and
+//! the area (the hydraulic natural frequency ω_nh = √(2β_eA²/(M·V_0)) sets the phase
+//! crossover); against the viscous coefficient it rises and then falls (a peak near twice the
+//! paper's B). Monotone or single-peaked, the minimum is at a corner; the edge points catch a
+//! dip. The tests compare the search with a dense grid over the box and a fine scan along a
+//! single-peaked edge.
 
 use std::collections::BTreeMap;
 
@@ -82,8 +84,9 @@ pub fn robust_margins(
     model: MarginModel,
 ) -> RobustMargins {
     let bx = exp.plant_box();
-    let lin =
-        |p: &PlantPoint| LinearModel::new(&p.plant, p.viscous, ctrl.sample_time, ctrl.delay_samples);
+    let lin = |p: &PlantPoint| {
+        LinearModel::new(&p.plant, p.viscous, ctrl.sample_time, ctrl.delay_samples)
+    };
     let models: Vec<LinearModel> = bx.points.iter().map(lin).collect();
     let gains = ctrl.regions();
     let np = models.len();
@@ -119,20 +122,20 @@ pub fn robust_margins(
                 };
                 let base = bx.points[e.points[0]].values.clone().unwrap_or_default();
                 // inside a box whose corners are valid plants; a probe that is not is skipped
-                let probe = |t: f64| -> Probe {
+                let probe = |t: f64| {
                     let mut vals = base.clone();
                     vals[e.axis] = bx.lerp(e.axis, t);
                     let p = PlantBox::plant_at(exp, &bx.parameters, &vals).ok()?;
                     let m = get(&model.margins(&lin(&p), kp, ki));
-                    Some((key(m, gain), m, p))
+                    Some((key(m, gain), (m, p)))
                 };
                 let (found, n) = golden(probe, (k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);
                 evaluated += n;
                 let better = refined
                     .as_ref()
                     .map_or(key(best.0, gain), |r| key(r.0, gain));
-                if let Some(found) = found.filter(|f| f.0 < better) {
-                    refined = Some((found.1, found.2));
+                if let Some((_, found)) = found.filter(|f| f.0 < better) {
+                    refined = Some(found);
                 }
             }
             let (value, at) = match &refined {
@@ -170,13 +173,16 @@ fn coordinates(bx: &PlantBox, p: &PlantPoint) -> BTreeMap<String, f64> {
         .collect()
 }
 
-type Probe = Option<(f64, Option<f64>, PlantPoint)>;
-
 /// Golden-section search for the minimum of a probe's first value on t ∈ [a, b] (edge
-/// fractions), to 1 % of the edge: the lowest probe and the number of plants built.
-fn golden(f: impl Fn(f64) -> Probe, mut a: f64, mut b: f64) -> (Probe, usize) {
+/// fractions), to 1 % of the edge: the lowest probe and the number of probes. A `None` probe
+/// (no valid plant there) counts as +∞.
+fn golden<T>(
+    f: impl Fn(f64) -> Option<(f64, T)>,
+    mut a: f64,
+    mut b: f64,
+) -> (Option<(f64, T)>, usize) {
     let r = (5f64.sqrt() - 1.0) / 2.0;
-    let score = |p: &Probe| p.as_ref().map_or(f64::INFINITY, |p| p.0);
+    let score = |p: &Option<(f64, T)>| p.as_ref().map_or(f64::INFINITY, |p| p.0);
     let mut c = b - r * (b - a);
     let mut d = a + r * (b - a);
     let mut pc = f(c);
@@ -247,10 +253,19 @@ pub fn linear_model_at(
     let p = if at.is_empty() {
         bx.points[0].clone()
     } else {
-        let values: Option<Vec<f64>> = bx.parameters.iter().map(|q| at.get(&q.key).copied()).collect();
+        let values: Option<Vec<f64>> = bx
+            .parameters
+            .iter()
+            .map(|q| at.get(&q.key).copied())
+            .collect();
         PlantBox::plant_at(exp, &bx.parameters, &values?).ok()?
     };
-    Some(LinearModel::new(&p.plant, p.viscous, ctrl.sample_time, ctrl.delay_samples))
+    Some(LinearModel::new(
+        &p.plant,
+        p.viscous,
+        ctrl.sample_time,
+        ctrl.delay_samples,
+    ))
 }
 
 /// "at mass 25 kg, bulk_modulus 1.68e8" style description of a box point.
@@ -264,12 +279,157 @@ pub fn describe_at(at: &BTreeMap<String, f64>) -> String {
         .join(", ")
 }
 
-
 /// A number short and exact enough for prose: 25, 19.75, 1.68e8, 2.5e-6.
 pub fn short(v: f64) -> String {
     if v != 0.0 && !(1e-3..1e5).contains(&v.abs()) {
         format!("{v:e}")
     } else {
         format!("{v}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn default_exp(sets: &[&str]) -> Experiment {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Experiment::load(Path::new("../experiments/default.toml"), &sets).expect("default.toml")
+    }
+
+    fn tuned(exp: &Experiment) -> ControllerConfig {
+        let mut c = exp.config.controller.clone();
+        c.kp = 2600.0;
+        c.switched_gain = 700.0;
+        c.switch_threshold = 1.4e-5;
+        c.ki = 1900.0;
+        c.integral_threshold = 3e-6;
+        c
+    }
+
+    #[test]
+    fn the_box_is_the_linear_plant_keys_of_the_scenarios() {
+        let e = default_exp(&[]);
+        let keys: Vec<&str> = e
+            .plant_box()
+            .parameters
+            .iter()
+            .map(|p| p.key.as_str())
+            .collect();
+        // friction levels, references and disturbances do not change the linear model
+        assert_eq!(keys, ["plant.bulk_modulus", "plant.mass"]);
+        let b = e.plant_box();
+        assert_eq!(
+            b.points.len(),
+            1 + 4 + 4 * 3,
+            "nominal, corners, 3 points per edge"
+        );
+        let e = default_exp(&["scenarios.vary={}"]);
+        assert!(!e.plant_box().is_uncertain());
+    }
+
+    #[test]
+    fn the_search_finds_the_minimum_of_a_dense_grid() {
+        let e = default_exp(&[]);
+        let c = tuned(&e);
+        for model in [MarginModel::Continuous, MarginModel::Sampled] {
+            let r = robust_margins(&e, &c, model);
+            for (ri, g) in r.regions.iter().enumerate() {
+                let (kp, ki) = (g.gain_v_per_m, g.integral_gain_v_per_m_s);
+                let (mut gm, mut pm) = (f64::INFINITY, f64::INFINITY);
+                let n = 13;
+                for i in 0..n {
+                    for j in 0..n {
+                        let m = 18.0 + 7.0 * i as f64 / (n - 1) as f64;
+                        let b = 1.68e8 + 0.84e8 * j as f64 / (n - 1) as f64;
+                        let mut p = e.config.plant.clone();
+                        p.mass = m;
+                        p.bulk_modulus = b;
+                        let lin = LinearModel::new(
+                            &p,
+                            e.config.friction.viscous,
+                            c.sample_time,
+                            c.delay_samples,
+                        );
+                        let x = model.margins(&lin, kp, ki);
+                        gm = gm.min(x.gain_margin_db.unwrap_or(f64::INFINITY));
+                        pm = pm.min(x.phase_margin_deg.unwrap_or(f64::NEG_INFINITY));
+                    }
+                }
+                let wg = g.worst_gain_margin.value.expect("finite GM");
+                let wp = g.worst_phase_margin.value.expect("a crossover");
+                assert!(
+                    wg <= gm + 1e-9 && wg > gm - 0.05,
+                    "{model:?} region {ri}: GM {wg} vs grid {gm}"
+                );
+                assert!(
+                    wp <= pm + 1e-9 && wp > pm - 0.05,
+                    "{model:?} region {ri}: PM {wp} vs grid {pm}"
+                );
+                // the worst nominal margin is never better than the box's worst
+                assert!(wg <= g.nominal.gain_margin_db.expect("GM"));
+            }
+            let (_, w) = r.min_gain_margin().expect("a gain margin");
+            assert_eq!(w.at.get("plant.mass"), Some(&25.0), "heaviest");
+            assert_eq!(w.at.get("plant.bulk_modulus"), Some(&1.68e8), "softest");
+        }
+    }
+
+    #[test]
+    fn without_uncertainty_the_margins_are_the_nominal_ones() {
+        let e = default_exp(&["scenarios.vary={}"]);
+        let c = tuned(&e);
+        let r = robust_margins(&e, &c, MarginModel::Continuous);
+        let lin = crate::analysis::linear_model(&e.config, &c);
+        for g in &r.regions {
+            let m = lin.margins_continuous(g.gain_v_per_m, g.integral_gain_v_per_m_s);
+            assert_eq!(g.worst_gain_margin.value, m.gain_margin_db);
+            assert_eq!(g.worst_phase_margin.value, m.phase_margin_deg);
+            assert!(g.worst_gain_margin.at.is_empty());
+        }
+        assert_eq!(r.plants_evaluated, 1);
+    }
+
+    #[test]
+    fn golden_section_finds_an_interior_minimum_to_one_percent() {
+        for t0 in [0.3, 0.37, 0.49] {
+            let (best, n) = golden(|t| Some(((t - t0) * (t - t0), t)), 0.25, 0.5);
+            let (_, t) = best.expect("a probe");
+            assert!((t - t0).abs() < 0.01, "{t} vs {t0}");
+            assert!(n < 12, "{n} probes");
+        }
+        // no valid probe: nothing found
+        let (best, _) = golden(|_| None::<(f64, ())>, 0.0, 0.5);
+        assert!(best.is_none());
+    }
+
+    #[test]
+    fn a_margin_that_is_not_monotone_along_an_edge_is_still_found() {
+        // the gain margin rises and then falls with the viscous coefficient (damping lifts the
+        // resonance, then slows the loop): along that edge the search agrees with a fine scan
+        let e = default_exp(&[
+            "scenarios.vary={ \"friction.viscous\" = { dist = \"uniform\", low = 380.0, high = 2280.0 } }",
+        ]);
+        let c = tuned(&e);
+        let r = robust_margins(&e, &c, MarginModel::Continuous);
+        assert_eq!(r.parameters.len(), 1);
+        for g in &r.regions {
+            let (kp, ki) = (g.gain_v_per_m, g.integral_gain_v_per_m_s);
+            let (mut gm, mut pm) = (f64::INFINITY, f64::INFINITY);
+            for i in 0..=200 {
+                let b = 380.0 + 1900.0 * i as f64 / 200.0;
+                let lin = LinearModel::new(&e.config.plant, b, c.sample_time, c.delay_samples);
+                let m = lin.margins_continuous(kp, ki);
+                gm = gm.min(m.gain_margin_db.expect("GM"));
+                pm = pm.min(m.phase_margin_deg.expect("PM"));
+            }
+            let (wg, wp) = (
+                g.worst_gain_margin.value.expect("GM"),
+                g.worst_phase_margin.value.expect("PM"),
+            );
+            assert!((wg - gm).abs() < 0.01, "GM {wg} vs scan {gm}");
+            assert!((wp - pm).abs() < 0.01, "PM {wp} vs scan {pm}");
+        }
     }
 }

@@ -297,7 +297,9 @@ fn margins_note(e: &Experiment, s: &Summary) -> String {
     let model = e.config.analysis.margin_model.label();
     let b = e.plant_box();
     if !b.is_uncertain() {
-        return format!("GM, PM: smallest over the schedule's regions, {model} loop, nominal plant");
+        return format!(
+            "GM, PM: smallest over the schedule's regions, {model} loop, nominal plant"
+        );
     }
     let sides: Vec<String> = b
         .parameters

@@ -154,9 +154,7 @@ impl PlantBox {
                 .map(|p| format!("scenarios.vary.\"{}\"", p.key))
                 .collect::<Vec<_>>()
                 .join(", "),
-            message: format!(
-                "the plant at the end of its range ({values:?}) is invalid: {e}"
-            ),
+            message: format!("the plant at the end of its range ({values:?}) is invalid: {e}"),
         })?;
         Ok(PlantPoint {
             values: Some(values.to_vec()),

@@ -3,6 +3,7 @@
 
 use super::fixed::Fixed;
 use super::values::ExportValues;
+use crate::analysis::robust::short;
 
 /// Fills `@NAME@` placeholders of `template` in one pass (a value is never re-scanned);
 /// unknown names stay as they are.
@@ -110,6 +111,7 @@ pub fn header(v: &ExportValues, fixed: Option<&Fixed>) -> String {
         ("KID", lit(f.ki_dac_per_count_sample)),
         ("UMD", f.u_max_dac.to_string()),
         ("FIXED", fixed_section(fixed)),
+        ("MARGINS", margins_text(v)),
     ];
     fill(include_str!("controller.h.in"), &values)
 }
@@ -126,4 +128,34 @@ pub fn source(v: &ExportValues, fixed: Option<&Fixed>) -> String {
         ),
     ];
     fill(include_str!("controller.c.in"), &values)
+}
+
+/// The header's margin lines: in the comment, and as defines a build can assert on.
+fn margins_text(v: &ExportValues) -> String {
+    let Some(m) = &v.margins else {
+        return String::new();
+    };
+    let at = |a: &std::collections::BTreeMap<String, f64>| {
+        if a.is_empty() {
+            "the nominal plant".to_owned()
+        } else {
+            a.iter()
+                .map(|(k, x)| format!("{k} = {}", short(*x)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    let num = |x: Option<f64>| x.map_or("HUGE_VAL".to_owned(), lit);
+    format!(
+        "/* Margins ({} loop), the worst over the schedule and the uncertain plant:\n * gain margin {} dB at {}; phase margin {} deg at {}\n * (required: {} dB, {} deg). */\n#define EHATUNE_MIN_GAIN_MARGIN_DB {}\n#define EHATUNE_MIN_PHASE_MARGIN_DEG {}\n",
+        m.margin_model,
+        m.min_gain_margin_db.map_or("inf".into(), |x| format!("{x:.2}")),
+        at(&m.min_gain_margin_at),
+        m.min_phase_margin_deg.map_or("none".into(), |x| format!("{x:.2}")),
+        at(&m.min_phase_margin_at),
+        m.required_gain_margin_db,
+        m.required_phase_margin_deg,
+        num(m.min_gain_margin_db),
+        num(m.min_phase_margin_deg),
+    )
 }

@@ -22,8 +22,9 @@ use ehatune_sim::prelude::ControllerConfig;
 
 pub use c::{header, source};
 pub use fixed::Fixed;
-pub use values::{ExportValues, FirmwareValues, SiValues, SCHEMA_VERSION};
+pub use values::{ExportMargins, ExportValues, FirmwareValues, SiValues, SCHEMA_VERSION};
 
+use crate::analysis::robust::robust_margins;
 use crate::error::UsageError;
 use crate::eval::evaluate_many;
 use crate::experiment::Experiment;
@@ -226,6 +227,22 @@ fn values(
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     v.candidate = index;
+    let model = c.analysis.margin_model;
+    let r = robust_margins(&data.exp, ctrl, model);
+    let gm = r.min_gain_margin();
+    let pm = r.min_phase_margin();
+    v.margins = Some(ExportMargins {
+        margin_model: serde_json::to_value(model)
+            .ok()
+            .and_then(|x| x.as_str().map(String::from))
+            .unwrap_or_default(),
+        min_gain_margin_db: gm.and_then(|w| w.1.value),
+        min_gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        min_phase_margin_deg: pm.and_then(|w| w.1.value),
+        min_phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        required_gain_margin_db: c.analysis.min_gain_margin_db,
+        required_phase_margin_deg: c.analysis.min_phase_margin_deg,
+    });
     v.checksum = v.compute_checksum();
     v
 }

@@ -78,8 +78,33 @@ pub struct ExportValues {
     pub si: SiValues,
     /// Firmware-unit values.
     pub firmware: FirmwareValues,
-    /// FNV-1a 64 of the JSON of `si` and `firmware`, hex.
+    /// The margins these gains were verified to have (absent in exports before they were
+    /// recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margins: Option<ExportMargins>,
+    /// FNV-1a 64 of the JSON of `si`, `firmware` and `margins` (when present), hex.
     pub checksum: String,
+}
+
+/// The margins of the exported controller: the worst over its schedule's regions and the
+/// experiment's uncertain plant, under its margin model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExportMargins {
+    /// `continuous` or `sampled`.
+    pub margin_model: String,
+    /// Smallest gain margin, dB (`None`: infinite).
+    pub min_gain_margin_db: Option<f64>,
+    /// The plant where it occurs (empty: the nominal plant).
+    pub min_gain_margin_at: std::collections::BTreeMap<String, f64>,
+    /// Smallest phase margin, degrees.
+    pub min_phase_margin_deg: Option<f64>,
+    /// The plant where it occurs.
+    pub min_phase_margin_at: std::collections::BTreeMap<String, f64>,
+    /// The constraint on the gain margin, dB.
+    pub required_gain_margin_db: f64,
+    /// The constraint on the phase margin, degrees.
+    pub required_phase_margin_deg: f64,
 }
 
 fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -126,6 +151,7 @@ impl ExportValues {
             candidate: 0,
             si,
             firmware,
+            margins: None,
             checksum: String::new(),
         };
         v.checksum = v.compute_checksum();
@@ -134,11 +160,14 @@ impl ExportValues {
 
     /// The checksum of the current values.
     pub fn compute_checksum(&self) -> String {
-        let text = format!(
+        let mut text = format!(
             "{}{}",
             serde_json::to_string(&self.si).unwrap_or_default(),
             serde_json::to_string(&self.firmware).unwrap_or_default()
         );
+        if let Some(m) = &self.margins {
+            text += &serde_json::to_string(m).unwrap_or_default();
+        }
         format!("{:016x}", fnv1a64(text.as_bytes()))
     }
 

@@ -205,7 +205,9 @@ pub fn margins_what(run: &Run<'_>) -> String {
     let b = run.exp.plant_box();
     let model = c.analysis.margin_model.label();
     if !b.is_uncertain() {
-        return format!("Margins: the smallest over the schedule's regions, {model} loop, nominal plant.");
+        return format!(
+            "Margins: the smallest over the schedule's regions, {model} loop, nominal plant."
+        );
     }
     let sides: Vec<String> = b
         .parameters
