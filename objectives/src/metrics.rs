@@ -26,6 +26,17 @@
 //!   (the recovery time measures it), not a self-sustained cycle. A cycle that never comes
 //!   within the band after an event is therefore not flagged as a cycle; its recovery time is
 //!   `None` instead.
+//! - **with a noisy encoder** (`encoder.noise` σ > 0, set by
+//!   [`MetricsAccumulator::with_encoder_noise`]), what firmware could compute from the reading
+//!   alone: the limit-cycle search follows the reading through a first-order low-pass filter of
+//!   time constant `cycle_filter_s` (0.2 s), and a reversal must exceed ¾ count plus six
+//!   standard deviations of the filtered noise (σ_f = σ_r·√(a/(2−a)), σ_r² = σ² + res²/12 the
+//!   reading's noise, a = T_s/τ the filter gain; 0.75 µm + 0.17 µm for σ = 0.5 µm on a 1 µm
+//!   encoder). A still load's flicker then never reverses, while a micrometre of stick-slip
+//!   hunting still does; the amplitude is the filtered reading's peak-to-peak. Settling and
+//!   recovery test the error filtered over `settle_filter_s` (10 ms) against the band: the
+//!   noise no longer pushes a load resting inside the band out of it; a load within
+//!   band − 4σ_r·√(a/(2−a)) of the target stays settled. Without noise nothing is filtered.
 
 use ehatune_sim::episode::{Observer, Sample};
 use serde::{Deserialize, Serialize};
@@ -49,6 +60,12 @@ pub struct MetricsConfig {
     /// than the oil column's rebound ringing (≈ 20 ms period), far shorter than stick-slip
     /// hunting (seconds).
     pub rebound_hold_s: f64,
+    /// With a noisy encoder (`encoder.noise` > 0): time constant of the low-pass filter on
+    /// the reading that the limit-cycle search follows, s. Default 0.2.
+    pub cycle_filter_s: f64,
+    /// With a noisy encoder: time constant of the low-pass filter on the error that settling
+    /// and recovery test against the band, s. Default 0.01.
+    pub settle_filter_s: f64,
 }
 
 impl Default for MetricsConfig {
@@ -60,6 +77,8 @@ impl Default for MetricsConfig {
             min_reversals: 3,
             cycle_min_amplitude_m: 2e-6,
             rebound_hold_s: 0.05,
+            cycle_filter_s: 0.2,
+            settle_filter_s: 0.01,
         }
     }
 }
@@ -158,6 +177,22 @@ pub struct MetricsAccumulator {
     recovering: bool,
     /// While recovering, since when the reading has been within the band.
     back_since: Option<f64>,
+    /// Noisy encoder: the filters' gains (0 = no filter) and states.
+    noise: NoiseFilters,
+}
+
+/// The low-pass filters a noisy reading goes through before the band and cycle tests, and the
+/// cycle hysteresis they allow (see the module documentation).
+#[derive(Debug, Clone, Copy, Default)]
+struct NoiseFilters {
+    /// Gain of the cycle filter per sample (0: no filter).
+    a_cycle: f64,
+    /// Gain of the settling filter per sample.
+    a_settle: f64,
+    /// Filtered reading, m.
+    x: Option<f64>,
+    /// Filtered error, m.
+    e: Option<f64>,
 }
 
 impl MetricsAccumulator {
@@ -219,7 +254,37 @@ impl MetricsAccumulator {
             armed: false,
             recovering: false,
             back_since: None,
+            noise: NoiseFilters::default(),
         }
+    }
+
+    /// For an encoder whose reading carries Gaussian noise of `std_m` (m, 0 = none): the
+    /// limit-cycle search follows the reading low-pass filtered over `cycle_filter_s`, with a
+    /// hysteresis of ¾ count plus 6 standard deviations of the filtered noise; settling and
+    /// recovery test the error filtered over `settle_filter_s` against the band.
+    pub fn with_encoder_noise(mut self, std_m: f64, resolution: f64) -> Self {
+        if !(std_m > 0.0) {
+            return self;
+        }
+        let gain = |tau: f64| (self.ts / tau.max(self.ts)).min(1.0);
+        let a = gain(self.cfg.cycle_filter_s);
+        // reading noise: the Gaussian part plus the quantisation it dithers (res²/12); an
+        // exponential filter of gain a keeps a/(2 − a) of its variance
+        let sigma = (std_m * std_m + resolution * resolution / 12.0).sqrt();
+        let sigma_f = sigma * (a / (2.0 - a)).sqrt();
+        let base = if resolution > 0.0 {
+            0.75 * resolution
+        } else {
+            0.5 * self.cfg.cycle_min_amplitude_m
+        };
+        self.quantum = base + 6.0 * sigma_f;
+        self.noise = NoiseFilters {
+            a_cycle: a,
+            a_settle: gain(self.cfg.settle_filter_s),
+            x: None,
+            e: None,
+        };
+        self
     }
 
     fn cycle_start(&self) -> f64 {
@@ -298,7 +363,17 @@ impl Observer for MetricsAccumulator {
         let t = s.t_s;
         let e = s.error_m;
         let ae = e.abs();
-        let outside = ae > self.cfg.band_m * (1.0 + 1e-9);
+        let f = &mut self.noise;
+        let (e_band, x_cycle) = if f.a_cycle > 0.0 {
+            let ef = f.e.map_or(e, |y| y + f.a_settle * (e - y));
+            let xf = f.x.map_or(s.x_meas_m, |y| y + f.a_cycle * (s.x_meas_m - y));
+            f.e = Some(ef);
+            f.x = Some(xf);
+            (ef, xf)
+        } else {
+            (e, s.x_meas_m)
+        };
+        let outside = e_band.abs() > self.cfg.band_m * (1.0 + 1e-9);
         self.last_t = t;
         self.last_e = e;
         self.n += 1;
@@ -373,7 +448,7 @@ impl Observer for MetricsAccumulator {
             self.dir = 0;
         }
         if t >= self.cycle_start() - 1e-12 {
-            let x = s.x_meas_m;
+            let x = x_cycle;
             self.win_min = self.win_min.min(x);
             self.win_max = self.win_max.max(x);
             if self.dir == 0 {
@@ -529,6 +604,104 @@ mod tests {
             "{m:?}"
         );
         assert_eq!(m.max_abs_error_tail_m, 1e-6);
+    }
+
+    /// Gaussian noise of `std` m from a SplitMix64 stream (Box-Muller).
+    fn gaussian(seed: u64, std: f64) -> impl FnMut() -> f64 {
+        let mut st = seed;
+        let mut next = move || {
+            st = st.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = st;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        move || {
+            let (u, v) = (next().max(1e-300), next());
+            std * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    /// As `feed`, with target 0 and a reading of x(t) plus Gaussian noise, quantised.
+    fn feed_noisy(duration: f64, x: impl Fn(f64) -> f64, std: f64, seed: u64) -> EpisodeMetrics {
+        let cfg = MetricsConfig::default();
+        let mut acc =
+            MetricsAccumulator::new(&cfg, TS, duration, 0.0, &[], RES).with_encoder_noise(std, RES);
+        let mut noise = gaussian(seed, std);
+        let n = (duration / TS).round() as usize + 1;
+        for k in 0..n {
+            let t = k as f64 * TS;
+            let c = ((x(t) + noise()) / RES).round();
+            acc.sample(&Sample {
+                k,
+                t_s: t,
+                x_m: x(t),
+                x_meas_m: c * RES,
+                error_m: -c * RES,
+                error_counts: -c as i64,
+                u_v: 1.0,
+                ..Sample::default()
+            });
+        }
+        acc.finish(false)
+    }
+
+    #[test]
+    fn a_motionless_load_behind_a_noisy_encoder_is_no_cycle_and_settles() {
+        for std in [1e-7, 3e-7, 5e-7] {
+            for (seed, x0) in [(1, 0.0), (2, 0.3e-6), (3, -0.4e-6), (4, 0.5e-6)] {
+                let m = feed_noisy(10.0, |_| x0, std, seed);
+                assert!(!m.limit_cycle, "σ {std}, x {x0}: {m:?}");
+                assert!(
+                    m.reversals < 3,
+                    "σ {std}, x {x0}: {} reversals",
+                    m.reversals
+                );
+                assert_eq!(m.settling_time_s, Some(0.0), "σ {std}, x {x0}: {m:?}");
+            }
+        }
+        // the same reading without the noise model flickers into a cycle (the old behaviour)
+        let cfg = MetricsConfig::default();
+        let mut acc = MetricsAccumulator::new(&cfg, TS, 10.0, 0.0, &[], RES);
+        let mut noise = gaussian(9, 5e-7);
+        for k in 0..10_001 {
+            let c = (noise() / RES).round();
+            acc.sample(&Sample {
+                k,
+                t_s: k as f64 * TS,
+                x_meas_m: c * RES,
+                error_m: -c * RES,
+                ..Sample::default()
+            });
+        }
+        assert!(
+            acc.finish(false).limit_cycle,
+            "2-count hysteresis alone is fooled"
+        );
+    }
+
+    /// Stick-slip hunting as the nonlinear-integral controllers show it: the load sticks for
+    /// half a period, then slips by about a micrometre to the other side.
+    fn hunting(t: f64, period: f64, pp: f64) -> f64 {
+        let ph = (t / period).fract();
+        let slip = 0.05;
+        let s = |p: f64| (p / slip).clamp(0.0, 1.0);
+        0.5 * pp * (1.0 - 2.0 * s(ph) + 2.0 * s(ph - 0.5))
+    }
+
+    #[test]
+    fn stick_slip_hunting_behind_a_noisy_encoder_is_a_cycle_with_its_period() {
+        for (period, pp) in [(6.95, 1.08e-6), (5.7, 1.4e-6), (0.8, 3e-6)] {
+            for std in [0.0, 3e-7, 5e-7] {
+                let m = feed_noisy(4.0 * period, |t| hunting(t, period, pp), std, 7);
+                assert!(m.limit_cycle, "period {period}, σ {std}: {m:?}");
+                let p = m.limit_cycle_period_s.expect("a period");
+                assert!(
+                    (p / period - 1.0).abs() < 0.1,
+                    "period {period}, σ {std}: {p}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -67,3 +67,48 @@ fn trace_has_one_row_per_sample_and_documented_columns() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(root().join("experiments").exists());
 }
+
+/// A noisy encoder (0.3-0.5 µm RMS on 1 µm counts) does not make the nonlinear proportional's
+/// still load cycle, and the stick-slip hunting of the nonlinear integral at K_i = 1500 is still
+/// found with the period of the load's own slips (6.4-6.8 s with noise, 5.7 s without: the
+/// noise dithers the stick phase).
+#[test]
+fn encoder_noise_neither_invents_nor_hides_a_limit_cycle() {
+    for noise in ["3e-7", "5e-7"] {
+        let n = format!("encoder.noise={noise}");
+        let v = json(&[
+            "simulate",
+            "experiments/paper/nl-p.toml",
+            "--set",
+            &n,
+            "--json",
+        ]);
+        assert_eq!(v["limit_cycle"], false, "nl-p, noise {noise}: {v}");
+        let v = json(&[
+            "simulate",
+            "experiments/paper/nl-i.toml",
+            "--set",
+            "controller.ki=1500",
+            "--set",
+            &n,
+            "--json",
+        ]);
+        assert_eq!(v["limit_cycle"], true, "nl-i 1500, noise {noise}: {v}");
+        let p = num(&v, "/limit_cycle_period_s");
+        assert!(
+            (5.0..7.5).contains(&p),
+            "nl-i 1500, noise {noise}: period {p} s"
+        );
+    }
+    for ki in ["1000", "1500"] {
+        let k = format!("controller.ki={ki}");
+        let v = json(&[
+            "simulate",
+            "experiments/paper/nl-i.toml",
+            "--set",
+            &k,
+            "--json",
+        ]);
+        assert_eq!(v["limit_cycle"], true, "nl-i {ki} without noise");
+    }
+}

@@ -35,7 +35,8 @@ pub fn simulate(exp: &Experiment, trace: bool) -> (SimulateReport, Vec<Sample>) 
         exp.step_time_s(),
         &exp.event_times(),
         c.encoder.resolution,
-    );
+    )
+    .with_encoder_noise(c.encoder.noise, c.encoder.resolution);
     let (out, samples) = if trace {
         let mut obs = (Recorder::default(), acc.clone());
         let out = run(&setup, &c.controller, &mut obs);

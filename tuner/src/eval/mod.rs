@@ -40,7 +40,8 @@ pub fn episode_metrics(
         sc.step_time_s,
         &sc.events,
         sc.setup.encoder.resolution,
-    );
+    )
+    .with_encoder_noise(sc.setup.encoder.noise, sc.setup.encoder.resolution);
     let out = run(&sc.setup, ctrl, &mut acc);
     acc.finish(out.diverged)
 }
