@@ -386,11 +386,12 @@ fn tuned_gains_load_back_into_analyze_and_simulate() {
         "--json",
     ]);
     assert_eq!(crate::num(&a, "/regions/0/gain_v_per_m"), kp);
-    let min_gm = a["regions"]
+    // the run's margin is the worst over the uncertain plant, as analyze's robust section
+    let min_gm = a["robust"]["regions"]
         .as_array()
-        .expect("regions")
+        .expect("robust regions")
         .iter()
-        .filter_map(|r| r["continuous"]["gain_margin_db"].as_f64())
+        .filter_map(|r| r["worst_gain_margin"]["value"].as_f64())
         .fold(f64::INFINITY, f64::min);
     assert_eq!(best["summary"]["min_gain_margin_db"].as_f64(), Some(min_gm));
     let from_run = crate::json(&[
