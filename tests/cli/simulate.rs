@@ -112,3 +112,60 @@ fn encoder_noise_neither_invents_nor_hides_a_limit_cycle() {
         assert_eq!(v["limit_cycle"], true, "nl-i {ki} without noise");
     }
 }
+
+/// `--per-scenario` writes one row per scenario with its draws and metrics; `--scenario I`
+/// replays row I as one episode with the same metrics.
+#[test]
+fn per_scenario_rows_replay_as_single_episodes() {
+    let d = crate::TempDir::new("per-scenario");
+    let f = d.join("per.csv");
+    let fs = f.to_str().expect("utf8");
+    let out = ehatune(&[
+        "simulate",
+        "experiments/default.toml",
+        "--scenarios",
+        "6",
+        "--per-scenario",
+        fs,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&f).expect("per-scenario file");
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let header = r.headers().expect("header").clone();
+    for col in [
+        "scenario",
+        "plant.mass",
+        "friction.static",
+        "settling_time_s",
+        "limit_cycle",
+    ] {
+        assert!(header.iter().any(|h| h == col), "{col} in {header:?}");
+    }
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("row")).collect();
+    assert_eq!(rows.len(), 6);
+    let col = |name: &str| header.iter().position(|h| h == name).expect("column");
+    for i in [0usize, 4] {
+        let v = json(&[
+            "simulate",
+            "experiments/default.toml",
+            "--scenario",
+            &i.to_string(),
+            "--json",
+        ]);
+        let want = &rows[i][col("settling_time_s")];
+        let got = v["settling_time_s"]
+            .as_f64()
+            .map(|x| x.to_string())
+            .unwrap_or_default();
+        assert_eq!(got, want, "scenario {i}");
+        assert_eq!(
+            v["iae_m_s"].to_string(),
+            rows[i][col("iae_m_s")],
+            "scenario {i}"
+        );
+    }
+}

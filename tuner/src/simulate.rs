@@ -5,10 +5,11 @@ use std::path::Path;
 
 use anyhow::Context;
 use ehatune_objectives::{EpisodeMetrics, MetricsAccumulator};
-use ehatune_sim::episode::{run, Recorder, Sample};
+use ehatune_sim::episode::{run, EpisodeSetup, Recorder, Sample};
 use serde::Serialize;
 
 use crate::experiment::Experiment;
+use crate::scenarios::Scenario;
 
 /// What `simulate` reports for the nominal episode.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -26,24 +27,46 @@ pub struct SimulateReport {
 
 /// Runs the experiment's nominal episode; with `trace` true also returns every sample.
 pub fn simulate(exp: &Experiment, trace: bool) -> (SimulateReport, Vec<Sample>) {
-    let setup = exp.nominal_setup();
+    episode(
+        exp,
+        &exp.nominal_setup(),
+        exp.step_time_s(),
+        &exp.event_times(),
+        trace,
+    )
+}
+
+/// Runs scenario `sc` of `exp` with the experiment's controller as one traced episode: the
+/// same metrics as in the scenario set, and every sample.
+pub fn simulate_scenario(exp: &Experiment, sc: &Scenario) -> (SimulateReport, Vec<Sample>) {
+    episode(exp, &sc.setup, sc.step_time_s, &sc.events, true)
+}
+
+fn episode(
+    exp: &Experiment,
+    setup: &EpisodeSetup,
+    step_time_s: f64,
+    events: &[f64],
+    trace: bool,
+) -> (SimulateReport, Vec<Sample>) {
     let c = &exp.config;
+    let enc = &setup.encoder;
     let mut acc = MetricsAccumulator::new(
         &c.metrics,
         c.controller.sample_time,
-        c.duration_s,
-        exp.step_time_s(),
-        &exp.event_times(),
-        c.encoder.resolution,
+        setup.duration_s,
+        step_time_s,
+        events,
+        enc.resolution,
     )
-    .with_encoder_noise(c.encoder.noise, c.encoder.resolution);
+    .with_encoder_noise(enc.noise, enc.resolution);
     let (out, samples) = if trace {
         let mut obs = (Recorder::default(), acc.clone());
-        let out = run(&setup, &c.controller, &mut obs);
+        let out = run(setup, &c.controller, &mut obs);
         acc = obs.1;
         (out, obs.0.samples)
     } else {
-        (run(&setup, &c.controller, &mut acc), vec![])
+        (run(setup, &c.controller, &mut acc), vec![])
     };
     let report = SimulateReport {
         experiment: exp.name.clone(),
@@ -101,6 +124,9 @@ pub struct ScenariosReport {
     pub regions: Vec<crate::analysis::Region>,
     /// Metrics over the scenarios.
     pub aggregate: ehatune_objectives::Aggregate,
+    /// Each scenario's metrics, in scenario order (in `--per-scenario` files, not the JSON).
+    #[serde(skip)]
+    pub episodes: Vec<EpisodeMetrics>,
 }
 
 /// Scores the experiment's own controller on `scenarios` (drawn with `seed`).
@@ -110,15 +136,78 @@ pub fn simulate_scenarios(
     seed: u64,
 ) -> ScenariosReport {
     let ctrl = &exp.config.controller;
-    let r = crate::eval::evaluate_many(exp, std::slice::from_ref(ctrl), scenarios)
-        .pop()
-        .expect("one controller gives one result");
+    let episodes = crate::eval::evaluate(scenarios, ctrl, &exp.config.metrics);
+    let margins = crate::eval::constraint_margins(exp, ctrl).per_region();
+    let (score, aggregate) = crate::eval::score_episodes(exp, &episodes, &margins);
     ScenariosReport {
         experiment: exp.name.clone(),
         seed,
-        objective: r.score.objective,
-        score: r.score,
+        objective: score.objective,
+        score,
         regions: crate::analysis::regions(&exp.config, ctrl),
-        aggregate: r.aggregate,
+        aggregate,
+        episodes,
     }
+}
+
+/// Writes one row per scenario: its index, every drawn value (numbers as numbers, lists and
+/// tables as inline TOML) and every metric of its episode.
+pub fn write_per_scenario(
+    path: &Path,
+    scenarios: &[Scenario],
+    episodes: &[EpisodeMetrics],
+) -> anyhow::Result<()> {
+    let cannot = || format!("cannot write {}", path.display());
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(cannot)?;
+    }
+    let mut w = csv::Writer::from_path(path).with_context(cannot)?;
+    let keys: Vec<&str> = scenarios
+        .first()
+        .map(|s| s.draws.iter().map(|d| d.0.as_str()).collect())
+        .unwrap_or_default();
+    let fields = |m: &EpisodeMetrics| -> Vec<(String, String)> {
+        let v = serde_json::to_value(m).unwrap_or_default();
+        let obj = v.as_object().cloned().unwrap_or_default();
+        obj.into_iter()
+            .map(|(k, x)| {
+                let text = match &x {
+                    serde_json::Value::Null => String::new(),
+                    serde_json::Value::Array(a) => a
+                        .iter()
+                        .map(|y| {
+                            if y.is_null() {
+                                "".into()
+                            } else {
+                                y.to_string()
+                            }
+                        })
+                        .collect::<Vec<_>>()
+                        .join(";"),
+                    other => other.to_string(),
+                };
+                (k, text)
+            })
+            .collect()
+    };
+    let metric_names: Vec<String> = episodes
+        .first()
+        .map(|m| fields(m).into_iter().map(|f| f.0).collect())
+        .unwrap_or_default();
+    let mut header = vec!["scenario".to_owned()];
+    header.extend(keys.iter().map(|k| k.to_string()));
+    header.extend(metric_names);
+    w.write_record(&header).with_context(cannot)?;
+    for (sc, m) in scenarios.iter().zip(episodes) {
+        let mut row = vec![sc.index.to_string()];
+        row.extend(sc.draws.iter().map(|(_, v)| match v {
+            toml::Value::Float(x) => x.to_string(),
+            toml::Value::Integer(i) => i.to_string(),
+            other => other.to_string(),
+        }));
+        row.extend(fields(m).into_iter().map(|f| f.1));
+        w.write_record(&row).with_context(cannot)?;
+    }
+    w.flush().with_context(cannot)?;
+    Ok(())
 }

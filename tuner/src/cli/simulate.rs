@@ -8,7 +8,10 @@ use clap::Args as ClapArgs;
 use super::args::{usage, ExperimentArgs};
 use super::output::opt;
 use crate::eval::with_threads;
-use crate::simulate::{simulate, simulate_scenarios, write_trace, ScenariosReport, SimulateReport};
+use crate::simulate::{
+    simulate, simulate_scenario, simulate_scenarios, write_per_scenario, write_trace,
+    ScenariosReport, SimulateReport,
+};
 
 /// Arguments of `simulate`.
 #[derive(Debug, ClapArgs)]
@@ -26,6 +29,13 @@ pub struct Args {
     /// Scenario seed (default: the experiment's `seed`).
     #[arg(long, value_name = "S")]
     seed: Option<u64>,
+    /// With --scenarios: write one row per scenario (its drawn values and every metric).
+    #[arg(long, value_name = "FILE.csv", requires = "scenarios")]
+    per_scenario: Option<PathBuf>,
+    /// Replay scenario I of the seed (as in --per-scenario's `scenario` column) as one
+    /// episode (with --trace like the nominal one).
+    #[arg(long, value_name = "I", conflicts_with = "scenarios")]
+    scenario: Option<usize>,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
     #[arg(long, value_name = "K")]
@@ -57,26 +67,49 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
     let seed = args.seed.unwrap_or(e.config.seed);
     let set = crate::scenarios::draw_set(&e, seed, n)?;
     let ev = with_threads(args.threads, || simulate_scenarios(&e, &set, seed))?;
+    if let Some(p) = &args.per_scenario {
+        write_per_scenario(p, &set, &ev.episodes)?;
+    }
     if args.json {
         say!("{}", serde_json::to_string_pretty(&ev)?);
     } else {
         print_evaluation(&ev);
+        if let Some(p) = &args.per_scenario {
+            say!("per scenario: {} ({} rows)", p.display(), set.len());
+        }
     }
     Ok(())
 }
 
-/// The nominal episode, with an optional trace.
+/// The nominal episode (or scenario I), with an optional trace.
 fn nominal(args: &Args) -> anyhow::Result<()> {
     let e = args.exp.load()?;
     let trace = &args.trace;
-    let (r, samples) = simulate(&e, trace.is_some());
+    let (r, samples) = match args.scenario {
+        None => simulate(&e, trace.is_some()),
+        Some(i) => {
+            let seed = args.seed.unwrap_or(e.config.seed);
+            let sc = crate::scenarios::draw(&e, seed, i)?;
+            if !args.json {
+                say!("scenario {i} of seed {seed}:");
+                for (k, v) in &sc.draws {
+                    say!("  {k} = {v}");
+                }
+            }
+            simulate_scenario(&e, &sc)
+        }
+    };
     if let Some(p) = trace {
         write_trace(p, &samples).context("writing the trace")?;
     }
     if args.json {
         say!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        print_simulation(&r);
+        let what = match args.scenario {
+            Some(i) => format!("scenario {i}"),
+            None => "nominal episode".to_owned(),
+        };
+        print_simulation(&r, &what);
         if let Some(p) = trace {
             say!("trace: {} ({} samples)", p.display(), samples.len());
         }
@@ -84,10 +117,10 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_simulation(r: &SimulateReport) {
+fn print_simulation(r: &SimulateReport, what: &str) {
     let m = &r.metrics;
     say!(
-        "nominal episode of `{}`{}",
+        "{what} of `{}`{}",
         r.experiment,
         if m.diverged { " — DIVERGED" } else { "" }
     );
