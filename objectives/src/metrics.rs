@@ -263,7 +263,7 @@ impl MetricsAccumulator {
     /// hysteresis of ¾ count plus 6 standard deviations of the filtered noise; settling and
     /// recovery test the error filtered over `settle_filter_s` against the band.
     pub fn with_encoder_noise(mut self, std_m: f64, resolution: f64) -> Self {
-        if !(std_m > 0.0) {
+        if std_m.is_nan() || std_m <= 0.0 {
             return self;
         }
         let gain = |tau: f64| (self.ts / tau.max(self.ts)).min(1.0);
