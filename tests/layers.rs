@@ -17,7 +17,7 @@ const LAYERS: &[&[&str]] = &[
     &["search"],
     &["runfolder"],
     &["run"],
-    &["paper", "export", "bench"],
+    &["paper", "export", "bench", "verify"],
     &["report"],
     &["cli"],
 ];

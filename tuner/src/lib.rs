@@ -22,7 +22,7 @@
 //! | 6 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
 //! | 7 | [`runfolder`] | the on-disk format of a run, typed |
 //! | 8 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
-//! | 9 | [`paper`], [`export`], [`bench`] | the paper report, firmware export, benchmark |
+//! | 9 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
 //! | 10 | [`report`] | a run's report |
 //! | 11 | [`cli`] | one file per command |
 //!
@@ -46,5 +46,6 @@ pub mod runfolder;
 pub mod scenarios;
 pub mod search;
 pub mod simulate;
+pub mod verify;
 
 pub use experiment::{Experiment, ExperimentConfig, InputError};

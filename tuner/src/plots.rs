@@ -449,3 +449,60 @@ pub fn points(
     root.present().map_err(|e| err(path, e))?;
     Ok(())
 }
+
+/// Grouped vertical bars: one group per category (named on the x axis), one bar per series
+/// (with its legend label), values on a linear y axis from `y0` to `y1`.
+pub fn bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    categories: &[String],
+    series: &[(String, Vec<f64>)],
+    (y0, y1): (f64, f64),
+) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (900, 460)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let n = categories.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(60)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..n - 0.5, y0..y1)
+        .map_err(|e| err(path, e))?;
+    let names = categories.to_vec();
+    chart
+        .configure_mesh()
+        .y_desc(y_label)
+        .x_labels(categories.len().max(1))
+        .x_label_formatter(&move |x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    let k = series.len().max(1) as f64;
+    let w = 0.8 / k;
+    for (j, (label, values)) in series.iter().enumerate() {
+        let col = COLORS[j % COLORS.len()];
+        let x_of = |i: usize| i as f64 - 0.4 + w * j as f64;
+        chart
+            .draw_series(values.iter().enumerate().map(|(i, v)| {
+                Rectangle::new(
+                    [(x_of(i), 0.0), (x_of(i) + 0.9 * w, v.clamp(y0, y1))],
+                    col.filled(),
+                )
+            }))
+            .map_err(|e| err(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], col.filled()));
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperRight, path)
+}

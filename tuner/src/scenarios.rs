@@ -41,6 +41,16 @@ pub struct Scenario {
 /// Draws scenario `index` of `exp` with seed `seed`: from (seed, index) alone.
 pub fn draw(exp: &Experiment, seed: u64, index: usize) -> Result<Scenario, InputError> {
     let (draws, noise_seed) = exp.config.scenarios.draw_values(seed, index);
+    with_values(exp, draws, noise_seed, index)
+}
+
+/// The scenario of `exp` with the given values of its varied keys and encoder-noise seed.
+pub fn with_values(
+    exp: &Experiment,
+    draws: Vec<(String, toml::Value)>,
+    noise_seed: u64,
+    index: usize,
+) -> Result<Scenario, InputError> {
     let e = exp.variant(&draws, index)?;
     let mut setup = e.nominal_setup();
     setup.noise_seed = noise_seed;

@@ -17,6 +17,7 @@ mod report;
 mod reproduce;
 mod search;
 mod simulate;
+mod verify;
 
 use clap::{Parser, Subcommand};
 
@@ -76,11 +77,20 @@ pub enum Command {
     /// of the hammer row over blow shapes and friction levels. The friction calibration is
     /// `ehatune tune experiments/paper/calibrate.toml`.
     Paper(paper::Args),
+    /// Sign off a tuned controller before flashing: a large Monte Carlo on fresh scenarios
+    /// with confidence intervals, worst cases searched within the scenario ranges and
+    /// replayed, Sobol sensitivity, and the [verify] requirements (pass, fail, or undecided
+    /// at this sample size). Writes RUN_DIR/verify/ and a section of the run's report; exit 0
+    /// when every requirement passes, 1 otherwise.
+    Verify(verify::Args),
 }
 
 /// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
-    if e.chain().any(|c| c.downcast_ref::<Interrupted>().is_some()) {
+    if e.chain().any(|c| {
+        c.downcast_ref::<Interrupted>().is_some()
+            || c.downcast_ref::<crate::verify::Stopped>().is_some()
+    }) {
         return 130;
     }
     if e.chain().any(|c| {
@@ -105,5 +115,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(a) => export::exec(a),
         Command::Bench(a) => bench::exec(a),
         Command::Paper(a) => paper::exec(a),
+        Command::Verify(a) => verify::exec(a),
     }
 }

@@ -6,15 +6,20 @@ use crate::run::Progress;
 use crate::search::INTERRUPTED;
 
 /// A progress bar on stderr (hidden with `--quiet` or when stderr is not a terminal).
-pub struct Bar(ProgressBar);
+pub struct Bar(ProgressBar, &'static str);
 
 impl Bar {
-    /// A bar, or a hidden one.
+    /// A bar counting candidates, or a hidden one.
     pub fn new(quiet: bool) -> Self {
+        Self::counting(quiet, "candidates")
+    }
+
+    /// A bar counting `unit`, or a hidden one.
+    pub fn counting(quiet: bool, unit: &'static str) -> Self {
         if quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-            Self(ProgressBar::hidden())
+            Self(ProgressBar::hidden(), unit)
         } else {
-            Self(ProgressBar::new(0))
+            Self(ProgressBar::new(0), unit)
         }
     }
 }
@@ -26,9 +31,10 @@ impl Progress for Bar {
         }
         self.0.set_length(total);
         self.0.set_style(
-            ProgressStyle::with_template(
-                "{msg:>12} [{bar:32}] {pos}/{len} candidates · {per_sec} · ETA {eta}",
-            )
+            ProgressStyle::with_template(&format!(
+                "{{msg:>12}} [{{bar:32}}] {{pos}}/{{len}} {} · {{per_sec}} · ETA {{eta}}",
+                self.1
+            ))
             .map(|s| s.progress_chars("=> "))
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );

@@ -118,6 +118,9 @@ pub struct ExperimentConfig {
     /// Free parameters, designs and optimizer for `sweep` and `tune`.
     #[serde(default)]
     pub search: SearchConfig,
+    /// The sign-off of `ehatune verify`: its sizes and requirements.
+    #[serde(default)]
+    pub verify: super::verify::VerifyConfig,
     /// Present for a friction calibration against the paper.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationConfig>,

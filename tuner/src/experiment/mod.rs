@@ -19,6 +19,7 @@ pub mod overrides;
 pub mod scenarios;
 pub mod search;
 pub mod uncertain;
+pub mod verify;
 
 use std::path::{Path, PathBuf};
 
@@ -118,6 +119,7 @@ impl Experiment {
             .map_err(invalid)?;
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
+        c.verify.validate().map_err(invalid)?;
         c.search.validate().map_err(invalid)?;
         if let Some(cal) = &c.calibration {
             if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {

@@ -150,6 +150,24 @@ impl Distribution {
         }
     }
 
+    /// The value at fraction `u` ∈ [0, 1] of this distribution's support: a choice's
+    /// ⌊u·n⌋-th value, else `u` of the way across [`Distribution::range`]. What the worst-case
+    /// search and the sensitivity analysis move over.
+    pub fn at(&self, u: f64) -> toml::Value {
+        let u = u.clamp(0.0, 1.0);
+        if let Distribution::Choice { values } = self {
+            let i = ((u * values.len() as f64) as usize).min(values.len() - 1);
+            return values[i].clone();
+        }
+        let (lo, hi) = self.range().unwrap_or((0.0, 0.0));
+        toml::Value::Float(lo + u * (hi - lo))
+    }
+
+    /// Whether this is a choice among listed values (a discrete key).
+    pub fn is_choice(&self) -> bool {
+        matches!(self, Distribution::Choice { .. })
+    }
+
     /// One draw of this distribution.
     pub fn draw(&self, rng: &mut ChaCha8Rng) -> toml::Value {
         let f = match self {

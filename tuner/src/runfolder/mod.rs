@@ -18,6 +18,7 @@ pub mod export_check;
 pub mod fit;
 pub mod history;
 pub mod manifest;
+pub mod verify;
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,178 @@
+//! `verify/verify.json`: the sign-off of a run's controller before it is flashed.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// The folder `ehatune verify` writes into by default, inside the run folder.
+pub const VERIFY_DIR: &str = "verify";
+/// Its summary.
+pub const VERIFY: &str = "verify.json";
+/// One row per Monte Carlo scenario.
+pub const PER_SCENARIO: &str = "per-scenario.csv";
+
+/// A rate with its Wilson interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rate {
+    /// Scenarios where it happened.
+    pub count: usize,
+    /// Scenarios.
+    pub n: usize,
+    /// count / n.
+    pub rate: f64,
+    /// Lower end of the interval.
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+}
+
+/// An estimate with its interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    /// The estimate.
+    pub value: f64,
+    /// Lower end of the interval.
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+}
+
+/// The Monte Carlo figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MonteCarlo {
+    /// Scenario seed (neither the tuning's nor the holdout's).
+    pub seed: u64,
+    /// Scenarios.
+    pub scenarios: usize,
+    /// Fraction with a limit cycle.
+    pub limit_cycle: Rate,
+    /// Fraction that never settles into the band.
+    pub unsettled: Rate,
+    /// Fraction beyond the saturation or pressure limits of `[objective]`, or diverged.
+    pub violation: Rate,
+    /// Median settling time, s (unsettled = the episode length), bootstrap interval.
+    pub settling_p50_s: Interval,
+    /// p90 of the settling time, s.
+    pub settling_p90_s: Interval,
+    /// The experiment's objective on this set.
+    pub objective: f64,
+}
+
+/// The worst scenario found for one target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorstCase {
+    /// What was maximised: `objective` (one scenario's), `settling_time_s` or
+    /// `limit_cycle_amplitude_m`.
+    pub target: String,
+    /// Its value at the worst scenario found.
+    pub value: f64,
+    /// The worst value among the Monte Carlo scenarios (where the search started).
+    pub monte_carlo_worst: f64,
+    /// The scenario's values by key (inline TOML).
+    pub values: BTreeMap<String, String>,
+    /// Episodes the search simulated.
+    pub episodes: usize,
+    /// Its trace, in the verify folder.
+    pub trace: String,
+}
+
+/// Sobol indices of one target over the varied keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    /// The target (one scenario's objective).
+    pub target: String,
+    /// Base samples N (N·(d+2) episodes).
+    pub samples: usize,
+    /// The keys, as in `[scenarios.vary]`.
+    pub keys: Vec<String>,
+    /// First-order index per key.
+    pub first_order: Vec<f64>,
+    /// Total index per key.
+    pub total: Vec<f64>,
+}
+
+/// Pass, fail, or not decided at this sample size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    /// The whole interval meets the requirement.
+    Pass,
+    /// The whole interval misses it.
+    Fail,
+    /// The interval straddles it: more scenarios would decide.
+    Undecided,
+}
+
+/// One requirement of `[verify]` checked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Requirement {
+    /// Its key in `[verify]`.
+    pub key: String,
+    /// `<=` (a rate or time at most) or `>=` (a margin at least).
+    pub relation: String,
+    /// The required value.
+    pub limit: f64,
+    /// The estimate.
+    pub estimate: f64,
+    /// Its interval (equal to the estimate for the margins, which are computed, not sampled).
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+    /// The verdict.
+    pub verdict: Verdict,
+}
+
+/// Margins of the controller over the uncertain plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VerifyMargins {
+    /// `continuous` or `sampled`.
+    pub margin_model: String,
+    /// Smallest gain margin, dB (None: infinite).
+    pub min_gain_margin_db: Option<f64>,
+    /// Where.
+    pub min_gain_margin_at: BTreeMap<String, f64>,
+    /// Smallest phase margin, degrees.
+    pub min_phase_margin_deg: Option<f64>,
+    /// Where.
+    pub min_phase_margin_at: BTreeMap<String, f64>,
+}
+
+/// `verify.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VerifyReport {
+    /// Experiment name.
+    pub experiment: String,
+    /// The run folder verified.
+    pub run: String,
+    /// Row of evaluations.csv of the controller verified.
+    pub candidate: usize,
+    /// Confidence level of the intervals.
+    pub confidence: f64,
+    /// The Monte Carlo.
+    pub monte_carlo: MonteCarlo,
+    /// Margins.
+    pub margins: VerifyMargins,
+    /// Worst cases found.
+    pub worst_cases: Vec<WorstCase>,
+    /// Sensitivity.
+    pub sensitivity: Option<Sensitivity>,
+    /// Requirements checked.
+    pub requirements: Vec<Requirement>,
+    /// Pass when every requirement passes; fail when one fails; else undecided.
+    pub verdict: Verdict,
+}
+
+/// Writes `verify.json` into `dir`.
+pub fn write(dir: &Path, r: &VerifyReport) -> anyhow::Result<()> {
+    super::write_json(&dir.join(VERIFY), r)
+}
+
+/// Reads the `verify/verify.json` of a run folder, if it has one.
+pub fn read(run_dir: &Path) -> anyhow::Result<Option<VerifyReport>> {
+    let p = run_dir.join(VERIFY_DIR).join(VERIFY);
+    if !p.exists() {
+        return Ok(None);
+    }
+    super::read_json(&p).map(Some)
+}

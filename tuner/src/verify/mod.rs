@@ -1,0 +1,492 @@
+//! `ehatune verify RUN_DIR`: the sign-off of a tuned controller before it is flashed.
+//!
+//! 1. **Monte Carlo** on fresh scenarios (a seed other than the tuning's and the holdout's):
+//!    rates of limit cycles, unsettled scenarios and constraint violations with Wilson
+//!    intervals, settling-time median and p90 with bootstrap intervals.
+//! 2. **Worst cases**: for one scenario's objective, its settling time and its limit-cycle
+//!    amplitude, a compass search ([`worst`]) over the continuous scenario keys within their
+//!    ranges, from the worst Monte Carlo scenarios; the worst is replayed as a trace.
+//! 3. **Sensitivity**: Sobol indices ([`sobol`]) of one scenario's objective over every varied
+//!    key (a choice key by its index), from Saltelli sampling.
+//! 4. **Requirements** of `[verify]` checked against their intervals: pass, fail, or undecided
+//!    at this sample size.
+//!
+//! Episodes run in parallel over rayon and are gathered in index order: the report does not
+//! depend on the thread count. Ctrl-C stops between batches ([`Stopped`], exit 130).
+
+pub mod sobol;
+pub mod stats;
+pub mod worst;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+use anyhow::Context;
+use ehatune_objectives::EpisodeMetrics;
+use ehatune_sim::prelude::ControllerConfig;
+use rayon::prelude::*;
+
+use crate::analysis::robust::robust_margins;
+use crate::eval::{constraint_margins, evaluate, score_episodes, RegionMargins};
+use crate::experiment::scenarios::Distribution;
+use crate::experiment::Experiment;
+use crate::plots::{self, Line};
+use crate::run::Progress;
+use crate::runfolder::verify::{
+    self as vfile, MonteCarlo, Requirement, Sensitivity, Verdict, VerifyMargins, VerifyReport,
+    WorstCase,
+};
+use crate::scenarios::{self, Scenario};
+use crate::search::INTERRUPTED;
+use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
+
+/// Options of `verify`.
+#[derive(Debug, Clone)]
+pub struct VerifyOptions {
+    /// Monte Carlo scenarios (default `[verify] scenarios`).
+    pub scenarios: Option<usize>,
+    /// Scenario seed (default [`verify_seed`] of the experiment's).
+    pub seed: Option<u64>,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// Ctrl-C stopped the verification between two batches.
+#[derive(Debug, thiserror::Error)]
+#[error("verify interrupted: nothing written; run it again")]
+pub struct Stopped;
+
+/// The Monte Carlo seed for an experiment seed: neither the tuning seed nor the holdout's.
+pub fn verify_seed(seed: u64) -> u64 {
+    seed ^ 0x7665_7269_6679_5eed
+}
+
+/// What every step reads.
+struct Ctx<'a> {
+    exp: &'a Experiment,
+    ctrl: &'a ControllerConfig,
+    margins: Vec<RegionMargins>,
+    progress: &'a dyn Progress,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl Ctx<'_> {
+    /// Episodes of the controller on `set`, in order; honours Ctrl-C.
+    fn run(&self, set: &[Scenario]) -> anyhow::Result<Vec<EpisodeMetrics>> {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            return Err(Stopped.into());
+        }
+        let m = evaluate(set, self.ctrl, &self.exp.config.metrics);
+        let n = self.done.fetch_add(set.len() as u64, Ordering::SeqCst) + set.len() as u64;
+        self.progress.position(n);
+        Ok(m)
+    }
+
+    /// One scenario's objective (without the margin penalty).
+    fn objective(&self, m: &EpisodeMetrics) -> f64 {
+        score_episodes(self.exp, std::slice::from_ref(m), &self.margins)
+            .0
+            .raw
+    }
+
+    fn settling(&self, m: &EpisodeMetrics) -> f64 {
+        match m.settling_time_s {
+            Some(t) if !m.diverged => t,
+            _ => self.exp.config.duration_s,
+        }
+    }
+
+    fn violated(&self, m: &EpisodeMetrics) -> bool {
+        let o = &self.exp.config.objective;
+        m.diverged
+            || m.saturation_fraction > o.max_saturation_fraction
+            || o.max_peak_dp_pa.is_some_and(|p| m.peak_dp_pa > p)
+    }
+
+    /// The figure a worst-case search maximises.
+    fn target(&self, name: &str, m: &EpisodeMetrics) -> f64 {
+        match name {
+            "objective" => self.objective(m),
+            "settling_time_s" => self.settling(m),
+            _ => m.limit_cycle_amplitude_m,
+        }
+    }
+}
+
+/// Verifies `ctrl` (row `candidate` of the run in `run_dir`) on `exp`; writes the verify
+/// folder and returns its report.
+pub fn verify(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    run_dir: &Path,
+    candidate: usize,
+    o: &VerifyOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<VerifyReport> {
+    let v = &exp.config.verify;
+    let n = o.scenarios.unwrap_or(v.scenarios);
+    let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
+    let cx = Ctx {
+        exp,
+        ctrl,
+        margins: constraint_margins(exp, ctrl).per_region(),
+        progress,
+        done: 0.into(),
+    };
+    let keys: Vec<(&String, &Distribution)> = exp.config.scenarios.vary.iter().collect();
+    let sens_n = v.sensitivity_samples;
+    progress.start((n + sens_n * (keys.len() + 2) + 9 * 100 * v.worst_case_starts) as u64);
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create {}", o.out.display()))?;
+    progress.stage("monte carlo");
+    let (set, mc) = monte_carlo(&cx, seed, n)?;
+    let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
+    progress.stage("worst case");
+    let worst_cases = ["objective", "settling_time_s", "limit_cycle_amplitude_m"]
+        .iter()
+        .map(|t| worst_case(&cx, t, &set, &mc, v.worst_case_starts, &o.out))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    progress.stage("sensitivity");
+    let sensitivity = if keys.is_empty() {
+        None
+    } else {
+        Some(sensitivity(&cx, &keys, seed, sens_n)?)
+    };
+    progress.finish();
+    write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
+    let r = robust_margins(exp, ctrl, exp.config.analysis.margin_model);
+    let gm = r.min_gain_margin();
+    let pm = r.min_phase_margin();
+    let margins = VerifyMargins {
+        margin_model: format!("{:?}", exp.config.analysis.margin_model).to_lowercase(),
+        min_gain_margin_db: gm.and_then(|w| w.1.value),
+        min_gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        min_phase_margin_deg: pm.and_then(|w| w.1.value),
+        min_phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+    };
+    let requirements = requirements(exp, &mc_summary, &margins);
+    let verdict = overall(&requirements);
+    let report = VerifyReport {
+        experiment: exp.name.clone(),
+        run: run_dir.display().to_string(),
+        candidate,
+        confidence: v.confidence,
+        monte_carlo: mc_summary,
+        margins,
+        worst_cases,
+        sensitivity,
+        requirements,
+        verdict,
+    };
+    plot_worst(&report, &o.out, exp.config.metrics.band_m)?;
+    if let Some(s) = &report.sensitivity {
+        plot_sensitivity(s, &o.out)?;
+    }
+    vfile::write(&o.out, &report)?;
+    Ok(report)
+}
+
+/// The Monte Carlo set and its episodes, in batches of 512 (Ctrl-C between them).
+fn monte_carlo(
+    cx: &Ctx<'_>,
+    seed: u64,
+    n: usize,
+) -> anyhow::Result<(Vec<Scenario>, Vec<EpisodeMetrics>)> {
+    let mut set = Vec::with_capacity(n);
+    let mut mc = Vec::with_capacity(n);
+    for start in (0..n).step_by(512) {
+        let batch: Vec<Scenario> = (start..(start + 512).min(n))
+            .into_par_iter()
+            .map(|i| scenarios::draw(cx.exp, seed, i))
+            .collect::<Result<_, _>>()?;
+        mc.extend(cx.run(&batch)?);
+        set.extend(batch);
+    }
+    Ok((set, mc))
+}
+
+fn summarise(
+    cx: &Ctx<'_>,
+    mc: &[EpisodeMetrics],
+    seed: u64,
+    conf: f64,
+    resamples: usize,
+) -> MonteCarlo {
+    let n = mc.len();
+    let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| mc.iter().filter(|m| f(m)).count();
+    let settle: Vec<f64> = mc.iter().map(|m| cx.settling(m)).collect();
+    let agg = score_episodes(cx.exp, mc, &cx.margins);
+    MonteCarlo {
+        seed,
+        scenarios: n,
+        limit_cycle: stats::wilson(count(&|m| m.limit_cycle), n, conf),
+        unsettled: stats::wilson(
+            count(&|m| m.settling_time_s.is_none() || m.diverged),
+            n,
+            conf,
+        ),
+        violation: stats::wilson(count(&|m| cx.violated(m)), n, conf),
+        settling_p50_s: stats::bootstrap_quantile(&settle, 50.0, conf, resamples, seed ^ 50),
+        settling_p90_s: stats::bootstrap_quantile(&settle, 90.0, conf, resamples, seed ^ 90),
+        objective: agg.0.raw,
+    }
+}
+
+/// Fraction of `d`'s range at value `v` (0 for a choice, which the search keeps).
+fn fraction(d: &Distribution, v: &toml::Value) -> f64 {
+    let x = v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    match (d.range(), x) {
+        (Some((lo, hi)), Some(x)) if hi > lo => ((x - lo) / (hi - lo)).clamp(0.0, 1.0),
+        _ => 0.0,
+    }
+}
+
+/// The worst scenario for `target`: compass searches from the `starts` worst Monte Carlo
+/// scenarios over the continuous keys; the worst is replayed into `worst-<target>.csv`.
+fn worst_case(
+    cx: &Ctx<'_>,
+    target: &str,
+    set: &[Scenario],
+    mc: &[EpisodeMetrics],
+    starts: usize,
+    out: &Path,
+) -> anyhow::Result<WorstCase> {
+    let vary = &cx.exp.config.scenarios.vary;
+    let mut order: Vec<(usize, f64)> = mc
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (i, cx.target(target, m)))
+        .collect();
+    order.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    let mc_worst = order.first().map_or(0.0, |x| x.1);
+    let mut best: Option<(f64, Scenario)> = None;
+    let mut episodes = 0;
+    for &(i, f0) in order.iter().take(starts.max(1)) {
+        let start = &set[i];
+        let cont: Vec<usize> = start
+            .draws
+            .iter()
+            .enumerate()
+            .filter(|(_, (k, _))| vary.get(k).is_some_and(|d| !d.is_choice()))
+            .map(|(j, _)| j)
+            .collect();
+        let at = |u: &[f64]| -> anyhow::Result<Scenario> {
+            let mut draws = start.draws.clone();
+            for (&j, &uj) in cont.iter().zip(u) {
+                let d = &vary[&draws[j].0];
+                draws[j].1 = d.at(uj);
+            }
+            Ok(scenarios::with_values(
+                cx.exp,
+                draws,
+                start.setup.noise_seed,
+                start.index,
+            )?)
+        };
+        let f = |us: &[Vec<f64>]| -> anyhow::Result<Vec<f64>> {
+            let batch = us.iter().map(|u| at(u)).collect::<anyhow::Result<Vec<_>>>()?;
+            Ok(cx.run(&batch)?.iter().map(|m| cx.target(target, m)).collect())
+        };
+        let u0: Vec<f64> = cont
+            .iter()
+            .map(|&j| fraction(&vary[&start.draws[j].0], &start.draws[j].1))
+            .collect();
+        let (u, v, n) = worst::compass_search(&f, u0, f0)?;
+        episodes += n;
+        if best.as_ref().is_none_or(|b| v > b.0) {
+            best = Some((v, at(&u)?));
+        }
+    }
+    let (value, sc) = best.context("no Monte Carlo scenario to start from")?;
+    let exp = cx.exp.clone().with_controller(cx.ctrl.clone())?;
+    let (_, samples) = simulate_scenario(&exp, &sc);
+    let trace = format!("worst-{target}.csv");
+    write_trace(&out.join(&trace), &samples)?;
+    Ok(WorstCase {
+        target: target.to_owned(),
+        value,
+        monte_carlo_worst: mc_worst,
+        values: sc
+            .draws
+            .iter()
+            .map(|(k, v)| (k.clone(), v.to_string()))
+            .collect(),
+        episodes,
+        trace,
+    })
+}
+
+/// Sobol indices of one scenario's objective over every varied key.
+fn sensitivity(
+    cx: &Ctx<'_>,
+    keys: &[(&String, &Distribution)],
+    seed: u64,
+    n: usize,
+) -> anyhow::Result<Sensitivity> {
+    let d = keys.len();
+    let pts = sobol::points(d, n, (seed & 0xffff_ffff) as u32);
+    let mut f = Vec::with_capacity(pts.len());
+    for (c, chunk) in pts.chunks(512).enumerate() {
+        let batch = chunk
+            .par_iter()
+            .enumerate()
+            .map(|(r, u)| {
+                let row = (c * 512 + r) % n;
+                let draws = keys
+                    .iter()
+                    .zip(u)
+                    .map(|((k, dist), &x)| ((*k).clone(), dist.at(x)))
+                    .collect();
+                let noise = cx.exp.config.scenarios.draw_values(seed, row).1;
+                scenarios::with_values(cx.exp, draws, noise, row)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        f.extend(cx.run(&batch)?.iter().map(|m| cx.objective(m)));
+    }
+    let (first, total) = sobol::indices(&f, d);
+    Ok(Sensitivity {
+        target: "objective".into(),
+        samples: n,
+        keys: keys.iter().map(|k| k.0.clone()).collect(),
+        first_order: first,
+        total,
+    })
+}
+
+/// `[verify]`'s requirements against the figures.
+fn requirements(exp: &Experiment, mc: &MonteCarlo, m: &VerifyMargins) -> Vec<Requirement> {
+    let v = &exp.config.verify;
+    let mut out = vec![];
+    let mut at_most = |key: &str, limit: Option<f64>, est: f64, lo: f64, hi: f64| {
+        if let Some(limit) = limit {
+            let verdict = if hi <= limit {
+                Verdict::Pass
+            } else if lo > limit {
+                Verdict::Fail
+            } else {
+                Verdict::Undecided
+            };
+            out.push(Requirement {
+                key: key.into(),
+                relation: "<=".into(),
+                limit,
+                estimate: est,
+                low: lo,
+                high: hi,
+                verdict,
+            });
+        }
+    };
+    let q = |i: &vfile::Interval| (i.value, i.low, i.high);
+    let r = |x: &vfile::Rate| (x.rate, x.low, x.high);
+    for (key, limit, (e, lo, hi)) in [
+        ("settling_p90_s", v.settling_p90_s, q(&mc.settling_p90_s)),
+        ("settling_p50_s", v.settling_p50_s, q(&mc.settling_p50_s)),
+        ("limit_cycle_rate", v.limit_cycle_rate, r(&mc.limit_cycle)),
+        ("unsettled_rate", v.unsettled_rate, r(&mc.unsettled)),
+        ("violation_rate", v.violation_rate, r(&mc.violation)),
+    ] {
+        at_most(key, limit, e, lo, hi);
+    }
+    let a = &exp.config.analysis;
+    for (key, limit, value) in [
+        (
+            "gain_margin_db",
+            v.gain_margin_db.unwrap_or(a.min_gain_margin_db),
+            m.min_gain_margin_db.unwrap_or(f64::INFINITY),
+        ),
+        (
+            "phase_margin_deg",
+            v.phase_margin_deg.unwrap_or(a.min_phase_margin_deg),
+            m.min_phase_margin_deg.unwrap_or(f64::NEG_INFINITY),
+        ),
+    ] {
+        out.push(Requirement {
+            key: key.into(),
+            relation: ">=".into(),
+            limit,
+            estimate: value,
+            low: value,
+            high: value,
+            verdict: if value >= limit {
+                Verdict::Pass
+            } else {
+                Verdict::Fail
+            },
+        });
+    }
+    out
+}
+
+/// Fail if any fails, else undecided if any is, else pass.
+fn overall(rs: &[Requirement]) -> Verdict {
+    if rs.iter().any(|r| r.verdict == Verdict::Fail) {
+        Verdict::Fail
+    } else if rs.iter().any(|r| r.verdict == Verdict::Undecided) {
+        Verdict::Undecided
+    } else {
+        Verdict::Pass
+    }
+}
+
+/// `worst.svg`: the error of each worst case's trace, µm against s.
+fn plot_worst(r: &VerifyReport, out: &Path, band_m: f64) -> anyhow::Result<()> {
+    let mut lines = vec![];
+    for (i, w) in r.worst_cases.iter().enumerate() {
+        let text = std::fs::read_to_string(out.join(&w.trace))?;
+        let points: Vec<(f64, f64)> = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let c: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
+                (c.len() > 3).then(|| (c[0], (c[1] - c[3]) * 1e6))
+            })
+            .collect();
+        lines.push(Line {
+            label: format!("worst {}", w.target),
+            points,
+            color: i,
+            steps: true,
+            dashed: false,
+        });
+    }
+    plots::lines(
+        &out.join("worst.svg"),
+        "worst cases found: position error (reading) over time",
+        "t (s)",
+        "x_ref − x_meas (µm)",
+        &lines,
+        Some((-20.0, 20.0)),
+        &vec![
+            (band_m * 1e6, format!("+{} µm band", band_m * 1e6)),
+            (-band_m * 1e6, format!("−{} µm", band_m * 1e6)),
+        ],
+        false,
+    )
+}
+
+/// `sensitivity.svg`: first-order and total Sobol indices per key.
+fn plot_sensitivity(s: &Sensitivity, out: &Path) -> anyhow::Result<()> {
+    let names: Vec<String> = s
+        .keys
+        .iter()
+        .map(|k| k.rsplit('.').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("."))
+        .collect();
+    plots::bars(
+        &out.join("sensitivity.svg"),
+        "what drives the objective: Sobol indices per scenario key",
+        "index (share of the variance)",
+        &names,
+        &[
+            ("first order S_i".into(), s.first_order.clone()),
+            ("total S_Ti".into(), s.total.clone()),
+        ],
+        (0.0, 1.0),
+    )
+}
+
+/// The worst-case values of one report by key, for printing.
+pub fn describe(values: &BTreeMap<String, String>) -> Vec<String> {
+    values.iter().map(|(k, v)| format!("{k} = {v}")).collect()
+}
