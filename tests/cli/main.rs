@@ -11,6 +11,7 @@ mod robust;
 mod scenarios;
 mod simulate;
 mod tune;
+mod verify;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -53,6 +53,13 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     if args.scenarios.is_some_and(|n| n < 16) {
         return Err(super::args::usage("--scenarios takes a whole number >= 16"));
     }
+    if !args.run.join(runfolder::MANIFEST).is_file() {
+        return Err(super::args::usage(&format!(
+            "{} is not a run folder (no {}): pass the folder `ehatune tune` wrote",
+            args.run.display(),
+            runfolder::MANIFEST
+        )));
+    }
     let data = runfolder::load(&args.run)?;
     if data.manifest.command != Mode::Tune && data.manifest.command != Mode::Sweep {
         return Err(super::args::usage(&format!(
@@ -63,7 +70,10 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     let ctrl = load_controller(&args.run, args.candidate)?;
     let candidate = args.candidate.unwrap_or(data.best.index);
     let default_out = args.out.is_none();
-    let out = args.out.clone().unwrap_or_else(|| args.run.join(VERIFY_DIR));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.run.join(VERIFY_DIR));
     let o = VerifyOptions {
         scenarios: args.scenarios,
         seed: args.seed,
@@ -117,7 +127,10 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
             pct(x.high)
         );
     }
-    for (name, x) in [("settling p50", &m.settling_p50_s), ("settling p90", &m.settling_p90_s)] {
+    for (name, x) in [
+        ("settling p50", &m.settling_p50_s),
+        ("settling p90", &m.settling_p90_s),
+    ] {
         say!(
             "  {name:<14} {:>8.3} s  [{:.3} … {:.3}] s",
             x.value,

@@ -9,6 +9,7 @@ pub mod figures;
 pub mod fit;
 pub mod render;
 pub mod sections;
+pub mod verify;
 
 use std::path::{Path, PathBuf};
 
@@ -88,6 +89,9 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     figures::bode(&run, &mut doc)?;
     sections::margins(&run, &mut doc);
     sections::firmware(&run, &mut doc);
+    if let Some(v) = runfolder::verify::read(dir)? {
+        verify::section(&v, &mut doc);
+    }
     sections::reproduce(&run, &mut doc);
     write_docs(dir, &exp.name, &doc)
 }

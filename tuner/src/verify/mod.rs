@@ -285,8 +285,15 @@ fn worst_case(
             )?)
         };
         let f = |us: &[Vec<f64>]| -> anyhow::Result<Vec<f64>> {
-            let batch = us.iter().map(|u| at(u)).collect::<anyhow::Result<Vec<_>>>()?;
-            Ok(cx.run(&batch)?.iter().map(|m| cx.target(target, m)).collect())
+            let batch = us
+                .iter()
+                .map(|u| at(u))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            Ok(cx
+                .run(&batch)?
+                .iter()
+                .map(|m| cx.target(target, m))
+                .collect())
         };
         let u0: Vec<f64> = cont
             .iter()
@@ -471,7 +478,15 @@ fn plot_sensitivity(s: &Sensitivity, out: &Path) -> anyhow::Result<()> {
     let names: Vec<String> = s
         .keys
         .iter()
-        .map(|k| k.rsplit('.').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("."))
+        .map(|k| {
+            k.rsplit('.')
+                .take(2)
+                .collect::<Vec<_>>()
+                .into_iter()
+                .rev()
+                .collect::<Vec<_>>()
+                .join(".")
+        })
         .collect();
     plots::bars(
         &out.join("sensitivity.svg"),

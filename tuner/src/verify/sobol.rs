@@ -11,7 +11,9 @@
 pub fn points(d: usize, n: usize, seed: u32) -> Vec<Vec<f64>> {
     let q = |row: usize, dim: usize| f64::from(sobol_burley::sample(row as u32, dim as u32, seed));
     let a: Vec<Vec<f64>> = (0..n).map(|r| (0..d).map(|j| q(r, j)).collect()).collect();
-    let b: Vec<Vec<f64>> = (0..n).map(|r| (0..d).map(|j| q(r, d + j)).collect()).collect();
+    let b: Vec<Vec<f64>> = (0..n)
+        .map(|r| (0..d).map(|j| q(r, d + j)).collect())
+        .collect();
     let mut out = a.clone();
     out.extend(b.iter().cloned());
     for i in 0..d {
@@ -71,8 +73,18 @@ mod tests {
         let want_s = [0.3139, 0.4424, 0.0];
         let want_st = [0.5576, 0.4424, 0.2437];
         for i in 0..3 {
-            assert!((s[i] - want_s[i]).abs() < 0.03, "S{i} = {} vs {}", s[i], want_s[i]);
-            assert!((st[i] - want_st[i]).abs() < 0.03, "ST{i} = {} vs {}", st[i], want_st[i]);
+            assert!(
+                (s[i] - want_s[i]).abs() < 0.03,
+                "S{i} = {} vs {}",
+                s[i],
+                want_s[i]
+            );
+            assert!(
+                (st[i] - want_st[i]).abs() < 0.03,
+                "ST{i} = {} vs {}",
+                st[i],
+                want_st[i]
+            );
         }
         let sum: f64 = s.iter().sum();
         assert!((sum - 0.7563).abs() < 0.05, "Σ S = {sum}");
@@ -83,7 +95,10 @@ mod tests {
         let pts = points(3, 1024, 3);
         let f: Vec<f64> = pts.iter().map(|u| u[1] * u[1]).collect();
         let (s, st) = indices(&f, 3);
-        assert!((s[1] - 1.0).abs() < 0.03 && (st[1] - 1.0).abs() < 0.03, "{s:?} {st:?}");
+        assert!(
+            (s[1] - 1.0).abs() < 0.03 && (st[1] - 1.0).abs() < 0.03,
+            "{s:?} {st:?}"
+        );
         assert!(s[0].abs() < 0.02 && st[0].abs() < 1e-12 && st[2].abs() < 1e-12);
     }
 }

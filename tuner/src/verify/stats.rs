@@ -127,16 +127,25 @@ mod tests {
         assert_eq!(r.low, 0.0);
         assert!((r.high - 0.0370).abs() < 2e-4, "{r:?}");
         let r = wilson(10, 100, 0.95);
-        assert!((r.low - 0.0552).abs() < 2e-4 && (r.high - 0.1744).abs() < 2e-4, "{r:?}");
+        assert!(
+            (r.low - 0.0552).abs() < 2e-4 && (r.high - 0.1744).abs() < 2e-4,
+            "{r:?}"
+        );
     }
 
     #[test]
     fn bootstrap_interval_covers_the_quantile_and_shrinks_with_n() {
-        let u: Vec<f64> = (0..4000).map(|i| ((i * 7919) % 4000) as f64 / 4000.0).collect();
+        let u: Vec<f64> = (0..4000)
+            .map(|i| ((i * 7919) % 4000) as f64 / 4000.0)
+            .collect();
         let a = bootstrap_quantile(&u, 90.0, 0.95, 500, 1);
         assert!((a.value - 0.9).abs() < 1e-3 && a.low <= a.value && a.value <= a.high);
         let b = bootstrap_quantile(&u[..400], 90.0, 0.95, 500, 1);
         assert!(b.high - b.low > 2.0 * (a.high - a.low), "{a:?} {b:?}");
-        assert_eq!(a, bootstrap_quantile(&u, 90.0, 0.95, 500, 1), "deterministic");
+        assert_eq!(
+            a,
+            bootstrap_quantile(&u, 90.0, 0.95, 500, 1),
+            "deterministic"
+        );
     }
 }

@@ -7,10 +7,13 @@
 //! every range. Deterministic; a local search, so it starts from the worst Monte Carlo
 //! scenarios (the global exploration), and reports how far it got beyond them.
 
-/// The best point found, its value and the number of evaluations, maximising `f` (a batch of
-/// points → their values, in order) from `x0`.
+/// A batch of points in [0, 1]^d → their values, in order.
+pub type BatchFn<'a> = dyn Fn(&[Vec<f64>]) -> anyhow::Result<Vec<f64>> + 'a;
+
+/// The best point found, its value and the number of evaluations, maximising `f` from `x0`
+/// (whose value is `f0`).
 pub fn compass_search(
-    f: &dyn Fn(&[Vec<f64>]) -> anyhow::Result<Vec<f64>>,
+    f: &BatchFn<'_>,
     x0: Vec<f64>,
     f0: f64,
 ) -> anyhow::Result<(Vec<f64>, f64, usize)> {
@@ -64,7 +67,10 @@ mod tests {
                 .collect())
         };
         let (x, _, n) = compass_search(&g, vec![0.5, 0.5], -0.13).expect("search");
-        assert!((x[0] - 0.3).abs() <= 1.0 / 64.0 && (x[1] - 0.8).abs() <= 1.0 / 64.0, "{x:?}");
+        assert!(
+            (x[0] - 0.3).abs() <= 1.0 / 64.0 && (x[1] - 0.8).abs() <= 1.0 / 64.0,
+            "{x:?}"
+        );
         assert!(n < 200, "{n}");
     }
 }
