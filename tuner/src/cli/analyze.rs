@@ -115,17 +115,17 @@ fn print_robust(r: &RobustMargins, cfg: &AnalysisConfig) {
     for g in &r.regions {
         let ok = meets(cfg, g.worst_gain_margin.value, g.worst_phase_margin.value);
         say!(
-            "  {:>10.1} {:>12.1} | worst GM {:>7} dB at {}",
+            "  {:>10.1} {:>12.1} | worst GM {:>9} at {}",
             g.gain_v_per_m,
             g.integral_gain_v_per_m_s,
-            opt(g.worst_gain_margin.value, 1.0, "", 2),
+            opt(g.worst_gain_margin.value, 1.0, "dB", 2),
             describe_at(&g.worst_gain_margin.at)
         );
         say!(
-            "  {:>10} {:>12} | worst PM {:>7} °  at {} | {}",
+            "  {:>10} {:>12} | worst PM {:>9} at {} | {}",
             "",
             "",
-            opt(g.worst_phase_margin.value, 1.0, "", 2),
+            opt(g.worst_phase_margin.value, 1.0, "°", 2),
             describe_at(&g.worst_phase_margin.at),
             if ok { "yes" } else { "NO" }
         );

@@ -140,10 +140,10 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
     }
     say!("  objective      {:.4}", m.objective);
     say!(
-        "  margins ({}): GM {} dB, PM {}°, worst over the uncertain plant",
+        "  margins ({}): GM {}, PM {}, worst over the uncertain plant",
         r.margins.margin_model,
-        opt(r.margins.min_gain_margin_db, 1.0, "", 2),
-        opt(r.margins.min_phase_margin_deg, 1.0, "", 2)
+        opt(r.margins.min_gain_margin_db, 1.0, "dB", 2),
+        opt(r.margins.min_phase_margin_deg, 1.0, "°", 2)
     );
     say!("worst cases found (compass search from the worst Monte Carlo scenarios):");
     for w in &r.worst_cases {
