@@ -338,3 +338,45 @@ fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
         same(&r, &d);
     }
 }
+
+/// While a process holds a run folder, every command that would write there is refused with
+/// exit 2 naming the folder and the holder's pid; once it lets go they work again.
+#[test]
+fn a_run_folder_in_use_is_refused_by_resume_report_export_and_verify() {
+    let d = tmp("locked");
+    let mut args = tune_args(&d, &[], &[]);
+    args.extend(crate::SMALL.iter().map(|s| s.to_string()));
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    assert!(ehatune(&a).status.success());
+    let lock = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(d.join(".lock"))
+        .expect("the run left its lock file");
+    lock.try_lock().expect("nobody holds it after the run");
+    // as if interrupted: a resume would write the folder
+    let m = d.join("manifest.json");
+    let text = std::fs::read_to_string(&m).expect("manifest");
+    std::fs::write(
+        &m,
+        text.replace("\"status\": \"complete\"", "\"status\": \"interrupted\""),
+    )
+    .expect("manifest");
+    let run = d.to_str().expect("utf8");
+    for cmd in [
+        vec!["tune", "--resume", run, "--quiet"],
+        vec!["report", run],
+        vec!["export", run, "--format", "json"],
+        vec!["verify", run, "--scenarios", "16", "--quiet"],
+    ] {
+        let o = ehatune(&cmd);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(
+            err.contains("in use") && err.contains(run),
+            "{cmd:?}: {err}"
+        );
+    }
+    lock.unlock().expect("unlock");
+    assert!(ehatune(&["report", run]).status.success());
+}

@@ -82,9 +82,11 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     install_interrupt_handler();
     let bar = Bar::counting(args.quiet, "episodes");
     let t0 = std::time::Instant::now();
+    let lock = runfolder::lock::RunLock::acquire(&args.run, "a verify")?;
     let r = with_threads(args.threads, || {
         verify(&data.exp, &ctrl, &args.run, candidate, &o, &bar)
     })??;
+    drop(lock);
     print_report(&r, t0.elapsed().as_secs_f64());
     say!("verify folder: {}", out.display());
     if default_out {

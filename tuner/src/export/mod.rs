@@ -79,6 +79,7 @@ pub struct ExportOutcome {
 /// Exports a run's best (or `candidate`) controller.
 pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     let data = folder::load(dir)?;
+    let _lock = folder::lock::RunLock::acquire(dir, "an export")?;
     if data.manifest.command == folder::Mode::Fit {
         return Err(UsageError::new(format!(
             "{} is a fit run: its result is fitted.toml (a plant, not a controller); tune on it and export that run",

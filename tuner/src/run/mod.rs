@@ -253,6 +253,7 @@ pub fn run(
     } else {
         folder::create(&exp.name, &opts.out)?
     };
+    let _lock = folder::lock::RunLock::acquire(&dir, mode.command())?;
     let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
     progress.start(planned(exp, mode, &space, design.len()).min(budget) as u64);
     let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, progress)?;

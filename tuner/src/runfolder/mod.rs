@@ -17,6 +17,7 @@ pub mod evaluations;
 pub mod export_check;
 pub mod fit;
 pub mod history;
+pub mod lock;
 pub mod manifest;
 pub mod verify;
 
