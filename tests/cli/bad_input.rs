@@ -232,3 +232,134 @@ fn search_bounds_are_checked_and_nothing_is_written() {
         .unwrap_or(0);
     assert_eq!(before, after, "no results folder for an invalid experiment");
 }
+
+/// Sizes and rates that would fake a result or exhaust the machine are refused at once,
+/// before anything is allocated or written.
+#[test]
+fn degenerate_sample_times_and_huge_sizes_are_refused_at_once() {
+    let t0 = std::time::Instant::now();
+    for ts in ["1e-19", "1e-12", "0.5"] {
+        let set = format!("controller.sample_time={ts}");
+        fails_with(
+            &[
+                "simulate",
+                "experiments/paper/p585.toml",
+                "--set",
+                &set,
+                "--json",
+            ],
+            &["controller.sample_time", "must be in [0.00001, 0.1] s"],
+        );
+        let d = crate::TempDir::new(&format!("bad-ts-{ts}"));
+        fails_with(
+            &[
+                "sweep",
+                "experiments/sweep.toml",
+                "--set",
+                &set,
+                "--out",
+                d.to_str().expect("utf8"),
+            ],
+            &["controller.sample_time"],
+        );
+        assert!(!d.exists(), "no run folder for an invalid experiment");
+    }
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "duration_s=3600",
+            "--set",
+            "controller.sample_time=1e-5",
+        ],
+        &["duration_s", "samples"],
+    );
+    let d = crate::TempDir::new("bad-huge");
+    fails_with(
+        &[
+            "tune",
+            "experiments/default.toml",
+            "--set",
+            "search.candidates=1000000000000",
+            "--out",
+            d.to_str().expect("utf8"),
+        ],
+        &["search.candidates", "1000000000000", "at most"],
+    );
+    fails_with(
+        &[
+            "tune",
+            "experiments/default.toml",
+            "--set",
+            "search.candidates=9000000",
+            "--set",
+            "scenarios.count=100000",
+            "--out",
+            d.to_str().expect("utf8"),
+        ],
+        &["search.candidates", "controller samples"],
+    );
+    fails_with(
+        &["bench", "--candidates", "1000000000000"],
+        &["--candidates", "at most"],
+    );
+    fails_with(
+        &[
+            "simulate",
+            "experiments/default.toml",
+            "--scenarios",
+            "1000000000000",
+        ],
+        &["--scenarios"],
+    );
+    fails_with(
+        &[
+            "simulate",
+            "experiments/default.toml",
+            "--scenarios",
+            "4",
+            "--threads",
+            "100000",
+        ],
+        &["--threads 100000", "at most 256"],
+    );
+    assert!(
+        t0.elapsed().as_secs() < 30,
+        "refused at once, not after allocating"
+    );
+}
+
+/// `RAYON_NUM_THREADS` beyond the cap is capped with a warning, not a stack overflow.
+#[test]
+fn a_huge_rayon_num_threads_is_capped() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .current_dir(crate::root())
+        .env("RAYON_NUM_THREADS", "100000")
+        .args(["simulate", "experiments/default.toml", "--scenarios", "4"])
+        .output()
+        .expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("capped at 256"));
+}
+
+/// No output may overwrite an input of the same command.
+#[test]
+fn an_output_over_an_input_is_refused() {
+    let (_d, exp) = write(
+        "x.toml",
+        &std::fs::read_to_string(crate::root().join("experiments/paper/p585.toml")).expect("p585"),
+    );
+    let before = std::fs::read_to_string(&exp).expect("x.toml");
+    let e = exp.to_str().expect("utf8");
+    fails_with(&["simulate", e, "--trace", e], &["--trace", "is an input"]);
+    fails_with(
+        &["simulate", e, "--scenarios", "2", "--per-scenario", e],
+        &["--per-scenario", "is an input"],
+    );
+    assert_eq!(std::fs::read_to_string(&exp).expect("x.toml"), before);
+}

@@ -379,4 +379,24 @@ fn a_run_folder_in_use_is_refused_by_resume_report_export_and_verify() {
     }
     lock.unlock().expect("unlock");
     assert!(ehatune(&["report", run]).status.success());
+    // an export may not land on a file of the run
+    for f in ["evaluations.csv", "manifest.json", "best.json"] {
+        let target = d.join(f);
+        let before = std::fs::read(&target).expect("run file");
+        let o = ehatune(&[
+            "export",
+            run,
+            "--format",
+            "json",
+            "--out",
+            target.to_str().expect("utf8"),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{f}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("would overwrite"));
+        assert_eq!(
+            std::fs::read(&target).expect("run file"),
+            before,
+            "{f} untouched"
+        );
+    }
 }

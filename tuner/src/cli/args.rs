@@ -66,5 +66,77 @@ pub fn check_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if threads == Some(0) {
         return Err(usage("--threads takes a whole number >= 1"));
     }
+    if let Some(n) = threads.filter(|&n| n > MAX_THREADS) {
+        return Err(usage(&format!(
+            "--threads {n}: at most {MAX_THREADS} (this machine has {} cores; results do not depend on the count)",
+            std::thread::available_parallelism().map_or(1, |c| c.get())
+        )));
+    }
+    Ok(())
+}
+
+/// Most worker threads: more only cost memory (a stack each).
+pub const MAX_THREADS: usize = 256;
+
+/// Caps `RAYON_NUM_THREADS` at [`MAX_THREADS`] (with a warning) before any pool is built.
+pub fn cap_rayon_threads() {
+    let v = std::env::var("RAYON_NUM_THREADS").ok();
+    if let Some(n) = v.and_then(|v| v.trim().parse::<usize>().ok()) {
+        if n > MAX_THREADS {
+            eprintln!("warning: RAYON_NUM_THREADS={n} capped at {MAX_THREADS}");
+            std::env::set_var("RAYON_NUM_THREADS", MAX_THREADS.to_string());
+        }
+    }
+}
+
+/// `path` made absolute without requiring it to exist (its folder is resolved when it does).
+fn resolved(path: &std::path::Path) -> PathBuf {
+    if let Ok(p) = path.canonicalize() {
+        return p;
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    let base = parent
+        .map(|p| p.canonicalize().unwrap_or_else(|_| p.to_owned()))
+        .unwrap_or_else(|| std::env::current_dir().unwrap_or_default());
+    base.join(path.file_name().unwrap_or_default())
+}
+
+/// Refuses an output path `out` (named by `flag`) that is one of `inputs`, or a file that a
+/// run folder in `runs` keeps (its manifest, evaluations, best.json, ...): writing it would
+/// destroy what the command reads.
+pub fn refuse_overwrite(
+    flag: &str,
+    out: &std::path::Path,
+    inputs: &[&std::path::Path],
+    runs: &[&std::path::Path],
+) -> anyhow::Result<()> {
+    let o = resolved(out);
+    if let Some(i) = inputs.iter().find(|i| resolved(i) == o) {
+        return Err(usage(&format!(
+            "{flag} {} is an input of this command ({}); choose another file",
+            out.display(),
+            i.display()
+        )));
+    }
+    for run in runs {
+        let r = resolved(run);
+        let kept = [
+            crate::runfolder::MANIFEST,
+            crate::runfolder::BEST,
+            crate::runfolder::EVALUATIONS,
+            crate::runfolder::HISTORY,
+            crate::runfolder::EXPORT_CHECK,
+            crate::runfolder::FIT,
+            crate::runfolder::FITTED,
+            crate::runfolder::lock::LOCK,
+        ];
+        if o == r || kept.iter().any(|k| r.join(k) == o) {
+            return Err(usage(&format!(
+                "{flag} {} would overwrite a file of the run folder {}; choose another path",
+                out.display(),
+                run.display()
+            )));
+        }
+    }
     Ok(())
 }

@@ -45,6 +45,14 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     {
         return Err(usage("--candidates, --scenarios and --threads take whole numbers >= 1, --duration a time in (0, 600] s"));
     }
+    super::args::check_threads(threads)?;
+    let work = candidates as f64 * scenarios as f64 * duration / 1e-3;
+    if work > crate::experiment::MAX_DESIGN_SAMPLES {
+        return Err(usage(&format!(
+            "--candidates {candidates} × --scenarios {scenarios} × {duration} s is {work:.2e} controller samples; at most {:e}",
+            crate::experiment::MAX_DESIGN_SAMPLES
+        )));
+    }
     let r = with_threads(threads, || {
         crate::bench::bench(candidates, scenarios, duration, !no_accuracy)
     })??;

@@ -54,6 +54,9 @@ pub struct Args {
 
 /// Runs `export`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
+    if let Some(out) = &args.out {
+        super::args::refuse_overwrite("--out", out, &[], &[&args.run_dir])?;
+    }
     let o = ExportOptions {
         format: args.format.into(),
         out: args.out,

@@ -104,6 +104,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    args::cap_rayon_threads();
     match cli.command {
         Command::Analyze(a) => analyze::exec(a),
         Command::Simulate(a) => simulate::exec(a),

@@ -47,6 +47,18 @@ pub struct Args {
 
 /// Runs `simulate`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
+    let inputs: Vec<&std::path::Path> = std::iter::once(args.exp.experiment.as_path())
+        .chain(args.exp.controller.as_deref())
+        .collect();
+    let runs: Vec<&std::path::Path> = args.exp.controller.as_deref().into_iter().collect();
+    for (flag, out) in [
+        ("--trace", &args.trace),
+        ("--per-scenario", &args.per_scenario),
+    ] {
+        if let Some(out) = out {
+            super::args::refuse_overwrite(flag, out, &inputs, &runs)?;
+        }
+    }
     match args.scenarios {
         Some(n) => scenarios(&args, n),
         None => nominal(&args),
@@ -60,9 +72,13 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
             "--trace records the nominal episode; drop --scenarios to use it",
         ));
     }
-    if n == 0 || args.threads == Some(0) {
-        return Err(usage("--scenarios and --threads take a whole number >= 1"));
+    if n == 0 || n > crate::experiment::MAX_SCENARIOS {
+        return Err(usage(&format!(
+            "--scenarios takes a whole number in [1, {}]",
+            crate::experiment::MAX_SCENARIOS
+        )));
     }
+    super::args::check_threads(args.threads)?;
     let e = args.exp.load()?;
     let seed = args.seed.unwrap_or(e.config.seed);
     let set = crate::scenarios::draw_set(&e, seed, n)?;
