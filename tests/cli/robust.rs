@@ -400,3 +400,42 @@ fn a_run_folder_in_use_is_refused_by_resume_report_export_and_verify() {
         );
     }
 }
+
+/// A run folder whose best.json or manifest was edited by hand is refused, naming the file.
+#[test]
+fn an_edited_best_json_or_manifest_is_refused() {
+    let d = tmp("edited");
+    let mut args = tune_args(&d, &[], &[]);
+    args.extend(crate::SMALL.iter().map(|s| s.to_string()));
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    assert!(ehatune(&a).status.success());
+    let run = d.to_str().expect("utf8");
+    let best = d.join("best.json");
+    let text = std::fs::read_to_string(&best).expect("best");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let kp = v["parameters"]["kp"].as_f64().expect("kp");
+    let edited = text.replacen(
+        &format!("\"kp\": {kp}"),
+        &format!("\"kp\": {}", kp * 2.0),
+        1,
+    );
+    assert_ne!(edited, text);
+    std::fs::write(&best, &edited).expect("edit");
+    for cmd in [vec!["export", run, "--format", "json"], vec!["report", run]] {
+        let o = ehatune(&cmd);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(
+            err.contains("best.json") && err.contains("does not match row"),
+            "{err}"
+        );
+    }
+    std::fs::write(&best, &text).expect("restore");
+    let m = d.join("manifest.json");
+    let mt = std::fs::read_to_string(&m).expect("manifest");
+    std::fs::write(&m, mt.replacen("duration_s = 5.0", "duration_s = 4.0", 1)).expect("edit");
+    let o = ehatune(&["report", run]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("experiment_sha256"), "{err}");
+}

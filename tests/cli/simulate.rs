@@ -169,3 +169,23 @@ fn per_scenario_rows_replay_as_single_episodes() {
         );
     }
 }
+
+/// A diverged episode is said so and exits 1 (its tail figures are not a steady state).
+#[test]
+fn a_diverged_episode_exits_1() {
+    let out = ehatune(&[
+        "simulate",
+        "experiments/paper/p585.toml",
+        "--set",
+        "controller.kp=0",
+        "--set",
+        "friction.model=none",
+        "--set",
+        "duration_s=10",
+        "--set",
+        "disturbance.force.steps=[{ time_s = 0.0, size = 50000.0 }]",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("DIVERGED"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("diverged"));
+}

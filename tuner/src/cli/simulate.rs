@@ -130,6 +130,11 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
             say!("trace: {} ({} samples)", p.display(), samples.len());
         }
     }
+    if r.metrics.diverged {
+        anyhow::bail!(
+            "the episode diverged (the load left the travel or a state blew up): its metrics describe the run up to there"
+        );
+    }
     Ok(())
 }
 
@@ -155,11 +160,15 @@ fn print_simulation(r: &SimulateReport, what: &str) {
         "  final position (true)    {:.6} mm",
         r.final_position_m * 1e3
     );
-    say!(
-        "  tail |e| mean / max      {:.3} / {:.3} µm",
-        m.mean_abs_error_tail_m * 1e6,
-        m.max_abs_error_tail_m * 1e6
-    );
+    if m.diverged {
+        say!("  tail |e| mean / max      — (stopped before the tail)");
+    } else {
+        say!(
+            "  tail |e| mean / max      {:.3} / {:.3} µm",
+            m.mean_abs_error_tail_m * 1e6,
+            m.max_abs_error_tail_m * 1e6
+        );
+    }
     say!(
         "  limit cycle              {}",
         if m.limit_cycle {

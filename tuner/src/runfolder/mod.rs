@@ -83,6 +83,17 @@ fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
 /// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
 pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
     let manifest: Manifest = read_json(&dir.join(MANIFEST))?;
+    let sha: String = Sha256::digest(manifest.experiment_toml.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    if sha != manifest.experiment_sha256 {
+        return Err(UsageError::new(format!(
+            "{}: its experiment_toml does not match its experiment_sha256 (edited by hand?); the run cannot be trusted",
+            dir.join(MANIFEST).display()
+        ))
+        .into());
+    }
     let exp = Experiment::from_str(
         &manifest.experiment_toml,
         Path::new(&manifest.experiment_file),
@@ -94,7 +105,8 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
 /// Reads a run folder back: the experiment from the manifest, and best.json.
 pub fn load(dir: &Path) -> anyhow::Result<RunData> {
     let (exp, manifest) = load_manifest(dir)?;
-    let best = read_json(&dir.join(BEST))?;
+    let best: Best = read_json(&dir.join(BEST))?;
+    check_best(dir, &best)?;
     Ok(RunData {
         exp,
         manifest,
@@ -239,4 +251,34 @@ pub fn evaluation_rows(dir: &Path) -> usize {
     std::fs::read_to_string(dir.join(EVALUATIONS))
         .map(|t| t.lines().count().saturating_sub(1))
         .unwrap_or(0)
+}
+
+/// best.json must be the row of evaluations.csv it names: its parameters and objective.
+fn check_best(dir: &Path, best: &Best) -> anyhow::Result<()> {
+    let names: Vec<String> = best.parameters.keys().cloned().collect();
+    let path = dir.join(EVALUATIONS);
+    let values = evaluations::candidate_values(&path, best.index, &names)?;
+    let mut objective = None;
+    let mut row = 0usize;
+    evaluations::for_each_row(&path, &["objective"], |c| {
+        if row == best.index {
+            objective = c[0].and_then(|x| x.parse::<f64>().ok());
+        }
+        row += 1;
+    })?;
+    let same = names
+        .iter()
+        .zip(&values)
+        .all(|(n, v)| best.parameters.get(n) == Some(v))
+        && objective == Some(best.objective);
+    if !same {
+        return Err(UsageError::new(format!(
+            "{}: it does not match row {} of {} (edited by hand?); the run cannot be trusted",
+            dir.join(BEST).display(),
+            best.index,
+            path.display()
+        ))
+        .into());
+    }
+    Ok(())
 }
