@@ -30,10 +30,20 @@ impl SimError {
     ) -> Self {
         SimError::Invalid {
             key: key.into(),
-            value: value.to_string(),
+            value: cut(value.to_string()),
             allowed: allowed.into(),
         }
     }
+}
+
+/// A value as errors quote it: at most 80 characters (a 309-digit number or a 200 KB line is
+/// cut, with the length it had).
+pub fn cut(text: String) -> String {
+    if text.chars().count() <= 80 {
+        return text;
+    }
+    let head: String = text.chars().take(60).collect();
+    format!("{head}… ({} characters)", text.chars().count())
 }
 
 /// Checks that `value` is finite and strictly positive.
@@ -64,5 +74,19 @@ pub(crate) fn finite(key: &str, value: f64) -> Result<(), SimError> {
         Ok(())
     } else {
         Err(SimError::invalid(key, value, "must be a finite number"))
+    }
+}
+
+#[cfg(test)]
+mod cut_tests {
+    #[test]
+    fn long_values_are_cut_short_ones_kept() {
+        assert_eq!(super::cut("1e-19".into()), "1e-19");
+        let long = "9".repeat(309);
+        let c = super::cut(long);
+        assert!(
+            c.chars().count() < 90 && c.ends_with("(309 characters)"),
+            "{c}"
+        );
     }
 }

@@ -363,3 +363,38 @@ fn an_output_over_an_input_is_refused() {
     );
     assert_eq!(std::fs::read_to_string(&exp).expect("x.toml"), before);
 }
+
+/// Out-of-range numbers are named as such and long values are cut; a folder that is not a run
+/// is a usage error; a zero budget is refused before a run folder exists.
+#[test]
+fn long_values_missing_runs_and_a_zero_budget_are_usage_errors() {
+    let n = format!("plant.mass={}", "9".repeat(309));
+    let out = ehatune(&["simulate", "experiments/paper/p585.toml", "--set", &n]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        err.contains("out of range") && err.contains("(309 characters)"),
+        "{err}"
+    );
+    assert!(err.len() < 400, "the value is cut: {} bytes", err.len());
+    let empty = crate::TempDir::new("bad-empty-run");
+    std::fs::create_dir_all(&*empty).expect("dir");
+    for dir in ["no/such/run", empty.to_str().expect("utf8")] {
+        for cmd in ["report", "export", "reproduce", "verify"] {
+            fails_with(&[cmd, dir], &["is not a run folder"]);
+        }
+    }
+    let d = crate::TempDir::new("bad-budget");
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "search.max_evaluations=0",
+            "--out",
+            d.to_str().expect("utf8"),
+        ],
+        &["search.max_evaluations"],
+    );
+    assert!(!d.exists(), "no run folder");
+}

@@ -15,9 +15,27 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, Stri
     let raw = raw.trim();
     let value = match format!("v = {raw}").parse::<toml::Table>() {
         Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
+        Err(_) if looks_numeric(raw) => {
+            return Err((
+                key.to_owned(),
+                format!(
+                    "{} is a number out of range (integers to ±9.2e18, floats to ±1.8e308)",
+                    ehatune_sim::error::cut(raw.to_owned())
+                ),
+            ))
+        }
         Err(_) => toml::Value::String(raw.to_owned()),
     };
     apply_value(table, key, value)
+}
+
+/// Digits with an optional sign, point and exponent: what TOML would read as a number.
+fn looks_numeric(raw: &str) -> bool {
+    let t = raw.trim_start_matches(['+', '-']);
+    !t.is_empty()
+        && t.starts_with(|c: char| c.is_ascii_digit())
+        && t.chars()
+            .all(|c| c.is_ascii_digit() || matches!(c, '.' | 'e' | 'E' | '+' | '-' | '_'))
 }
 
 /// Sets the value at a dotted key (`a.b[2].c`), creating tables on the way.

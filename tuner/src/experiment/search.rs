@@ -175,6 +175,13 @@ impl SearchConfig {
                 ));
             }
         }
+        if self.max_evaluations == Some(0) {
+            return Err(SimError::invalid(
+                "search.max_evaluations",
+                0,
+                "must be >= 1 (leave it out for no budget)",
+            ));
+        }
         if self.candidates == 0 {
             return Err(SimError::invalid("search.candidates", 0, "must be >= 1"));
         }

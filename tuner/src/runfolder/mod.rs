@@ -82,6 +82,13 @@ fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
 
 /// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
 pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
+    if !dir.join(MANIFEST).is_file() {
+        return Err(UsageError::new(format!(
+            "{} is not a run folder (no {MANIFEST}): pass a folder that sweep, tune or fit wrote",
+            dir.display()
+        ))
+        .into());
+    }
     let manifest: Manifest = read_json(&dir.join(MANIFEST))?;
     let sha: String = Sha256::digest(manifest.experiment_toml.as_bytes())
         .iter()
