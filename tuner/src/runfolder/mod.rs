@@ -273,11 +273,13 @@ fn check_best(dir: &Path, best: &Best) -> anyhow::Result<()> {
         }
         row += 1;
     })?;
+    // equal to 1e-12 relative: a sweep's best.json and its row can differ in the last bit
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
     let same = names
         .iter()
         .zip(&values)
-        .all(|(n, v)| best.parameters.get(n) == Some(v))
-        && objective == Some(best.objective);
+        .all(|(n, v)| best.parameters.get(n).is_some_and(|b| close(*b, *v)))
+        && objective.is_some_and(|o| close(o, best.objective));
     if !same {
         return Err(UsageError::new(format!(
             "{}: it does not match row {} of {} (edited by hand?); the run cannot be trusted",
