@@ -279,6 +279,15 @@ pub fn describe_at(at: &BTreeMap<String, f64>) -> String {
         .join(", ")
 }
 
+/// The sides of the uncertain-plant box in prose: "plant.mass 18…25, plant.bulk_modulus …".
+pub fn describe_sides(sides: &[UncertainParameter]) -> String {
+    sides
+        .iter()
+        .map(|p| format!("{} {}…{}", p.key, short(p.low), short(p.high)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// A number short and exact enough for prose: 25, 19.75, 1.68e8, 2.5e-6.
 pub fn short(v: f64) -> String {
     if v != 0.0 && !(1e-3..1e5).contains(&v.abs()) {

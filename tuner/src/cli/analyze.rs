@@ -4,7 +4,7 @@ use clap::Args as ClapArgs;
 
 use super::args::ExperimentArgs;
 use super::output::opt;
-use crate::analysis::robust::{describe_at, short, RobustMargins};
+use crate::analysis::robust::{describe_at, describe_sides, RobustMargins};
 use crate::analysis::{analyze, meets, Analysis, AnalysisConfig};
 
 /// Arguments of `analyze`.
@@ -100,15 +100,10 @@ fn print_analysis(a: &Analysis) {
 }
 
 fn print_robust(r: &RobustMargins, cfg: &AnalysisConfig) {
-    let sides: Vec<String> = r
-        .parameters
-        .iter()
-        .map(|p| format!("{} {}…{}", p.key, short(p.low), short(p.high)))
-        .collect();
     say!();
     say!(
         "  over the uncertain plant ({}), {} loop, {} plants per region:",
-        sides.join(", "),
+        describe_sides(&r.parameters),
         r.margin_model.label(),
         r.plants_evaluated
     );

@@ -9,7 +9,7 @@ use super::args::{check_threads, usage, RunArgs};
 use super::export::print_export;
 use super::output::opt;
 use super::progress::{install_interrupt_handler, Bar};
-use crate::analysis::robust::{describe_at, short};
+use crate::analysis::robust::{describe_at, describe_sides};
 use crate::eval::with_threads;
 use crate::experiment::{Experiment, InputError};
 use crate::export::{ExportOptions, Format};
@@ -301,14 +301,9 @@ fn margins_note(e: &Experiment, s: &Summary) -> String {
             "GM, PM: smallest over the schedule's regions, {model} loop, nominal plant"
         );
     }
-    let sides: Vec<String> = b
-        .parameters
-        .iter()
-        .map(|p| format!("{} {}…{}", p.key, short(p.low), short(p.high)))
-        .collect();
     format!(
         "GM, PM: worst over the schedule's regions and the uncertain plant ({}), {model} loop\n  tuned: worst GM at {}; worst PM at {}",
-        sides.join(", "),
+        describe_sides(&b.parameters),
         describe_at(&s.min_gain_margin_at),
         describe_at(&s.min_phase_margin_at)
     )

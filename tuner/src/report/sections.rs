@@ -4,7 +4,7 @@ use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
 use super::Run;
-use crate::analysis::robust::{describe_at, robust_margins, short};
+use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
 use crate::runfolder::{self, Summary};
 
 fn f(v: f64, d: usize) -> String {
@@ -209,14 +209,9 @@ pub fn margins_what(run: &Run<'_>) -> String {
             "Margins: the smallest over the schedule's regions, {model} loop, nominal plant."
         );
     }
-    let sides: Vec<String> = b
-        .parameters
-        .iter()
-        .map(|p| format!("`{}` {} to {}", p.key, short(p.low), short(p.high)))
-        .collect();
     format!(
         "Margins: the worst over the schedule's regions and over the uncertain plant the scenarios draw ({}), {model} loop: what the constraints check.",
-        sides.join(", ")
+        describe_sides(&b.parameters)
     )
 }
 
