@@ -398,3 +398,38 @@ fn long_values_missing_runs_and_a_zero_budget_are_usage_errors() {
     );
     assert!(!d.exists(), "no run folder");
 }
+
+/// `sweep OTHER.toml --resume RUN` names the mismatch instead of ignoring OTHER.toml.
+#[test]
+fn resume_with_another_experiment_is_refused() {
+    let d = crate::TempDir::new("bad-resume-other");
+    let run = d.to_str().expect("utf8");
+    let out = ehatune(&[
+        "sweep",
+        "experiments/sweep.toml",
+        "--quiet",
+        "--out",
+        run,
+        "--set",
+        "scenarios.count=2",
+        "--set",
+        "search.candidates=8",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    fails_with(
+        &["sweep", "experiments/default.toml", "--resume", run],
+        &[
+            "was run from experiments/sweep.toml",
+            "not experiments/default.toml",
+        ],
+    );
+    assert!(
+        ehatune(&["sweep", "experiments/sweep.toml", "--resume", run])
+            .status
+            .success()
+    );
+}

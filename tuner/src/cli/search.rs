@@ -67,6 +67,21 @@ pub fn fit(args: FitArgs) -> anyhow::Result<()> {
 
 /// Runs `sweep`.
 pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
+    if let (Some(given), Some(dir)) = (&args.experiment, &args.run.resume) {
+        let (_, m) = runfolder::load_manifest(dir)?;
+        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        };
+        if !same(given, Path::new(&m.experiment_file)) {
+            return Err(usage(&format!(
+                "{} was run from {}, not {}: --resume continues the run its manifest describes; drop the experiment argument",
+                dir.display(),
+                m.experiment_file,
+                given.display()
+            )));
+        }
+    }
     let path = args.experiment.unwrap_or_default();
     run_search(&path, &args.sets, &args.run, Mode::Sweep)
 }
