@@ -54,6 +54,19 @@ pub struct RegionRobust {
     pub worst_phase_margin: Worst,
 }
 
+/// The smallest margins of a controller over its regions and the uncertain plant.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MarginSummary {
+    /// Smallest gain margin, dB (`None`: infinite).
+    pub gain_margin_db: Option<f64>,
+    /// Where it occurs.
+    pub gain_margin_at: BTreeMap<String, f64>,
+    /// Smallest phase margin, degrees.
+    pub phase_margin_deg: Option<f64>,
+    /// Where it occurs.
+    pub phase_margin_at: BTreeMap<String, f64>,
+}
+
 /// Margins of a controller over the uncertain plant, for one margin model.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RobustMargins {
@@ -228,6 +241,18 @@ impl RobustMargins {
                     .total_cmp(&key(b.1.worst_gain_margin.value, true))
             })
             .map(|(i, r)| (i, &r.worst_gain_margin))
+    }
+
+    /// The smallest gain and phase margins and where they occur (empty maps: nominal plant).
+    pub fn summary(&self) -> MarginSummary {
+        let gm = self.min_gain_margin();
+        let pm = self.min_phase_margin();
+        MarginSummary {
+            gain_margin_db: gm.and_then(|w| w.1.value),
+            gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
+            phase_margin_deg: pm.and_then(|w| w.1.value),
+            phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        }
     }
 
     /// The smallest phase margin over regions and plants, with its region index.

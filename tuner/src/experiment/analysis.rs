@@ -59,6 +59,14 @@ impl AnalysisConfig {
 }
 
 impl MarginModel {
+    /// Its name in files: `continuous` or `sampled`.
+    pub fn key(self) -> &'static str {
+        match self {
+            MarginModel::Continuous => "continuous",
+            MarginModel::Sampled => "sampled",
+        }
+    }
+
     /// Its name in prose: "continuous" or "sampled-data (ZOH)".
     pub fn label(self) -> &'static str {
         match self {

@@ -229,18 +229,13 @@ fn values(
         .unwrap_or_default();
     v.candidate = index;
     let model = c.analysis.margin_model;
-    let r = robust_margins(&data.exp, ctrl, model);
-    let gm = r.min_gain_margin();
-    let pm = r.min_phase_margin();
+    let m = robust_margins(&data.exp, ctrl, model).summary();
     v.margins = Some(ExportMargins {
-        margin_model: serde_json::to_value(model)
-            .ok()
-            .and_then(|x| x.as_str().map(String::from))
-            .unwrap_or_default(),
-        min_gain_margin_db: gm.and_then(|w| w.1.value),
-        min_gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
-        min_phase_margin_deg: pm.and_then(|w| w.1.value),
-        min_phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        margin_model: model.key().to_owned(),
+        min_gain_margin_db: m.gain_margin_db,
+        min_gain_margin_at: m.gain_margin_at,
+        min_phase_margin_deg: m.phase_margin_deg,
+        min_phase_margin_at: m.phase_margin_at,
         required_gain_margin_db: c.analysis.min_gain_margin_db,
         required_phase_margin_deg: c.analysis.min_phase_margin_deg,
     });

@@ -10,6 +10,7 @@ use crate::search::{Problem, Row};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     let s = t.aggregate.stats_of(Metric::SettlingTime).copied();
+    let worst = t.margins.as_ref().map(|m| m.summary()).unwrap_or_default();
     Summary {
         objective: t.score.objective,
         holdout_objective: h.score.objective,
@@ -22,18 +23,8 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
         unsettled_rate: t.aggregate.unsettled_rate,
         min_gain_margin_db: t.min_gain_margin_db,
         min_phase_margin_deg: t.min_phase_margin_deg,
-        min_gain_margin_at: t
-            .margins
-            .as_ref()
-            .and_then(|m| m.min_gain_margin())
-            .map(|w| w.1.at.clone())
-            .unwrap_or_default(),
-        min_phase_margin_at: t
-            .margins
-            .as_ref()
-            .and_then(|m| m.min_phase_margin())
-            .map(|w| w.1.at.clone())
-            .unwrap_or_default(),
+        min_gain_margin_at: worst.gain_margin_at,
+        min_phase_margin_at: worst.phase_margin_at,
     }
 }
 

@@ -155,15 +155,14 @@ pub fn verify(
     };
     progress.finish();
     write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
-    let r = robust_margins(exp, ctrl, exp.config.analysis.margin_model);
-    let gm = r.min_gain_margin();
-    let pm = r.min_phase_margin();
+    let model = exp.config.analysis.margin_model;
+    let m = robust_margins(exp, ctrl, model).summary();
     let margins = VerifyMargins {
-        margin_model: format!("{:?}", exp.config.analysis.margin_model).to_lowercase(),
-        min_gain_margin_db: gm.and_then(|w| w.1.value),
-        min_gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
-        min_phase_margin_deg: pm.and_then(|w| w.1.value),
-        min_phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+        margin_model: model.key().to_owned(),
+        min_gain_margin_db: m.gain_margin_db,
+        min_gain_margin_at: m.gain_margin_at,
+        min_phase_margin_deg: m.phase_margin_deg,
+        min_phase_margin_at: m.phase_margin_at,
     };
     let requirements = requirements(exp, &mc_summary, &margins);
     let verdict = overall(&requirements);
