@@ -54,6 +54,7 @@ while IFS= read -r f; do
   rel="${f#"$work/old/"}"
   case "$rel" in
     */manifest.json) continue ;; # timings, thread count, start time by design
+    */.lock) continue ;; # the pid of the run that held the folder
   esac
   n=$((n + 1))
   if [ ! -f "$work/new/$rel" ]; then

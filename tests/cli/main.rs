@@ -5,6 +5,7 @@ mod bad_input;
 mod bench;
 mod calibrate;
 mod export;
+mod faults;
 mod fit;
 mod paper;
 mod robust;

@@ -225,7 +225,8 @@ fn report_is_written_and_reproduce_detects_an_edited_row() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("byte-identical"));
 
-    // tamper with row 3 and reproduce again: exit 1 naming the row
+    // tamper with row 3 and reproduce again: its checksum names the row before anything
+    // is re-run (exit 2)
     let csv = read(&a, "evaluations.csv");
     let mut lines: Vec<String> = csv.lines().map(String::from).collect();
     lines[4] = lines[4].replacen(",design,", ",design,9", 1);
@@ -237,8 +238,11 @@ fn report_is_written_and_reproduce_detects_an_edited_row() {
         tmp("repro-3").to_str().expect("utf8"),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("evaluations.csv differs at row 3"), "{err}");
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("evaluations.csv: row 3 (line 5) does not match its checksum"),
+        "{err}"
+    );
 }
 
 /// The console, best.json, report.md and the firmware export state the same margins: the

@@ -13,18 +13,19 @@
 //!
 //! | layer | module | what it owns |
 //! |---|---|---|
-//! | 0 | [`error`], [`plots`] | usage errors; SVG charts |
-//! | 1 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
-//! | 2 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
-//! | 3 | [`eval`] | the one candidates × scenarios evaluator, baselines |
-//! | 4 | [`simulate`] | one nominal episode, or one controller on N scenarios |
-//! | 5 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
-//! | 6 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
-//! | 7 | [`runfolder`] | the on-disk format of a run, typed |
-//! | 8 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
-//! | 9 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
-//! | 10 | [`report`] | a run's report |
-//! | 11 | [`cli`] | one file per command |
+//! | 0 | [`files`] | inputs read with a size cap, outputs written atomically |
+//! | 1 | [`error`], [`plots`] | usage errors; SVG charts |
+//! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
+//! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
+//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines |
+//! | 5 | [`simulate`] | one nominal episode, or one controller on N scenarios |
+//! | 6 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
+//! | 7 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
+//! | 8 | [`runfolder`] | the on-disk format of a run, typed |
+//! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
+//! | 10 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
+//! | 11 | [`report`] | a run's report |
+//! | 12 | [`cli`] | one file per command |
 //!
 //! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
 //! CONTRIBUTING.md at the repository root.
@@ -36,6 +37,7 @@ pub mod error;
 pub mod eval;
 pub mod experiment;
 pub mod export;
+pub mod files;
 pub mod fit;
 pub mod paper;
 pub mod plots;

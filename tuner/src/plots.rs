@@ -146,20 +146,22 @@ pub fn lines(
     guides: &Guides,
     log_x: bool,
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 460)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let (x0, x1) = range(lines, |p| p.0);
-    let (y0, y1) = y_range.unwrap_or_else(|| {
-        let (a, b) = range(lines, |p| p.1);
-        let pad = 0.05 * (b - a);
-        (a - pad, b + pad)
-    });
-    let mut b = ChartBuilder::on(&root);
-    b.caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(70);
-    macro_rules! draw {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 460)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let (x0, x1) = range(lines, |p| p.0);
+        let (y0, y1) = y_range.unwrap_or_else(|| {
+            let (a, b) = range(lines, |p| p.1);
+            let pad = 0.05 * (b - a);
+            (a - pad, b + pad)
+        });
+        let mut b = ChartBuilder::on(&root);
+        b.caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(70);
+        macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
             mesh(&mut chart, x_label, y_label, path)?;
@@ -222,17 +224,18 @@ pub fn lines(
             legend(&mut chart, SeriesLabelPosition::LowerRight, path)?;
         }};
     }
-    if log_x {
-        draw!(b
-            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-            .map_err(|e| err(path, e))?);
-    } else {
-        draw!(b
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(path, e))?);
+        if log_x {
+            draw!(b
+                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(|e| err(path, e))?);
+        } else {
+            draw!(b
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| err(path, e))?);
+        }
+        root.present().map_err(|e| err(path, e))?;
     }
-    root.present().map_err(|e| err(path, e))?;
-    Ok(())
+    crate::files::write_atomic(path, svg.as_bytes())
 }
 
 /// Overlaid histograms of several samples on common bins.
@@ -243,59 +246,62 @@ pub fn histograms(
     series: &[(String, Vec<f64>)],
     bins: usize,
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let all: Vec<f64> = series
-        .iter()
-        .flat_map(|s| s.1.iter().copied())
-        .filter(|v| v.is_finite())
-        .collect();
-    let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
-    let hi = all
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max)
-        .max(lo + 1e-3);
-    let w = (hi - lo) / bins as f64;
-    let counts: Vec<Vec<usize>> = series
-        .iter()
-        .map(|s| {
-            let mut c = vec![0; bins];
-            for v in &s.1 {
-                let i = (((v - lo) / w).floor() as usize).min(bins - 1);
-                c[i] += 1;
-            }
-            c
-        })
-        .collect();
-    let ymax = counts.iter().flatten().copied().max().unwrap_or(1) as f64 * 1.15;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(60)
-        .build_cartesian_2d(lo..hi + w * 0.01, 0f64..ymax)
-        .map_err(|e| err(path, e))?;
-    mesh(&mut chart, x_label, "scenarios", path)?;
-    let k = series.len().max(1) as f64;
-    for (j, (label, _)) in series.iter().enumerate() {
-        let c = COLORS[j % COLORS.len()];
-        let rects = counts[j].iter().enumerate().map(move |(i, &n)| {
-            let x0 = lo + i as f64 * w + w * j as f64 / k;
-            Rectangle::new(
-                [(x0, 0.0), (x0 + w / k * 0.9, n as f64)],
-                c.mix(0.75).filled(),
-            )
-        });
-        chart
-            .draw_series(rects)
-            .map_err(|e| err(path, e))?
-            .label(label.clone())
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let all: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.1.iter().copied())
+            .filter(|v| v.is_finite())
+            .collect();
+        let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+        let hi = all
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .max(lo + 1e-3);
+        let w = (hi - lo) / bins as f64;
+        let counts: Vec<Vec<usize>> = series
+            .iter()
+            .map(|s| {
+                let mut c = vec![0; bins];
+                for v in &s.1 {
+                    let i = (((v - lo) / w).floor() as usize).min(bins - 1);
+                    c[i] += 1;
+                }
+                c
+            })
+            .collect();
+        let ymax = counts.iter().flatten().copied().max().unwrap_or(1) as f64 * 1.15;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(60)
+            .build_cartesian_2d(lo..hi + w * 0.01, 0f64..ymax)
+            .map_err(|e| err(path, e))?;
+        mesh(&mut chart, x_label, "scenarios", path)?;
+        let k = series.len().max(1) as f64;
+        for (j, (label, _)) in series.iter().enumerate() {
+            let c = COLORS[j % COLORS.len()];
+            let rects = counts[j].iter().enumerate().map(move |(i, &n)| {
+                let x0 = lo + i as f64 * w + w * j as f64 / k;
+                Rectangle::new(
+                    [(x0, 0.0), (x0 + w / k * 0.9, n as f64)],
+                    c.mix(0.75).filled(),
+                )
+            });
+            chart
+                .draw_series(rects)
+                .map_err(|e| err(path, e))?
+                .label(label.clone())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+        }
+        legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
+        root.present().map_err(|e| err(path, e))?;
     }
-    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
-    root.present().map_err(|e| err(path, e))?;
-    Ok(())
+    crate::files::write_atomic(path, svg.as_bytes())
 }
 
 /// Scatter of candidates (feasible / infeasible) with a front drawn through `front`, and
@@ -311,70 +317,73 @@ pub fn scatter(
     front: &[(f64, f64)],
     marks: &[(String, (f64, f64), usize)],
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let pts: Vec<(f64, f64)> = feasible
-        .iter()
-        .chain(infeasible)
-        .chain(marks.iter().map(|m| &m.1))
-        .copied()
-        .collect();
-    let fx = |f: fn(f64, f64) -> f64, init: f64, g: fn(&(f64, f64)) -> f64| {
-        pts.iter().map(g).fold(init, f)
-    };
-    let (x0, x1) = (
-        fx(f64::min, f64::INFINITY, |p| p.0),
-        fx(f64::max, f64::NEG_INFINITY, |p| p.0),
-    );
-    let (y0, y1) = (
-        fx(f64::min, f64::INFINITY, |p| p.1),
-        fx(f64::max, f64::NEG_INFINITY, |p| p.1),
-    );
-    let (x0, x1) = if x1 > x0 {
-        (x0 - 0.03 * (x1 - x0), x1 + 0.03 * (x1 - x0))
-    } else {
-        (x0 - 1.0, x0 + 1.0)
-    };
-    let (y0, y1) = if y1 > y0 {
-        (y0 - 0.05 * (y1 - y0), y1 + 0.05 * (y1 - y0))
-    } else {
-        (y0 - 1.0, y0 + 1.0)
-    };
-    let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
-    let grey = RGBColor(190, 190, 190);
-    chart
-        .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
-        .map_err(|e| err(path, e))?
-        .label("infeasible (margins)")
-        .legend(move |(x, y)| Cross::new((x + 8, y), 4, grey));
-    let blue = RGBColor(31, 119, 180);
-    chart
-        .draw_series(
-            feasible
-                .iter()
-                .map(|p| Circle::new(*p, 2, blue.mix(0.6).filled())),
-        )
-        .map_err(|e| err(path, e))?
-        .label("feasible")
-        .legend(move |(x, y)| Circle::new((x + 8, y), 3, blue.filled()));
-    let black = RGBColor(0, 0, 0);
-    chart
-        .draw_series(LineSeries::new(
-            front.to_vec(),
-            ShapeStyle::from(&black).stroke_width(2),
-        ))
-        .map_err(|e| err(path, e))?
-        .label("Pareto front (feasible)")
-        .legend(move |(x, y)| {
-            PathElement::new(
-                vec![(x, y), (x + 20, y)],
-                ShapeStyle::from(&black).stroke_width(2),
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let pts: Vec<(f64, f64)> = feasible
+            .iter()
+            .chain(infeasible)
+            .chain(marks.iter().map(|m| &m.1))
+            .copied()
+            .collect();
+        let fx = |f: fn(f64, f64) -> f64, init: f64, g: fn(&(f64, f64)) -> f64| {
+            pts.iter().map(g).fold(init, f)
+        };
+        let (x0, x1) = (
+            fx(f64::min, f64::INFINITY, |p| p.0),
+            fx(f64::max, f64::NEG_INFINITY, |p| p.0),
+        );
+        let (y0, y1) = (
+            fx(f64::min, f64::INFINITY, |p| p.1),
+            fx(f64::max, f64::NEG_INFINITY, |p| p.1),
+        );
+        let (x0, x1) = if x1 > x0 {
+            (x0 - 0.03 * (x1 - x0), x1 + 0.03 * (x1 - x0))
+        } else {
+            (x0 - 1.0, x0 + 1.0)
+        };
+        let (y0, y1) = if y1 > y0 {
+            (y0 - 0.05 * (y1 - y0), y1 + 0.05 * (y1 - y0))
+        } else {
+            (y0 - 1.0, y0 + 1.0)
+        };
+        let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
+        let grey = RGBColor(190, 190, 190);
+        chart
+            .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
+            .map_err(|e| err(path, e))?
+            .label("infeasible (margins)")
+            .legend(move |(x, y)| Cross::new((x + 8, y), 4, grey));
+        let blue = RGBColor(31, 119, 180);
+        chart
+            .draw_series(
+                feasible
+                    .iter()
+                    .map(|p| Circle::new(*p, 2, blue.mix(0.6).filled())),
             )
-        });
-    draw_marks(&mut chart, marks, 9, path)?;
-    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
-    root.present().map_err(|e| err(path, e))?;
-    Ok(())
+            .map_err(|e| err(path, e))?
+            .label("feasible")
+            .legend(move |(x, y)| Circle::new((x + 8, y), 3, blue.filled()));
+        let black = RGBColor(0, 0, 0);
+        chart
+            .draw_series(LineSeries::new(
+                front.to_vec(),
+                ShapeStyle::from(&black).stroke_width(2),
+            ))
+            .map_err(|e| err(path, e))?
+            .label("Pareto front (feasible)")
+            .legend(move |(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    ShapeStyle::from(&black).stroke_width(2),
+                )
+            });
+        draw_marks(&mut chart, marks, 9, path)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
+        root.present().map_err(|e| err(path, e))?;
+    }
+    crate::files::write_atomic(path, svg.as_bytes())
 }
 
 /// A labelled series of points: (legend label, points, colour index).
@@ -393,61 +402,66 @@ pub fn points(
     band: Option<(f64, f64, String)>,
     origin: bool,
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let mut all: Vec<(f64, f64)> = series
-        .iter()
-        .flat_map(|s| s.1.iter().copied())
-        .chain(marks.iter().map(|m| m.1))
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-        .collect();
-    if let Some((lo, hi, _)) = &band {
-        all.push((all.first().map_or(0.0, |p| p.0), *lo));
-        all.push((all.first().map_or(0.0, |p| p.0), *hi));
-    }
-    if origin {
-        all.push((0.0, 0.0));
-    }
-    let span = |f: fn(&(f64, f64)) -> f64| {
-        let lo = all.iter().map(f).fold(f64::INFINITY, f64::min);
-        let hi = all.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
-        if hi > lo {
-            (lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo))
-        } else if lo.is_finite() {
-            (lo - 1.0, lo + 1.0)
-        } else {
-            (0.0, 1.0)
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let mut all: Vec<(f64, f64)> = series
+            .iter()
+            .flat_map(|s| s.1.iter().copied())
+            .chain(marks.iter().map(|m| m.1))
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        if let Some((lo, hi, _)) = &band {
+            all.push((all.first().map_or(0.0, |p| p.0), *lo));
+            all.push((all.first().map_or(0.0, |p| p.0), *hi));
         }
-    };
-    let (x0, x1) = span(|p| p.0);
-    let (y0, y1) = span(|p| p.1);
-    let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
-    if let Some((lo, hi, label)) = band {
-        let shade = RGBColor(255, 210, 120).mix(0.35);
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(x0, lo), (x1, hi)],
-                shade.filled(),
-            )))
-            .map_err(|e| err(path, e))?
-            .label(label)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], shade.filled()));
+        if origin {
+            all.push((0.0, 0.0));
+        }
+        let span = |f: fn(&(f64, f64)) -> f64| {
+            let lo = all.iter().map(f).fold(f64::INFINITY, f64::min);
+            let hi = all.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+            if hi > lo {
+                (lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo))
+            } else if lo.is_finite() {
+                (lo - 1.0, lo + 1.0)
+            } else {
+                (0.0, 1.0)
+            }
+        };
+        let (x0, x1) = span(|p| p.0);
+        let (y0, y1) = span(|p| p.1);
+        let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
+        if let Some((lo, hi, label)) = band {
+            let shade = RGBColor(255, 210, 120).mix(0.35);
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x0, lo), (x1, hi)],
+                    shade.filled(),
+                )))
+                .map_err(|e| err(path, e))?
+                .label(label)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 20, y + 5)], shade.filled())
+                });
+        }
+        for (label, pts, c) in series {
+            let col = COLORS[*c % COLORS.len()];
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(|p| Circle::new(*p, 4, col.mix(0.7).filled())),
+                )
+                .map_err(|e| err(path, e))?
+                .label(label.clone())
+                .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
+        }
+        draw_marks(&mut chart, marks, 10, path)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
+        root.present().map_err(|e| err(path, e))?;
     }
-    for (label, pts, c) in series {
-        let col = COLORS[*c % COLORS.len()];
-        chart
-            .draw_series(
-                pts.iter()
-                    .map(|p| Circle::new(*p, 4, col.mix(0.7).filled())),
-            )
-            .map_err(|e| err(path, e))?
-            .label(label.clone())
-            .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
-    }
-    draw_marks(&mut chart, marks, 10, path)?;
-    legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
-    root.present().map_err(|e| err(path, e))?;
-    Ok(())
+    crate::files::write_atomic(path, svg.as_bytes())
 }
 
 /// Grouped vertical bars: one group per category (named on the x axis), one bar per series
@@ -460,49 +474,54 @@ pub fn bars(
     series: &[(String, Vec<f64>)],
     (y0, y1): (f64, f64),
 ) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (900, 460)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let n = categories.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(60)
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5..n - 0.5, y0..y1)
-        .map_err(|e| err(path, e))?;
-    let names = categories.to_vec();
-    chart
-        .configure_mesh()
-        .y_desc(y_label)
-        .x_labels(categories.len().max(1))
-        .x_label_formatter(&move |x| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 {
-                names.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
-        .label_style(("sans-serif", 12))
-        .axis_desc_style(("sans-serif", 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| err(path, e))?;
-    let k = series.len().max(1) as f64;
-    let w = 0.8 / k;
-    for (j, (label, values)) in series.iter().enumerate() {
-        let col = COLORS[j % COLORS.len()];
-        let x_of = |i: usize| i as f64 - 0.4 + w * j as f64;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 460)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let n = categories.len().max(1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(60)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5..n - 0.5, y0..y1)
+            .map_err(|e| err(path, e))?;
+        let names = categories.to_vec();
         chart
-            .draw_series(values.iter().enumerate().map(|(i, v)| {
-                Rectangle::new(
-                    [(x_of(i), 0.0), (x_of(i) + 0.9 * w, v.clamp(y0, y1))],
-                    col.filled(),
-                )
-            }))
-            .map_err(|e| err(path, e))?
-            .label(label.clone())
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], col.filled()));
+            .configure_mesh()
+            .y_desc(y_label)
+            .x_labels(categories.len().max(1))
+            .x_label_formatter(&move |x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    names.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 15))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| err(path, e))?;
+        let k = series.len().max(1) as f64;
+        let w = 0.8 / k;
+        for (j, (label, values)) in series.iter().enumerate() {
+            let col = COLORS[j % COLORS.len()];
+            let x_of = |i: usize| i as f64 - 0.4 + w * j as f64;
+            chart
+                .draw_series(values.iter().enumerate().map(|(i, v)| {
+                    Rectangle::new(
+                        [(x_of(i), 0.0), (x_of(i) + 0.9 * w, v.clamp(y0, y1))],
+                        col.filled(),
+                    )
+                }))
+                .map_err(|e| err(path, e))?
+                .label(label.clone())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], col.filled()));
+        }
+        legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
+        root.present().map_err(|e| err(path, e))?;
     }
-    legend(&mut chart, SeriesLabelPosition::UpperRight, path)
+    crate::files::write_atomic(path, svg.as_bytes())
 }

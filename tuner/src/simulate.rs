@@ -83,9 +83,7 @@ pub const TRACE_HEADER: &str =
 
 /// Writes samples as a trace CSV (one row per controller sample).
 pub fn write_trace(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
-    let f = std::fs::File::create(path)
-        .with_context(|| format!("cannot create trace file {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(f);
+    let mut w: Vec<u8> = Vec::with_capacity(160 * (samples.len() + 1));
     writeln!(w, "{TRACE_HEADER}")?;
     for s in samples {
         writeln!(
@@ -104,9 +102,7 @@ pub fn write_trace(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
             s.q_dis_m3_s
         )?;
     }
-    w.flush()
-        .with_context(|| format!("cannot write trace file {}", path.display()))?;
-    Ok(())
+    crate::files::write_atomic(path, &w)
 }
 
 /// What `simulate --scenarios N` reports: the controller scored on a scenario set.
@@ -161,7 +157,7 @@ pub fn write_per_scenario(
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(cannot)?;
     }
-    let mut w = csv::Writer::from_path(path).with_context(cannot)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
     let keys: Vec<&str> = scenarios
         .first()
         .map(|s| s.draws.iter().map(|d| d.0.as_str()).collect())
@@ -208,6 +204,8 @@ pub fn write_per_scenario(
         row.extend(fields(m).into_iter().map(|f| f.1));
         w.write_record(&row).with_context(cannot)?;
     }
-    w.flush().with_context(cannot)?;
-    Ok(())
+    let bytes = w
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    crate::files::write_atomic(path, &bytes)
 }

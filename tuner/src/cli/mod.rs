@@ -105,7 +105,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     args::cap_rayon_threads();
-    match cli.command {
+    let result = match cli.command {
         Command::Analyze(a) => analyze::exec(a),
         Command::Simulate(a) => simulate::exec(a),
         Command::Sweep(a) => search::sweep(a),
@@ -117,5 +117,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => bench::exec(a),
         Command::Paper(a) => paper::exec(a),
         Command::Verify(a) => verify::exec(a),
-    }
+    };
+    // the command's own error first; else a lost stdout is one
+    result.and_then(|()| output::check_stdout())
 }

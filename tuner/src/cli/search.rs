@@ -92,7 +92,8 @@ pub fn tune(args: TuneArgs) -> anyhow::Result<()> {
 }
 
 /// The experiment to run and its folder: from the file, or from the manifest of the run to
-/// resume (`None` when that run is already complete).
+/// resume (`None` when that run is already complete: then its missing report or firmware,
+/// if a kill came between the last evaluation and them, are written now).
 fn experiment_and_folder(
     path: &Path,
     sets: &[String],
@@ -116,11 +117,24 @@ fn experiment_and_folder(
         )));
     }
     if m.status == Status::Complete {
-        say!(
-            "{} is already complete ({} evaluations); nothing to resume",
-            dir.display(),
-            m.evaluations
-        );
+        let missing = missing_outputs(dir, &exp, mode)?;
+        if missing.is_empty() {
+            say!(
+                "{} is already complete ({} evaluations); nothing to resume",
+                dir.display(),
+                m.evaluations
+            );
+        } else {
+            say!(
+                "{} is complete ({} evaluations) but has no {}: writing {}",
+                dir.display(),
+                m.evaluations,
+                missing.join(" or "),
+                if missing.len() == 1 { "it" } else { "them" }
+            );
+            let feasible = runfolder::load(dir)?.best.summary.feasible;
+            finish_outputs(dir, &exp, mode, args.threads, feasible)?;
+        }
         return Ok(None);
     }
     Ok(Some((exp, Some(dir.clone()))))
@@ -157,7 +171,53 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
         return Ok(());
     }
     print_outcome(&out, &e);
-    if out.best.feasible && e.config.encoder.resolution > 0.0 {
+    finish_outputs(&out.dir, &e, mode, args.threads, out.best.feasible)
+}
+
+/// Whether a tune or sweep exports firmware: its best is feasible and the encoder quantises
+/// (the fixed-point export works in counts).
+fn exports_firmware(e: &Experiment, feasible: bool) -> bool {
+    feasible && e.config.encoder.resolution > 0.0
+}
+
+/// The firmware files the automatic export writes, relative to the run folder.
+const FIRMWARE: [&str; 3] = [
+    "firmware/ehatune_controller.h",
+    "firmware/ehatune_controller.c",
+    "firmware/controller.json",
+];
+
+/// What a complete run should have written after its evaluations and has not ("the report",
+/// "the firmware").
+fn missing_outputs(dir: &Path, e: &Experiment, mode: Mode) -> anyhow::Result<Vec<&'static str>> {
+    let mut missing = vec![];
+    if e.calibration_dir().is_some() {
+        return Ok(missing);
+    }
+    if mode != Mode::Fit {
+        let feasible = runfolder::load(dir)?.best.summary.feasible;
+        if exports_firmware(e, feasible) && FIRMWARE.iter().any(|f| !dir.join(f).is_file()) {
+            missing.push("firmware");
+        }
+    }
+    if ["report.md", "report.html"]
+        .iter()
+        .any(|f| !dir.join(f).is_file())
+    {
+        missing.push("report");
+    }
+    Ok(missing)
+}
+
+/// After the evaluations: the firmware export (tune, sweep) and the report.
+fn finish_outputs(
+    dir: &Path,
+    e: &Experiment,
+    mode: Mode,
+    threads: Option<usize>,
+    feasible: bool,
+) -> anyhow::Result<()> {
+    if mode != Mode::Fit && exports_firmware(e, feasible) {
         for format in [Format::C, Format::Json] {
             let o = ExportOptions {
                 format,
@@ -167,13 +227,13 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
                 fixed_point: true,
                 force: false,
             };
-            match with_threads(args.threads, || crate::export::export(&out.dir, &o))? {
+            match with_threads(threads, || crate::export::export(dir, &o))? {
                 Ok(r) => print_export(&r),
                 Err(err) => eprintln!("warning: firmware export skipped: {err:#}"),
             }
         }
     }
-    let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
+    let report = with_threads(threads, || crate::report::write_report(dir))??;
     say!("report: {}", report.display());
     Ok(())
 }

@@ -46,9 +46,11 @@ pub fn resolve(
                 .collect();
             return Err(bad(format!("circular include: {}", names.join(" → "))));
         }
-        let text = std::fs::read_to_string(&p).map_err(|error| InputError::Read {
-            path: p.clone(),
-            error,
+        let text = crate::files::read_text(&p, crate::files::MAX_TOML_BYTES).map_err(|error| {
+            InputError::Read {
+                path: p.clone(),
+                error,
+            }
         })?;
         let t = parse_toml(&text, &p)?;
         chain.push(canon);

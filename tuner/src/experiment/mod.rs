@@ -117,10 +117,13 @@ pub struct Experiment {
 impl Experiment {
     /// Reads, overrides (`KEY=VALUE` strings) and validates an experiment file.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|error| InputError::Read {
-            path: path.to_owned(),
-            error,
-        })?;
+        let text =
+            crate::files::read_text(path, crate::files::MAX_TOML_BYTES).map_err(|error| {
+                InputError::Read {
+                    path: path.to_owned(),
+                    error,
+                }
+            })?;
         Self::from_str(&text, path, sets)
     }
 
@@ -227,13 +230,14 @@ impl Experiment {
                 None => vec![],
                 Some(f) => {
                     let p = dir.join(f);
-                    let text = std::fs::read_to_string(&p).map_err(|e| {
-                        invalid(SimError::invalid(
-                            format!("{key}.csv"),
-                            p.display(),
-                            format!("cannot read: {e}"),
-                        ))
-                    })?;
+                    let text =
+                        crate::files::read_text(&p, crate::files::MAX_CSV_BYTES).map_err(|e| {
+                            invalid(SimError::invalid(
+                                format!("{key}.csv"),
+                                p.display(),
+                                format!("cannot read: {e}"),
+                            ))
+                        })?;
                     parse_table(&text, &format!("{key}.csv ({})", p.display())).map_err(invalid)?
                 }
             };

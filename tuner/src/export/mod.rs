@@ -103,11 +103,10 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
         fixed_point: fixed,
     };
     let check_path = dir.join(folder::EXPORT_CHECK);
-    std::fs::write(
+    crate::files::write_atomic(
         &check_path,
-        serde_json::to_string_pretty(&serde_json::to_value(&check)?)? + "\n",
-    )
-    .with_context(|| format!("cannot write {}", check_path.display()))?;
+        (serde_json::to_string_pretty(&serde_json::to_value(&check)?)? + "\n").as_bytes(),
+    )?;
     Ok(ExportOutcome {
         files,
         values: v,
@@ -135,11 +134,12 @@ pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<
         )
         .into());
     }
-    let text =
-        std::fs::read_to_string(path).map_err(|error| crate::experiment::InputError::Read {
+    let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES).map_err(|error| {
+        crate::experiment::InputError::Read {
             path: path.to_owned(),
             error,
-        })?;
+        }
+    })?;
     let bad = |m: String| UsageError::new(format!("{}: {m}", path.display()));
     let v: ExportValues =
         match path.extension().and_then(|e| e.to_str()) {
@@ -336,17 +336,17 @@ fn write_files(
     fixed: Option<&Fixed>,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let fw = dir.join("firmware");
-    let write = |p: &Path, text: String| {
-        std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))
-    };
+    let write = |p: &Path, text: String| crate::files::write_atomic(p, text.as_bytes());
     if o.format == Format::C {
         let out = o.out.clone().unwrap_or(fw);
         std::fs::create_dir_all(&out)
             .with_context(|| format!("cannot create {}", out.display()))?;
         let h = out.join("ehatune_controller.h");
         let s = out.join("ehatune_controller.c");
-        write(&h, header(v, fixed))?;
-        write(&s, source(v, fixed))?;
+        crate::files::write_all_atomic(&[
+            (&h, header(v, fixed).as_bytes()),
+            (&s, source(v, fixed).as_bytes()),
+        ])?;
         return Ok(vec![h, s]);
     }
     let ext = if o.format == Format::Json {

@@ -80,9 +80,11 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
         column: column.to_owned(),
         message,
     };
-    let text = std::fs::read_to_string(&path).map_err(|error| InputError::Read {
-        path: path.clone(),
-        error,
+    let text = crate::files::read_text(&path, crate::files::MAX_CSV_BYTES).map_err(|error| {
+        InputError::Read {
+            path: path.clone(),
+            error,
+        }
     })?;
     let mut r = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)

@@ -63,8 +63,7 @@ pub fn reproduce_paper(
     let friction = r.load("nl-p.toml", &[])?.config.friction;
     let mut md = markdown(experiments, sets, &friction, &rows, &whatif, &robustness);
     study::report(out, &hammer_study, &mut md)?;
-    std::fs::write(out.join("report.md"), md)
-        .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
+    crate::files::write_atomic(&out.join("report.md"), md.as_bytes())?;
     let res = PaperResult {
         rows,
         robustness,
@@ -72,9 +71,9 @@ pub fn reproduce_paper(
         hammer_blows,
         hammer_study,
     };
-    std::fs::write(
-        out.join("paper.json"),
-        serde_json::to_string_pretty(&res)? + "\n",
+    crate::files::write_atomic(
+        &out.join("paper.json"),
+        (serde_json::to_string_pretty(&res)? + "\n").as_bytes(),
     )?;
     Ok(res)
 }

@@ -13,7 +13,6 @@ pub mod verify;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::prelude::ControllerConfig;
 
@@ -100,10 +99,11 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
 /// Writes report.md and report.html of `doc`; returns the path of report.md.
 fn write_docs(dir: &Path, name: &str, doc: &[Block]) -> anyhow::Result<PathBuf> {
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, render_md(doc))
-        .with_context(|| format!("cannot write {}", md_path.display()))?;
     let html = render_html(doc, dir, name)?;
-    std::fs::write(dir.join("report.html"), html)
-        .with_context(|| format!("cannot write {}", dir.join("report.html").display()))?;
+    let html_path = dir.join("report.html");
+    crate::files::write_all_atomic(&[
+        (&md_path, render_md(doc).as_bytes()),
+        (&html_path, html.as_bytes()),
+    ])?;
     Ok(md_path)
 }

@@ -189,14 +189,15 @@ fn open_evaluations(
     dir: &std::path::Path,
     space: &SearchSpace,
     resume: bool,
+    sha: &str,
     progress: &dyn Progress,
 ) -> anyhow::Result<(Vec<CachedRow>, EvaluationsWriter)> {
     let header = evaluations::header(&space.names);
     let path = dir.join(folder::EVALUATIONS);
     if !resume {
-        return Ok((vec![], EvaluationsWriter::create(&path, &header)?));
+        return Ok((vec![], EvaluationsWriter::create(&path, &header, sha)?));
     }
-    let recovered = evaluations::recover_rows(&path, &header, &space.names)?;
+    let recovered = evaluations::recover_rows(&path, &header, &space.names, sha)?;
     if recovered.discarded_bytes > 0 {
         progress.note(&format!(
             "resume: discarded {} bytes of a torn last row of {}",
@@ -204,7 +205,7 @@ fn open_evaluations(
             path.display()
         ));
     }
-    let mut w = EvaluationsWriter::append(&path)?;
+    let mut w = EvaluationsWriter::append(&path, &recovered)?;
     w.flush()?;
     Ok((recovered.rows, w))
 }
@@ -256,9 +257,9 @@ pub fn run(
     let _lock = folder::lock::RunLock::acquire(&dir, mode.command())?;
     let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
     progress.start(planned(exp, mode, &space, design.len()).min(budget) as u64);
-    let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, progress)?;
-    let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
     let (toml_text, sha) = folder::resolved(exp);
+    let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, &sha, progress)?;
+    let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
     let base = ManifestBase {
         exp,
         mode,

@@ -1,8 +1,17 @@
 //! `evaluations.csv`: one row per evaluated candidate, in evaluation order, written and
 //! flushed batch by batch; no wall-clock columns, so it is reproducible byte for byte.
 //!
-//! Columns: `index`, `stage`, the free parameters by name (SI), then [`COLUMNS`]. Readers find
-//! every column by name.
+//! Columns: `index`, `stage`, the free parameters by name (SI), then [`COLUMNS`], then
+//! [`CHECKSUM`]. Readers find every column by name.
+//!
+//! # The checksum chain
+//!
+//! Each row ends with a checksum of the row's text and of the checksum before it (the first
+//! row's "before" is that of the header line, chained from the experiment's SHA-256). An
+//! edited, swapped or dropped row therefore breaks the chain at that row and every row after
+//! it: resume, report, export and verify name the first such row instead of trusting it
+//! ([`verify`], [`recover_rows`]). It guards against accidents and casual edits, not against
+//! someone who recomputes the chain.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -10,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ehatune_objectives::{Metric, Stat};
+use sha2::{Digest, Sha256};
 
 use crate::error::UsageError;
 use crate::eval::CandidateResult;
@@ -96,36 +106,56 @@ impl Column {
     }
 }
 
+/// The last column: the row's link in the checksum chain (16 hex digits).
+pub const CHECKSUM: &str = "row_checksum";
+
 /// The header line for free parameters `names`.
 pub fn header(names: &[String]) -> String {
     let mut h = vec!["index".to_owned(), "stage".to_owned()];
     h.extend(names.iter().cloned());
     h.extend(COLUMNS.iter().map(|c| c.name()));
+    h.push(CHECKSUM.to_owned());
     h.join(",")
+}
+
+/// The checksum of `text` after the checksum `before`: the first 8 bytes of
+/// SHA-256(`before` ␊ `text`), in hex.
+fn link(before: &str, text: &str) -> String {
+    let mut h = Sha256::new();
+    h.update(before.as_bytes());
+    h.update(b"\n");
+    h.update(text.as_bytes());
+    h.finalize()[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Writes rows as they come.
 pub struct EvaluationsWriter {
     w: BufWriter<File>,
     path: PathBuf,
+    /// The checksum of the last line written.
+    before: String,
 }
 
 impl EvaluationsWriter {
-    /// A new file with its header.
-    pub fn create(path: &Path, header: &str) -> anyhow::Result<Self> {
+    /// A new file with its header; the chain starts from the experiment's SHA-256.
+    pub fn create(path: &Path, header: &str, experiment_sha256: &str) -> anyhow::Result<Self> {
         let f = File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
         let mut w = BufWriter::new(f);
         writeln!(w, "{header}")?;
         let mut s = Self {
             w,
             path: path.to_owned(),
+            before: link(experiment_sha256, header),
         };
         s.flush()?;
         Ok(s)
     }
 
-    /// Appends to an existing file (after [`recover_rows`]).
-    pub fn append(path: &Path) -> anyhow::Result<Self> {
+    /// Appends to an existing file after [`recover_rows`], continuing its chain.
+    pub fn append(path: &Path, recovered: &Recovered) -> anyhow::Result<Self> {
         let f = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
@@ -133,6 +163,7 @@ impl EvaluationsWriter {
         Ok(Self {
             w: BufWriter::new(f),
             path: path.to_owned(),
+            before: recovered.last_checksum.clone(),
         })
     }
 
@@ -141,7 +172,9 @@ impl EvaluationsWriter {
         let mut f: Vec<String> = vec![row.index.to_string(), row.stage.to_owned()];
         f.extend(row.values.iter().map(|v| v.to_string()));
         f.extend(COLUMNS.iter().map(|c| c.field(r)));
-        writeln!(self.w, "{}", f.join(","))
+        let text = f.join(",");
+        self.before = link(&self.before, &text);
+        writeln!(self.w, "{text},{}", self.before)
             .with_context(|| format!("cannot write {}", self.path.display()))
     }
 
@@ -160,6 +193,8 @@ pub struct Recovered {
     pub rows: Vec<CachedRow>,
     /// Bytes of a torn last row that were cut off the file.
     pub discarded_bytes: usize,
+    /// The checksum of the last whole line (the header's when there are no rows).
+    pub last_checksum: String,
 }
 
 /// Position of each of `names` in a header; the error names the file and the missing column.
@@ -175,41 +210,93 @@ fn positions(path: &Path, header: &[&str], names: &[&str]) -> anyhow::Result<Vec
         .collect()
 }
 
-/// Reads the whole rows of an evaluations.csv for resuming: a torn last line (no newline, or
-/// the wrong number of fields) and anything after it are dropped, and the file is truncated
-/// to the whole rows. The header must be the one this experiment writes (`expected`); columns
-/// are found by name.
-pub fn recover_rows(path: &Path, expected: &str, names: &[String]) -> anyhow::Result<Recovered> {
+/// The error for whole row `i` (file line `line_no`) that is not what was written.
+fn bad_row(path: &Path, i: usize, line_no: usize, why: &str) -> anyhow::Error {
+    UsageError::new(format!(
+        "{}: row {i} (line {line_no}) {why}: the file was edited or corrupted after it was written. \
+         The {i} rows before it are intact: move the run folder aside and start again, or keep \
+         only the first {} lines of the file to resume from them",
+        path.display(),
+        line_no - 1
+    ))
+    .into()
+}
+
+/// Checks a whole line (without its newline) as row `i` following checksum `before`; returns
+/// its fields and its checksum.
+fn check_line<'a>(
+    path: &Path,
+    columns: usize,
+    i_index: usize,
+    (i, line_no): (usize, usize),
+    line: &'a str,
+    before: &str,
+) -> anyhow::Result<(Vec<&'a str>, String)> {
+    let f: Vec<&str> = line.split(',').collect();
+    if f.len() != columns {
+        let why = format!("has {} fields, not {columns}", f.len());
+        return Err(bad_row(path, i, line_no, &why));
+    }
+    if f[i_index] != i.to_string() {
+        let shown = ehatune_sim::error::cut(f[i_index].to_owned());
+        let why = format!("has index `{shown}` where {i} belongs");
+        return Err(bad_row(path, i, line_no, &why));
+    }
+    let (text, sum) = line.rsplit_once(',').unwrap_or((line, ""));
+    let want = link(before, text);
+    if sum != want {
+        return Err(bad_row(path, i, line_no, "does not match its checksum"));
+    }
+    Ok((f, want))
+}
+
+/// Reads the whole rows of an evaluations.csv for resuming. A torn last line (no newline: a
+/// kill or a full disk mid-write) is cut off the file; any other row that is not what was
+/// written (wrong fields, index or checksum) is an error naming it, wherever it is. The
+/// header must be the one this experiment writes (`expected`); columns are found by name.
+pub fn recover_rows(
+    path: &Path,
+    expected: &str,
+    names: &[String],
+    experiment_sha256: &str,
+) -> anyhow::Result<Recovered> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let text = String::from_utf8_lossy(&bytes);
     let mut lines = text.split_inclusive('\n');
     let Some(first) = lines.next() else {
         anyhow::bail!("{}: empty", path.display());
     };
-    let header: Vec<&str> = first.trim_end_matches('\n').split(',').collect();
+    let header_line = first.trim_end_matches('\n');
+    let header: Vec<&str> = header_line.split(',').collect();
     check_header(path, &header, expected, first.ends_with('\n'))?;
     let mut keep = first.len();
     let param_names: Vec<&str> = names.iter().map(String::as_str).collect();
     let at = |n: &str| positions(path, &header, &[n]).map(|p| p[0]);
     let (i_index, i_objective, i_feasible) = (at("index")?, at("objective")?, at("feasible")?);
     let i_values = positions(path, &header, &param_names)?;
+    let mut before = link(experiment_sha256, header_line);
     let mut rows = vec![];
     for line in lines {
         if !line.ends_with('\n') {
-            break; // torn by a kill mid-write
+            break; // torn by a kill mid-write: always the last line
         }
-        let f: Vec<&str> = line.trim_end_matches('\n').split(',').collect();
-        if f.len() != header.len() || f[i_index] != rows.len().to_string() {
-            break;
-        }
+        let at = (rows.len(), rows.len() + 2);
+        let body = line.trim_end_matches('\n');
+        let (f, sum) = check_line(path, header.len(), i_index, at, body, &before)?;
         let Ok(objective) = f[i_objective].parse::<f64>() else {
-            break;
+            return Err(bad_row(
+                path,
+                at.0,
+                at.1,
+                "has an objective that is not a number",
+            ));
         };
         rows.push(CachedRow {
             values_text: i_values.iter().map(|&i| f[i].to_string()).collect(),
             objective,
             feasible: f[i_feasible] == "true",
         });
+        before = sum;
         keep += line.len();
     }
     if keep < bytes.len() {
@@ -223,7 +310,47 @@ pub fn recover_rows(path: &Path, expected: &str, names: &[String]) -> anyhow::Re
     Ok(Recovered {
         rows,
         discarded_bytes: bytes.len() - keep,
+        last_checksum: before,
     })
+}
+
+/// Checks the checksum chain of a finished or interrupted run's evaluations.csv (a torn last
+/// line is ignored); returns the number of whole rows. Reads line by line, so a large sweep
+/// stays small in memory.
+pub fn verify(path: &Path, experiment_sha256: &str) -> anyhow::Result<usize> {
+    use std::io::BufRead;
+    let f = File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut r = std::io::BufReader::new(f);
+    let mut buf = Vec::new();
+    let read = |r: &mut std::io::BufReader<File>, buf: &mut Vec<u8>| {
+        buf.clear();
+        r.read_until(b'\n', buf)
+            .with_context(|| format!("cannot read {}", path.display()))
+    };
+    read(&mut r, &mut buf)?;
+    let header_line = String::from_utf8_lossy(&buf)
+        .trim_end_matches('\n')
+        .to_owned();
+    let header: Vec<&str> = header_line.split(',').collect();
+    if header.last() != Some(&CHECKSUM) {
+        return Err(UsageError::new(format!(
+            "{}: no `{CHECKSUM}` column (written by an older ehatune, or edited): its rows cannot be checked",
+            path.display()
+        ))
+        .into());
+    }
+    let i_index = positions(path, &header, &["index"])?[0];
+    let mut before = link(experiment_sha256, &header_line);
+    let mut n = 0;
+    while read(&mut r, &mut buf)? > 0 {
+        if buf.last() != Some(&b'\n') {
+            break;
+        }
+        let line = String::from_utf8_lossy(&buf[..buf.len() - 1]).into_owned();
+        before = check_line(path, header.len(), i_index, (n, n + 2), &line, &before)?.1;
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// A resumed run appends rows in this version's layout, so the header on disk must be it;
@@ -345,20 +472,68 @@ mod tests {
             f.extend((3..n).map(|_| "0".to_owned()));
             f.join(",")
         };
-        let whole = format!(
-            "{h}\n{}\n{}\n",
-            row(0, "500", "2.5", "true"),
-            row(1, "600", "1.5", "false")
-        );
+        let r0 = row(0, "500", "2.5", "true");
+        let r1 = row(1, "600", "1.5", "false");
+        let (c0, c1) = chained(&h, &r0, &r1);
+        let whole = format!("{h}\n{r0},{c0}\n{r1},{c1}\n");
         let text = format!("{whole}2,design,70");
         let p = file("torn", &text);
-        let r = recover_rows(&p, &h, &names).expect("recovers");
+        let r = recover_rows(&p, &h, &names, SHA).expect("recovers");
         assert_eq!(r.rows.len(), 2);
         assert_eq!(r.rows[1].values_text, vec!["600".to_owned()]);
         assert_eq!((r.rows[0].objective, r.rows[0].feasible), (2.5, true));
         assert_eq!((r.rows[1].objective, r.rows[1].feasible), (1.5, false));
         assert_eq!(r.discarded_bytes, "2,design,70".len());
+        assert_eq!(r.last_checksum, c1);
         assert_eq!(std::fs::read_to_string(&p).expect("read"), whole);
+        assert_eq!(verify(&p, SHA).expect("intact"), 2);
+        let _ = std::fs::remove_file(&p);
+    }
+
+    const SHA: &str = "00ff";
+
+    /// The checksums of two rows after header `h`.
+    fn chained(h: &str, r0: &str, r1: &str) -> (String, String) {
+        let c0 = link(&link(SHA, h), r0);
+        let c1 = link(&c0, r1);
+        (c0, c1)
+    }
+
+    #[test]
+    fn an_edited_middle_row_is_named_and_nothing_is_cut() {
+        let names = vec!["kp".to_owned()];
+        let h = header(&names);
+        let n = COLUMNS.len();
+        let row = |i: usize, obj: &str| {
+            let mut f = vec![i.to_string(), "design".into(), "500".into(), obj.into()];
+            f.extend((1..n).map(|_| "0".to_owned()));
+            f.join(",")
+        };
+        let (r0, r1) = (row(0, "2.5"), row(1, "1.5"));
+        let (c0, c1) = chained(&h, &r0, &r1);
+        let r2 = row(2, "3.0");
+        let c2 = link(&c1, &r2);
+        // row 1's objective lowered by hand; rows 0 and 2 untouched
+        let text = format!(
+            "{h}\n{r0},{c0}\n{},{c1}\n{r2},{c2}\n",
+            r1.replace(",1.5,", ",0.1,")
+        );
+        let p = file("edited", &text);
+        for e in [
+            recover_rows(&p, &h, &names, SHA).expect_err("refused"),
+            verify(&p, SHA).expect_err("refused"),
+        ] {
+            let e = e.to_string();
+            assert!(
+                e.contains("row 1 (line 3) does not match its checksum")
+                    && e.contains("keep only the first 2 lines"),
+                "{e}"
+            );
+        }
+        assert_eq!(std::fs::read_to_string(&p).expect("read"), text);
+        // the same file read against another experiment's hash fails at row 0
+        let e = verify(&p, "another").expect_err("refused").to_string();
+        assert!(e.contains("row 0 (line 2)"), "{e}");
         let _ = std::fs::remove_file(&p);
     }
 
@@ -370,7 +545,7 @@ mod tests {
             "foreign",
             &format!("{}\n", h.replace("stage,", "stage,wall_ms,")),
         );
-        let e = recover_rows(&p, &h, &names)
+        let e = recover_rows(&p, &h, &names, SHA)
             .expect_err("refused")
             .to_string();
         assert!(
@@ -378,7 +553,7 @@ mod tests {
             "{e}"
         );
         let p2 = file("missing", &format!("{}\n", h.replace(",feasible", "")));
-        let e = recover_rows(&p2, &h, &names)
+        let e = recover_rows(&p2, &h, &names, SHA)
             .expect_err("refused")
             .to_string();
         assert!(e.contains("missing columns: `feasible`"), "{e}");

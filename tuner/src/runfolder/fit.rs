@@ -3,7 +3,6 @@
 
 use std::path::Path;
 
-use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::apply_value;
@@ -49,5 +48,5 @@ pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::
     }
     text.push('\n');
     text.push_str(&toml::to_string(&table)?);
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    crate::files::write_atomic(path, text.as_bytes())
 }

@@ -70,8 +70,8 @@ impl RunData {
 }
 
 fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| {
         format!(
             "{} is not valid JSON of an ehatune run folder (hand-edited, or from another version?)",
@@ -113,6 +113,7 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
 pub fn load(dir: &Path) -> anyhow::Result<RunData> {
     let (exp, manifest) = load_manifest(dir)?;
     let best: Best = read_json(&dir.join(BEST))?;
+    evaluations::verify(&dir.join(EVALUATIONS), &manifest.experiment_sha256)?;
     check_best(dir, &best)?;
     Ok(RunData {
         exp,
@@ -133,12 +134,9 @@ pub fn export_check(dir: &Path) -> Option<ExportCheck> {
 
 /// Writes `v` as pretty JSON (and a newline) to a temporary file and renames it into place.
 pub fn write_json(path: &Path, v: &impl Serialize) -> anyhow::Result<()> {
-    let tmp = path.with_extension("json.tmp");
     let mut text = serde_json::to_string_pretty(v)?;
     text.push('\n');
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    crate::files::write_atomic(path, text.as_bytes())
 }
 
 /// Writes `v` as [`write_json`] does, with every object's keys in sorted order.
