@@ -170,6 +170,17 @@ pub fn continuous_matrices(
     (a, b, beta)
 }
 
+/// The magnitude of the plant's fastest mode, rad/s: the largest |λ| of the sliding plant's
+/// continuous A matrix (the oil column's resonance for the paper's EHA, ≈ 300 rad/s). A
+/// substep with friction held must be short against it.
+pub fn fastest_mode_rad_s(p: &PlantParams, viscous: f64) -> f64 {
+    let (a, _, _) = continuous_matrices(p, viscous);
+    a.complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max)
+}
+
 impl Plant {
     /// Precomputes the discretisations for sample time `ts` (validated parameters).
     pub fn new(
@@ -459,6 +470,26 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The paper's plant: the fastest mode is the oil column's (≈ 296 rad/s, faster than the
+    /// motor's 131.5 rad/s); a lighter load makes it faster, a softer oil slower.
+    #[test]
+    fn the_fastest_mode_is_the_oil_column() {
+        let p = PlantParams::default();
+        let b = FrictionParams::default().viscous;
+        let w = fastest_mode_rad_s(&p, b);
+        assert!((w - 296.4).abs() < 0.5, "{w}");
+        let light = PlantParams {
+            mass: p.mass / 2.0,
+            ..p.clone()
+        };
+        assert!(fastest_mode_rad_s(&light, b) > w * 1.3);
+        let soft = PlantParams {
+            bulk_modulus: p.bulk_modulus / 4.0,
+            ..p.clone()
+        };
+        assert!(fastest_mode_rad_s(&soft, b) < w * 0.6);
+    }
 
     /// A dwell-slip slide whose excess decays slowly is taken in whole samples with the
     /// mid-sample friction: over 50 ms of sliding it agrees with the default 0.1 ms substeps to

@@ -264,6 +264,45 @@ fn degenerate_sample_times_and_huge_sizes_are_refused_at_once() {
         );
         assert!(!d.exists(), "no run folder for an invalid experiment");
     }
+    // a long sample time needs substeps short against the oil column's ≈ 300 rad/s mode
+    fails_with(
+        &[
+            "simulate",
+            "experiments/paper/p585.toml",
+            "--set",
+            "controller.sample_time=0.05",
+        ],
+        &[
+            "numerics.substeps",
+            "fastest mode of 296.4 rad/s",
+            "numerics.substeps ≥ 15",
+        ],
+    );
+    let ok = ehatune(&[
+        "simulate",
+        "experiments/paper/p585.toml",
+        "--set",
+        "controller.sample_time=0.05",
+        "--set",
+        "numerics.substeps=15",
+    ]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    // over the uncertain box: the lightest, stiffest plant is the fastest
+    fails_with(
+        &[
+            "analyze",
+            "experiments/default.toml",
+            "--set",
+            "controller.sample_time=0.05",
+            "--set",
+            "numerics.substeps=15",
+        ],
+        &["numerics.substeps ≥ 18", "plant.mass = 1.8000e1"],
+    );
     fails_with(
         &[
             "simulate",
@@ -384,6 +423,20 @@ fn long_values_missing_runs_and_a_zero_budget_are_usage_errors() {
             fails_with(&[cmd, dir], &["is not a run folder"]);
         }
     }
+    // --out through a regular file
+    let f = crate::TempDir::new("bad-out-file");
+    std::fs::create_dir_all(&*f).expect("dir");
+    std::fs::write(f.join("plain"), "x").expect("file");
+    let under = f.join("plain/run");
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--out",
+            under.to_str().expect("utf8"),
+        ],
+        &["is a file, not a folder"],
+    );
     let d = crate::TempDir::new("bad-budget");
     fails_with(
         &[

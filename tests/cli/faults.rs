@@ -171,3 +171,42 @@ fn json_to_a_full_disk_fails() {
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("stdout"), "{e}");
 }
+
+/// SIGTERM while a 10-million-candidate design is being built (before any run folder) ends
+/// the process at once with 130 and writes nothing.
+#[cfg(unix)]
+#[test]
+fn a_signal_during_setup_ends_the_run_at_once() {
+    let d = tmp("setup-signal");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .args([
+            "sweep",
+            "experiments/sweep.toml",
+            "--quiet",
+            "--set",
+            "search.candidates=10000000",
+            "--set",
+            "scenarios.count=1",
+            "--set",
+            "duration_s=0.1",
+            "--out",
+            d.to_str().expect("utf8"),
+        ])
+        .current_dir(root())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    let t0 = std::time::Instant::now();
+    let ok = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(ok.success());
+    let out = child.wait_with_output().expect("ends");
+    let e = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{e}");
+    assert!(t0.elapsed().as_secs_f64() < 2.0, "took {:?}", t0.elapsed());
+    assert!(e.contains("interrupted before anything was written"), "{e}");
+    assert!(!d.exists(), "no run folder");
+}

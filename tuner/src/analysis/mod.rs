@@ -146,3 +146,20 @@ pub fn analyze(exp: &Experiment) -> Analysis {
         constraints: c.analysis.clone(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A NaN margin (a degenerate loop) never meets a requirement; no gain margin at all (the
+    /// phase never crosses −180°) meets any.
+    #[test]
+    fn nan_margins_are_never_ok() {
+        let cfg = AnalysisConfig::default();
+        assert!(!meets(&cfg, Some(f64::NAN), Some(80.0)));
+        assert!(!meets(&cfg, Some(20.0), Some(f64::NAN)));
+        assert!(!meets(&cfg, None, None));
+        assert!(meets(&cfg, None, Some(80.0)));
+        assert!(meets(&cfg, Some(20.0), Some(80.0)));
+    }
+}

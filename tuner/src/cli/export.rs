@@ -75,6 +75,14 @@ pub fn print_export(r: &ExportOutcome) {
     for f in &r.files {
         say!("firmware: {}", f.display());
     }
+    let range = &r.command_range;
+    say!(
+        "  command range: ±{} DAC counts × {:.4e} V = ±{:.4} V, the plant's ±{} V (within one count)",
+        range.firmware_dac_counts,
+        range.dac_scale_v_per_count,
+        range.firmware_v,
+        range.plant_v
+    );
     for c in &r.checks {
         if c.changes.is_empty() {
             say!(

@@ -3,7 +3,7 @@
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::run::Progress;
-use crate::search::INTERRUPTED;
+use crate::search::{INTERRUPTED, WRITING};
 
 /// A progress bar on stderr (hidden with `--quiet` or when stderr is not a terminal).
 pub struct Bar(ProgressBar, &'static str);
@@ -57,11 +57,17 @@ impl Progress for Bar {
     }
 }
 
-/// Installs the SIGINT/SIGTERM handler: the first signal asks the search to stop after the
-/// current batch; a second exits at once with code 130.
+/// Installs the SIGINT/SIGTERM handler: during setup (nothing written yet) a signal exits at
+/// once with code 130; once a run folder is being written the first signal asks the work to
+/// stop after the current batch and a second exits at once.
 pub fn install_interrupt_handler() {
     let _ = ctrlc::set_handler(|| {
-        if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        use std::sync::atomic::Ordering::SeqCst;
+        if !WRITING.load(SeqCst) {
+            eprintln!("\ninterrupted before anything was written");
+            std::process::exit(130);
+        }
+        if INTERRUPTED.swap(true, SeqCst) {
             std::process::exit(130);
         }
         eprintln!("\nstopping after the current batch (press Ctrl-C again to abort now)...");

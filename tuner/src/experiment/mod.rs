@@ -15,6 +15,7 @@ pub mod config;
 pub mod error;
 pub mod fit;
 mod includes;
+pub mod limits;
 pub mod overrides;
 pub mod scenarios;
 pub mod search;
@@ -28,72 +29,13 @@ use ehatune_sim::signal::parse_table;
 
 pub use config::{CalibrationConfig, Disturbances, ExperimentConfig, PerturbationStat};
 pub use error::{deserialize, InputError};
+pub use limits::{
+    MAX_CANDIDATES, MAX_DESIGN_SAMPLES, MAX_MODE_STEP, MAX_SAMPLES_PER_EPISODE, MAX_SAMPLE_TIME_S,
+    MAX_SCENARIOS, MIN_SAMPLE_TIME_S,
+};
 pub use overrides::{apply_set, apply_value};
 
 use config::validate_metrics;
-
-/// Shortest controller sample time accepted, s (100 kHz): below it the zero-order-hold
-/// discretisation of the plant loses its digits.
-pub const MIN_SAMPLE_TIME_S: f64 = 1e-5;
-/// Longest, s (10 Hz): far below the oil column's resonance the loop is meaningless.
-pub const MAX_SAMPLE_TIME_S: f64 = 0.1;
-/// Most controller samples in one episode (duration / sample time).
-pub const MAX_SAMPLES_PER_EPISODE: f64 = 1e7;
-/// Most scenarios in a set.
-pub const MAX_SCENARIOS: usize = 1_000_000;
-/// Most design candidates.
-pub const MAX_CANDIDATES: usize = 10_000_000;
-/// Most controller samples a design may simulate (candidates × scenarios × samples): about a
-/// day of one core.
-pub const MAX_DESIGN_SAMPLES: f64 = 1e13;
-
-/// The sizes of an experiment against the documented ranges, before anything is allocated.
-fn check_sizes(c: &ExperimentConfig) -> Result<(), SimError> {
-    let ts = c.controller.sample_time;
-    if !(MIN_SAMPLE_TIME_S..=MAX_SAMPLE_TIME_S).contains(&ts) {
-        return Err(SimError::invalid(
-            "controller.sample_time",
-            ts,
-            format!("must be in [{MIN_SAMPLE_TIME_S}, {MAX_SAMPLE_TIME_S}] s"),
-        ));
-    }
-    let samples = c.duration_s / ts;
-    if samples > MAX_SAMPLES_PER_EPISODE {
-        return Err(SimError::invalid(
-            "duration_s",
-            c.duration_s,
-            format!(
-                "gives {samples:.3e} samples of {ts} s per episode; at most {MAX_SAMPLES_PER_EPISODE:e}"
-            ),
-        ));
-    }
-    if c.scenarios.count > MAX_SCENARIOS {
-        return Err(SimError::invalid(
-            "scenarios.count",
-            c.scenarios.count,
-            format!("at most {MAX_SCENARIOS}"),
-        ));
-    }
-    if c.search.candidates > MAX_CANDIDATES {
-        return Err(SimError::invalid(
-            "search.candidates",
-            c.search.candidates,
-            format!("at most {MAX_CANDIDATES}"),
-        ));
-    }
-    let work = c.search.candidates as f64 * c.scenarios.count as f64 * samples;
-    if work > MAX_DESIGN_SAMPLES {
-        return Err(SimError::invalid(
-            "search.candidates",
-            c.search.candidates,
-            format!(
-                "× {} scenarios × {samples:.0} samples = {work:.2e} controller samples; at most {MAX_DESIGN_SAMPLES:e} (about a day of one core)",
-                c.scenarios.count
-            ),
-        ));
-    }
-    Ok(())
-}
 
 /// A validated experiment with its CSV tables loaded.
 #[derive(Debug, Clone)]
@@ -145,6 +87,7 @@ impl Experiment {
         e.table = table;
         e.validate_scenarios(path)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
+        limits::check_substep(&e)?;
         Ok(e)
     }
 
@@ -152,6 +95,7 @@ impl Experiment {
     pub fn from_config(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
         let mut e = Self::build(config, path)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
+        limits::check_substep(&e)?;
         Ok(e)
     }
 
@@ -169,7 +113,7 @@ impl Experiment {
                 "must be in (0, 3600] s",
             )));
         }
-        check_sizes(c).map_err(invalid)?;
+        limits::check_sizes(c).map_err(invalid)?;
         c.plant.validate().map_err(invalid)?;
         c.friction.validate().map_err(invalid)?;
         c.encoder.validate().map_err(invalid)?;

@@ -3,35 +3,62 @@
 use ehatune_sim::prelude::ControllerConfig;
 
 use super::values::ExportValues;
+use crate::error::UsageError;
 pub use crate::runfolder::Fixed;
 
+/// Fewest fractional bits the Q format may have.
+const MIN_Q: i64 = 8;
+
 impl Fixed {
-    /// Chooses the Q format so that no value or product overflows; errors say which would.
-    pub fn new(v: &ExportValues) -> anyhow::Result<Self> {
+    /// Chooses the Q format so that no value or product overflows and no gain rounds to 0;
+    /// the error (a usage error: the DAC scale is the user's) names the value and the range
+    /// of `--dac-scale` that works.
+    pub fn new(v: &ExportValues) -> Result<Self, UsageError> {
         let f = &v.firmware;
+        let dac = v.si.dac_scale_v_per_count;
         let max_gain = (f.kp_dac_per_count + f.switched_gain_dac_per_count)
             .max(f.kp_dac_per_count)
             .max(f.ki_dac_per_count_sample);
         // gains must fit in 31 bits: Q = min(24, 30 − bits of the integer part)
         let int_bits = (max_gain + 1.0).log2().ceil().max(0.0) as i64;
         let q = (30 - int_bits).min(24);
-        if q < 8 {
-            anyhow::bail!("fixed point: a gain of {max_gain:.1} DAC counts per encoder count leaves only {q} fractional bits (need ≥ 8); use a coarser --dac-scale");
+        if q < MIN_Q {
+            // the gain in DAC counts scales as 1/dac: it must stay below 2^(30 − MIN_Q) − 1
+            let safe = dac * max_gain / ((1u64 << (30 - MIN_Q)) as f64 - 1.0);
+            return Err(UsageError::new(format!(
+                "fixed point: a gain of {max_gain:.4e} DAC counts per encoder count leaves only {q} fractional bits (need ≥ {MIN_Q}); use --dac-scale ≥ {safe:.3e} V per count (now {dac:.3e})"
+            )));
         }
         let q = q as u32;
-        let sc = |x: f64| (x * f64::from(1u32 << q)).round() as i64;
-        let ki_q = sc(f.ki_dac_per_count_sample);
-        if v.si.ki_v_per_m_s > 0.0 && ki_q == 0 {
-            anyhow::bail!(
-                "fixed point: the integral gain {} DAC counts per count·sample rounds to 0 in Q{q}",
-                f.ki_dac_per_count_sample
-            );
-        }
+        let one = f64::from(1u32 << q);
+        let sc = |x: f64| (x * one).round() as i64;
+        // a gain in DAC counts rounds to 0 below half of 2^-q; it scales as 1/dac
+        let vanishes = |name: &str, si: f64, dac_units: f64| -> Result<i64, UsageError> {
+            let x = sc(dac_units);
+            if si > 0.0 && x == 0 {
+                let safe = dac * dac_units * 2.0 * one;
+                return Err(UsageError::new(format!(
+                    "fixed point: the {name} ({dac_units:.3e} DAC counts per encoder count) rounds to 0 in Q{q}; use --dac-scale ≤ {safe:.3e} V per count (now {dac:.3e})"
+                )));
+            }
+            Ok(x)
+        };
+        vanishes("coarse gain", v.si.kp_v_per_m, f.kp_dac_per_count)?;
+        vanishes(
+            "switched gain",
+            v.si.switched_gain_v_per_m,
+            f.switched_gain_dac_per_count,
+        )?;
+        let ki_q = vanishes(
+            "integral gain per sample",
+            v.si.ki_v_per_m_s,
+            f.ki_dac_per_count_sample,
+        )?;
         if f.blend_counts > 1e5 {
-            anyhow::bail!(
-                "fixed point: a blend of {} counts would overflow the weight computation",
+            return Err(UsageError::new(format!(
+                "fixed point: a blend of {} counts would overflow the weight computation (at most 1e5 counts)",
                 f.blend_counts
-            );
+            )));
         }
         let limit = match (v.si.anti_windup_v, v.si.ki_v_per_m_s > 0.0) {
             (Some(aw), true) => (aw

@@ -28,7 +28,7 @@ use crate::analysis::robust::robust_margins;
 use crate::error::UsageError;
 use crate::eval::evaluate_many;
 use crate::experiment::Experiment;
-use crate::runfolder::{self as folder, evaluations, Check, ExportCheck, RunData};
+use crate::runfolder::{self as folder, evaluations, Check, CommandRange, ExportCheck, RunData};
 use crate::scenarios::draw_set;
 use crate::search::SearchSpace;
 
@@ -74,6 +74,28 @@ pub struct ExportOutcome {
     pub values: ExportValues,
     /// Quantisation checks.
     pub checks: Vec<Check>,
+    /// The firmware's command range against the plant's.
+    pub command_range: CommandRange,
+}
+
+/// The firmware's command range against the plant's: it must not exceed the plant's limit
+/// and may fall short of it by less than one DAC count (the limit is rounded down).
+fn command_range(v: &ExportValues) -> Result<CommandRange, UsageError> {
+    let dac = v.si.dac_scale_v_per_count;
+    let r = CommandRange {
+        firmware_dac_counts: v.firmware.u_max_dac,
+        firmware_v: v.firmware.u_max_dac as f64 * dac,
+        plant_v: v.si.u_max_v,
+        dac_scale_v_per_count: dac,
+    };
+    let short = r.plant_v - r.firmware_v;
+    if !(r.firmware_dac_counts > 0 && short >= -1e-9 * r.plant_v && short < dac) {
+        return Err(UsageError::new(format!(
+            "the firmware would clamp its command at ±{} DAC counts = ±{:.6} V, the plant at ±{} V: they must agree to one count ({dac:.3e} V)",
+            r.firmware_dac_counts, r.firmware_v, r.plant_v
+        )));
+    }
+    Ok(r)
 }
 
 /// Exports a run's best (or `candidate`) controller.
@@ -95,12 +117,14 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     } else {
         None
     };
+    let range = command_range(&v)?;
     let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), index, o.force)?;
     let files = write_files(dir, o, &v, fixed.as_ref())?;
     let check = ExportCheck {
         candidate: index,
         checks,
         fixed_point: fixed,
+        command_range: Some(range.clone()),
     };
     let check_path = dir.join(folder::EXPORT_CHECK);
     crate::files::write_atomic(
@@ -111,6 +135,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
         files,
         values: v,
         checks: check.checks,
+        command_range: range,
     })
 }
 
@@ -418,6 +443,35 @@ mod tests {
         };
         let v = ExportValues::new(&c, 10.0, 1e-6, 1e-9);
         let e = Fixed::new(&v).unwrap_err().to_string();
-        assert!(e.contains("fractional bits"), "{e}");
+        assert!(
+            e.contains("fractional bits") && e.contains("--dac-scale ≥"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn fixed_point_refuses_a_gain_that_rounds_to_zero_and_names_the_scale_that_works() {
+        let c = ControllerConfig {
+            kp: 585.0,
+            ki: 1e-3,
+            integral_threshold: 5e-6,
+            kind: ControllerKind::NlI,
+            ..Default::default()
+        };
+        let v = ExportValues::new(&c, 10.0, 1e-6, 0.039);
+        let e = Fixed::new(&v).unwrap_err().to_string();
+        assert!(
+            e.contains("integral gain per sample") && e.contains("rounds to 0 in Q24"),
+            "{e}"
+        );
+        // the scale the message names works
+        let safe: f64 = e
+            .split("--dac-scale ≤ ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next())
+            .and_then(|x| x.parse().ok())
+            .expect("a scale in the message");
+        let v = ExportValues::new(&c, 10.0, 1e-6, safe * 0.99);
+        assert!(Fixed::new(&v).is_ok());
     }
 }

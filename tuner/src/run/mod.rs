@@ -247,6 +247,8 @@ pub fn run(
     let loaded_fit = fit::load(exp, mode)?;
     // episodes per candidate: its scenarios, or for a fit its traces
     let per_candidate = loaded_fit.as_ref().map_or(n_s, |f| f.traces.len());
+    // from here on a signal must leave the run folder consistent
+    crate::search::WRITING.store(true, std::sync::atomic::Ordering::SeqCst);
     let dir = if opts.resume {
         opts.out
             .clone()

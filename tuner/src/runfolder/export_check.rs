@@ -12,6 +12,22 @@ pub struct ExportCheck {
     pub checks: Vec<Check>,
     /// The fixed-point format, when generated.
     pub fixed_point: Option<Fixed>,
+    /// The firmware's command range against the plant's.
+    #[serde(default)]
+    pub command_range: Option<CommandRange>,
+}
+
+/// The command range the firmware clamps to, against the plant's voltage limit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandRange {
+    /// The firmware's limit, DAC counts (±).
+    pub firmware_dac_counts: i64,
+    /// The same in volts: counts × the DAC scale.
+    pub firmware_v: f64,
+    /// The plant's voltage limit the tune simulated (±`plant.u_max`), V.
+    pub plant_v: f64,
+    /// One DAC count, V.
+    pub dac_scale_v_per_count: f64,
 }
 
 /// One metric before and after rounding.

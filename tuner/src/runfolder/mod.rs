@@ -30,7 +30,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 pub use best::{Best, Summary};
-pub use export_check::{Change, Check, ExportCheck, Fixed};
+pub use export_check::{Change, Check, CommandRange, ExportCheck, Fixed};
 pub use manifest::{Manifest, Mode, Status};
 
 use crate::error::UsageError;
@@ -210,6 +210,15 @@ pub fn create(name: &str, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
         return Err(UsageError::new(format!(
             "run folder {} already exists and is not empty; choose another --out",
             dir.display()
+        ))
+        .into());
+    }
+    // a path through a regular file is the user's to fix (exit 2), not a failure
+    if let Some(file) = dir.ancestors().find(|a| a.is_file()) {
+        return Err(UsageError::new(format!(
+            "cannot create run folder {}: {} is a file, not a folder; choose another --out",
+            dir.display(),
+            file.display()
         ))
         .into());
     }

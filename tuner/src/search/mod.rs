@@ -34,5 +34,6 @@ pub mod space;
 pub use optimizers::optimize;
 pub use problem::{
     BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row, StopRequested, INTERRUPTED,
+    WRITING,
 };
 pub use space::SearchSpace;

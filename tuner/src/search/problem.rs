@@ -74,6 +74,12 @@ pub struct StopRequested;
 /// under a second), so a run stops about a second after the signal.
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// Set while a command has state on disk that an interrupt must leave consistent (a run
+/// folder being written, a verify under way): then a signal sets [`INTERRUPTED`] and the
+/// work stops at its next check. Before that (reading, drawing scenarios, building the
+/// design) nothing is written yet, and a signal ends the process at once.
+pub static WRITING: AtomicBool = AtomicBool::new(false);
+
 struct Log<'o> {
     rows: Vec<Row>,
     best: f64,
