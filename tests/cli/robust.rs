@@ -362,6 +362,9 @@ fn a_run_folder_in_use_is_refused_by_resume_report_export_and_verify() {
         text.replace("\"status\": \"complete\"", "\"status\": \"interrupted\""),
     )
     .expect("manifest");
+    // and still being written: no best.json yet
+    let best = d.join("best.json");
+    std::fs::rename(&best, d.join("best.json.away")).expect("move");
     let run = d.to_str().expect("utf8");
     for cmd in [
         vec!["tune", "--resume", run, "--quiet"],
@@ -378,6 +381,7 @@ fn a_run_folder_in_use_is_refused_by_resume_report_export_and_verify() {
         );
     }
     lock.unlock().expect("unlock");
+    std::fs::rename(d.join("best.json.away"), &best).expect("move back");
     assert!(ehatune(&["report", run]).status.success());
     // an export may not land on a file of the run
     for f in ["evaluations.csv", "manifest.json", "best.json"] {

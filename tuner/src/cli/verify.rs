@@ -60,6 +60,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             runfolder::MANIFEST
         )));
     }
+    let lock = runfolder::lock_run(&args.run, "a verify")?;
     let data = runfolder::load(&args.run)?;
     if data.manifest.command != Mode::Tune && data.manifest.command != Mode::Sweep {
         return Err(super::args::usage(&format!(
@@ -82,7 +83,6 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     install_interrupt_handler();
     let bar = Bar::counting(args.quiet, "episodes");
     let t0 = std::time::Instant::now();
-    let lock = runfolder::lock::RunLock::acquire(&args.run, "a verify")?;
     let r = with_threads(args.threads, || {
         verify(&data.exp, &ctrl, &args.run, candidate, &o, &bar)
     })??;

@@ -100,8 +100,9 @@ fn command_range(v: &ExportValues) -> Result<CommandRange, UsageError> {
 
 /// Exports a run's best (or `candidate`) controller.
 pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
+    // locked before reading, so a run still being written is named as such
+    let _lock = folder::lock_run(dir, "an export")?;
     let data = folder::load(dir)?;
-    let _lock = folder::lock::RunLock::acquire(dir, "an export")?;
     if data.manifest.command == folder::Mode::Fit {
         return Err(UsageError::new(format!(
             "{} is a fit run: its result is fitted.toml (a plant, not a controller); tune on it and export that run",

@@ -40,8 +40,8 @@ pub struct Run<'a> {
 
 /// Writes the report of a run folder; returns the path of report.md.
 pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
+    let _lock = runfolder::lock_run(dir, "a report")?;
     let data = runfolder::load(dir)?;
-    let _lock = runfolder::lock::RunLock::acquire(dir, "a report")?;
     if let Some(paper_dir) = data.exp.calibration_dir() {
         // a calibration run: its report is the paper table of the best friction set
         let out = dir.join("paper");

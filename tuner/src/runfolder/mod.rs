@@ -80,8 +80,8 @@ fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
     })
 }
 
-/// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
-pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
+/// A usage error unless `dir` is a run folder (it has a manifest).
+pub fn require_run_folder(dir: &Path) -> anyhow::Result<()> {
     if !dir.join(MANIFEST).is_file() {
         return Err(UsageError::new(format!(
             "{} is not a run folder (no {MANIFEST}): pass a folder that sweep, tune or fit wrote",
@@ -89,6 +89,18 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
         ))
         .into());
     }
+    Ok(())
+}
+
+/// Locks run folder `dir` for `what` (a command that writes there), after checking it is one.
+pub fn lock_run(dir: &Path, what: &str) -> anyhow::Result<lock::RunLock> {
+    require_run_folder(dir)?;
+    lock::RunLock::acquire(dir, what)
+}
+
+/// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
+pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
+    require_run_folder(dir)?;
     let manifest: Manifest = read_json(&dir.join(MANIFEST))?;
     let sha: String = Sha256::digest(manifest.experiment_toml.as_bytes())
         .iter()
