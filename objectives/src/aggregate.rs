@@ -29,7 +29,7 @@ pub struct Stats {
 }
 
 /// Which statistic an objective term uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Stat {
     /// Mean.
@@ -192,7 +192,7 @@ impl Aggregate {
 }
 
 /// One weighted term of the objective.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Term {
     /// A metric of [`METRICS`] or a rate of [`RATES`].
@@ -209,7 +209,7 @@ fn default_stat() -> Stat {
 }
 
 /// How constraint violations enter the scalar objective.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ConstraintMode {
     /// `J + penalty_weight · violation`.
@@ -220,7 +220,7 @@ pub enum ConstraintMode {
 }
 
 /// The experiment's `[objective]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObjectiveConfig {
     /// Weighted terms. Default: settling time p90 + 3 s × limit-cycle rate.

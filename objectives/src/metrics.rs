@@ -42,7 +42,7 @@ use ehatune_sim::episode::{Observer, Sample};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the metrics, from the experiment's `[metrics]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MetricsConfig {
     /// Settling band ±band_m around the target, m. Default 1e-6.

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{non_negative, positive, SimError};
 
 /// The optical linear encoder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct EncoderParams {
     /// Resolution, m (one count). 0 = ideal (unquantised). Default 1e-6.
@@ -139,7 +139,7 @@ impl Threshold {
 }
 
 /// Which controller law runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// Proportional, gain `kp`.
@@ -155,7 +155,7 @@ pub enum ControllerKind {
 }
 
 /// Controller parameters. Fields a kind does not use are ignored by it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     /// The law. Default `p`.

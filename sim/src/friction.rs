@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{non_negative, positive, SimError};
 
 /// Which friction law acts on the load.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum FrictionModel {
     /// Viscous only.
@@ -64,7 +64,7 @@ pub enum FrictionModel {
 }
 
 /// A segment of rail with different friction.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RailSegment {
     /// Where the segment starts, m.
@@ -76,7 +76,7 @@ pub struct RailSegment {
 }
 
 /// Friction parameters. Fields a model does not use are ignored by it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FrictionParams {
     /// The friction law. Default `dwell-slip`.

@@ -7,7 +7,7 @@ use crate::error::{finite, non_negative, positive, SimError};
 /// Physical constants of the motor/pump, oil column and load.
 ///
 /// Every default is the paper's Nomenclature value. Units are SI.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
     /// Load mass M, kg. Default 20.

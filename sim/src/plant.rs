@@ -33,7 +33,7 @@ use crate::params::PlantParams;
 use crate::signal::Signal;
 
 /// Numerical settings, separate from physics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
     /// Substeps per controller sample while sliding or near breakaway. Default 10 (0.1 ms).

@@ -12,7 +12,7 @@ use crate::error::{finite, positive, SimError};
 const TIME_EPS_S: f64 = 1e-12;
 
 /// A step of `size` added from `time_s` on.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Step {
     /// When the step happens, s.
@@ -22,7 +22,7 @@ pub struct Step {
 }
 
 /// A ramp of slope `rate` between `start_s` and `end_s` (held afterwards).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Ramp {
     /// When the ramp starts, s.
@@ -35,7 +35,7 @@ pub struct Ramp {
 }
 
 /// A half-sine pulse `peak·sin(π(t − time_s)/duration_s)` on `[time_s, time_s + duration_s]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Impulse {
     /// Start of the pulse, s.
@@ -47,7 +47,7 @@ pub struct Impulse {
 }
 
 /// A signal as written in an experiment file. All parts add up.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SignalConfig {
     /// Value at t = 0 before any step.

@@ -11,6 +11,7 @@ mod analyze;
 mod args;
 mod bench;
 mod export;
+mod keys;
 mod paper;
 mod progress;
 mod report;
@@ -83,6 +84,12 @@ pub enum Command {
     /// at this sample size). Writes RUN_DIR/verify/ and a section of the run's report; exit 0
     /// when every requirement passes, 1 otherwise.
     Verify(verify::Args),
+    /// List every key of an experiment file (or of one SECTION) with its type, unit, default,
+    /// allowed values and meaning, from the structs the parser uses.
+    Keys(keys::KeysArgs),
+    /// Print (or --out FILE) a JSON Schema of the experiment format, for TOML editors
+    /// (taplo / Even Better TOML: put `#:schema PATH` on a file's first line).
+    Schema(keys::SchemaArgs),
 }
 
 /// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
@@ -117,6 +124,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => bench::exec(a),
         Command::Paper(a) => paper::exec(a),
         Command::Verify(a) => verify::exec(a),
+        Command::Keys(a) => keys::keys_exec(a),
+        Command::Schema(a) => keys::schema_exec(a),
     };
     // the command's own error first; else a lost stdout is one
     result.and_then(|()| output::check_stdout())

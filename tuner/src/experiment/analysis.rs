@@ -6,7 +6,7 @@ use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
 /// Which loop the margin constraints are checked on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum MarginModel {
     /// The continuous loop L(jω) (as the paper's MATLAB analysis).
@@ -16,7 +16,7 @@ pub enum MarginModel {
 }
 
 /// The experiment's `[analysis]` table: margin constraints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AnalysisConfig {
     /// Loop the constraints apply to. Default `continuous`.

@@ -17,7 +17,7 @@ fn dot() -> String {
 /// The `[calibration]` table: the search's free parameters are experiment keys (e.g.
 /// `"friction.static"`) and each candidate is scored by running the paper's experiments with
 /// them (`reference::calibration_objective`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationConfig {
     /// Folder of the paper's experiment files, relative to this file. Default `.`.
@@ -42,7 +42,9 @@ pub struct CalibrationConfig {
 }
 
 /// How a robust calibration combines its perturbed runs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum PerturbationStat {
     /// The worst objective over the nominal and perturbed sets.
@@ -53,7 +55,7 @@ pub enum PerturbationStat {
 }
 
 /// Force and flow disturbances.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Disturbances {
     /// F_dis(t), N.
@@ -67,7 +69,7 @@ fn default_duration() -> f64 {
 }
 
 /// An experiment file as written (all sections optional; defaults are the paper's).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
     /// Name used for the results folder; default the file's stem.

@@ -24,7 +24,9 @@ use super::search::{Bound, Scale};
 pub const FITTABLE_SECTIONS: [&str; 4] = ["plant", "friction", "encoder", "disturbance"];
 
 /// How a trace is replayed.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum TraceMode {
     /// The experiment's controller (with the trace's `set`) closes the loop on the simulated
@@ -36,7 +38,7 @@ pub enum TraceMode {
 }
 
 /// One measured trace.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TraceSpec {
     /// CSV file, relative to the experiment file: `t_s`, `x_ref_m`, `x_meas_m` required;
@@ -45,6 +47,7 @@ pub struct TraceSpec {
     /// Overrides for this trace (the controller that ran on the rig), e.g.
     /// `{ "controller.kind" = "nl-p" }`.
     #[serde(default)]
+    #[schemars(with = "BTreeMap<String, serde_json::Value>")]
     pub set: BTreeMap<String, toml::Value>,
     /// Column names of this file for the standard ones, e.g. `{ x_meas_m = "pos" }`.
     #[serde(default)]
@@ -65,7 +68,7 @@ fn half() -> f64 {
 }
 
 /// Weights of the loss terms (each term is dimensionless; see `crate::fit::loss`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LossWeights {
     /// RMS reading error over the large-motion part, per encoder count. Default 1.
@@ -103,7 +106,7 @@ impl Default for LossWeights {
 }
 
 /// The `[fit]` section.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FitConfig {
     /// The keys to identify, by dotted path, with their bounds.

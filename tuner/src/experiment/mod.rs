@@ -18,6 +18,7 @@ mod includes;
 pub mod limits;
 pub mod overrides;
 pub mod scenarios;
+pub mod schema;
 pub mod search;
 pub mod uncertain;
 pub mod verify;

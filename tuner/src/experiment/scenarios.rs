@@ -10,7 +10,7 @@ use rand_distr::{Distribution as _, LogNormal, Normal};
 use serde::{Deserialize, Serialize};
 
 /// A distribution of one key.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "dist", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Distribution {
     /// Uniform on [low, high].
@@ -43,6 +43,7 @@ pub enum Distribution {
     /// One of a list of values (any TOML value: numbers, arrays, tables), equally likely.
     Choice {
         /// The values.
+        #[schemars(with = "Vec<serde_json::Value>")]
         values: Vec<toml::Value>,
     },
 }
@@ -52,7 +53,7 @@ fn default_count() -> usize {
 }
 
 /// The experiment's `[scenarios]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
     /// Number of scenarios. Default 16.

@@ -6,7 +6,9 @@ use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
 /// Linear or logarithmic mapping of a bound.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Scale {
     /// `low + u·(high − low)`.
@@ -17,7 +19,7 @@ pub enum Scale {
 }
 
 /// Bounds of one free parameter.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Bound {
     /// Lower bound, SI unit of the parameter.
@@ -30,7 +32,7 @@ pub struct Bound {
 }
 
 /// Sweep design.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Design {
     /// Full factorial, `grid_points` per parameter.
@@ -44,7 +46,7 @@ pub enum Design {
 }
 
 /// The optimizer `tune` runs after its initial design.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Optimizer {
     /// Nelder-Mead, multi-start from the best design points.
@@ -84,7 +86,7 @@ fn d_particles() -> usize {
 }
 
 /// The experiment's `[search]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SearchConfig {
     /// Free parameters and their bounds, by name (see [`PARAMETERS`]).

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// The experiment's `[verify]` table. Every requirement is optional; the margins default to the
 /// `[analysis]` constraints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VerifyConfig {
     /// Monte Carlo scenarios (fresh: a seed other than tuning's and the holdout's). Default 4096.
