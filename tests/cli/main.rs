@@ -7,6 +7,7 @@ mod calibrate;
 mod export;
 mod faults;
 mod fit;
+mod init;
 mod keys;
 mod paper;
 mod robust;

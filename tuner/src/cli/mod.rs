@@ -11,6 +11,7 @@ mod analyze;
 mod args;
 mod bench;
 mod export;
+mod init;
 mod keys;
 mod paper;
 mod progress;
@@ -90,6 +91,10 @@ pub enum Command {
     /// Print (or --out FILE) a JSON Schema of the experiment format, for TOML editors
     /// (taplo / Even Better TOML: put `#:schema PATH` on a file's first line).
     Schema(keys::SchemaArgs),
+    /// Start an experiment folder for your own rig: a commented rig.toml (every plant,
+    /// friction, encoder and controller key at its default, with its unit), a tune.toml and a
+    /// fit.toml that include it, and a README. Refuses a folder that is not empty.
+    Init(init::Args),
 }
 
 /// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
@@ -126,6 +131,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Verify(a) => verify::exec(a),
         Command::Keys(a) => keys::keys_exec(a),
         Command::Schema(a) => keys::schema_exec(a),
+        Command::Init(a) => init::exec(a),
     };
     // the command's own error first; else a lost stdout is one
     result.and_then(|()| output::check_stdout())

@@ -13,8 +13,10 @@ use super::ExperimentConfig;
 #[non_exhaustive]
 pub enum InputError {
     /// The file could not be read.
-    #[error("cannot read experiment file {path}: {error}")]
+    #[error("cannot read {what} {path}: {error}")]
     Read {
+        /// What the file is ("experiment file", "trace", ...).
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// Why (kept out of the error chain so it prints once).

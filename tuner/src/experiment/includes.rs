@@ -48,6 +48,7 @@ pub fn resolve(
         }
         let text = crate::files::read_text(&p, crate::files::MAX_TOML_BYTES).map_err(|error| {
             InputError::Read {
+                what: "included experiment file",
                 path: p.clone(),
                 error,
             }

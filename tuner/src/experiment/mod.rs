@@ -20,6 +20,7 @@ pub mod overrides;
 pub mod scenarios;
 pub mod schema;
 pub mod search;
+pub mod template;
 pub mod uncertain;
 pub mod verify;
 
@@ -63,6 +64,7 @@ impl Experiment {
         let text =
             crate::files::read_text(path, crate::files::MAX_TOML_BYTES).map_err(|error| {
                 InputError::Read {
+                    what: "experiment file",
                     path: path.to_owned(),
                     error,
                 }

@@ -162,6 +162,7 @@ pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<
     }
     let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES).map_err(|error| {
         crate::experiment::InputError::Read {
+            what: "controller file",
             path: path.to_owned(),
             error,
         }

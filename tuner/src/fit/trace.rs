@@ -82,6 +82,7 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
     };
     let text = crate::files::read_text(&path, crate::files::MAX_CSV_BYTES).map_err(|error| {
         InputError::Read {
+            what: "trace",
             path: path.clone(),
             error,
         }

@@ -1,0 +1,342 @@
+//! The files `ehatune init` writes: a commented rig description with every key of its sections
+//! at its default and unit (generated from [`super::schema::keys`], so it lists what the parser
+//! reads), a tune and a fit experiment that include it, and a README.
+
+use ehatune_sim::friction::FrictionParams;
+use ehatune_sim::params::PlantParams;
+
+use super::schema::{keys, KeyDoc};
+
+/// Which rig `init` starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Template {
+    /// A user's own EHA: the keys at ehatune's defaults, to be replaced by the nameplate and by
+    /// what `fit` identifies.
+    Rig,
+    /// The paper's EHA itself (the reference case): the same values, described as such, and the
+    /// main job's tuning set-up.
+    Paper,
+}
+
+/// The name of the schema file written beside the experiments.
+pub const SCHEMA_FILE: &str = "experiment.schema.json";
+
+/// The files of a new experiment folder, as (file name, contents), in writing order.
+pub fn files(template: Template, schema_json: &str) -> Vec<(&'static str, String)> {
+    vec![
+        ("rig.toml", rig(template)),
+        ("tune.toml", tune(template)),
+        ("fit.toml", fit(template)),
+        ("README.md", readme(template)),
+        (SCHEMA_FILE, schema_json.to_owned()),
+    ]
+}
+
+/// Wraps `text` into `# ` comment lines of at most `width` characters.
+fn comment(text: &str, width: usize) -> String {
+    let mut out = String::new();
+    let mut line = String::from("#");
+    for word in text.split_whitespace() {
+        if line.chars().count() + 1 + word.chars().count() > width && line != "#" {
+            out.push_str(&line);
+            out.push('\n');
+            line = String::from("#");
+        }
+        line.push(' ');
+        line.push_str(word);
+    }
+    if line != "#" {
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out
+}
+
+/// One section of rig.toml: every key with its meaning, unit and default; a key with no default
+/// (off unless given) is written commented out.
+fn section(name: &str, intro: &str) -> String {
+    let rows: Vec<KeyDoc> = keys(Some(name)).unwrap_or_default();
+    let mut out = format!("\n[{name}]\n");
+    out.push_str(&comment(intro, 96));
+    let mut sub_tables: Vec<KeyDoc> = Vec::new();
+    for r in rows {
+        let short = &r.key[name.len() + 1..];
+        if short.contains('.') {
+            sub_tables.push(r);
+            continue;
+        }
+        out.push_str(&comment(&r.meaning, 96));
+        let unit = r
+            .unit
+            .as_deref()
+            .map(|u| format!("  # {u}"))
+            .unwrap_or_default();
+        let allowed = r
+            .allowed
+            .as_deref()
+            .map(|a| format!("  # one of {a}"))
+            .unwrap_or_default();
+        match &r.default {
+            Some(d) => out.push_str(&format!("{short} = {d}{unit}{allowed}\n")),
+            None => out.push_str(&format!("# {short} ={unit} (off unless given)\n")),
+        }
+    }
+    // an optional sub-table (the friction's rail segment): its keys, commented out
+    if let Some(first) = sub_tables.first() {
+        let table = first.key.rsplit_once('.').map_or("", |(t, _)| t);
+        out.push_str(&format!(
+            "# [{table}]  (optional: friction that differs along the travel)\n"
+        ));
+        for r in &sub_tables {
+            let short = r.key.rsplit_once('.').map_or(r.key.as_str(), |(_, k)| k);
+            let unit = r
+                .unit
+                .as_deref()
+                .map(|u| format!(" ({u})"))
+                .unwrap_or_default();
+            let _ = unit;
+            out.push_str(&format!("# {short} = …  # {}\n", r.meaning));
+        }
+    }
+    out
+}
+
+fn rig(template: Template) -> String {
+    let mut out = format!("#:schema {SCHEMA_FILE}\n");
+    match template {
+        Template::Rig => {
+            out.push_str(&comment(
+                "The nameplate of your EHA. Every key is at ehatune's default (the reference \
+                 rig: a 20 kg load, a 5.05e-4 m² cylinder, a 1 µm encoder, 1 kHz, ±10 V): replace \
+                 what your data sheets give. What they do not say (the friction levels, the \
+                 effective bulk modulus) is what `ehatune fit fit.toml` identifies from measured \
+                 steps; its fitted.toml then goes into tune.toml's include list. \
+                 `ehatune keys SECTION` lists these keys with their allowed values.",
+                96,
+            ));
+            out.push_str("description = \"My EHA rig (edit rig.toml to describe it).\"\n");
+        }
+        Template::Paper => {
+            out.push_str(&comment(
+                "The paper's EHA (the reference case): a 20 kg load on a 5.05e-4 m² cylinder, a \
+                 1 µm encoder, a 1 kHz position loop, ±10 V; friction as calibrated against the \
+                 paper's experiments. Every key is written at that value with its unit.",
+                96,
+            ));
+            out.push_str("description = \"The paper's EHA, every key at its default.\"\n");
+        }
+    }
+    out.push_str(&section(
+        "plant",
+        "Motor/pump (G_V(s) from voltage to pump speed), oil, cylinder and load; SI units.",
+    ));
+    out.push_str(&section(
+        "friction",
+        "Friction between the load and its rails. `ehatune fit` identifies the levels.",
+    ));
+    out.push_str(&section(
+        "encoder",
+        "The position sensor the controller reads.",
+    ));
+    out.push_str(&section(
+        "controller",
+        "The controller running on the rig today: `ehatune tune` evaluates it as a baseline beside \
+         the tuned one, and its sample time and delay are the firmware's.",
+    ));
+    out.push_str(
+        "\n# what `ehatune simulate rig.toml` runs: a 10 mm step at t = 0 (tune.toml draws its own)\n\
+         [reference]\n\
+         steps = [{ time_s = 0.0, size = 0.01 }]  # s, m\n",
+    );
+    out
+}
+
+/// ±`frac` around `v`, rounded to 3 significant figures, as TOML `low = …, high = …`.
+fn around(v: f64, frac: f64) -> String {
+    let r = |x: f64| {
+        let s = format!("{x:.3e}");
+        s.parse::<f64>().map_or(s, |y| format!("{y:?}"))
+    };
+    format!(
+        "low = {}, high = {}",
+        r(v * (1.0 - frac)),
+        r(v * (1.0 + frac))
+    )
+}
+
+fn tune(template: Template) -> String {
+    let f = FrictionParams::default();
+    let p = PlantParams::default();
+    let (count, candidates, starts, iterations, duration) = match template {
+        Template::Rig => (16, 128, 2, 40, 2.0),
+        Template::Paper => (64, 512, 4, 120, 5.0),
+    };
+    let mut out = format!("#:schema {SCHEMA_FILE}\n");
+    out.push_str(&comment(
+        "Tune the gain-scheduled position controller of the rig in rig.toml. After \
+         `ehatune fit fit.toml`, copy the run's fitted.toml here and add it to `include` (after \
+         rig.toml) so the tune runs on the identified plant; then re-centre the ±20 % ranges \
+         under [scenarios.vary] on the fitted values. Run: `ehatune tune tune.toml`.",
+        96,
+    ));
+    out.push_str(&format!(
+        "include = [\"rig.toml\"]\n\
+         description = \"Gain-scheduled controller for the rig: 10 mm, 3 mm and 1 µm steps, ±20 % friction and bulk modulus, ±10 % load; GM ≥ 10 dB and PM ≥ 60° at every gain over that plant.\"\n\
+         duration_s = {duration:?}   # s, each episode\n\
+         seed = 1\n\n\
+         [search]\n\
+         design = \"sobol\"\n\
+         candidates = {candidates}   # design points\n\
+         optimizer = \"nelder-mead\"\n\
+         starts = {starts}\n\
+         iterations = {iterations}\n\n\
+         # the free parameters of the scheduled controller and their ranges (SI)\n\
+         [search.free]\n\
+         kp = {{ low = 300.0, high = 3000.0 }}                                # V/m, coarse gain\n\
+         switched_gain = {{ low = 0.0, high = 5000.0 }}                       # V/m, added near the target\n\
+         switch_threshold = {{ low = 2e-6, high = 1e-4, scale = \"log\" }}     # m\n\
+         ki = {{ low = 0.0, high = 2000.0 }}                                  # V/(m·s), gated integral\n\
+         integral_threshold = {{ low = 1e-6, high = 5e-6 }}                   # m\n\n\
+         [objective]\n\
+         constraints = \"feasibility-first\"\n\
+         terms = [\n  \
+           {{ metric = \"settling_time_s\", stat = \"mean\", weight = 1.0 }},\n  \
+           {{ metric = \"limit_cycle_rate\", weight = 3.0 }},\n  \
+           {{ metric = \"unsettled_rate\", weight = 3.0 }},\n\
+         ]\n\n\
+         [analysis]\n\
+         min_gain_margin_db = 10.0     # dB, at every gain the schedule can apply\n\
+         min_phase_margin_deg = 60.0   # degrees\n\n\
+         [scenarios]\n\
+         count = {count}\n\n\
+         # every scenario draws these; the margins must hold over the whole box\n\
+         [scenarios.vary]\n\
+         \"reference.steps\" = {{ dist = \"choice\", values = [\n  \
+           [{{ time_s = 0.0, size = 0.01 }}],\n  \
+           [{{ time_s = 0.0, size = -0.01 }}],\n  \
+           [{{ time_s = 0.0, size = 0.003 }}],\n  \
+           [{{ time_s = 0.5, size = 1e-6 }}],\n\
+         ] }}\n\
+         \"friction.coulomb\" = {{ dist = \"uniform\", {} }}   # N\n\
+         \"friction.static\" = {{ dist = \"uniform\", {} }}    # N\n\
+         \"plant.bulk_modulus\" = {{ dist = \"uniform\", {} }}   # Pa\n\
+         \"plant.mass\" = {{ dist = \"uniform\", {} }}   # kg\n\n\
+         # `ehatune verify RUN_DIR`: the sign-off before flashing\n\
+         [verify]\n\
+         settling_p90_s = {:?}   # s\n\
+         limit_cycle_rate = 0.01\n\
+         unsettled_rate = 0.01\n",
+        around(f.coulomb, 0.2),
+        around(f.static_level, 0.2),
+        around(p.bulk_modulus, 0.2),
+        around(p.mass, 0.1),
+        duration * 0.75,
+    ));
+    out
+}
+
+fn fit(template: Template) -> String {
+    let _ = template;
+    let mut out = format!("#:schema {SCHEMA_FILE}\n");
+    out.push_str(&comment(
+        "Identify what the nameplate does not say from responses measured on the rig: record a \
+         few closed-loop steps with the controller of rig.toml and save each as a CSV with the \
+         columns t_s, x_ref_m, x_meas_m (optionally u_v, f_dis_n, q_dis_m3_s), SI units, one row \
+         per controller sample. Put them under data/ and list them below (a trace recorded with \
+         another controller says so with `set`). Run: `ehatune fit fit.toml`; it writes \
+         fitted.toml in its run folder.",
+        96,
+    ));
+    out.push_str(
+        "include = [\"rig.toml\"]\n\
+         description = \"Fit friction and effective bulk modulus of the rig to measured steps.\"\n\
+         seed = 1\n\n\
+         [fit]\n\
+         traces = [\n  \
+           { csv = \"data/step-10mm.csv\" },\n  \
+           { csv = \"data/step-20um.csv\" },\n\
+         ]\n\
+         # a trace kept out of the fit to check it on\n\
+         holdout = [{ csv = \"data/step-5mm.csv\" }]\n\n\
+         # what the fit may change, with its range (SI)\n\
+         [fit.free]\n\
+         \"friction.coulomb\" = { low = 2.0, high = 60.0 }                     # N\n\
+         \"friction.static\" = { low = 5.0, high = 120.0 }                     # N\n\
+         \"friction.viscous\" = { low = 100.0, high = 5000.0, scale = \"log\" }  # N·s/m\n\
+         \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\n\
+         [search]\n\
+         design = \"sobol\"\n\
+         candidates = 256\n\
+         optimizer = \"nelder-mead\"\n\
+         starts = 4\n\
+         iterations = 100\n",
+    );
+    out
+}
+
+fn readme(template: Template) -> String {
+    let what = match template {
+        Template::Rig => "your EHA rig",
+        Template::Paper => "the paper's EHA (the reference case)",
+    };
+    format!(
+        "# Experiments for {what}\n\n\
+         Written by `ehatune init`. The files:\n\n\
+         - `rig.toml`: the rig (plant, friction, encoder, the controller it runs today), every key \
+         at its default with its unit. Edit it first. `ehatune keys plant` (or any section) lists \
+         the keys, their units and allowed values.\n\
+         - `tune.toml`: tunes the gain-scheduled controller on that rig under uncertainty.\n\
+         - `fit.toml`: identifies friction and bulk modulus from steps measured on the rig \
+         (CSV files under `data/`; the columns are in the file's comments).\n\
+         - `{SCHEMA_FILE}`: the format, for editors (taplo / Even Better TOML read the `#:schema` \
+         first line and complete and check keys).\n\n\
+         ## Steps\n\n\
+         ```sh\n\
+         ehatune analyze rig.toml            # margins and static errors of today's controller\n\
+         ehatune simulate rig.toml           # one 10 mm step with it\n\
+         ehatune fit fit.toml                # once data/ holds measured steps\n\
+         ehatune tune tune.toml              # the tuned gains, a report and the firmware\n\
+         ehatune verify results/tune/<run>   # sign-off before flashing\n\
+         ```\n\n\
+         Results go to `results/<experiment>/<UTC time>/` under the folder you run from.\n"
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rig_lists_every_plant_key_once() {
+        let text = rig(Template::Rig);
+        for k in keys(Some("plant")).unwrap_or_default() {
+            let short = &k.key["plant.".len()..];
+            let n = text
+                .lines()
+                .filter(|l| {
+                    l.trim_start_matches("# ")
+                        .starts_with(&format!("{short} ="))
+                })
+                .count();
+            assert_eq!(n, 1, "{short} in\n{text}");
+        }
+    }
+
+    #[test]
+    fn comments_wrap_and_keep_every_word() {
+        let c = comment("a b c d e f g h", 6);
+        assert!(c.lines().all(|l| l.chars().count() <= 6), "{c}");
+        assert_eq!(
+            c.replace("# ", " ")
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .len(),
+            8
+        );
+    }
+
+    #[test]
+    fn around_rounds_to_three_figures() {
+        assert_eq!(around(11.3, 0.2), "low = 9.04, high = 13.6");
+    }
+}
