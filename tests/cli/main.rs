@@ -10,6 +10,7 @@ mod fit;
 mod init;
 mod keys;
 mod paper;
+mod rig;
 mod robust;
 mod scenarios;
 mod simulate;

@@ -41,9 +41,11 @@ pub struct Args {
     /// Export this row of evaluations.csv instead of the best.
     #[arg(long, value_name = "N")]
     candidate: Option<usize>,
-    /// DAC scale, volts per DAC count (default: ±10 V on a 16-bit signed DAC).
-    #[arg(long, value_name = "V", default_value_t = 10.0 / 32767.0)]
-    dac_scale: f64,
+    /// DAC scale, volts per DAC count. Default: the experiment's `[export]` DAC, its full
+    /// scale `dac_full_scale_v` (default: the plant's u_max) over 2^(dac_bits-1) - 1 counts
+    /// (dac_bits default 16).
+    #[arg(long, value_name = "V")]
+    dac_scale: Option<f64>,
     /// Also generate the integer-only fixed-point step (C).
     #[arg(long)]
     fixed_point: bool,
@@ -77,12 +79,20 @@ pub fn print_export(r: &ExportOutcome) {
     }
     let range = &r.command_range;
     say!(
-        "  command range: ±{} DAC counts × {:.4e} V = ±{:.4} V, the plant's ±{} V (within one count)",
+        "  command range: ±{} DAC counts × {:.4e} V = ±{:.4} V, the plant's ±{} V{}",
         range.firmware_dac_counts,
         range.dac_scale_v_per_count,
         range.firmware_v,
-        range.plant_v
+        range.plant_v,
+        if range.warning.is_some() {
+            ""
+        } else {
+            " (within one count)"
+        }
     );
+    if let Some(w) = &range.warning {
+        eprintln!("warning: {w}");
+    }
     for c in &r.checks {
         if c.changes.is_empty() {
             say!(

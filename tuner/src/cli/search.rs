@@ -223,11 +223,17 @@ fn finish_outputs(
                 format,
                 out: None,
                 candidate: None,
-                dac_scale: 10.0 / 32767.0,
+                dac_scale: None,
                 fixed_point: true,
                 force: false,
             };
             match with_threads(threads, || crate::export::export(dir, &o))? {
+                // the check is the same for both formats: printed once
+                Ok(r) if format == Format::Json => {
+                    for f in &r.files {
+                        say!("firmware: {}", f.display());
+                    }
+                }
                 Ok(r) => print_export(&r),
                 Err(err) => eprintln!("warning: firmware export skipped: {err:#}"),
             }
@@ -323,6 +329,9 @@ fn print_outcome(o: &Outcome, e: &Experiment) {
     say!("best (row {}, {}):", b.index, b.stage);
     for (k, v) in &b.parameters {
         say!("  {k:<20} {v:.6e}");
+    }
+    for hit in e.config.search.at_bounds(&b.parameters) {
+        eprintln!("warning: {}", hit.message());
     }
     say!();
     say!(

@@ -1,11 +1,26 @@
-//! The paper's controllers, evaluated beside every tuned one.
+//! The controllers every tuned one is compared with: the experiment's own `[controller]` (the
+//! one the rig runs today) and the paper's P 585 and NL-P.
 
 use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
 
 use crate::experiment::Experiment;
 
-/// The paper's controllers with the experiment's sample time and delay.
+/// The name of the experiment's own controller among the baselines.
+pub const OWN: &str = "controller";
+
+/// The experiment's `[controller]` (named [`OWN`], unless it is one of the paper's two) and
+/// the paper's controllers with the experiment's sample time and delay.
 pub fn baselines(exp: &Experiment) -> Vec<(&'static str, ControllerConfig)> {
+    let mut out = paper(exp);
+    let own = &exp.config.controller;
+    if out.iter().all(|(_, c)| c != own) {
+        out.insert(0, (OWN, own.clone()));
+    }
+    out
+}
+
+/// The paper's controllers with the experiment's sample time and delay.
+fn paper(exp: &Experiment) -> Vec<(&'static str, ControllerConfig)> {
     let c = &exp.config.controller;
     let base = ControllerConfig {
         sample_time: c.sample_time,

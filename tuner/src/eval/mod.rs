@@ -21,7 +21,7 @@ use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
-pub use baselines::baselines;
+pub use baselines::{baselines, OWN as OWN_BASELINE};
 
 use crate::analysis::robust::{robust_margins, RobustMargins};
 use crate::experiment::Experiment;

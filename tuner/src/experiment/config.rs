@@ -123,6 +123,12 @@ pub struct ExperimentConfig {
     /// The sign-off of `ehatune verify`: its sizes and requirements.
     #[serde(default)]
     pub verify: super::verify::VerifyConfig,
+    /// `[export]`: the rig's DAC (firmware scaling).
+    #[serde(
+        default,
+        skip_serializing_if = "super::export::ExportConfig::is_default"
+    )]
+    pub export: super::export::ExportConfig,
     /// Present for a friction calibration against the paper.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationConfig>,

@@ -13,6 +13,7 @@
 pub mod analysis;
 pub mod config;
 pub mod error;
+pub mod export;
 pub mod fit;
 mod includes;
 pub mod limits;
@@ -134,6 +135,7 @@ impl Experiment {
         validate_metrics(&c.metrics).map_err(invalid)?;
         c.analysis.validate().map_err(invalid)?;
         c.verify.validate().map_err(invalid)?;
+        c.export.validate().map_err(invalid)?;
         c.search.validate().map_err(invalid)?;
         if let Some(cal) = &c.calibration {
             if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {

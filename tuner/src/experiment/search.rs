@@ -141,7 +141,63 @@ impl Default for SearchConfig {
     }
 }
 
+/// A best value at (within 1 % of the range of) one of its search bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AtBound {
+    /// The free parameter.
+    pub name: String,
+    /// Its best value, SI.
+    pub value: f64,
+    /// `low` or `high`.
+    pub side: &'static str,
+    /// The bound, SI.
+    pub bound: f64,
+}
+
+impl AtBound {
+    /// One line for a user: what, where, and what to do.
+    pub fn message(&self) -> String {
+        format!(
+            "the best `{}` = {:.4e} is at its {} bound {:.4e} (search.free.{}.{}): the optimum may lie beyond it; widen the range if the parameter can go further",
+            self.name, self.value, self.side, self.bound, self.name, self.side
+        )
+    }
+}
+
+impl Bound {
+    /// Where `x` lies in the range, 0 at `low` and 1 at `high` (in the scale's own terms).
+    pub fn position(&self, x: f64) -> f64 {
+        match self.scale {
+            Scale::Linear => (x - self.low) / (self.high - self.low),
+            Scale::Log => (x / self.low).ln() / (self.high / self.low).ln(),
+        }
+    }
+}
+
 impl SearchConfig {
+    /// The best values that are within 1 % of the range from a bound, in name order.
+    pub fn at_bounds(&self, best: &BTreeMap<String, f64>) -> Vec<AtBound> {
+        let mut out = vec![];
+        for (name, b) in &self.free {
+            let Some(&x) = best.get(name) else { continue };
+            let u = b.position(x);
+            let (side, bound) = if u <= 0.01 {
+                ("low", b.low)
+            } else if u >= 0.99 {
+                ("high", b.high)
+            } else {
+                continue;
+            };
+            out.push(AtBound {
+                name: name.clone(),
+                value: x,
+                side,
+                bound,
+            });
+        }
+        out
+    }
+
     /// Checks names and bounds; errors name `search.<key>`.
     pub fn validate(&self) -> Result<(), SimError> {
         for (name, b) in &self.free {
@@ -205,5 +261,45 @@ impl SearchConfig {
             return Err(SimError::invalid("search.starts", 0, "must be >= 1"));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_within_one_percent_of_a_bound_are_named() {
+        let mut c = SearchConfig::default();
+        c.free.insert(
+            "kp".into(),
+            Bound {
+                low: 100.0,
+                high: 1100.0,
+                scale: Scale::Linear,
+            },
+        );
+        c.free.insert(
+            "switch_threshold".into(),
+            Bound {
+                low: 1e-6,
+                high: 1e-4,
+                scale: Scale::Log,
+            },
+        );
+        let best = |kp: f64, thr: f64| {
+            BTreeMap::from([("kp".to_owned(), kp), ("switch_threshold".to_owned(), thr)])
+        };
+        assert!(c.at_bounds(&best(600.0, 1e-5)).is_empty());
+        let hits = c.at_bounds(&best(1095.0, 1.04e-6));
+        assert_eq!(hits.len(), 2);
+        assert_eq!((hits[0].name.as_str(), hits[0].side), ("kp", "high"));
+        assert_eq!(
+            (hits[1].name.as_str(), hits[1].side),
+            ("switch_threshold", "low")
+        );
+        assert!(hits[0].message().contains("search.free.kp.high"));
+        // 1.1e-6 is 2 % of the log range above 1e-6
+        assert!(c.at_bounds(&best(600.0, 1.1e-6)).is_empty());
     }
 }

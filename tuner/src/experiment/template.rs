@@ -151,7 +151,7 @@ fn rig(template: Template) -> String {
     out
 }
 
-/// ±`frac` around `v`, rounded to 3 significant figures, as TOML `low = …, high = …`.
+/// ±`frac` around `v`, rounded to 4 significant figures, as TOML `low = …, high = …`.
 fn around(v: f64, frac: f64) -> String {
     let r = |x: f64| {
         let s = format!("{x:.3e}");
@@ -336,7 +336,7 @@ mod tests {
     }
 
     #[test]
-    fn around_rounds_to_three_figures() {
-        assert_eq!(around(11.3, 0.2), "low = 9.04, high = 13.6");
+    fn around_rounds_to_four_figures() {
+        assert_eq!(around(11.3, 0.2), "low = 9.04, high = 13.56");
     }
 }

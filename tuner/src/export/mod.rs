@@ -57,8 +57,9 @@ pub struct ExportOptions {
     pub out: Option<PathBuf>,
     /// A row of evaluations.csv instead of the best.
     pub candidate: Option<usize>,
-    /// DAC scale, V per count.
-    pub dac_scale: f64,
+    /// DAC scale, V per count; `None`: the experiment's `[export]` (full scale over the
+    /// DAC's largest count; by default the plant's `u_max` on 16 bits).
+    pub dac_scale: Option<f64>,
     /// Also generate the fixed-point step.
     pub fixed_point: bool,
     /// Export even if the candidate violates the constraints.
@@ -78,18 +79,48 @@ pub struct ExportOutcome {
     pub command_range: CommandRange,
 }
 
-/// The firmware's command range against the plant's: it must not exceed the plant's limit
-/// and may fall short of it by less than one DAC count (the limit is rounded down).
-fn command_range(v: &ExportValues) -> Result<CommandRange, UsageError> {
+/// The firmware's command range against the plant's and the DAC's. The firmware clamps at the
+/// plant's `u_max` (what the tune simulated) rounded down to a count, or at the DAC's full
+/// scale when that is lower; any disagreement of more than one count between the three is a
+/// warning.
+fn command_range(
+    v: &mut ExportValues,
+    dac_max_counts: i64,
+    bits: u32,
+) -> Result<CommandRange, UsageError> {
     let dac = v.si.dac_scale_v_per_count;
+    let mut warning = None;
+    if v.firmware.u_max_dac > dac_max_counts {
+        warning = Some(format!(
+            "the plant's ±{} V needs ±{} DAC counts, beyond the {bits}-bit DAC's ±{dac_max_counts} (±{:.4} V): the firmware clamps there, below what the tune simulated; set plant.u_max to the DAC's range and tune again, or [export] dac_bits / dac_full_scale_v to the DAC you have",
+            v.si.u_max_v,
+            v.firmware.u_max_dac,
+            dac_max_counts as f64 * dac
+        ));
+        v.firmware.u_max_dac = dac_max_counts;
+        v.checksum = v.compute_checksum();
+    } else if v.firmware.u_max_dac < dac_max_counts - 1 {
+        warning = Some(format!(
+            "the firmware uses ±{} of the {bits}-bit DAC's ±{dac_max_counts} counts (its full scale ±{:.4} V is above the plant's ±{} V): set [export] dac_full_scale_v to the DAC's real full scale if it is ±{} V",
+            v.firmware.u_max_dac,
+            dac_max_counts as f64 * dac,
+            v.si.u_max_v,
+            v.si.u_max_v
+        ));
+    }
     let r = CommandRange {
         firmware_dac_counts: v.firmware.u_max_dac,
         firmware_v: v.firmware.u_max_dac as f64 * dac,
         plant_v: v.si.u_max_v,
         dac_scale_v_per_count: dac,
+        dac_max_counts: Some(dac_max_counts),
+        warning,
     };
     let short = r.plant_v - r.firmware_v;
-    if !(r.firmware_dac_counts > 0 && short >= -1e-9 * r.plant_v && short < dac) {
+    if !(r.firmware_dac_counts > 0
+        && short >= -1e-9 * r.plant_v
+        && (short < dac || r.warning.is_some()))
+    {
         return Err(UsageError::new(format!(
             "the firmware would clamp its command at ±{} DAC counts = ±{:.6} V, the plant at ±{} V: they must agree to one count ({dac:.3e} V)",
             r.firmware_dac_counts, r.firmware_v, r.plant_v
@@ -110,15 +141,24 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
         ))
         .into());
     }
-    check_exportable(dir, &data.exp, o)?;
+    let dac_config = &data.exp.config.export;
+    let dac_scale = o
+        .dac_scale
+        .unwrap_or_else(|| dac_config.dac_scale_v_per_count(data.exp.config.plant.u_max));
+    let what = if o.dac_scale.is_some() {
+        "--dac-scale"
+    } else {
+        "the DAC scale of [export] (dac_full_scale_v / (2^(dac_bits-1) - 1))"
+    };
+    check_exportable(dir, &data.exp, dac_scale, what)?;
     let (index, ctrl) = candidate(dir, &data, o.candidate)?;
-    let v = values(dir, &data, &ctrl, index, o.dac_scale);
+    let mut v = values(dir, &data, &ctrl, index, dac_scale);
+    let range = command_range(&mut v, dac_config.dac_max_counts(), dac_config.dac_bits)?;
     let fixed = if o.fixed_point {
         Some(Fixed::new(&v)?)
     } else {
         None
     };
-    let range = command_range(&v)?;
     let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), index, o.force)?;
     let files = write_files(dir, o, &v, fixed.as_ref())?;
     let check = ExportCheck {
@@ -191,7 +231,12 @@ pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<
 }
 
 /// Refuses what cannot be exported: a calibration, an ideal encoder, a bad DAC scale.
-fn check_exportable(dir: &Path, exp: &Experiment, o: &ExportOptions) -> Result<(), UsageError> {
+fn check_exportable(
+    dir: &Path,
+    exp: &Experiment,
+    dac_scale: f64,
+    what: &str,
+) -> Result<(), UsageError> {
     if exp.config.calibration.is_some() {
         return Err(UsageError::new(format!(
             "{} is a friction calibration run: it has no controller to export",
@@ -203,21 +248,19 @@ fn check_exportable(dir: &Path, exp: &Experiment, o: &ExportOptions) -> Result<(
             "export needs a quantising encoder (encoder.resolution > 0): firmware works in counts",
         ));
     }
-    if !(o.dac_scale.is_finite() && o.dac_scale > 0.0) {
+    if !(dac_scale.is_finite() && dac_scale > 0.0) {
         return Err(UsageError::new(format!(
-            "--dac-scale {}: must be a finite number of volts per DAC count > 0",
-            o.dac_scale
+            "{what} {dac_scale}: must be a finite number of volts per DAC count > 0"
         )));
     }
     // the command range ±u_max must span 8 to 31 bits of DAC counts: fewer rounds the
     // command (and small gains) to nothing, more overflows the firmware's integers
     let u_max = exp.config.plant.u_max;
-    let counts = (u_max / o.dac_scale).floor();
+    let counts = (u_max / dac_scale).floor();
     let (lo, hi) = (u_max / MAX_DAC_COUNTS, u_max / MIN_DAC_COUNTS);
     if !(MIN_DAC_COUNTS..=MAX_DAC_COUNTS).contains(&counts) {
         return Err(UsageError::new(format!(
-            "--dac-scale {}: the ±{u_max} V command would be {counts:.0} DAC counts; a scale between {lo:.3e} and {hi:.3e} V per count gives {MIN_DAC_COUNTS:.0} to {MAX_DAC_COUNTS:.0} counts (8 to 31 bits)",
-            o.dac_scale
+            "{what} {dac_scale}: the ±{u_max} V command would be {counts:.0} DAC counts; a scale between {lo:.3e} and {hi:.3e} V per count gives {MIN_DAC_COUNTS:.0} to {MAX_DAC_COUNTS:.0} counts (8 to 31 bits)"
         )));
     }
     Ok(())

@@ -6,6 +6,7 @@ use ehatune_sim::episode::{run as simulate_episode, Recorder, Sample};
 use nalgebra::Complex;
 
 use super::render::Block;
+use super::words::length;
 use super::Run;
 use std::collections::BTreeMap;
 
@@ -20,16 +21,44 @@ fn opt(v: Option<f64>, d: usize, unit: &str) -> String {
         .unwrap_or_else(|| "∞".into())
 }
 
-/// The step response of every controller on the nominal plant, and a ±10 µm zoom.
+/// The largest step the experiment makes: of its nominal reference, else of the step sets its
+/// scenarios draw (`reference.steps` as a choice), else 10 mm.
+fn representative_step_m(exp: &Experiment) -> Option<f64> {
+    let biggest = |sizes: &mut dyn Iterator<Item = f64>| {
+        sizes.filter(|s| *s != 0.0).max_by(|a, b| {
+            (a.abs(), *a)
+                .partial_cmp(&(b.abs(), *b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+    };
+    if let Some(s) = biggest(&mut exp.config.reference.steps.iter().map(|s| s.size)) {
+        return Some(s);
+    }
+    let choice = exp.config.scenarios.vary.get("reference.steps")?;
+    let crate::experiment::scenarios::Distribution::Choice { values } = choice else {
+        return None;
+    };
+    let mut sizes = values
+        .iter()
+        .filter_map(toml::Value::as_array)
+        .flatten()
+        .filter_map(|step| step.get("size").and_then(toml::Value::as_float));
+    biggest(&mut sizes)
+}
+
+/// The step response of every controller on the nominal plant, and a zoom of ±10 encoder
+/// counts (at least ±3 bands) around the target.
 pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     let c = &run.exp.config;
-    let step_exp = if run.exp.config.reference.steps.iter().any(|s| s.size != 0.0) {
+    let nominal_step = run.exp.config.reference.steps.iter().any(|s| s.size != 0.0);
+    let step_m = representative_step_m(run.exp).unwrap_or(0.01);
+    let step_exp = if nominal_step {
         run.exp.clone()
     } else {
         let mut cfg = run.exp.config.clone();
         cfg.reference.steps = vec![ehatune_sim::prelude::Step {
             time_s: 0.0,
-            size: 0.01,
+            size: step_m,
         }];
         cfg.disturbance = Default::default();
         cfg.duration_s = cfg.duration_s.max(2.0);
@@ -92,11 +121,22 @@ pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> 
             dashed: true,
         },
     );
-    let step_mm = target * 1e3;
+    let names: Vec<&str> = run.ctrls.iter().map(|(n, _)| n.as_str()).collect();
+    let coincide = names.contains(&"p585") && names.contains(&"nl_p");
+    let res = c.encoder.resolution;
+    let band_m = c.metrics.band_m;
+    let half_m = if res > 0.0 { 10.0 * res } else { 10e-6 }.max(3.0 * band_m);
+    let half = half_m * 1e6;
     plots::lines(
         &run.dir.join("step.svg"),
         &format!(
-            "{step_mm} mm step, nominal plant (first 2 s; P 585 and NL-P coincide until ±5 µm)"
+            "{} step, nominal plant (first 2 s{})",
+            length(target),
+            if coincide {
+                "; p585 and nl_p coincide until ±5 µm".to_owned()
+            } else {
+                String::new()
+            }
         ),
         "time (s)",
         "position (mm)",
@@ -105,25 +145,54 @@ pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> 
         &vec![],
         false,
     )?;
-    let band = c.metrics.band_m * 1e6;
+    let band = band_m * 1e6;
     plots::lines(
         &run.dir.join("step_zoom.svg"),
-        &format!("the same, ±10 µm around the target (band ±{band} µm)"),
+        &format!(
+            "the same, ±{} around the target (band ±{})",
+            length(half_m),
+            length(band_m)
+        ),
         "time (s)",
         "position − target (µm)",
         &zoom,
-        Some((-10.0, 10.0)),
+        Some((-half, half)),
         &vec![
-            (band, format!("+{band} µm")),
-            (-band, format!("−{band} µm")),
+            (band, format!("+{}", length(band_m))),
+            (-band, format!("−{}", length(band_m))),
         ],
         false,
     )?;
+    let others: Vec<String> = names.iter().skip(1).map(|n| format!("`{n}`")).collect();
     doc.push(Block::Img(
         "step.svg".into(),
-        "Step response of the tuned controller and the paper's on the nominal plant.".into(),
+        format!(
+            "The {} step of the tuned controller{} on the nominal plant{}.",
+            length(target),
+            if others.is_empty() {
+                String::new()
+            } else {
+                format!(" and of {}", others.join(", "))
+            },
+            if nominal_step {
+                ""
+            } else {
+                " (the largest step the scenarios draw)"
+            }
+        ),
     ));
-    doc.push(Block::Img("step_zoom.svg".into(), "Zoom to ±10 µm of the target: true position (solid) and the 1 µm encoder reading (dashed staircase).".into()));
+    let reading = if res > 0.0 {
+        format!("the {} encoder reading (dashed staircase)", length(res))
+    } else {
+        "the reading of the ideal encoder (dashed)".into()
+    };
+    doc.push(Block::Img(
+        "step_zoom.svg".into(),
+        format!(
+            "Zoom to ±{} of the target: true position (solid) and {reading}.",
+            length(half_m)
+        ),
+    ));
 
     Ok(())
 }

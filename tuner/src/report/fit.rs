@@ -28,13 +28,13 @@ pub fn blocks(dir: &Path, data: &RunData, run: &Run<'_>) -> anyhow::Result<Vec<B
         doc.push(Block::P(exp.config.description.clone()));
     }
     doc.push(Block::P(format!(
-        "{} traces fitted, {} held out; {} candidates evaluated ({} replays) in {:.1} s on {} threads. Loss at the fit: {:.4} (the sum over the traces of the weighted RMS reading and force errors and feature differences).",
+        "{} traces fitted, {} held out; {} candidates evaluated ({} replays) in {:.1} s on {}. Loss at the fit: {:.4} (the sum over the traces of the weighted RMS reading and force errors and feature differences).",
         fit.traces.len(),
         fit.holdout.len(),
         data.manifest.evaluations,
         data.manifest.episodes,
         data.manifest.wall_s,
-        data.manifest.threads,
+        super::words::count(data.manifest.threads, "thread"),
         summary.loss
     )));
     parameters(&summary, &mut doc);

@@ -10,6 +10,7 @@ pub mod fit;
 pub mod render;
 pub mod sections;
 pub mod verify;
+pub mod words;
 
 use std::path::{Path, PathBuf};
 
@@ -64,7 +65,14 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     let c = &exp.config;
     let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
     let mut ctrls = vec![("tuned".to_owned(), data.controller().clone())];
-    ctrls.extend(baselines(exp).into_iter().map(|(n, c)| (n.to_owned(), c)));
+    // the baselines best.json has (a run made before the experiment's own controller was one
+    // has only the paper's)
+    ctrls.extend(
+        baselines(exp)
+            .into_iter()
+            .filter(|(n, _)| data.best.baselines.contains_key(*n))
+            .map(|(n, c)| (n.to_owned(), c)),
+    );
     let all: Vec<ControllerConfig> = ctrls.iter().map(|(_, k)| k.clone()).collect();
     let flat = episodes(&all, &scenarios, &c.metrics);
     let per = flat.chunks(scenarios.len()).map(<[_]>::to_vec).collect();

@@ -3,6 +3,7 @@
 use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
+use super::words::{self, count, is_paper_rig, length, spelled};
 use super::Run;
 use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
 use crate::runfolder::{self, Summary};
@@ -41,23 +42,50 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
         .objective
         .terms
         .iter()
-        .map(|t| format!("{} × {} ({:?})", t.weight, t.metric, t.stat).to_lowercase())
+        .map(|t| format!("{} × {} ({})", t.weight, t.metric, spelled(&t.stat)))
         .collect();
     doc.push(Block::H(2, "Experiment".into()));
+    let p = &c.plant;
+    let fr = &c.friction;
+    let whose = if is_paper_rig(p, fr) {
+        "the paper's EHA "
+    } else {
+        ""
+    };
+    let encoder = if res > 0.0 {
+        format!("a {} encoder", length(res))
+    } else {
+        "an ideal (unquantised) encoder".into()
+    };
+    let ts = c.controller.sample_time;
+    let delay = match c.controller.delay_samples {
+        0 => String::new(),
+        n => format!(", {} of computation delay", count(n, "sample")),
+    };
+    let optimizer = if c.search.free.is_empty() {
+        String::new()
+    } else {
+        format!(
+            ", then {} ({} × {})",
+            spelled(&c.search.optimizer),
+            count(c.search.starts, "start"),
+            count(c.search.iterations, "iteration")
+        )
+    };
     doc.push(Block::P(format!(
-        "Plant: the paper's EHA (M = {} kg, A = {:.3e} m², V₀ = {:.2e} m³, β = {:.2e} Pa, ±{} V), friction `{:?}` (F_c {} N, F_s {} N, B {} N·s/m), encoder {} µm. \
-         {} scenarios (seed {seed}; held-out set: seed {}) of {} s drawing {}. Objective: {}; constraints {:?}: GM ≥ {} dB and PM ≥ {}° ({:?} loop) at every gain of the schedule, \
-         saturation ≤ {} of the time. Search: {:?} design of {} points over {}, then {:?} ({} start(s) × {} iterations). \
-         The run made {} evaluations ({} episodes) in {:.1} s on {} threads.",
-        c.plant.mass, c.plant.area, c.plant.volume, c.plant.bulk_modulus, c.plant.u_max,
-        c.friction.model, c.friction.coulomb, c.friction.static_level, c.friction.viscous, res * 1e6,
-        c.scenarios.count, m.holdout_seed, c.duration_s,
+        "Plant: {whose}M = {} kg, A = {:.3e} m², V₀ = {:.2e} m³, β = {:.2e} Pa, ±{} V; friction `{}` (F_c {} N, F_s {} N, B {} N·s/m); {encoder}; the controller at {} Hz (T_s = {} ms{delay}). \
+         {} (seed {seed}; held-out set: seed {}) of {} s drawing {}. Objective: {}; constraints `{}`: GM ≥ {} dB and PM ≥ {}° ({} loop) at every gain of the schedule, \
+         saturation ≤ {} of the time. Search: `{}` design of {} over {}{optimizer}. \
+         The run made {} ({} episodes) in {:.1} s on {}.",
+        p.mass, p.area, p.volume, p.bulk_modulus, p.u_max,
+        spelled(&fr.model), fr.coulomb, fr.static_level, fr.viscous,
+        (1.0 / ts).round(), ts * 1e3,
+        count(c.scenarios.count, "scenario"), m.holdout_seed, c.duration_s,
         if vary.is_empty() { "nothing (every scenario nominal)".to_owned() } else { vary.join(", ") },
-        terms.join(" + "), c.objective.constraints, c.analysis.min_gain_margin_db, c.analysis.min_phase_margin_deg, c.analysis.margin_model,
-        c.objective.max_saturation_fraction, c.search.design, c.search.candidates,
+        terms.join(" + "), spelled(&c.objective.constraints), c.analysis.min_gain_margin_db, c.analysis.min_phase_margin_deg, c.analysis.margin_model.label(),
+        c.objective.max_saturation_fraction, spelled(&c.search.design), count(c.search.candidates, "point"),
         c.search.free.keys().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", "),
-        c.search.optimizer, c.search.starts, c.search.iterations,
-        m.evaluations, m.episodes, m.wall_s, m.threads,
+        count(m.evaluations, "evaluation"), m.episodes, m.wall_s, count(m.threads, "thread"),
     )));
 }
 
@@ -70,6 +98,9 @@ pub fn best_controller(run: &Run<'_>, doc: &mut Vec<Block>) {
         doc.push(Block::P(
             "**No candidate met the constraints.** The least violating one is shown.".into(),
         ));
+    }
+    for hit in run.exp.config.search.at_bounds(&run.best.parameters) {
+        doc.push(Block::P(format!("**Warning:** {}.", hit.message())));
     }
     let counts = |m: f64| match Threshold::new(m, res).max_counts {
         Some(n) => format!("|e| ≤ {n} counts"),
@@ -179,8 +210,21 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
             opt(s.min_phase_margin_deg, 1, ""),
         ]);
     }
-    doc.push(Block::H(2, "Against the paper's controllers".into()));
-    doc.push(Block::P(format!("Each controller on the same {} tuning scenarios (and the objective on the held-out set). Settling is into ±{} µm and staying; unsettled scenarios count as the episode length. ✗: violates the constraints (its objective is shown without the penalty). {}", c.scenarios.count, c.metrics.band_m * 1e6, margins_what(run))));
+    doc.push(Block::H(2, "Against the baselines".into()));
+    let who: Vec<String> = run
+        .ctrls
+        .iter()
+        .skip(1)
+        .map(|(name, k)| {
+            let whose = if name == crate::eval::OWN_BASELINE {
+                "the experiment's own `[controller]`"
+            } else {
+                "the paper's"
+            };
+            format!("`{name}` is {whose} ({})", words::controller(k))
+        })
+        .collect();
+    doc.push(Block::P(format!("Each controller on the same {} (and the objective on the held-out set): {}, at this experiment's sample time. Settling is into ±{} and staying; unsettled scenarios count as the episode length. ✗: violates the constraints (its objective is shown without the penalty). {}", count(c.scenarios.count, "tuning scenario"), who.join("; "), length(c.metrics.band_m), margins_what(run))));
     doc.push(Block::Table(
         [
             "controller",

@@ -28,6 +28,12 @@ pub struct CommandRange {
     pub plant_v: f64,
     /// One DAC count, V.
     pub dac_scale_v_per_count: f64,
+    /// The DAC's largest count (±), from `[export] dac_bits`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dac_max_counts: Option<i64>,
+    /// Where the command range, the plant's and the DAC's disagree by more than one count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
 }
 
 /// One metric before and after rounding.
