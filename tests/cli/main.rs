@@ -3,6 +3,7 @@
 mod analyze;
 mod bad_input;
 mod bench;
+mod browser;
 mod calibrate;
 mod export;
 mod faults;
