@@ -251,38 +251,51 @@ pub fn parse_table(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, SimError
         .has_headers(true)
         .trim(csv::Trim::All)
         .from_reader(text.as_bytes());
+    let header: Vec<String> = rdr
+        .headers()
+        .map_err(|e| SimError::invalid(origin, "line 1", e.to_string()))?
+        .iter()
+        .map(str::to_owned)
+        .collect();
+    if header != ["t_s", "value"] {
+        return Err(SimError::invalid(
+            origin,
+            format!("line 1: header `{}`", header.join(",")),
+            "must be `t_s,value` (time in s, then the signal in its SI unit)",
+        ));
+    }
     let mut out = Vec::new();
     for (i, rec) in rdr.records().enumerate() {
         let line = i + 2;
         let rec =
             rec.map_err(|e| SimError::invalid(origin, format!("line {line}"), e.to_string()))?;
-        if rec.len() < 2 {
+        if rec.len() != 2 {
             return Err(SimError::invalid(
                 origin,
                 format!("line {line}"),
-                "needs two columns t_s,value",
+                format!("has {} fields; needs two columns t_s,value", rec.len()),
             ));
         }
-        let parse = |s: &str| -> Result<f64, SimError> {
+        let parse = |s: &str, column: &str| -> Result<f64, SimError> {
             s.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| {
                     SimError::invalid(
                         origin,
-                        format!("line {line}: `{s}`"),
+                        format!("line {line}, column {column}: `{s}`"),
                         "must be a finite number",
                     )
                 })
         };
-        let t = parse(&rec[0])?;
-        let v = parse(&rec[1])?;
+        let t = parse(&rec[0], "t_s")?;
+        let v = parse(&rec[1], "value")?;
         if let Some(&(tp, _)) = out.last() {
             if t <= tp {
                 return Err(SimError::invalid(
                     origin,
-                    format!("line {line}: t_s = {t}"),
-                    "times must increase",
+                    format!("line {line}, column t_s: {t}"),
+                    format!("times must increase (the row before has {tp})"),
                 ));
             }
         }
@@ -379,7 +392,19 @@ mod tests {
         let e = parse_table("t_s,value\n0,0\nx,1\n", "f.csv")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("line 3"), "{e}");
+        assert!(e.contains("line 3, column t_s"), "{e}");
+        let e = parse_table("t_s,value\n0,0\n1,inf\n", "f.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 3, column value"), "{e}");
+        let e = parse_table("time,force\n0,0\n", "f.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 1") && e.contains("t_s,value"), "{e}");
+        let e = parse_table("t_s,value\n0,0,3\n", "f.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("3 fields"), "{e}");
         let e = parse_table("t_s,value\n1,0\n0,1\n", "f.csv")
             .unwrap_err()
             .to_string();

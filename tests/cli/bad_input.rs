@@ -486,3 +486,39 @@ fn resume_with_another_experiment_is_refused() {
             .success()
     );
 }
+
+/// A signal CSV is checked like a fit trace: the header, increasing times, finite values;
+/// exit 2 naming the experiment, the key, the file, the line and the column.
+#[test]
+fn signal_csv_names_file_line_and_column() {
+    let tmp = super::TempDir::new("signal-csv");
+    std::fs::create_dir_all(&*tmp).expect("temp folder");
+    let csv = tmp.join("ref.csv");
+    let exp = tmp.join("exp.toml");
+    std::fs::write(
+        &exp,
+        format!("[reference]\ncsv = {:?}\n", csv.to_str().expect("UTF-8")),
+    )
+    .expect("write");
+    for (text, want) in [
+        ("time,x\n0,0\n", "line 1: header `time,x`"),
+        (
+            "t_s,value\n0,0\n0.5,1e-3\n0.4,2e-3\n",
+            "line 4, column t_s: 0.4",
+        ),
+        ("t_s,value\n0,0\n1,nan\n", "line 3, column value: `nan`"),
+        ("t_s,value\n", "needs at least one data row"),
+    ] {
+        std::fs::write(&csv, text).expect("write");
+        let out = super::ehatune(&["simulate", exp.to_str().expect("UTF-8")]);
+        assert_eq!(out.status.code(), Some(2), "{text:?}: {out:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(want) && err.contains("reference.csv") && err.contains("ref.csv"),
+            "{text:?}: {err}"
+        );
+    }
+    std::fs::write(&csv, "t_s,value\n0,0\n0.1,1e-3\n").expect("write");
+    let ok = super::ehatune(&["simulate", exp.to_str().expect("UTF-8")]);
+    assert!(ok.status.success(), "{ok:?}");
+}
