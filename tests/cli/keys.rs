@@ -115,3 +115,30 @@ fn collect_toml(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
         }
     }
 }
+
+/// `completions bash` is a script bash accepts, offering every command.
+#[test]
+fn bash_completions_parse_and_offer_the_commands() {
+    let script = stdout(&ehatune(&["completions", "bash"]));
+    for cmd in ["tune", "verify", "keys", "init", "completions", "export"] {
+        assert!(script.contains(cmd), "no `{cmd}` in the script");
+    }
+    let mut child = std::process::Command::new("bash")
+        .arg("-n")
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .expect("bash runs");
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(script.as_bytes())
+        .expect("write");
+    assert!(
+        child.wait().expect("bash ends").success(),
+        "bash -n refuses the script"
+    );
+    let bad = ehatune(&["completions", "tcsh"]);
+    assert_eq!(bad.status.code(), Some(2));
+}

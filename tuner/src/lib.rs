@@ -14,6 +14,7 @@
 //! | layer | module | what it owns |
 //! |---|---|---|
 //! | 0 | [`files`] | inputs read with a size cap, outputs written atomically |
+//! | 0 | [`words`] | how reports and the CLI say things: enum spellings, plurals, lengths |
 //! | 1 | [`error`], [`plots`] | usage errors; SVG charts |
 //! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
 //! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
@@ -49,5 +50,6 @@ pub mod scenarios;
 pub mod search;
 pub mod simulate;
 pub mod verify;
+pub mod words;
 
 pub use experiment::{Experiment, ExperimentConfig, InputError};

@@ -95,6 +95,18 @@ pub enum Command {
     /// friction, encoder and controller key at its default, with its unit), a tune.toml and a
     /// fit.toml that include it, and a README. Refuses a folder that is not empty.
     Init(init::Args),
+    /// Print a shell completion script: `ehatune completions bash > ~/.local/share/bash-completion/completions/ehatune`
+    /// (zsh: a file `_ehatune` on $fpath; fish: ~/.config/fish/completions/ehatune.fish;
+    /// powershell: add the output to $PROFILE).
+    Completions(CompletionsArgs),
+}
+
+/// Arguments of `completions`.
+#[derive(Debug, clap::Args)]
+pub struct CompletionsArgs {
+    /// The shell.
+    #[arg(value_enum)]
+    shell: clap_complete::Shell,
 }
 
 /// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
@@ -132,6 +144,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Keys(a) => keys::keys_exec(a),
         Command::Schema(a) => keys::schema_exec(a),
         Command::Init(a) => init::exec(a),
+        Command::Completions(a) => {
+            use clap::CommandFactory;
+            let mut out = Vec::new();
+            clap_complete::generate(a.shell, &mut Cli::command(), "ehatune", &mut out);
+            say!("{}", String::from_utf8_lossy(&out).trim_end());
+            Ok(())
+        }
     };
     // the command's own error first; else a lost stdout is one
     result.and_then(|()| output::check_stdout())

@@ -44,6 +44,24 @@ impl Progress for Bar {
         self.0.set_message(name.to_owned());
     }
 
+    fn phase(&self, name: &str, total: u64, exact: bool) {
+        if self.0.is_hidden() {
+            return;
+        }
+        self.0.set_length(total);
+        self.0.set_style(
+            ProgressStyle::with_template(&format!(
+                "{{msg:>12}} [{{bar:32}}] {{pos}}/{}{{len}} {} · {{per_sec}} · ETA {}",
+                if exact { "" } else { "≤" },
+                self.1,
+                if exact { "{eta}" } else { "≤ {eta}" }
+            ))
+            .map(|s| s.progress_chars("=> "))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        self.0.set_message(name.to_owned());
+    }
+
     fn position(&self, done: u64) {
         self.0.set_position(done);
     }

@@ -6,8 +6,8 @@ use ehatune_sim::episode::{run as simulate_episode, Recorder, Sample};
 use nalgebra::Complex;
 
 use super::render::Block;
-use super::words::length;
 use super::Run;
+use crate::words::length;
 use std::collections::BTreeMap;
 
 use crate::analysis::robust::{linear_model_at, robust_margins};

@@ -34,7 +34,7 @@ pub fn blocks(dir: &Path, data: &RunData, run: &Run<'_>) -> anyhow::Result<Vec<B
         data.manifest.evaluations,
         data.manifest.episodes,
         data.manifest.wall_s,
-        super::words::count(data.manifest.threads, "thread"),
+        crate::words::count(data.manifest.threads, "thread"),
         summary.loss
     )));
     parameters(&summary, &mut doc);

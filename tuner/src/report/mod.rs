@@ -10,7 +10,6 @@ pub mod fit;
 pub mod render;
 pub mod sections;
 pub mod verify;
-pub mod words;
 
 use std::path::{Path, PathBuf};
 

@@ -3,10 +3,10 @@
 use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
-use super::words::{self, count, is_paper_rig, length, spelled};
 use super::Run;
 use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
 use crate::runfolder::{self, Summary};
+use crate::words::{self, count, is_paper_rig, length, spelled};
 
 fn f(v: f64, d: usize) -> String {
     format!("{v:.d$}")

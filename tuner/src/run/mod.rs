@@ -47,6 +47,11 @@ pub trait Progress: Sync {
     fn start(&self, _total: u64) {}
     /// A stage begins (`design`, `nelder-mead`, ...).
     fn stage(&self, _name: &str) {}
+    /// A phase of a search begins: `name`, ending at `total` candidates evaluated in all
+    /// (exactly, or at most when `exact` is false: an optimizer may converge sooner).
+    fn phase(&self, name: &str, _total: u64, _exact: bool) {
+        self.stage(name);
+    }
     /// Candidates evaluated so far.
     fn position(&self, _done: u64) {}
     /// The search is over (or stopped).
@@ -210,8 +215,17 @@ fn open_evaluations(
     Ok((recovered.rows, w))
 }
 
-/// The design in batches of 64, then (tune) the optimizer, until the budget.
-fn search(problem: &Problem<'_>, design: &[Vec<f64>], mode: Mode, seed: u64) -> anyhow::Result<()> {
+/// The design in batches of 64, then (tune) the optimizer, until the budget; each phase named
+/// to `progress` with its total (`planned`: the optimizer's most).
+fn search(
+    problem: &Problem<'_>,
+    design: &[Vec<f64>],
+    mode: Mode,
+    seed: u64,
+    progress: &dyn Progress,
+    planned: usize,
+) -> anyhow::Result<()> {
+    progress.phase("design", design.len().min(problem.budget) as u64, true);
     for chunk in design.chunks(64) {
         match problem.batch(chunk) {
             Ok(_) => {}
@@ -220,6 +234,8 @@ fn search(problem: &Problem<'_>, design: &[Vec<f64>], mode: Mode, seed: u64) -> 
         }
     }
     if mode != Mode::Sweep && problem.space.dim() > 0 && problem.evaluated() < problem.budget {
+        let name = crate::words::spelled(&problem.experiment().config.search.optimizer);
+        progress.phase(&name, planned.min(problem.budget) as u64, false);
         optimize(problem, seed)?;
     }
     Ok(())
@@ -258,7 +274,8 @@ pub fn run(
     };
     let _lock = folder::lock::RunLock::acquire(&dir, mode.command())?;
     let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
-    progress.start(planned(exp, mode, &space, design.len()).min(budget) as u64);
+    let planned = planned(exp, mode, &space, design.len());
+    progress.start(planned.min(budget) as u64);
     let (toml_text, sha) = folder::resolved(exp);
     let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, &sha, progress)?;
     let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
@@ -290,8 +307,7 @@ pub fn run(
     if let Some(f) = loaded_fit {
         problem = problem.with_fit(f);
     }
-    progress.stage("design");
-    let searched = search(&problem, &design, mode, seed);
+    let searched = search(&problem, &design, mode, seed, progress, planned);
     progress.finish();
     if let Err(e) = searched {
         if !e.is::<StopRequested>() {
