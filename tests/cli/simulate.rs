@@ -189,3 +189,46 @@ fn a_diverged_episode_exits_1() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("DIVERGED"));
     assert!(String::from_utf8_lossy(&out.stderr).contains("diverged"));
 }
+
+/// `simulate --plot` draws the five panels of one episode; it is refused with --scenarios and
+/// over its own experiment.
+#[test]
+fn simulate_plot_draws_the_episode() {
+    let tmp = super::TempDir::new("simulate-plot");
+    std::fs::create_dir_all(&*tmp).expect("temp folder");
+    let svg = tmp.join("nlp.svg");
+    let out = super::ehatune(&[
+        "simulate",
+        "experiments/paper/nl-p.toml",
+        "--plot",
+        svg.to_str().expect("UTF-8"),
+    ]);
+    assert!(out.status.success(), "{out:?}");
+    let text = std::fs::read_to_string(&svg).expect("the SVG");
+    for title in [
+        "position (mm)",
+        "zoom: ±10 µm (±10 counts)",
+        "U (V)",
+        "ΔP (MPa)",
+        "force (N)",
+        "encoder (1 µm)",
+    ] {
+        assert!(text.contains(title), "no `{title}` in the plot");
+    }
+    let bad = super::ehatune(&[
+        "simulate",
+        "experiments/paper/nl-p.toml",
+        "--scenarios",
+        "4",
+        "--plot",
+        svg.to_str().expect("UTF-8"),
+    ]);
+    assert_eq!(bad.status.code(), Some(2), "{bad:?}");
+    let over = super::ehatune(&[
+        "simulate",
+        "experiments/paper/nl-p.toml",
+        "--plot",
+        "experiments/paper/nl-p.toml",
+    ]);
+    assert_eq!(over.status.code(), Some(2), "{over:?}");
+}

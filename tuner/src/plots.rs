@@ -134,6 +134,90 @@ fn range(lines: &[Line], f: impl Fn(&(f64, f64)) -> f64) -> (f64, f64) {
     (lo, hi)
 }
 
+/// Draws `lines` with `guides` on a built chart: mesh, guides, series, legend.
+#[allow(clippy::too_many_arguments)]
+fn draw_lines<'a, DB, X>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
+    lines: &[Line],
+    guides: &Guides,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    x_label: &str,
+    y_label: &str,
+    path: &Path,
+) -> anyhow::Result<()>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    mesh(chart, x_label, y_label, path)?;
+    for (y, label) in guides {
+        let s = ShapeStyle::from(&RGBColor(150, 150, 150)).stroke_width(1);
+        chart
+            .draw_series(DashedLineSeries::new(vec![(x0, *y), (x1, *y)], 6, 4, s))
+            .map_err(|e| err(path, e))?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (x0, *y),
+                ("sans-serif", 12)
+                    .into_font()
+                    .color(&RGBColor(110, 110, 110)),
+            )))
+            .map_err(|e| err(path, e))?;
+    }
+    for l in lines {
+        // dashed series (encoder readings) are drawn lighter so the legend tells them apart
+        let c = if l.dashed {
+            COLORS[l.color % COLORS.len()].mix(0.45).to_rgba()
+        } else {
+            COLORS[l.color % COLORS.len()].to_rgba()
+        };
+        let pts: Vec<(f64, f64)> = if l.steps {
+            let mut v = Vec::with_capacity(2 * l.points.len());
+            for w in l.points.windows(2) {
+                v.push(w[0]);
+                v.push((w[1].0, w[0].1));
+            }
+            if let Some(p) = l.points.last() {
+                v.push(*p);
+            }
+            v
+        } else {
+            l.points.clone()
+        };
+        let pts: Vec<(f64, f64)> = pts
+            .into_iter()
+            .filter(|p| p.1 >= y0 - (y1 - y0) && p.1 <= y1 + (y1 - y0))
+            .collect();
+        let style = ShapeStyle::from(&c).stroke_width(2);
+        let anno = if l.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 8, 5, style))
+                .map_err(|e| err(path, e))?
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, style))
+                .map_err(|e| err(path, e))?
+        };
+        anno.label(l.label.clone()).legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                ShapeStyle::from(&c).stroke_width(2),
+            )
+        });
+    }
+    legend(chart, SeriesLabelPosition::LowerRight, path)
+}
+
+/// The y range of `lines` with 5 % padding, or `fixed`.
+fn y_range_of(lines: &[Line], fixed: Option<(f64, f64)>) -> (f64, f64) {
+    fixed.unwrap_or_else(|| {
+        let (a, b) = range(lines, |p| p.1);
+        let pad = 0.05 * (b - a);
+        (a - pad, b + pad)
+    })
+}
+
 /// A line plot with labelled axes and a legend.
 #[allow(clippy::too_many_arguments)]
 pub fn lines(
@@ -151,87 +235,82 @@ pub fn lines(
         let root = SVGBackend::with_string(&mut svg, (900, 460)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(path, e))?;
         let (x0, x1) = range(lines, |p| p.0);
-        let (y0, y1) = y_range.unwrap_or_else(|| {
-            let (a, b) = range(lines, |p| p.1);
-            let pad = 0.05 * (b - a);
-            (a - pad, b + pad)
-        });
+        let (y0, y1) = y_range_of(lines, y_range);
         let mut b = ChartBuilder::on(&root);
         b.caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(42)
             .y_label_area_size(70);
-        macro_rules! draw {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            mesh(&mut chart, x_label, y_label, path)?;
-            for (y, label) in guides {
-                let s = ShapeStyle::from(&RGBColor(150, 150, 150)).stroke_width(1);
-                chart
-                    .draw_series(DashedLineSeries::new(vec![(x0, *y), (x1, *y)], 6, 4, s))
-                    .map_err(|e| err(path, e))?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        label.clone(),
-                        (x0, *y),
-                        ("sans-serif", 12)
-                            .into_font()
-                            .color(&RGBColor(110, 110, 110)),
-                    )))
-                    .map_err(|e| err(path, e))?;
-            }
-            for l in lines {
-                // dashed series (encoder readings) are drawn lighter so the legend tells them apart
-                let c = if l.dashed {
-                    COLORS[l.color % COLORS.len()].mix(0.45).to_rgba()
-                } else {
-                    COLORS[l.color % COLORS.len()].to_rgba()
-                };
-                let pts: Vec<(f64, f64)> = if l.steps {
-                    let mut v = Vec::with_capacity(2 * l.points.len());
-                    for w in l.points.windows(2) {
-                        v.push(w[0]);
-                        v.push((w[1].0, w[0].1));
-                    }
-                    if let Some(p) = l.points.last() {
-                        v.push(*p);
-                    }
-                    v
-                } else {
-                    l.points.clone()
-                };
-                let pts: Vec<(f64, f64)> = pts
-                    .into_iter()
-                    .filter(|p| p.1 >= y0 - (y1 - y0) && p.1 <= y1 + (y1 - y0))
-                    .collect();
-                let style = ShapeStyle::from(&c).stroke_width(2);
-                let anno = if l.dashed {
-                    chart
-                        .draw_series(DashedLineSeries::new(pts, 8, 5, style))
-                        .map_err(|e| err(path, e))?
-                } else {
-                    chart
-                        .draw_series(LineSeries::new(pts, style))
-                        .map_err(|e| err(path, e))?
-                };
-                anno.label(l.label.clone()).legend(move |(x, y)| {
-                    PathElement::new(
-                        vec![(x, y), (x + 20, y)],
-                        ShapeStyle::from(&c).stroke_width(2),
-                    )
-                });
-            }
-            legend(&mut chart, SeriesLabelPosition::LowerRight, path)?;
-        }};
-    }
+        let bounds = (x0, x1, y0, y1);
         if log_x {
-            draw!(b
+            let mut chart = b
                 .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-                .map_err(|e| err(path, e))?);
+                .map_err(|e| err(path, e))?;
+            draw_lines(&mut chart, lines, guides, bounds, x_label, y_label, path)?;
         } else {
-            draw!(b
+            let mut chart = b
                 .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(|e| err(path, e))?);
+                .map_err(|e| err(path, e))?;
+            draw_lines(&mut chart, lines, guides, bounds, x_label, y_label, path)?;
+        }
+        root.present().map_err(|e| err(path, e))?;
+    }
+    crate::files::write_atomic(path, svg.as_bytes())
+}
+
+/// One panel of [`panels`]: a title, a y axis, lines, an optional fixed y range and guides.
+pub struct Panel {
+    /// Panel title.
+    pub title: String,
+    /// y axis label, with its unit.
+    pub y_label: String,
+    /// The lines.
+    pub lines: Vec<Line>,
+    /// A fixed y range (a zoom), or `None` for the lines' own.
+    pub y_range: Option<(f64, f64)>,
+    /// Horizontal guides.
+    pub guides: Guides,
+}
+
+/// Panels stacked over one shared x axis (time), one SVG.
+pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> anyhow::Result<()> {
+    let mut svg = String::new();
+    {
+        let h = 40 + 300 * panels.len() as u32;
+        let root = SVGBackend::with_string(&mut svg, (900, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(path, e))?;
+        let root = root
+            .titled(title, ("sans-serif", 22))
+            .map_err(|e| err(path, e))?;
+        let all: Vec<&Line> = panels.iter().flat_map(|p| &p.lines).collect();
+        let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for l in &all {
+            for p in &l.points {
+                x0 = x0.min(p.0);
+                x1 = x1.max(p.0);
+            }
+        }
+        if !(x0.is_finite() && x1 > x0) {
+            (x0, x1) = (0.0, 1.0);
+        }
+        for (area, p) in root.split_evenly((panels.len(), 1)).iter().zip(panels) {
+            let (y0, y1) = y_range_of(&p.lines, p.y_range);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&p.title, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(38)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| err(path, e))?;
+            draw_lines(
+                &mut chart,
+                &p.lines,
+                &p.guides,
+                (x0, x1, y0, y1),
+                x_label,
+                &p.y_label,
+                path,
+            )?;
         }
         root.present().map_err(|e| err(path, e))?;
     }

@@ -209,3 +209,95 @@ pub fn write_per_scenario(
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     crate::files::write_atomic(path, &bytes)
 }
+
+/// One episode as a picture: position (reference, true, encoder), the error zoomed to ±10
+/// encoder counts around the final target (the staircase of the reading, the band), the motor
+/// voltage against its limit, the pressure difference, and the friction (and disturbance)
+/// force.
+pub fn plot_episode(
+    path: &Path,
+    exp: &Experiment,
+    samples: &[Sample],
+    what: &str,
+) -> anyhow::Result<()> {
+    use crate::plots::{panels, Line, Panel};
+    use crate::words::length;
+    let c = &exp.config;
+    let line =
+        |label: &str, color: usize, steps: bool, dashed: bool, f: &dyn Fn(&Sample) -> f64| Line {
+            label: label.to_owned(),
+            points: samples.iter().map(|s| (s.t_s, f(s))).collect(),
+            color,
+            steps,
+            dashed,
+        };
+    let target = samples.last().map_or(0.0, |s| s.x_ref_m);
+    let res = c.encoder.resolution;
+    let half_m = if res > 0.0 { 10.0 * res } else { 10e-6 };
+    let band = c.metrics.band_m;
+    let reading = if res > 0.0 {
+        format!("encoder ({})", length(res))
+    } else {
+        "reading (ideal encoder)".to_owned()
+    };
+    let u_max = c.plant.u_max;
+    let mut force = vec![line("friction", 0, false, false, &|s| s.f_friction_n)];
+    if samples.iter().any(|s| s.f_dis_n != 0.0) {
+        force.push(line("disturbance", 1, false, false, &|s| s.f_dis_n));
+    }
+    let p = [
+        Panel {
+            title: "position".into(),
+            y_label: "position (mm)".into(),
+            lines: vec![
+                line("reference", 3, true, true, &|s| s.x_ref_m * 1e3),
+                line("true", 0, false, false, &|s| s.x_m * 1e3),
+                line(&reading, 1, true, true, &|s| s.x_meas_m * 1e3),
+            ],
+            y_range: None,
+            guides: vec![],
+        },
+        Panel {
+            title: format!(
+                "zoom: ±{} (±10 counts) around the final target, band ±{}",
+                length(half_m),
+                length(band)
+            ),
+            y_label: "position − target (µm)".into(),
+            lines: vec![
+                line("true", 0, false, false, &|s| (s.x_m - target) * 1e6),
+                line(&reading, 1, true, true, &|s| (s.x_meas_m - target) * 1e6),
+            ],
+            y_range: Some((-half_m * 1e6, half_m * 1e6)),
+            guides: vec![
+                (band * 1e6, format!("+{}", length(band))),
+                (-band * 1e6, format!("−{}", length(band))),
+            ],
+        },
+        Panel {
+            title: "motor voltage".into(),
+            y_label: "U (V)".into(),
+            lines: vec![line("U", 2, false, false, &|s| s.u_v)],
+            y_range: Some((-1.05 * u_max, 1.05 * u_max)),
+            guides: vec![
+                (u_max, format!("+{u_max} V")),
+                (-u_max, format!("−{u_max} V")),
+            ],
+        },
+        Panel {
+            title: "pressure difference".into(),
+            y_label: "ΔP (MPa)".into(),
+            lines: vec![line("ΔP", 4, false, false, &|s| s.dp_pa * 1e-6)],
+            y_range: None,
+            guides: vec![],
+        },
+        Panel {
+            title: "forces on the load".into(),
+            y_label: "force (N)".into(),
+            lines: force,
+            y_range: None,
+            guides: vec![],
+        },
+    ];
+    panels(path, &format!("{}: {what}", exp.name), "time (s)", &p)
+}

@@ -22,6 +22,10 @@ pub struct Args {
     /// Write every controller sample of the nominal episode to this CSV file.
     #[arg(long, value_name = "FILE.csv")]
     trace: Option<PathBuf>,
+    /// Plot the nominal episode (or --scenario I) to this SVG: position, a ±10-count zoom
+    /// with the encoder staircase, voltage, pressure and friction force over time.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
     /// Run the controller on N stochastic scenarios drawn from [scenarios.vary] and print
     /// each metric's aggregates and the objective, instead of the nominal episode.
     #[arg(long, value_name = "N")]
@@ -53,6 +57,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     let runs: Vec<&std::path::Path> = args.exp.controller.as_deref().into_iter().collect();
     for (flag, out) in [
         ("--trace", &args.trace),
+        ("--plot", &args.plot),
         ("--per-scenario", &args.per_scenario),
     ] {
         if let Some(out) = out {
@@ -67,9 +72,9 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
 
 /// `simulate --scenarios N`.
 fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
-    if args.trace.is_some() {
+    if args.trace.is_some() || args.plot.is_some() {
         return Err(usage(
-            "--trace records the nominal episode; drop --scenarios to use it",
+            "--trace and --plot record one episode (the nominal one, or --scenario I); drop --scenarios to use them",
         ));
     }
     if n == 0 || n > crate::experiment::MAX_SCENARIOS {
@@ -102,7 +107,7 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
     let e = args.exp.load()?;
     let trace = &args.trace;
     let (r, samples) = match args.scenario {
-        None => simulate(&e, trace.is_some()),
+        None => simulate(&e, trace.is_some() || args.plot.is_some()),
         Some(i) => {
             let seed = args.seed.unwrap_or(e.config.seed);
             let sc = crate::scenarios::draw(&e, seed, i)?;
@@ -118,16 +123,22 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
     if let Some(p) = trace {
         write_trace(p, &samples).context("writing the trace")?;
     }
+    let what = match args.scenario {
+        Some(i) => format!("scenario {i}"),
+        None => "nominal episode".to_owned(),
+    };
+    if let Some(p) = &args.plot {
+        crate::simulate::plot_episode(p, &e, &samples, &what)?;
+    }
     if args.json {
         say!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        let what = match args.scenario {
-            Some(i) => format!("scenario {i}"),
-            None => "nominal episode".to_owned(),
-        };
         print_simulation(&r, &what);
         if let Some(p) = trace {
             say!("trace: {} ({} samples)", p.display(), samples.len());
+        }
+        if let Some(p) = &args.plot {
+            say!("plot: {}", p.display());
         }
     }
     if r.metrics.diverged {
