@@ -5,6 +5,7 @@ mod bad_input;
 mod bench;
 mod browser;
 mod calibrate;
+mod compare;
 mod export;
 mod faults;
 mod fit;

@@ -10,6 +10,7 @@ mod output;
 mod analyze;
 mod args;
 mod bench;
+mod compare;
 mod export;
 mod init;
 mod keys;
@@ -99,6 +100,9 @@ pub enum Command {
     /// (zsh: a file `_ehatune` on $fpath; fish: ~/.config/fish/completions/ehatune.fish;
     /// powershell: add the output to $PROFILE).
     Completions(CompletionsArgs),
+    /// Compare two or more runs side by side: their gains, objectives (tuning and held-out),
+    /// settling, limit cycles and margins; --plot overlays their nominal step responses.
+    Compare(compare::Args),
 }
 
 /// Arguments of `completions`.
@@ -144,6 +148,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Keys(a) => keys::keys_exec(a),
         Command::Schema(a) => keys::schema_exec(a),
         Command::Init(a) => init::exec(a),
+        Command::Compare(a) => compare::exec(a),
         Command::Completions(a) => {
             use clap::CommandFactory;
             let mut out = Vec::new();

@@ -23,7 +23,7 @@ fn opt(v: Option<f64>, d: usize, unit: &str) -> String {
 
 /// The largest step the experiment makes: of its nominal reference, else of the step sets its
 /// scenarios draw (`reference.steps` as a choice), else 10 mm.
-fn representative_step_m(exp: &Experiment) -> Option<f64> {
+pub fn representative_step_m(exp: &Experiment) -> Option<f64> {
     let biggest = |sizes: &mut dyn Iterator<Item = f64>| {
         sizes.filter(|s| *s != 0.0).max_by(|a, b| {
             (a.abs(), *a)

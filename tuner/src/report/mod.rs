@@ -5,6 +5,7 @@
 //! [`write_report`] reads as the list of the report's sections: [`sections`] holds the text
 //! and tables, [`figures`] the plots, [`render`] turns blocks into Markdown and HTML.
 
+pub mod compare;
 pub mod figures;
 pub mod fit;
 pub mod render;

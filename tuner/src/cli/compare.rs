@@ -1,0 +1,144 @@
+//! `ehatune compare RUN_DIR RUN_DIR...`: runs side by side.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use crate::report::compare::{compare, plot};
+
+/// Arguments of `compare`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Two or more run folders (tune or sweep).
+    #[arg(required = true, num_args = 2..)]
+    runs: Vec<PathBuf>,
+    /// Also draw the runs' nominal step responses, overlaid, with a ±10 µm zoom, to this SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `compare`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    if let Some(p) = &args.plot {
+        let runs: Vec<&std::path::Path> = args.runs.iter().map(PathBuf::as_path).collect();
+        super::args::refuse_overwrite("--plot", p, &[], &runs)?;
+    }
+    let runs = compare(&args.runs)?;
+    // short labels: A, B, C ... with the folder they stand for
+    let labels: Vec<String> = (0..runs.len())
+        .map(|i| {
+            let letter = (b'A' + (i % 26) as u8) as char;
+            if i < 26 {
+                letter.to_string()
+            } else {
+                format!("{letter}{}", i / 26)
+            }
+        })
+        .collect();
+    if args.json {
+        say!("{}", serde_json::to_string_pretty(&runs)?);
+    } else {
+        for (l, r) in labels.iter().zip(&runs) {
+            say!(
+                "  {l}: {} ({} of `{}`)",
+                r.dir.display(),
+                r.command,
+                r.experiment
+            );
+        }
+        say!("");
+        let names: BTreeSet<&String> = runs.iter().flat_map(|r| r.parameters.keys()).collect();
+        let row = |label: &str, cells: Vec<String>| {
+            say!(
+                "  {label:<22}{}",
+                cells.iter().map(|c| format!("{c:>14}")).collect::<String>()
+            );
+        };
+        row("", labels.clone());
+        for n in &names {
+            row(
+                n,
+                runs.iter()
+                    .map(|r| {
+                        r.parameters
+                            .get(*n)
+                            .map_or("—".into(), |v| format!("{v:.5e}"))
+                    })
+                    .collect(),
+            );
+        }
+        let feasible = |r: &crate::report::compare::Compared, x: f64| {
+            if r.summary.feasible {
+                format!("{x:.4}")
+            } else {
+                format!("✗ {x:.4}")
+            }
+        };
+        row(
+            "objective",
+            runs.iter()
+                .map(|r| feasible(r, r.summary.objective))
+                .collect(),
+        );
+        row(
+            "held-out objective",
+            runs.iter()
+                .map(|r| feasible(r, r.summary.holdout_objective))
+                .collect(),
+        );
+        row(
+            "settling p50 (s)",
+            runs.iter()
+                .map(|r| format!("{:.3}", r.summary.settling_time_s_median))
+                .collect(),
+        );
+        row(
+            "settling p90 (s)",
+            runs.iter()
+                .map(|r| format!("{:.3}", r.summary.settling_time_s_p90))
+                .collect(),
+        );
+        row(
+            "limit cycles",
+            runs.iter()
+                .map(|r| format!("{:.1} %", 100.0 * r.summary.limit_cycle_rate))
+                .collect(),
+        );
+        row(
+            "unsettled",
+            runs.iter()
+                .map(|r| format!("{:.1} %", 100.0 * r.summary.unsettled_rate))
+                .collect(),
+        );
+        let m = |x: Option<f64>| x.map_or("∞".into(), |v| format!("{v:.1}"));
+        row(
+            "min GM (dB)",
+            runs.iter()
+                .map(|r| m(r.summary.min_gain_margin_db))
+                .collect(),
+        );
+        row(
+            "min PM (°)",
+            runs.iter()
+                .map(|r| m(r.summary.min_phase_margin_deg))
+                .collect(),
+        );
+        if runs.iter().any(|r| !r.summary.feasible) {
+            say!("  ✗ violates its experiment's constraints");
+        }
+        if runs.windows(2).any(|w| w[0].experiment != w[1].experiment) {
+            say!("  note: the runs come from different experiments: their objectives are on different scenario sets");
+        }
+    }
+    if let Some(p) = &args.plot {
+        plot(p, &runs, &labels)?;
+        if !args.json {
+            say!("plot: {}", p.display());
+        }
+    }
+    Ok(())
+}
