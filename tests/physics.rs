@@ -1,5 +1,6 @@
 //! Physical invariants of the simulator.
 
+use ehatune_sim::linear::LinearModel;
 use ehatune_sim::prelude::*;
 
 fn setup(friction: FrictionParams, force: SignalConfig) -> EpisodeSetup {
@@ -256,4 +257,66 @@ fn paper_controllers_are_special_cases_of_the_scheduled_family() {
             );
         }
     }
+}
+
+/// A delay of n samples applies the first command at sample n (the load at rest until then),
+/// and the sampled-data phase margin shrinks as the delay grows.
+#[test]
+fn a_delay_of_n_samples_shifts_the_command_by_n() {
+    let mut s = setup(FrictionParams::default(), SignalConfig::default());
+    s.reference = Signal::new(
+        &SignalConfig {
+            steps: vec![Step {
+                time_s: 0.0,
+                size: 1e-3,
+            }],
+            ..Default::default()
+        },
+        vec![],
+    );
+    let trace = |delay: u32| {
+        let c = ControllerConfig {
+            delay_samples: delay,
+            ..Default::default()
+        };
+        c.validate().expect("a valid delay");
+        let mut r = Recorder::default();
+        run(&s, &c, &mut r);
+        r.samples
+    };
+    let u0 = trace(0)[0].u_v;
+    assert!(u0 > 0.5, "first command {u0} V");
+    for n in [1usize, 2, 5, 32] {
+        let t = trace(n as u32);
+        assert!(
+            t[..n].iter().all(|x| x.u_v == 0.0),
+            "delay {n}: moved early"
+        );
+        assert_eq!(t[n].u_v, u0, "delay {n}");
+    }
+    let too_long = ControllerConfig {
+        delay_samples: MAX_DELAY_SAMPLES + 1,
+        ..Default::default()
+    };
+    assert!(too_long.validate().is_err());
+    let pm = |n: u32| {
+        LinearModel::new(&PlantParams::default(), 760.0, 1e-3, n)
+            .margins_sampled(585.0, 0.0)
+            .phase_margin_deg
+            .expect("a phase crossover")
+    };
+    let cont = |n: u32| {
+        LinearModel::new(&PlantParams::default(), 760.0, 1e-3, n)
+            .margins_continuous(585.0, 0.0)
+            .phase_margin_deg
+            .expect("a phase crossover")
+    };
+    assert!(
+        pm(0) > pm(1) && pm(1) > pm(4),
+        "{} {} {}",
+        pm(0),
+        pm(1),
+        pm(4)
+    );
+    assert!(cont(0) > cont(4), "{} {}", cont(0), cont(4));
 }

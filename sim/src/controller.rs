@@ -154,6 +154,10 @@ pub enum ControllerKind {
     Scheduled,
 }
 
+/// The longest computation/transport delay an episode models, samples (its outputs wait in a
+/// fixed ring on the stack, so the episode still allocates nothing).
+pub const MAX_DELAY_SAMPLES: u32 = 32;
+
 /// Controller parameters. Fields a kind does not use are ignored by it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -181,8 +185,8 @@ pub struct ControllerConfig {
     pub anti_windup: Option<f64>,
     /// Sample time T_s, s. Default 1e-3.
     pub sample_time: f64,
-    /// Computation delay in samples: 0 applies the output of sample k over [t_k, t_k+1), 1 over
-    /// [t_k+1, t_k+2). Default 0.
+    /// Computation/transport delay in samples: 0 applies the output of sample k over
+    /// [t_k, t_k+1), n over [t_k+n, t_k+n+1). At most [`MAX_DELAY_SAMPLES`]. Default 0.
     pub delay_samples: u32,
 }
 
@@ -225,11 +229,11 @@ impl ControllerConfig {
             positive("controller.anti_windup", a)?;
         }
         positive("controller.sample_time", self.sample_time)?;
-        if self.delay_samples > 1 {
+        if self.delay_samples > MAX_DELAY_SAMPLES {
             return Err(SimError::invalid(
                 "controller.delay_samples",
                 self.delay_samples,
-                "must be 0 or 1",
+                format!("must be 0 to {MAX_DELAY_SAMPLES} samples"),
             ));
         }
         Ok(())

@@ -115,6 +115,9 @@ pub fn sample_count(duration_s: f64, ts: f64) -> usize {
     (duration_s / ts).round() as usize + 1
 }
 
+/// The ring of delayed outputs (`controller.delay_samples` ≤ this, checked by validation).
+const MAX_DELAY: usize = crate::controller::MAX_DELAY_SAMPLES as usize;
+
 /// Runs one closed-loop episode with `controller`, reporting each sample to `obs`.
 pub fn run<O: Observer>(
     setup: &EpisodeSetup,
@@ -130,7 +133,8 @@ pub fn run<O: Observer>(
     let mut st = plant.rest_state(setup.reference.initial());
     let mut noise = Noise::new(setup.noise_seed, enc.noise);
     let n = sample_count(setup.duration_s, ts);
-    let mut held = 0.0;
+    let delay = (controller.delay_samples as usize).min(MAX_DELAY);
+    let mut held = [0.0f64; MAX_DELAY];
     for k in 0..n {
         let t = k as f64 * ts;
         let x = st.s[idx::X];
@@ -139,12 +143,14 @@ pub fn run<O: Observer>(
         let e = enc.error(x_ref, x_seen);
         let cmd = ctrl.step(e);
         let u_new = cmd.clamp(-u_max, u_max);
-        let u = if controller.delay_samples == 1 {
-            held
-        } else {
-            u_new
+        // a delay of d samples: the output of sample k waits in slot k mod d until k + d
+        let u = match delay {
+            0 => u_new,
+            d => {
+                let slot = k % d;
+                std::mem::replace(&mut held[slot], u_new)
+            }
         };
-        held = u_new;
         obs.sample(&Sample {
             k,
             t_s: t,

@@ -53,6 +53,7 @@ pub mod signal;
 pub mod prelude {
     pub use crate::controller::{
         Controller, ControllerConfig, ControllerKind, EncoderParams, ErrorSample, Threshold,
+        MAX_DELAY_SAMPLES,
     };
     pub use crate::episode::{run, EpisodeSetup, Observer, Outcome, Recorder, Sample};
     pub use crate::error::SimError;

@@ -3,7 +3,8 @@
 //! With friction `none` the plant is linear. The loop is `L(s) = C(s)·D_p·G_V(s)·G_H(s)`
 //! (Fig. 4), with `C(s) = K_p + K_i/s`. The sampled-data loop is the exact ZOH discretisation
 //! of the plant from motor voltage to position at T_s, with the backward-Euler controller
-//! `C(z) = K_p + K_i·T_s·z/(z − 1)` (and `z⁻¹` for a one-sample computation delay).
+//! `C(z) = K_p + K_i·T_s·z/(z − 1)` (and `z⁻ⁿ` for a computation delay of n samples; e^(−s·n·T_s) in
+//! the continuous loop).
 //!
 //! References: the paper's Eqs. 2-17; Franklin, Powell & Workman, *Digital Control of Dynamic
 //! Systems*, for the ZOH equivalent.
@@ -130,9 +131,14 @@ impl LinearModel {
         }
     }
 
-    /// Open loop L(s) = C(s)·D_p·G_V(s)·G_H(s).
+    /// Open loop L(s) = C(s)·D_p·G_V(s)·G_H(s), times e^(−s·n·T_s) with a delay of n samples.
     pub fn loop_continuous(&self, s: C64, kp: f64, ki: f64) -> C64 {
-        Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s) * self.g_h(s)
+        let l = Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s) * self.g_h(s);
+        if self.delay_samples == 0 {
+            l
+        } else {
+            l * (-s * (f64::from(self.delay_samples) * self.ts)).exp()
+        }
     }
 
     /// X/Q_dis (Eq. 9), m per m³/s.
@@ -173,10 +179,10 @@ impl LinearModel {
             .map(|v| v[(4, 0)])
             .unwrap_or(C64::new(f64::INFINITY, 0.0));
         let c = C64::from(kp) + C64::from(ki * self.ts) * z / (z - 1.0);
-        let d = if self.delay_samples == 1 {
-            C64::from(1.0) / z
-        } else {
-            C64::from(1.0)
+        let d = match self.delay_samples {
+            0 => C64::from(1.0),
+            1 => C64::from(1.0) / z,
+            n => C64::from(1.0) / z.powu(n),
         };
         c * x * d
     }

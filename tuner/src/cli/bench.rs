@@ -60,8 +60,8 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         say!("{}", serde_json::to_string_pretty(&r)?);
     } else {
         say!(
-            "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {} threads: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
-            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, r.threads, r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
+            "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {}: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
+            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, crate::words::count(r.threads, "thread"), r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
         );
         if let Some(a) = &r.accuracy {
             say!(

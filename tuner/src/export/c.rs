@@ -83,12 +83,11 @@ pub fn header(v: &ExportValues, fixed: Option<&Fixed>) -> String {
         ("TS", lit(s.sample_time_s)),
         (
             "DELAY",
-            if s.delay_samples == 1 {
-                "from the next sample on (one-sample delay)"
-            } else {
-                "at once, held until the next sample"
-            }
-            .to_owned(),
+            match s.delay_samples {
+                0 => "at once, held until the next sample".to_owned(),
+                1 => "from the next sample on (one-sample delay)".to_owned(),
+                n => format!("{n} samples later (a delay of {n} samples)"),
+            },
         ),
         ("DS", s.delay_samples.to_string()),
         ("KP", lit(s.kp_v_per_m)),
