@@ -320,3 +320,56 @@ fn a_delay_of_n_samples_shifts_the_command_by_n() {
     );
     assert!(cont(0) > cont(4), "{} {}", cont(0), cont(4));
 }
+
+/// The DAC writes whole counts; a speed-limited drive caps the command at ω_max/κ_v.
+#[test]
+fn dac_quantisation_and_the_drive_speed_limit_shape_the_command() {
+    let mut s = setup(FrictionParams::default(), SignalConfig::default());
+    s.reference = Signal::new(
+        &SignalConfig {
+            steps: vec![Step {
+                time_s: 0.0,
+                size: 1e-2,
+            }],
+            ..Default::default()
+        },
+        vec![],
+    );
+    let trace = |c: ControllerConfig| {
+        c.validate().expect("valid");
+        let mut r = Recorder::default();
+        run(&s, &c, &mut r);
+        r.samples
+    };
+    let q = 10.0 / 255.0;
+    let t = trace(ControllerConfig {
+        dac_resolution_v: Some(q),
+        ..Default::default()
+    });
+    assert!(t.iter().any(|x| x.u_v != 0.0));
+    for x in &t {
+        let counts = x.u_v / q;
+        assert!(
+            (counts - counts.round()).abs() < 1e-9,
+            "{} V is not a whole count",
+            x.u_v
+        );
+    }
+    // 20.275 rad/s at κ_v = 40.55 rad/s/V: the command stays within ±0.5 V
+    let t = trace(ControllerConfig {
+        max_pump_speed_rad_s: Some(20.275),
+        ..Default::default()
+    });
+    let peak = t.iter().map(|x| x.u_v.abs()).fold(0.0, f64::max);
+    assert!((peak - 0.5).abs() < 1e-12, "peak {peak} V");
+    assert!(t[0].saturated);
+    let bad = ControllerConfig {
+        dac_resolution_v: Some(0.0),
+        ..Default::default()
+    };
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("controller.dac_resolution_v"));
+}

@@ -188,6 +188,14 @@ pub struct ControllerConfig {
     /// Computation/transport delay in samples: 0 applies the output of sample k over
     /// [t_k, t_k+1), n over [t_k+n, t_k+n+1). At most [`MAX_DELAY_SAMPLES`]. Default 0.
     pub delay_samples: u32,
+    /// Quantisation of the command by the DAC, V: the applied voltage is rounded to a multiple
+    /// of this (one DAC count, e.g. 10/32767). Absent = a continuous command.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dac_resolution_v: Option<f64>,
+    /// The drive's pump-speed limit, rad/s: the command is clamped to ±max_pump_speed_rad_s/κ_v
+    /// (κ_v = G_V(0), the motor gain), as a speed-limited servo drive does. Absent = none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_pump_speed_rad_s: Option<f64>,
 }
 
 impl Default for ControllerConfig {
@@ -204,6 +212,8 @@ impl Default for ControllerConfig {
             anti_windup: None,
             sample_time: 1e-3,
             delay_samples: 0,
+            dac_resolution_v: None,
+            max_pump_speed_rad_s: None,
         }
     }
 }
@@ -229,6 +239,12 @@ impl ControllerConfig {
             positive("controller.anti_windup", a)?;
         }
         positive("controller.sample_time", self.sample_time)?;
+        if let Some(q) = self.dac_resolution_v {
+            positive("controller.dac_resolution_v", q)?;
+        }
+        if let Some(w) = self.max_pump_speed_rad_s {
+            positive("controller.max_pump_speed_rad_s", w)?;
+        }
         if self.delay_samples > MAX_DELAY_SAMPLES {
             return Err(SimError::invalid(
                 "controller.delay_samples",
@@ -269,6 +285,15 @@ impl ControllerConfig {
         };
         r.dedup();
         r
+    }
+
+    /// The command limit, V: ±u_max, or less when the drive's speed limit reaches first
+    /// (`max_pump_speed_rad_s / motor_gain`).
+    pub fn command_limit_v(&self, u_max: f64, motor_gain_rad_s_per_v: f64) -> f64 {
+        match self.max_pump_speed_rad_s {
+            Some(w) if motor_gain_rad_s_per_v > 0.0 => u_max.min(w / motor_gain_rad_s_per_v),
+            _ => u_max,
+        }
     }
 
     /// The same law written as the general [`ControllerKind::Scheduled`] family (the paper's

@@ -126,7 +126,8 @@ pub fn run<O: Observer>(
 ) -> Outcome {
     let plant = &setup.plant;
     let ts = controller.sample_time;
-    let u_max = plant.params().u_max;
+    let u_max = controller.command_limit_v(plant.params().u_max, plant.params().motor_gain());
+    let dac = controller.dac_resolution_v;
     let limit = plant.numerics().travel_limit;
     let enc = &setup.encoder;
     let mut ctrl = controller.build(enc.resolution);
@@ -142,7 +143,11 @@ pub fn run<O: Observer>(
         let x_ref = setup.reference.value(t);
         let e = enc.error(x_ref, x_seen);
         let cmd = ctrl.step(e);
-        let u_new = cmd.clamp(-u_max, u_max);
+        let mut u_new = cmd.clamp(-u_max, u_max);
+        if let Some(q) = dac {
+            // the DAC writes whole counts, never beyond the limit
+            u_new = ((u_new / q).round() * q).clamp(-u_max, u_max);
+        }
         // a delay of d samples: the output of sample k waits in slot k mod d until k + d
         let u = match delay {
             0 => u_new,

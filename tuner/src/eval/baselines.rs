@@ -25,6 +25,8 @@ fn paper(exp: &Experiment) -> Vec<(&'static str, ControllerConfig)> {
     let base = ControllerConfig {
         sample_time: c.sample_time,
         delay_samples: c.delay_samples,
+        dac_resolution_v: c.dac_resolution_v,
+        max_pump_speed_rad_s: c.max_pump_speed_rad_s,
         ..Default::default()
     };
     vec![

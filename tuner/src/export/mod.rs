@@ -345,7 +345,12 @@ fn quantisation_checks(
     let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
     let mut ctrls = vec![ctrl.clone(), as_float32(ctrl)];
     if let Some(x) = fixed {
-        ctrls.push(x.as_controller(v));
+        // the rig's DAC and drive limits stay what the tune simulated
+        ctrls.push(ControllerConfig {
+            dac_resolution_v: ctrl.dac_resolution_v,
+            max_pump_speed_rad_s: ctrl.max_pump_speed_rad_s,
+            ..x.as_controller(v)
+        });
     }
     let results = evaluate_many(exp, &ctrls, &scenarios);
     if !results[0].score.feasible && !force {

@@ -191,6 +191,9 @@ impl ExportValues {
             anti_windup: s.anti_windup_v,
             sample_time: s.sample_time_s,
             delay_samples: s.delay_samples,
+            // the firmware writes its command as computed; the rig's DAC and drive are the plant's
+            dac_resolution_v: None,
+            max_pump_speed_rad_s: None,
         }
     }
 }
