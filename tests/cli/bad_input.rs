@@ -333,11 +333,25 @@ fn degenerate_sample_times_and_huge_sizes_are_refused_at_once() {
             "--set",
             "search.candidates=9000000",
             "--set",
+            "search.design=lhs",
+            "--set",
             "scenarios.count=100000",
             "--out",
             d.to_str().expect("utf8"),
         ],
         &["search.candidates", "controller samples"],
+    );
+    // a Sobol design past its generator's 2^16 points would repeat (release) or panic (debug)
+    fails_with(
+        &[
+            "sweep",
+            "experiments/sweep.toml",
+            "--set",
+            "search.candidates=65537",
+            "--out",
+            d.to_str().expect("utf8"),
+        ],
+        &["search.candidates", "65537", "sobol", "lhs"],
     );
     fails_with(
         &["bench", "--candidates", "1000000000000"],

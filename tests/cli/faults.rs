@@ -186,6 +186,8 @@ fn a_signal_during_setup_ends_the_run_at_once() {
             "--set",
             "search.candidates=10000000",
             "--set",
+            "search.design=random",
+            "--set",
             "scenarios.count=1",
             "--set",
             "duration_s=0.1",

@@ -141,6 +141,9 @@ impl Default for SearchConfig {
     }
 }
 
+/// The most points of a Sobol design (the scrambled generator's sample index is 16 bits).
+pub const MAX_SOBOL_POINTS: usize = 1 << 16;
+
 /// A best value at (within 1 % of the range of) one of its search bounds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AtBound {
@@ -200,6 +203,15 @@ impl SearchConfig {
 
     /// Checks names and bounds; errors name `search.<key>`.
     pub fn validate(&self) -> Result<(), SimError> {
+        if self.design == Design::Sobol && self.candidates > MAX_SOBOL_POINTS {
+            return Err(SimError::invalid(
+                "search.candidates",
+                self.candidates,
+                format!(
+                    "a sobol design holds at most {MAX_SOBOL_POINTS} points (its generator's limit); use design = \"lhs\" or \"random\" for more"
+                ),
+            ));
+        }
         for (name, b) in &self.free {
             let key = format!("search.free.{name}");
             // a dotted name is a key of the experiment (calibration); checked by the experiment

@@ -81,6 +81,16 @@ impl VerifyConfig {
                 "must be at least 100",
             ));
         }
+        if self.sensitivity_samples > super::search::MAX_SOBOL_POINTS {
+            return Err(SimError::invalid(
+                "verify.sensitivity_samples",
+                self.sensitivity_samples,
+                format!(
+                    "at most {} (the Sobol generator's limit)",
+                    super::search::MAX_SOBOL_POINTS
+                ),
+            ));
+        }
         if self.sensitivity_samples < 16 {
             return Err(SimError::invalid(
                 "verify.sensitivity_samples",
