@@ -366,17 +366,18 @@ fn degenerate_sample_times_and_huge_sizes_are_refused_at_once() {
         ],
         &["--scenarios"],
     );
-    fails_with(
-        &[
-            "simulate",
-            "experiments/default.toml",
-            "--scenarios",
-            "4",
-            "--threads",
-            "100000",
-        ],
-        &["--threads 100000", "at most 256"],
-    );
+    // --threads beyond 256 is capped with a warning, not a stack overflow
+    let capped = ehatune(&[
+        "simulate",
+        "experiments/default.toml",
+        "--scenarios",
+        "4",
+        "--threads",
+        "100000",
+    ]);
+    assert!(capped.status.success(), "{capped:?}");
+    let err = String::from_utf8_lossy(&capped.stderr);
+    assert!(err.contains("--threads 100000 capped at 256"), "{err}");
     assert!(
         t0.elapsed().as_secs() < 30,
         "refused at once, not after allocating"

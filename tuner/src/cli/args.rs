@@ -45,7 +45,7 @@ pub struct RunArgs {
     pub out: Option<PathBuf>,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -66,13 +66,29 @@ pub fn check_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if threads == Some(0) {
         return Err(usage("--threads takes a whole number >= 1"));
     }
-    if let Some(n) = threads.filter(|&n| n > MAX_THREADS) {
-        return Err(usage(&format!(
-            "--threads {n}: at most {MAX_THREADS} (this machine has {} cores; results do not depend on the count)",
-            std::thread::available_parallelism().map_or(1, |c| c.get())
-        )));
-    }
     Ok(())
+}
+
+/// Parses `--threads`: a whole number >= 1; above [`MAX_THREADS`] it is capped with a warning
+/// (more threads only cost memory, a stack each; results never depend on the count).
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    let n: usize = s.trim().parse().map_err(|_| {
+        format!(
+            "`{}` is not a whole number >= 1",
+            ehatune_sim::error::cut(s.to_owned())
+        )
+    })?;
+    if n == 0 {
+        return Err("takes a whole number >= 1".into());
+    }
+    if n > MAX_THREADS {
+        eprintln!(
+            "warning: --threads {n} capped at {MAX_THREADS} (this machine has {} cores; results do not depend on the count)",
+            std::thread::available_parallelism().map_or(1, |c| c.get())
+        );
+        return Ok(MAX_THREADS);
+    }
+    Ok(n)
 }
 
 /// Most worker threads: more only cost memory (a stack each).

@@ -18,7 +18,7 @@ pub struct Args {
     #[arg(long, default_value_t = 3.0)]
     duration: f64,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores).
-    #[arg(long)]
+    #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
     threads: Option<usize>,
     /// Skip the accuracy comparison (it runs the workload again at a 10× finer step).
     #[arg(long)]

@@ -42,7 +42,7 @@ pub struct Args {
     scenario: Option<usize>,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
     threads: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]

@@ -35,7 +35,7 @@ pub struct Args {
     out: Option<PathBuf>,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
     threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
