@@ -49,7 +49,6 @@ pub fn representative_step_m(exp: &Experiment) -> Option<f64> {
 /// The step response of every controller on the nominal plant, and a zoom of ±10 encoder
 /// counts (at least ±3 bands) around the target.
 pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
-    let c = &run.exp.config;
     let nominal_step = run.exp.config.reference.steps.iter().any(|s| s.size != 0.0);
     let step_m = representative_step_m(run.exp).unwrap_or(0.01);
     let step_exp = if nominal_step {
@@ -121,6 +120,19 @@ pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> 
             dashed: true,
         },
     );
+    draw_step(run, doc, &full, &zoom, target, nominal_step)
+}
+
+/// The step plot, its zoom and their captions.
+fn draw_step(
+    run: &Run<'_>,
+    doc: &mut Vec<Block>,
+    full: &[Line],
+    zoom: &[Line],
+    target: f64,
+    nominal_step: bool,
+) -> anyhow::Result<()> {
+    let c = &run.exp.config;
     let names: Vec<&str> = run.ctrls.iter().map(|(n, _)| n.as_str()).collect();
     let coincide = names.contains(&"p585") && names.contains(&"nl_p");
     let res = c.encoder.resolution;
@@ -140,7 +152,7 @@ pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> 
         ),
         "time (s)",
         "position (mm)",
-        &full,
+        full,
         None,
         &vec![],
         false,
@@ -155,7 +167,7 @@ pub fn step_response(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> 
         ),
         "time (s)",
         "position − target (µm)",
-        &zoom,
+        zoom,
         Some((-half, half)),
         &vec![
             (band, format!("+{}", length(band_m))),
