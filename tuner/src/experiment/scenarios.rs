@@ -59,7 +59,7 @@ pub struct ScenarioConfig {
     /// Number of scenarios. Default 16.
     #[serde(default = "default_count")]
     pub count: usize,
-    /// Distribution per dotted key.
+    /// Distribution per dotted key: `dist` names it, its fields follow (`"plant.mass" = { dist = "uniform", low = 18.0, high = 25.0 }`).
     #[serde(default)]
     pub vary: BTreeMap<String, Distribution>,
 }

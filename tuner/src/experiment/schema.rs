@@ -159,6 +159,7 @@ fn walk(
             return;
         }
         out.push(leaf(&format!("{path}.<name>"), &sub, None, &r));
+        tagged_fields(&format!("{path}.<name>"), &sub, defs, out);
         return;
     }
     if let Some(items) = r.get("items") {
@@ -170,6 +171,41 @@ fn walk(
         }
     }
     out.push(leaf(path, &r, own_default, &r));
+}
+
+/// The fields of an internally tagged table (a `[scenarios.vary]` distribution): one row per
+/// field with the variants that have it (`uniform: Lower bound; normal: …`).
+fn tagged_fields(path: &str, r: &Value, defs: &Map<String, Value>, out: &mut Vec<KeyDoc>) {
+    let Some(alts) = r.get("oneOf").and_then(Value::as_array) else {
+        return;
+    };
+    let mut fields: std::collections::BTreeMap<String, (Value, Vec<String>)> = Default::default();
+    for a in alts {
+        let a = resolve(a, defs);
+        let Some(props) = a.get("properties").and_then(Value::as_object) else {
+            continue;
+        };
+        let tag = props
+            .values()
+            .find_map(|t| t.get("const").and_then(Value::as_str))
+            .unwrap_or("")
+            .to_owned();
+        for (k, v) in props {
+            if v.get("const").is_some() {
+                continue;
+            }
+            let d = v.get("description").and_then(Value::as_str).unwrap_or("");
+            let e = fields
+                .entry(k.clone())
+                .or_insert_with(|| (v.clone(), vec![]));
+            e.1.push(format!("{tag}: {}", d.trim_end_matches('.')));
+        }
+    }
+    for (k, (v, uses)) in fields {
+        let mut row = leaf(&format!("{path}.{k}"), &v, None, &v);
+        row.meaning = uses.join("; ");
+        out.push(row);
+    }
 }
 
 /// The row of a leaf key.
@@ -401,5 +437,25 @@ mod tests {
         assert_eq!(mass.unit.as_deref(), Some("kg"));
         assert_eq!(mass.default.as_deref(), Some("20.0"));
         assert!(keys(Some("no-such-section")).is_none());
+    }
+
+    #[test]
+    fn a_distributions_fields_are_listed_with_the_variants_that_have_them() {
+        let rows = keys(Some("scenarios.vary")).expect("rows");
+        let low = rows
+            .iter()
+            .find(|r| r.key == "scenarios.vary.<name>.low")
+            .expect("low listed");
+        assert!(
+            low.meaning.contains("uniform:") && low.meaning.contains("normal:"),
+            "{low:?}"
+        );
+        for k in ["mean", "std", "median", "sigma", "values"] {
+            assert!(
+                rows.iter()
+                    .any(|r| r.key == format!("scenarios.vary.<name>.{k}")),
+                "{k}"
+            );
+        }
     }
 }
