@@ -58,6 +58,10 @@ fn report_of_a_non_paper_rig_describes_that_rig() {
     // the ±5 V drive is the DAC's full scale: the firmware's limit is the 16-bit maximum
     let h = std::fs::read_to_string(run.join("firmware/ehatune_controller.h")).expect(".h");
     assert!(h.contains("#define EHATUNE_U_MAX_DAC 32767L"), "{h}");
+    assert!(
+        md.contains("the firmware clamps at ±32767 counts (the DAC spans ±32767)"),
+        "{md}"
+    );
     // the old ±10 V scale is named as wasting half the DAC
     let e = ehatune(&[
         "export",

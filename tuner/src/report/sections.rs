@@ -314,6 +314,23 @@ pub fn firmware(run: &Run<'_>, doc: &mut Vec<Block>) {
         "`firmware/` holds the exported controller (candidate {}). Before writing, its values were rounded to what the firmware holds and the {} tuning scenarios re-simulated:",
         check.candidate, run.exp.config.scenarios.count
     )));
+    if let Some(r) = &check.command_range {
+        let dac = r
+            .dac_max_counts
+            .map(|m| format!(" (the DAC spans ±{m})"))
+            .unwrap_or_default();
+        doc.push(Block::P(format!(
+            "Command range: the firmware clamps at ±{} counts{dac} × {:.4e} V per count = ±{:.4} V; the plant's limit is ±{} V.{}",
+            r.firmware_dac_counts,
+            r.dac_scale_v_per_count,
+            r.firmware_v,
+            r.plant_v,
+            r.warning
+                .as_deref()
+                .map(|w| format!(" **Warning:** {w}."))
+                .unwrap_or_default()
+        )));
+    }
     let mut rows = vec![];
     for ch in &check.checks {
         let changes = ch.changes.len();
