@@ -9,25 +9,10 @@ use ehatune_sim::prelude::*;
 
 use crate::ehatune;
 
+use crate::small_tune;
+
 fn tmp(name: &str) -> crate::TempDir {
     crate::TempDir::new(&format!("export-{name}"))
-}
-
-fn small_tune(dir: &Path) {
-    let mut args = vec![
-        "tune",
-        "experiments/default.toml",
-        "--quiet",
-        "--out",
-        dir.to_str().expect("utf8"),
-    ];
-    args.extend(crate::SMALL);
-    let out = ehatune(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 const DRIVER: &str = r#"

@@ -6,26 +6,10 @@ use std::path::Path;
 
 use crate::{ehatune, root};
 
+use crate::small_tune;
+
 fn tmp(name: &str) -> crate::TempDir {
     crate::TempDir::new(&format!("faults-{name}"))
-}
-
-/// A small complete tune in `d`.
-fn small_tune(d: &Path) {
-    let mut args = vec![
-        "tune",
-        "experiments/default.toml",
-        "--quiet",
-        "--out",
-        d.to_str().expect("utf8"),
-    ];
-    args.extend(crate::SMALL);
-    let out = ehatune(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 fn stderr(o: &std::process::Output) -> String {

@@ -35,6 +35,24 @@ pub const SMALL: [&str; 8] = [
     "search.starts=1",
 ];
 
+/// A small complete tune of experiments/default.toml ([`SMALL`]) into `dir`.
+pub fn small_tune(dir: &std::path::Path) {
+    let mut args = vec![
+        "tune",
+        "experiments/default.toml",
+        "--quiet",
+        "--out",
+        dir.to_str().expect("utf8"),
+    ];
+    args.extend(SMALL);
+    let out = ehatune(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Runs the binary from the repository root.
 pub fn ehatune(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ehatune"))

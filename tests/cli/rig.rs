@@ -5,6 +5,16 @@ use super::{ehatune, TempDir};
 
 const RIG: &str = "experiments/examples/rig-60kg.toml";
 
+/// A shorter search than the rig's own (16 design points, one short Nelder-Mead start).
+const SHORT: [&str; 6] = [
+    "--set",
+    "search.candidates=16",
+    "--set",
+    "search.starts=1",
+    "--set",
+    "search.iterations=4",
+];
+
 fn tune(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
     let mut args = vec![
         "tune",
@@ -87,32 +97,14 @@ fn export_section_sets_the_dac() {
     let run = tmp.join("run");
     tune(
         &run,
-        &[
-            "--set",
-            "export.dac_bits=12",
-            "--set",
-            "search.candidates=16",
-            "--set",
-            "search.starts=1",
-            "--set",
-            "search.iterations=4",
-        ],
+        &[&["--set", "export.dac_bits=12"][..], &SHORT].concat(),
     );
     let h = std::fs::read_to_string(run.join("firmware/ehatune_controller.h")).expect(".h");
     assert!(h.contains("#define EHATUNE_U_MAX_DAC 2047L"), "{h}");
     let run2 = tmp.join("run2");
     let o = tune(
         &run2,
-        &[
-            "--set",
-            "export.dac_full_scale_v=2.5",
-            "--set",
-            "search.candidates=16",
-            "--set",
-            "search.starts=1",
-            "--set",
-            "search.iterations=4",
-        ],
+        &[&["--set", "export.dac_full_scale_v=2.5"][..], &SHORT].concat(),
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("beyond the 16-bit DAC's ±32767"), "{err}");
