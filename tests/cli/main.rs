@@ -15,6 +15,7 @@ mod paper;
 mod rig;
 mod robust;
 mod scenarios;
+mod shards;
 mod simulate;
 mod tune;
 mod verify;

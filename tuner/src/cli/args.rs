@@ -156,3 +156,130 @@ pub fn refuse_overwrite(
     }
     Ok(())
 }
+
+/// `--shard K/N`, `auto/N` or `auto`, as given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShardArg {
+    /// Shard K of N.
+    Fixed(usize, usize),
+    /// K from the job array's environment; N given, or (`auto`) from it too.
+    Auto(Option<usize>),
+}
+
+/// Shards of one sweep at most (a job array of more tasks than that is a mistake).
+pub const MAX_SHARDS: usize = 1_000_000;
+
+/// Parses `--shard`: `K/N` (0 ≤ K < N), `auto/N` or `auto`.
+pub fn parse_shard(s: &str) -> Result<ShardArg, String> {
+    let bad = || {
+        format!(
+            "`{}` is not K/N (0 <= K < N, e.g. 3/64), auto/N or auto",
+            ehatune_sim::error::cut(s.to_owned())
+        )
+    };
+    let s = s.trim();
+    if s == "auto" {
+        return Ok(ShardArg::Auto(None));
+    }
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let n: usize = n.trim().parse().map_err(|_| bad())?;
+    if n == 0 || n > MAX_SHARDS {
+        return Err(format!("N in `{s}` must be in [1, {MAX_SHARDS}]"));
+    }
+    if k.trim() == "auto" {
+        return Ok(ShardArg::Auto(Some(n)));
+    }
+    let k: usize = k.trim().parse().map_err(|_| bad())?;
+    if k >= n {
+        return Err(format!(
+            "K in `{s}` must be below N (shards are numbered 0 to {})",
+            n - 1
+        ));
+    }
+    Ok(ShardArg::Fixed(k, n))
+}
+
+/// The (K, N) of a `--shard` argument, reading a job array's environment for `auto`:
+/// Slurm's `SLURM_ARRAY_TASK_ID` (less `SLURM_ARRAY_TASK_MIN`) and `SLURM_ARRAY_TASK_COUNT`,
+/// or a Kubernetes Indexed Job's `JOB_COMPLETION_INDEX` (which needs `auto/N`).
+pub fn resolve_shard(arg: ShardArg) -> anyhow::Result<(usize, usize)> {
+    resolve_shard_with(arg, |k| std::env::var(k).ok())
+}
+
+/// [`resolve_shard`] with the environment given (for tests).
+pub fn resolve_shard_with(
+    arg: ShardArg,
+    env: impl Fn(&str) -> Option<String>,
+) -> anyhow::Result<(usize, usize)> {
+    let n_given = match arg {
+        ShardArg::Fixed(k, n) => return Ok((k, n)),
+        ShardArg::Auto(n) => n,
+    };
+    let number = |key: &str| -> anyhow::Result<Option<usize>> {
+        match env(key) {
+            None => Ok(None),
+            Some(v) => v.trim().parse().map(Some).map_err(|_| {
+                usage(&format!(
+                    "--shard auto: {key}={} is not a whole number",
+                    ehatune_sim::error::cut(v)
+                ))
+            }),
+        }
+    };
+    let (k, n_env, from) = if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+        let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let k = id.checked_sub(min).ok_or_else(|| {
+            usage(&format!(
+                "--shard auto: SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"
+            ))
+        })?;
+        (k, number("SLURM_ARRAY_TASK_COUNT")?, "SLURM_ARRAY_TASK_ID")
+    } else if let Some(k) = number("JOB_COMPLETION_INDEX")? {
+        (k, None, "JOB_COMPLETION_INDEX")
+    } else {
+        return Err(usage(
+            "--shard auto: neither SLURM_ARRAY_TASK_ID (a Slurm job array) nor JOB_COMPLETION_INDEX (a Kubernetes Indexed Job) is set; give --shard K/N",
+        ));
+    };
+    let n = n_given.or(n_env).ok_or_else(|| {
+        usage(&format!(
+            "--shard auto: {from} gives the shard but nothing gives the count: use --shard auto/N with N the job's completions"
+        ))
+    })?;
+    if k >= n {
+        return Err(usage(&format!(
+            "--shard auto: shard {k} from {from} is not below the count {n}"
+        )));
+    }
+    Ok((k, n))
+}
+
+#[cfg(test)]
+mod shard_tests {
+    use super::*;
+
+    #[test]
+    fn shard_arguments_parse_and_auto_reads_slurm_or_kubernetes() {
+        assert_eq!(parse_shard("2/3"), Ok(ShardArg::Fixed(2, 3)));
+        assert_eq!(parse_shard("auto"), Ok(ShardArg::Auto(None)));
+        assert_eq!(parse_shard("auto/8"), Ok(ShardArg::Auto(Some(8))));
+        for bad in ["3/3", "1/0", "x", "1/", "-1/3", "2/3/4"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+        let slurm = |k: &str| match k {
+            "SLURM_ARRAY_TASK_ID" => Some("5".to_owned()),
+            "SLURM_ARRAY_TASK_MIN" => Some("1".to_owned()),
+            "SLURM_ARRAY_TASK_COUNT" => Some("64".to_owned()),
+            _ => None,
+        };
+        let r = resolve_shard_with(ShardArg::Auto(None), slurm).expect("slurm");
+        assert_eq!(r, (4, 64));
+        let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "7".to_owned());
+        let r = resolve_shard_with(ShardArg::Auto(Some(8)), k8s).expect("k8s");
+        assert_eq!(r, (7, 8));
+        let e = resolve_shard_with(ShardArg::Auto(None), k8s).expect_err("no count");
+        assert!(e.to_string().contains("auto/N"), "{e}");
+        let e = resolve_shard_with(ShardArg::Auto(None), |_| None).expect_err("no env");
+        assert!(e.to_string().contains("SLURM_ARRAY_TASK_ID"), "{e}");
+    }
+}

@@ -14,6 +14,7 @@ mod compare;
 mod export;
 mod init;
 mod keys;
+mod merge;
 mod paper;
 mod progress;
 mod report;
@@ -52,6 +53,10 @@ pub enum Command {
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep(search::SweepArgs),
+    /// Join the shard folders of a sweep (`sweep --shard K/N`, e.g. the tasks of a Slurm or
+    /// Kubernetes job array) into one run folder, byte-identical to the sweep run on one
+    /// machine, then export the firmware and write the report.
+    Merge(merge::Args),
     /// Tune the gain-scheduled controller: the [search] design, then the optimizer; writes
     /// evaluations.csv, history.csv, best.json, manifest.json, report.md/.html and the
     /// firmware export to the run folder.
@@ -137,6 +142,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Analyze(a) => analyze::exec(a),
         Command::Simulate(a) => simulate::exec(a),
         Command::Sweep(a) => search::sweep(a),
+        Command::Merge(a) => merge::exec(a),
         Command::Tune(a) => search::tune(a),
         Command::Fit(a) => search::fit(a),
         Command::Report(a) => report::exec(a),

@@ -61,6 +61,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         out: Some(out.clone()),
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
         resume: false,
+        merged_shards: None,
     };
     with_threads(args.threads, || {
         crate::run::run(&data.exp, mode, &opts, &NoProgress)

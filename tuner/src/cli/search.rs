@@ -25,6 +25,13 @@ pub struct SweepArgs {
     /// Override a key of the experiment by its dotted path. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Evaluate only shard K of N of the design (rows ⌊K·R/N⌋ to ⌊(K+1)·R/N⌋ of its R), in
+    /// a shard folder (default results/<experiment>/shard-K-of-N) that `ehatune merge`
+    /// joins with the others. `auto` takes K and N from a Slurm job array
+    /// (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT); `auto/N` takes K from
+    /// SLURM_ARRAY_TASK_ID or a Kubernetes Indexed Job's JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "K/N", value_parser = super::args::parse_shard, conflicts_with = "resume")]
+    shard: Option<super::args::ShardArg>,
     /// Run options.
     #[command(flatten)]
     run: RunArgs,
@@ -83,7 +90,77 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
         }
     }
     let path = args.experiment.unwrap_or_default();
+    if let Some(arg) = args.shard {
+        let (k, n) = super::args::resolve_shard(arg)?;
+        check_threads(args.run.threads)?;
+        let e = Experiment::load(&path, &args.sets)?;
+        let out = args
+            .run
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("results").join(&e.name).join(format!("shard-{k}-of-{n}")));
+        return run_shard(&e, (k, n), Some(out), false, &args.run);
+    }
+    if let Some(dir) = &args.run.resume {
+        let (e, m) = runfolder::load_manifest(dir)?;
+        if let Some(s) = m.shard {
+            if !args.sets.is_empty() {
+                return Err(usage(
+                    "--resume continues the run as its manifest describes it; --set cannot change it",
+                ));
+            }
+            if m.status == Status::Complete {
+                say!(
+                    "{} is already complete (shard {}/{}, {} rows); nothing to resume",
+                    dir.display(),
+                    s.index,
+                    s.count,
+                    s.len()
+                );
+                return Ok(());
+            }
+            return run_shard(&e, (s.index, s.count), Some(dir.clone()), true, &args.run);
+        }
+    }
     run_search(&path, &args.sets, &args.run, Mode::Sweep)
+}
+
+/// Runs (or resumes) shard `k` of `n` of a sweep into `out` and says how to merge it.
+fn run_shard(
+    e: &Experiment,
+    (k, n): (usize, usize),
+    out: Option<PathBuf>,
+    resume: bool,
+    args: &RunArgs,
+) -> anyhow::Result<()> {
+    if e.config.search.free.is_empty() {
+        return Err(InputError::Key {
+            path: e.path.clone(),
+            key: "search.free".into(),
+            message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
+        }
+        .into());
+    }
+    install_interrupt_handler();
+    let opts = RunOptions {
+        out,
+        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
+        resume,
+        merged_shards: None,
+    };
+    let bar = Bar::new(args.quiet);
+    let o = with_threads(args.threads, || crate::run::run_shard(e, (k, n), &opts, &bar))??;
+    let s = o.shard;
+    say!(
+        "shard {k}/{n}: design rows {}..{} ({} candidates) in {:.1} s → {}",
+        s.first,
+        s.end,
+        s.len(),
+        o.wall_s,
+        o.dir.display()
+    );
+    say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out RUN_DIR");
+    Ok(())
 }
 
 /// Runs `tune`.
@@ -158,6 +235,7 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
         out: out_dir,
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
         resume: args.resume.is_some(),
+        merged_shards: None,
     };
     let bar = Bar::new(args.quiet);
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
@@ -210,7 +288,7 @@ fn missing_outputs(dir: &Path, e: &Experiment, mode: Mode) -> anyhow::Result<Vec
 }
 
 /// After the evaluations: the firmware export (tune, sweep) and the report.
-fn finish_outputs(
+pub(super) fn finish_outputs(
     dir: &Path,
     e: &Experiment,
     mode: Mode,
@@ -320,7 +398,7 @@ fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> a
     Ok(())
 }
 
-fn print_outcome(o: &Outcome, e: &Experiment) {
+pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
     let b = &o.best;
     print_head(o);
     if !b.feasible {

@@ -62,7 +62,7 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
         0 => String::new(),
         n => format!(", {} of computation delay", count(n, "sample")),
     };
-    let optimizer = if c.search.free.is_empty() {
+    let optimizer = if c.search.free.is_empty() || m.command == crate::runfolder::Mode::Sweep {
         String::new()
     } else {
         format!(
@@ -76,7 +76,7 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
         "Plant: {whose}M = {} kg, A = {:.3e} m², V₀ = {:.2e} m³, β = {:.2e} Pa, ±{} V; friction `{}` (F_c {} N, F_s {} N, B {} N·s/m); {encoder}; the controller at {} Hz (T_s = {} ms{delay}). \
          {} (seed {seed}; held-out set: seed {}) of {} s drawing {}. Objective: {}; constraints `{}`: GM ≥ {} dB and PM ≥ {}° ({} loop) at every gain of the schedule, \
          saturation ≤ {} of the time. Search: `{}` design of {} over {}{optimizer}. \
-         The run made {} ({} episodes) in {:.1} s on {}.",
+         The run made {} ({} episodes) {}.",
         p.mass, p.area, p.volume, p.bulk_modulus, p.u_max,
         spelled(&fr.model), fr.coulomb, fr.static_level, fr.viscous,
         (1.0 / ts).round(), ts * 1e3,
@@ -85,8 +85,16 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
         terms.join(" + "), spelled(&c.objective.constraints), c.analysis.min_gain_margin_db, c.analysis.min_phase_margin_deg, c.analysis.margin_model.label(),
         c.objective.max_saturation_fraction, spelled(&c.search.design), count(c.search.candidates, "point"),
         c.search.free.keys().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", "),
-        count(m.evaluations, "evaluation"), m.episodes, m.wall_s, count(m.threads, "thread"),
+        count(m.evaluations, "evaluation"), m.episodes, effort(m),
     )));
+}
+
+/// How the evaluations were made: in how long on how many threads, or over how many shards.
+fn effort(m: &crate::runfolder::Manifest) -> String {
+    match m.merged_shards {
+        Some(n) => format!("in {} run apart and merged", count(n, "shard")),
+        None => format!("in {:.1} s on {}", m.wall_s, count(m.threads, "thread")),
+    }
 }
 
 /// The best gains with their firmware units.

@@ -10,6 +10,9 @@
 
 mod best;
 mod fit;
+mod merge;
+
+pub use merge::merge;
 
 use std::path::PathBuf;
 use std::time::{Instant, SystemTime};
@@ -24,7 +27,7 @@ use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
-use crate::runfolder::{self as folder, Best, Manifest, Status};
+use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
 use crate::scenarios::draw_set;
 use crate::search::{
     optimize, BudgetReached, CachedRow, Observer, Problem, Row, SearchSpace, StopRequested,
@@ -39,6 +42,9 @@ pub struct RunOptions {
     pub threads: usize,
     /// Continue the run in `out` (which must hold its manifest and evaluations.csv).
     pub resume: bool,
+    /// `out` holds the rows of this many shards, put together by `ehatune merge`: the run
+    /// replays them (as a resume does) and writes best.json, history.csv and the manifest.
+    pub merged_shards: Option<usize>,
 }
 
 /// What a long run tells whoever watches it (the CLI draws a progress bar).
@@ -99,6 +105,23 @@ pub struct Outcome {
     pub wall_s: f64,
 }
 
+/// What a finished shard of a sweep reports.
+#[derive(Debug, Clone)]
+pub struct ShardOutcome {
+    /// The shard folder.
+    pub dir: PathBuf,
+    /// Which rows of the design it holds.
+    pub shard: Shard,
+    /// Wall time, s.
+    pub wall_s: f64,
+}
+
+/// What [`execute`] ended with.
+enum Done {
+    Run(Outcome),
+    Shard(ShardOutcome),
+}
+
 /// Writes each row and batch to the run folder and moves the progress.
 struct RunObserver<'p> {
     evaluations: EvaluationsWriter,
@@ -129,6 +152,8 @@ struct ManifestBase<'a> {
     started: SystemTime,
     t0: Instant,
     resumed_from: Option<usize>,
+    shard: Option<Shard>,
+    merged_shards: Option<usize>,
 }
 
 impl ManifestBase<'_> {
@@ -151,6 +176,8 @@ impl ManifestBase<'_> {
             holdout_seed: holdout_seed(c.seed),
             os: std::env::consts::OS.into(),
             resumed_from_evaluations: self.resumed_from,
+            shard: self.shard,
+            merged_shards: self.merged_shards,
             rustc: env!("EHATUNE_RUSTC_VERSION").into(),
             scenarios: c.scenarios.count,
             seed: c.seed,
@@ -248,6 +275,35 @@ pub fn run(
     opts: &RunOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<Outcome> {
+    match execute(exp, mode, opts, None, progress)? {
+        Done::Run(o) => Ok(o),
+        Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
+    }
+}
+
+/// Runs shard `index` of `count` of a sweep: the design rows [`Shard::of`] gives it, written
+/// to a shard folder (manifest, evaluations.csv, history.csv) that `ehatune merge` puts
+/// together with the others. No best.json: the best of a sweep is chosen over all shards.
+pub fn run_shard(
+    exp: &Experiment,
+    (index, count): (usize, usize),
+    opts: &RunOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<ShardOutcome> {
+    match execute(exp, Mode::Sweep, opts, Some((index, count)), progress)? {
+        Done::Shard(o) => Ok(o),
+        Done::Run(_) => anyhow::bail!("a shard ended as a whole run"),
+    }
+}
+
+/// The run, or one shard of a sweep.
+fn execute(
+    exp: &Experiment,
+    mode: Mode,
+    opts: &RunOptions,
+    shard: Option<(usize, usize)>,
+    progress: &dyn Progress,
+) -> anyhow::Result<Done> {
     crate::reference::check_calibration_sets(exp)?;
     let started = SystemTime::now();
     let t0 = Instant::now();
@@ -273,7 +329,15 @@ pub fn run(
         folder::create(&exp.name, &opts.out)?
     };
     let _lock = folder::lock::RunLock::acquire(&dir, mode.command())?;
-    let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
+    let mut budget = c.search.max_evaluations.unwrap_or(usize::MAX);
+    let mut design = design;
+    let shard = shard.map(|(k, n)| {
+        // a shard takes its part of the design the whole sweep would evaluate
+        let s = Shard::of(k, n, design.len().min(budget));
+        design = design[s.first..s.end].to_vec();
+        budget = s.len();
+        s
+    });
     let planned = planned(exp, mode, &space, design.len());
     progress.start(planned.min(budget) as u64);
     let (toml_text, sha) = folder::resolved(exp);
@@ -287,7 +351,9 @@ pub fn run(
         sha,
         started,
         t0,
-        resumed_from: opts.resume.then_some(cache.len()),
+        resumed_from: (opts.resume && opts.merged_shards.is_none()).then_some(cache.len()),
+        shard,
+        merged_shards: opts.merged_shards,
     };
     base.write(&dir, Status::Running, cache.len(), 0)?;
     let observer = RunObserver {
@@ -324,6 +390,14 @@ pub fn run(
         .into());
     }
     let rows = problem.rows()?;
+    if let Some(shard) = shard {
+        base.write(&dir, Status::Complete, rows.len(), rows.len() * per_candidate)?;
+        return Ok(Done::Shard(ShardOutcome {
+            dir,
+            shard,
+            wall_s: t0.elapsed().as_secs_f64(),
+        }));
+    }
     let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
     let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
     folder::write_json(&dir.join(folder::BEST), &best)?;
@@ -335,11 +409,11 @@ pub fn run(
         rows.len(),
         rows.len() * per_candidate + extra_episodes,
     )?;
-    Ok(Outcome {
+    Ok(Done::Run(Outcome {
         dir,
         best,
         evaluations: rows.len(),
         rows,
         wall_s,
-    })
+    }))
 }

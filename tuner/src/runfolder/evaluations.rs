@@ -167,15 +167,19 @@ impl EvaluationsWriter {
         })
     }
 
+    /// One row from its text (every field but the checksum), chained on.
+    pub fn write_text(&mut self, text: &str) -> anyhow::Result<()> {
+        self.before = link(&self.before, text);
+        writeln!(self.w, "{text},{}", self.before)
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+
     /// One row: the search's row and its result.
     pub fn write(&mut self, row: &Row, r: &CandidateResult) -> anyhow::Result<()> {
         let mut f: Vec<String> = vec![row.index.to_string(), row.stage.to_owned()];
         f.extend(row.values.iter().map(|v| v.to_string()));
         f.extend(COLUMNS.iter().map(|c| c.field(r)));
-        let text = f.join(",");
-        self.before = link(&self.before, &text);
-        writeln!(self.w, "{text},{}", self.before)
-            .with_context(|| format!("cannot write {}", self.path.display()))
+        self.write_text(&f.join(","))
     }
 
     /// Flushes what was written.
@@ -318,6 +322,17 @@ pub fn recover_rows(
 /// line is ignored); returns the number of whole rows. Reads line by line, so a large sweep
 /// stays small in memory.
 pub fn verify(path: &Path, experiment_sha256: &str) -> anyhow::Result<usize> {
+    for_each_checked_row(path, experiment_sha256, |_, _| Ok(()))
+}
+
+/// Calls `f(header, row)` for each whole row of an evaluations.csv after checking it against
+/// the chain (the row's text without its checksum; a torn last line is ignored), in order;
+/// returns the number of rows. [`verify`] and `ehatune merge` read through it.
+pub fn for_each_checked_row(
+    path: &Path,
+    experiment_sha256: &str,
+    mut each: impl FnMut(&str, &str) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
     use std::io::BufRead;
     let f = File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut r = std::io::BufReader::new(f);
@@ -348,6 +363,7 @@ pub fn verify(path: &Path, experiment_sha256: &str) -> anyhow::Result<usize> {
         }
         let line = String::from_utf8_lossy(&buf[..buf.len() - 1]).into_owned();
         before = check_line(path, header.len(), i_index, (n, n + 2), &line, &before)?.1;
+        each(&header_line, line.rsplit_once(',').map_or(&line[..], |(t, _)| t))?;
         n += 1;
     }
     Ok(n)

@@ -72,6 +72,12 @@ pub struct Manifest {
     pub os: String,
     /// Rows on disk when a resume started.
     pub resumed_from_evaluations: Option<usize>,
+    /// For a shard of a sweep: which part of the design it evaluates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    /// For a run merged from shards: how many.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merged_shards: Option<usize>,
     /// The compiler version.
     pub rustc: String,
     /// Scenarios per candidate.
@@ -90,4 +96,64 @@ pub struct Manifest {
     pub version: String,
     /// Wall time so far, s.
     pub wall_s: f64,
+}
+
+/// Shard `index` of `count`: the design rows `first..end` of the whole sweep (its own
+/// evaluations.csv numbers them from 0). `ehatune merge` puts the shards back together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// K, from 0.
+    pub index: usize,
+    /// N, the number of shards.
+    pub count: usize,
+    /// The first design row of this shard (of the whole sweep).
+    pub first: usize,
+    /// One past its last.
+    pub end: usize,
+}
+
+impl Shard {
+    /// Shard `index` of `count` of a design of `rows` rows: the contiguous rows
+    /// `⌊index·rows/count⌋ .. ⌊(index+1)·rows/count⌋`, so any count works and the shards
+    /// differ in size by at most one row.
+    pub fn of(index: usize, count: usize, rows: usize) -> Self {
+        let at = |k: usize| (k as u128 * rows as u128 / count.max(1) as u128) as usize;
+        Self {
+            index,
+            count,
+            first: at(index),
+            end: at(index + 1),
+        }
+    }
+
+    /// Its rows.
+    pub fn len(&self) -> usize {
+        self.end - self.first
+    }
+
+    /// Whether it has none (more shards than design rows).
+    pub fn is_empty(&self) -> bool {
+        self.end == self.first
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Shard;
+
+    #[test]
+    fn shards_cover_the_design_once_in_order_for_any_count() {
+        for rows in [0, 1, 7, 64, 1000, 4096] {
+            for count in 1..=9 {
+                let mut next = 0;
+                for k in 0..count {
+                    let s = Shard::of(k, count, rows);
+                    assert_eq!(s.first, next, "rows {rows}, shard {k}/{count}");
+                    assert!(s.len() <= rows / count + 1);
+                    next = s.end;
+                }
+                assert_eq!(next, rows);
+            }
+        }
+    }
 }

@@ -31,7 +31,7 @@ use sha2::{Digest, Sha256};
 
 pub use best::{Best, Summary};
 pub use export_check::{Change, Check, CommandRange, ExportCheck, Fixed};
-pub use manifest::{Manifest, Mode, Status};
+pub use manifest::{Manifest, Mode, Shard, Status};
 
 use crate::error::UsageError;
 use crate::experiment::Experiment;

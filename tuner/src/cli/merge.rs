@@ -1,0 +1,55 @@
+//! `ehatune merge`: the shard folders of a sweep joined into one run folder, then its
+//! firmware export and report, as `sweep` ends.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use super::args::{check_threads, parse_threads};
+use super::progress::{install_interrupt_handler, Bar};
+use super::search::{finish_outputs, print_outcome};
+use crate::eval::with_threads;
+use crate::run::Mode;
+
+/// Arguments of `merge`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// The shard folders (written by `ehatune sweep --shard K/N`), every K from 0 to N-1
+    /// once, in any order: e.g. results/sweep/shard-*.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    shards: Vec<PathBuf>,
+    /// The run folder to write; must not exist or be empty.
+    #[arg(long, value_name = "RUN_DIR")]
+    out: PathBuf,
+    /// Worker threads for the held-out and baseline episodes and the report (default:
+    /// RAYON_NUM_THREADS if set, else all cores). Results do not depend on it.
+    #[arg(long, value_name = "N", value_parser = parse_threads)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs `merge`.
+pub fn exec(args: Args) -> anyhow::Result<()> {
+    check_threads(args.threads)?;
+    for d in &args.shards {
+        if d.canonicalize().ok() == args.out.canonicalize().ok() && args.out.exists() {
+            return Err(super::args::usage(&format!(
+                "--out {} is one of the shard folders; choose a new folder",
+                args.out.display()
+            )));
+        }
+    }
+    install_interrupt_handler();
+    let bar = Bar::new(args.quiet);
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let out = with_threads(args.threads, || {
+        crate::run::merge(&args.shards, &args.out, threads, &bar)
+    })??;
+    let (data, _) = (crate::runfolder::load_manifest(&out.dir)?, ());
+    let e = data.0;
+    say!("merged {} shards", args.shards.len());
+    print_outcome(&out, &e);
+    finish_outputs(&out.dir, &e, Mode::Sweep, args.threads, out.best.feasible)
+}
