@@ -21,6 +21,7 @@ const LAYERS: &[&[&str]] = &[
     &["paper", "export", "bench", "verify"],
     &["report"],
     &["cli"],
+    &["ranks"],
 ];
 
 fn src() -> PathBuf {

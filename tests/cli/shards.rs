@@ -150,6 +150,7 @@ fn merge_refuses_a_missing_a_duplicate_a_foreign_and_an_unfinished_shard() {
     refused(&["s0", "s2"], &["missing shard 1/3 (rows 16..32)", "--shard K/3"]);
     copy_dir(&t.join("s1"), &t.join("s1-copy"));
     refused(&["s0", "s1", "s1-copy", "s2"], &["shard 1/3 is given twice", "s1-copy"]);
+    refused(&["s0", "s1", "s1", "s2"], &["s1 is given twice"]);
     refused(&["s0", "other", "s2"], &["another experiment", "other"]);
     copy_dir(&t.join("s2"), &t.join("s2-killed"));
     let m = t.join("s2-killed/manifest.json");

@@ -18,15 +18,16 @@
 //! | 1 | [`error`], [`plots`] | usage errors; SVG charts |
 //! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
 //! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
-//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines |
+//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines, its split across MPI ranks |
 //! | 5 | [`simulate`] | one nominal episode, or one controller on N scenarios |
 //! | 6 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
 //! | 7 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
 //! | 8 | [`runfolder`] | the on-disk format of a run, typed |
-//! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume |
+//! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume, shards and their merge |
 //! | 10 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
 //! | 11 | [`report`] | a run's report |
 //! | 12 | [`cli`] | one file per command |
+//! | 13 | [`ranks`] | the process's start and end; with `--features mpi`, the MPI binding |
 //!
 //! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
 //! CONTRIBUTING.md at the repository root.
@@ -42,6 +43,7 @@ pub mod files;
 pub mod fit;
 pub mod paper;
 pub mod plots;
+pub mod ranks;
 pub mod reference;
 pub mod report;
 pub mod run;

@@ -1,11 +1,14 @@
-//! The `ehatune` binary: parse, run, print the error chain, exit 0/1/2.
+//! The `ehatune` binary: parse, run, print the error chain, exit 0/1/2 (130 interrupted).
 
 use clap::Parser;
 
 fn main() {
-    let cli = ehatune_tuner::cli::Cli::parse();
-    if let Err(e) = ehatune_tuner::cli::run(cli) {
-        eprintln!("error: {e:#}");
-        std::process::exit(ehatune_tuner::cli::exit_code(&e));
-    }
+    ehatune_tuner::ranks::main(|| {
+        let cli = ehatune_tuner::cli::Cli::parse();
+        // under MPI, ranks other than 0 take part in the commands that split their work
+        if ehatune_tuner::eval::distribute::is_worker() && !ehatune_tuner::ranks::distributed(&cli.command) {
+            return Ok(());
+        }
+        ehatune_tuner::cli::run(cli)
+    })
 }

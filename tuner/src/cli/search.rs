@@ -194,6 +194,9 @@ fn experiment_and_folder(
         )));
     }
     if m.status == Status::Complete {
+        if crate::eval::distribute::is_worker() {
+            return Ok(None);
+        }
         let missing = missing_outputs(dir, &exp, mode)?;
         if missing.is_empty() {
             say!(
@@ -237,8 +240,13 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
         resume: args.resume.is_some(),
         merged_shards: None,
     };
-    let bar = Bar::new(args.quiet);
+    let worker = crate::eval::distribute::is_worker();
+    let bar = Bar::new(args.quiet || worker);
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
+    if worker {
+        // an MPI rank other than 0 has computed its share; rank 0 prints and reports
+        return Ok(());
+    }
     if let Some(dir) = e.calibration_dir() {
         return calibration_outcome(&out, &dir, args.threads);
     }

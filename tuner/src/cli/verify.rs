@@ -60,7 +60,12 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             runfolder::MANIFEST
         )));
     }
-    let lock = runfolder::lock_run(&args.run, "a verify")?;
+    let worker = crate::eval::distribute::is_worker();
+    // in an MPI run rank 0 holds the lock and writes; the other ranks compute their share
+    let lock = match worker {
+        false => Some(runfolder::lock_run(&args.run, "a verify")?),
+        true => None,
+    };
     let data = runfolder::load(&args.run)?;
     if data.manifest.command != Mode::Tune && data.manifest.command != Mode::Sweep {
         return Err(super::args::usage(&format!(
@@ -81,12 +86,15 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         out: out.clone(),
     };
     install_interrupt_handler();
-    let bar = Bar::counting(args.quiet, "episodes");
+    let bar = Bar::counting(args.quiet || worker, "episodes");
     let t0 = std::time::Instant::now();
     let r = with_threads(args.threads, || {
         verify(&data.exp, &ctrl, &args.run, candidate, &o, &bar)
     })??;
     drop(lock);
+    if worker {
+        return Ok(());
+    }
     print_report(&r, t0.elapsed().as_secs_f64());
     say!("verify folder: {}", out.display());
     if default_out {

@@ -12,6 +12,7 @@
 //! - [`baselines`]: the paper's controllers, the yardstick of every report.
 
 mod baselines;
+pub mod distribute;
 
 use std::cmp::Ordering;
 
@@ -48,17 +49,17 @@ pub fn episode_metrics(
 
 /// Every controller on every scenario, candidate-major (`ctrls.len() × scenarios.len()`
 /// metrics, episode `k` = controller `k / n_s` on scenario `k % n_s`), in parallel over
-/// episodes and gathered in index order.
+/// episodes (and, in an MPI run, across the ranks: [`distribute`]) and gathered in index
+/// order.
 pub fn episodes(
     ctrls: &[ControllerConfig],
     scenarios: &[Scenario],
     cfg: &MetricsConfig,
 ) -> Vec<EpisodeMetrics> {
     let ns = scenarios.len();
-    (0..ctrls.len() * ns)
-        .into_par_iter()
-        .map(|k| episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg))
-        .collect()
+    distribute::map(ctrls.len() * ns, |k| {
+        episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg)
+    })
 }
 
 /// Metrics of `ctrl` on every scenario, in scenario order.

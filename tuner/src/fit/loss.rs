@@ -371,3 +371,18 @@ mod tests {
         assert_eq!(total(&w, f64::NAN, 0.0, &f, &f, false), 1e6);
     }
 }
+
+crate::wire_struct!(Features {
+    rise_s,
+    settling_s,
+    final_offset_counts,
+    cycle_amplitude_counts,
+});
+
+crate::wire_struct!(TraceLoss {
+    total,
+    rms_counts,
+    rms_force_n,
+    simulated,
+    measured,
+});

@@ -18,7 +18,6 @@ pub mod trace;
 
 use ehatune_sim::episode::{run, Recorder, Sample};
 use ehatune_sim::prelude::{Signal, SignalConfig};
-use rayon::prelude::*;
 
 use crate::eval::CandidateResult;
 use crate::experiment::fit::{FitConfig, LossWeights};
@@ -154,10 +153,10 @@ impl Fit {
             (&self.traces, &self.measured)
         };
         let nt = traces.len();
-        let flat: Vec<Option<TraceLoss>> = (0..candidates.len() * nt)
-            .into_par_iter()
-            .map(|k| self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt]))
-            .collect();
+        // in parallel, and in an MPI run across the ranks
+        let flat: Vec<Option<TraceLoss>> = crate::eval::distribute::map(candidates.len() * nt, |k| {
+            self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt])
+        });
         flat.chunks(nt.max(1)).map(<[_]>::to_vec).collect()
     }
 

@@ -40,8 +40,9 @@ pub fn load(exp: &Experiment, mode: Mode) -> anyhow::Result<Option<Fit>> {
 }
 
 /// For a fit: the intervals, the per-trace and held-out losses at the best row, `fit.json`
-/// and `fitted.toml`. Returns the replays it ran.
-pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: &Path) -> anyhow::Result<usize> {
+/// and `fitted.toml` in `dir` (`None`: an MPI rank that writes nothing, but computes its
+/// share). Returns the replays it ran.
+pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyhow::Result<usize> {
     let Some(fit) = problem.fit() else {
         return Ok(0);
     };
@@ -70,12 +71,14 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: &Path) -> anyhow::Resu
         traces: per(false),
         holdout: per(true),
     };
-    folder::write_json(&dir.join(folder::FIT), &summary)?;
-    write_fitted(
-        &dir.join(folder::FITTED),
-        &summary,
-        &exp.path.display().to_string(),
-    )?;
+    if let Some(dir) = dir {
+        folder::write_json(&dir.join(folder::FIT), &summary)?;
+        write_fitted(
+            &dir.join(folder::FITTED),
+            &summary,
+            &exp.path.display().to_string(),
+        )?;
+    }
     let n = fit.traces.len() + fit.holdout.len();
     Ok(n * (1 + 2 * crate::fit::sensitivity::STEPS.len() * fit.names.len()))
 }

@@ -209,7 +209,11 @@ pub fn merge(
     // each shard is locked while it is read: one still being written is refused
     let mut locks = vec![];
     let mut shards = vec![];
+    let mut seen = std::collections::BTreeSet::new();
     for d in dirs {
+        if !seen.insert(d.canonicalize().unwrap_or_else(|_| d.clone())) {
+            return Err(usage(format!("{} is given twice", d.display())));
+        }
         locks.push(folder::lock_run(d, "a merge")?);
         shards.push(read_shard(d)?);
     }

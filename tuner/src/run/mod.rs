@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use crate::runfolder::Mode;
 
-use crate::eval::CandidateResult;
+use crate::eval::{distribute, CandidateResult};
 use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
@@ -142,6 +142,18 @@ impl Observer for RunObserver<'_> {
     }
 }
 
+/// The observer of a rank that writes nothing.
+struct Unobserved;
+
+impl Observer for Unobserved {
+    fn evaluated(&mut self, _: &Row, _: &CandidateResult) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn batch_done(&mut self, _: usize, _: &str, _: f64) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
 /// What every manifest of one run shares.
 struct ManifestBase<'a> {
     exp: &'a Experiment,
@@ -190,13 +202,18 @@ impl ManifestBase<'_> {
         }
     }
 
-    fn write(
+    /// Writes the manifest, if this process `writes` the run folder.
+    fn write_if(
         &self,
+        writes: bool,
         dir: &std::path::Path,
         status: Status,
         evaluations: usize,
         episodes: usize,
     ) -> anyhow::Result<()> {
+        if !writes {
+            return Ok(());
+        }
         folder::write_json_sorted(
             &dir.join(folder::MANIFEST),
             &self.manifest(status, evaluations, episodes),
@@ -275,7 +292,7 @@ pub fn run(
     opts: &RunOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<Outcome> {
-    match execute(exp, mode, opts, None, progress)? {
+    match distribute::together(|| execute(exp, mode, opts, None, progress))? {
         Done::Run(o) => Ok(o),
         Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
     }
@@ -290,7 +307,7 @@ pub fn run_shard(
     opts: &RunOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<ShardOutcome> {
-    match execute(exp, Mode::Sweep, opts, Some((index, count)), progress)? {
+    match distribute::together(|| execute(exp, Mode::Sweep, opts, Some((index, count)), progress))? {
         Done::Shard(o) => Ok(o),
         Done::Run(_) => anyhow::bail!("a shard ended as a whole run"),
     }
@@ -321,14 +338,17 @@ fn execute(
     let per_candidate = loaded_fit.as_ref().map_or(n_s, |f| f.traces.len());
     // from here on a signal must leave the run folder consistent
     crate::search::WRITING.store(true, std::sync::atomic::Ordering::SeqCst);
-    let dir = if opts.resume {
-        opts.out
-            .clone()
-            .ok_or_else(|| anyhow::anyhow!("resume needs the run folder"))?
+    // in an MPI run rank 0 alone writes the run folder; the other ranks compute their share
+    let writes = !distribute::is_worker();
+    let dir = if opts.resume || !writes {
+        opts.out.clone().unwrap_or_default()
     } else {
         folder::create(&exp.name, &opts.out)?
     };
-    let _lock = folder::lock::RunLock::acquire(&dir, mode.command())?;
+    let _lock = match writes {
+        true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
+        false => None,
+    };
     let mut budget = c.search.max_evaluations.unwrap_or(usize::MAX);
     let mut design = design;
     let shard = shard.map(|(k, n)| {
@@ -341,8 +361,20 @@ fn execute(
     let planned = planned(exp, mode, &space, design.len());
     progress.start(planned.min(budget) as u64);
     let (toml_text, sha) = folder::resolved(exp);
-    let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, &sha, progress)?;
-    let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
+    let (cache, observer): (Vec<CachedRow>, Box<dyn Observer + '_>) = if writes {
+        let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, &sha, progress)?;
+        let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
+        let observer = RunObserver {
+            evaluations,
+            history,
+            progress,
+        };
+        (cache, Box::new(observer))
+    } else {
+        (vec![], Box::new(Unobserved))
+    };
+    // a resumed run's rows, read by rank 0, replayed by every rank
+    let cache = distribute::from_rank0(cache);
     let base = ManifestBase {
         exp,
         mode,
@@ -355,12 +387,7 @@ fn execute(
         shard,
         merged_shards: opts.merged_shards,
     };
-    base.write(&dir, Status::Running, cache.len(), 0)?;
-    let observer = RunObserver {
-        evaluations,
-        history,
-        progress,
-    };
+    base.write_if(writes, &dir, Status::Running, cache.len(), 0)?;
     let mut problem = Problem::new(
         exp,
         space,
@@ -368,7 +395,7 @@ fn execute(
         budget,
         cache,
         ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1),
-        Box::new(observer),
+        observer,
     );
     if let Some(f) = loaded_fit {
         problem = problem.with_fit(f);
@@ -381,7 +408,7 @@ fn execute(
         }
         let n = problem.evaluated();
         let fresh = n.saturating_sub(problem.cached());
-        base.write(&dir, Status::Interrupted, n, fresh * per_candidate)?;
+        base.write_if(writes, &dir, Status::Interrupted, n, fresh * per_candidate)?;
         return Err(Interrupted {
             evaluations: n,
             command: mode.command(),
@@ -391,7 +418,8 @@ fn execute(
     }
     let rows = problem.rows()?;
     if let Some(shard) = shard {
-        base.write(&dir, Status::Complete, rows.len(), rows.len() * per_candidate)?;
+        let episodes = rows.len() * per_candidate;
+        base.write_if(writes, &dir, Status::Complete, rows.len(), episodes)?;
         return Ok(Done::Shard(ShardOutcome {
             dir,
             shard,
@@ -400,10 +428,13 @@ fn execute(
     }
     let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
     let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
-    folder::write_json(&dir.join(folder::BEST), &best)?;
-    let extra_episodes = extra_episodes + fit::finish(&problem, best_row, &dir)?;
+    if writes {
+        folder::write_json(&dir.join(folder::BEST), &best)?;
+    }
+    let extra_episodes = extra_episodes + fit::finish(&problem, best_row, writes.then_some(&dir))?;
     let wall_s = t0.elapsed().as_secs_f64();
-    base.write(
+    base.write_if(
+        writes,
         &dir,
         Status::Complete,
         rows.len(),

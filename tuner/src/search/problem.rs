@@ -12,7 +12,7 @@ use rand_distr::{Distribution as _, StandardNormal};
 
 use super::calibration::{calibrate_many, Calibration};
 use super::space::SearchSpace;
-use crate::eval::{evaluate_many, rank, CandidateResult};
+use crate::eval::{distribute, evaluate_many, rank, CandidateResult};
 use crate::experiment::Experiment;
 use crate::fit::Fit;
 use crate::scenarios::Scenario;
@@ -50,6 +50,12 @@ pub struct CachedRow {
     /// Feasibility.
     pub feasible: bool,
 }
+
+crate::wire_struct!(CachedRow {
+    values_text,
+    objective,
+    feasible,
+});
 
 /// What the problem tells its owner as it goes (the run writes the run folder and moves the
 /// progress bar from these).
@@ -196,7 +202,8 @@ impl<'a> Problem<'a> {
         let points = &points[..points.len().min(self.budget - done)];
         // rows already on disk (a resumed run) are replayed, not re-evaluated
         let cached = self.cache.len().saturating_sub(done).min(points.len());
-        if cached < points.len() && INTERRUPTED.load(Ordering::SeqCst) {
+        // every rank of an MPI run stops at the same batch: rank 0's signal decides
+        if cached < points.len() && distribute::rank0_flag(INTERRUPTED.load(Ordering::SeqCst)) {
             return Err(StopRequested.into());
         }
         let results = self.evaluate(&points[cached..]);

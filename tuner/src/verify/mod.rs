@@ -28,7 +28,7 @@ use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
 use crate::analysis::robust::robust_margins;
-use crate::eval::{constraint_margins, evaluate, score_episodes, RegionMargins};
+use crate::eval::{constraint_margins, distribute, evaluate, score_episodes, RegionMargins};
 use crate::experiment::scenarios::Distribution;
 use crate::experiment::Experiment;
 use crate::plots::{self, Line};
@@ -74,7 +74,8 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     /// Episodes of the controller on `set`, in order; honours Ctrl-C.
     fn run(&self, set: &[Scenario]) -> anyhow::Result<Vec<EpisodeMetrics>> {
-        if INTERRUPTED.load(Ordering::SeqCst) {
+        // in an MPI run rank 0's signal stops every rank at the same batch
+        if distribute::rank0_flag(INTERRUPTED.load(Ordering::SeqCst)) {
             return Err(Stopped.into());
         }
         let m = evaluate(set, self.ctrl, &self.exp.config.metrics);
@@ -124,6 +125,18 @@ pub fn verify(
     o: &VerifyOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<VerifyReport> {
+    distribute::together(|| verify_here(exp, ctrl, run_dir, candidate, o, progress))
+}
+
+/// [`verify`], on every rank of an MPI run (rank 0 writes).
+fn verify_here(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    run_dir: &Path,
+    candidate: usize,
+    o: &VerifyOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<VerifyReport> {
     let v = &exp.config.verify;
     let n = o.scenarios.unwrap_or(v.scenarios);
     let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
@@ -137,8 +150,12 @@ pub fn verify(
     let keys: Vec<(&String, &Distribution)> = exp.config.scenarios.vary.iter().collect();
     let sens_n = v.sensitivity_samples;
     progress.start((n + sens_n * (keys.len() + 2) + 9 * 100 * v.worst_case_starts) as u64);
-    std::fs::create_dir_all(&o.out)
-        .with_context(|| format!("cannot create {}", o.out.display()))?;
+    // in an MPI run every rank computes, rank 0 alone writes
+    let writes = !distribute::is_worker();
+    if writes {
+        std::fs::create_dir_all(&o.out)
+            .with_context(|| format!("cannot create {}", o.out.display()))?;
+    }
     progress.stage("monte carlo");
     let (set, mc) = monte_carlo(&cx, seed, n)?;
     let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
@@ -154,7 +171,9 @@ pub fn verify(
         Some(sensitivity(&cx, &keys, seed, sens_n)?)
     };
     progress.finish();
-    write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
+    if writes {
+        write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
+    }
     let model = exp.config.analysis.margin_model;
     let m = robust_margins(exp, ctrl, model).summary();
     let margins = VerifyMargins {
@@ -178,6 +197,9 @@ pub fn verify(
         requirements,
         verdict,
     };
+    if !writes {
+        return Ok(report);
+    }
     plot_worst(&report, &o.out, exp.config.metrics.band_m)?;
     if let Some(s) = &report.sensitivity {
         plot_sensitivity(s, &o.out)?;
@@ -308,7 +330,9 @@ fn worst_case(
     let exp = cx.exp.clone().with_controller(cx.ctrl.clone())?;
     let (_, samples) = simulate_scenario(&exp, &sc);
     let trace = format!("worst-{target}.csv");
-    write_trace(&out.join(&trace), &samples)?;
+    if !distribute::is_worker() {
+        write_trace(&out.join(&trace), &samples)?;
+    }
     Ok(WorstCase {
         target: target.to_owned(),
         value,
