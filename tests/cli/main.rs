@@ -11,6 +11,7 @@ mod faults;
 mod fit;
 mod init;
 mod keys;
+mod mpi;
 mod paper;
 mod rig;
 mod robust;

@@ -39,7 +39,13 @@ fn assert_same_run(whole: &Path, merged: &Path) {
         serde_json::from_slice(&read(&d.join("firmware/controller.json"))).expect("json")
     };
     let (x, y) = (json(whole), json(merged));
-    for k in ["experiment_sha256", "candidate", "si", "firmware", "margins"] {
+    for k in [
+        "experiment_sha256",
+        "candidate",
+        "si",
+        "firmware",
+        "margins",
+    ] {
         assert_eq!(x[k], y[k], "firmware/controller.json `{k}` differs");
     }
     let code = |d: &Path| -> Vec<String> {
@@ -49,7 +55,11 @@ fn assert_same_run(whole: &Path, merged: &Path) {
             .map(String::from)
             .collect()
     };
-    assert_eq!(code(whole), code(merged), "firmware/ehatune_controller.h differs");
+    assert_eq!(
+        code(whole),
+        code(merged),
+        "firmware/ehatune_controller.h differs"
+    );
 }
 
 /// A sweep of experiments/sweep.toml shrunk to `candidates` points on 4 scenarios, as a file
@@ -89,7 +99,8 @@ fn three_shards_in_separate_processes_merge_byte_identical_to_the_whole_sweep() 
     assert_same_run(&whole, &merged);
     // each shard's manifest names its part
     let m: serde_json::Value =
-        serde_json::from_slice(&read(&t.join("sharded/shards/shard-1/manifest.json"))).expect("json");
+        serde_json::from_slice(&read(&t.join("sharded/shards/shard-1/manifest.json")))
+            .expect("json");
     assert_eq!(m["shard"]["index"], 1);
     assert_eq!(m["shard"]["count"], 3);
     assert_eq!(m["shard"]["first"], 1365);
@@ -100,7 +111,10 @@ fn three_shards_in_separate_processes_merge_byte_identical_to_the_whole_sweep() 
     assert_eq!(m["merged_shards"], 3);
     assert_eq!(m["evaluations"], 4096);
     let report = String::from_utf8_lossy(&read(&merged.join("report.md"))).into_owned();
-    assert!(report.contains("in 3 shards run apart and merged"), "{report}");
+    assert!(
+        report.contains("in 3 shards run apart and merged"),
+        "{report}"
+    );
 }
 
 /// Copies folder `a` to `b` (files only, one level of subfolders).
@@ -120,7 +134,12 @@ fn merge_refuses_a_missing_a_duplicate_a_foreign_and_an_unfinished_shard() {
     let dir = |n: &str| t.join(n).to_str().expect("utf8").to_owned();
     let shard = |k: usize, name: &str, sets: &[&str]| {
         let mut args = vec!["sweep", "experiments/sweep.toml", "--quiet"];
-        args.extend(["--set", "search.candidates=48", "--set", "scenarios.count=2"]);
+        args.extend([
+            "--set",
+            "search.candidates=48",
+            "--set",
+            "scenarios.count=2",
+        ]);
         args.extend(sets);
         let s = format!("{k}/3");
         let d = dir(name);
@@ -145,11 +164,20 @@ fn merge_refuses_a_missing_a_duplicate_a_foreign_and_an_unfinished_shard() {
         for n in needles {
             assert!(err.contains(n), "{shards:?}: `{n}` not in: {err}");
         }
-        assert!(!t.join("never").exists(), "a refused merge wrote its folder");
+        assert!(
+            !t.join("never").exists(),
+            "a refused merge wrote its folder"
+        );
     };
-    refused(&["s0", "s2"], &["missing shard 1/3 (rows 16..32)", "--shard K/3"]);
+    refused(
+        &["s0", "s2"],
+        &["missing shard 1/3 (rows 16..32)", "--shard K/3"],
+    );
     copy_dir(&t.join("s1"), &t.join("s1-copy"));
-    refused(&["s0", "s1", "s1-copy", "s2"], &["shard 1/3 is given twice", "s1-copy"]);
+    refused(
+        &["s0", "s1", "s1-copy", "s2"],
+        &["shard 1/3 is given twice", "s1-copy"],
+    );
     refused(&["s0", "s1", "s1", "s2"], &["s1 is given twice"]);
     refused(&["s0", "other", "s2"], &["another experiment", "other"]);
     copy_dir(&t.join("s2"), &t.join("s2-killed"));
@@ -228,7 +256,13 @@ fn the_slurm_scripts_run_their_shards_and_merge_with_stub_schedulers() {
     let exp = small_sweep_file(&t, 40);
     let whole = t.join("whole");
     ok(
-        &ehatune(&["sweep", exp.to_str().expect("utf8"), "--quiet", "--out", whole.to_str().expect("utf8")]),
+        &ehatune(&[
+            "sweep",
+            exp.to_str().expect("utf8"),
+            "--quiet",
+            "--out",
+            whole.to_str().expect("utf8"),
+        ]),
         "whole",
     );
     let path = stub_bin(&t.join("stubs"));
@@ -256,7 +290,10 @@ fn the_slurm_scripts_run_their_shards_and_merge_with_stub_schedulers() {
 fn container_command(yaml: &str) -> String {
     let line = yaml
         .lines()
-        .find(|l| l.trim_start().starts_with("command: [\"/bin/sh\", \"-c\", "))
+        .find(|l| {
+            l.trim_start()
+                .starts_with("command: [\"/bin/sh\", \"-c\", ")
+        })
         .expect("a /bin/sh -c command");
     let start = line.find("\"-c\", \"").expect("-c") + 7;
     let body = &line[start..line.rfind("\"]").expect("end")];
@@ -269,7 +306,11 @@ fn env_value(yaml: &str, name: &str) -> String {
     while let Some(l) = lines.next() {
         if l.trim() == format!("- name: {name}") {
             let v = lines.next().expect("value line").trim();
-            return v.trim_start_matches("value:").trim().trim_matches('"').to_owned();
+            return v
+                .trim_start_matches("value:")
+                .trim()
+                .trim_matches('"')
+                .to_owned();
         }
     }
     panic!("no env {name}")
@@ -281,7 +322,13 @@ fn the_kubernetes_indexed_job_runs_its_shards_and_merge() {
     let exp = small_sweep_file(&t, 40);
     let whole = t.join("whole");
     ok(
-        &ehatune(&["sweep", exp.to_str().expect("utf8"), "--quiet", "--out", whole.to_str().expect("utf8")]),
+        &ehatune(&[
+            "sweep",
+            exp.to_str().expect("utf8"),
+            "--quiet",
+            "--out",
+            whole.to_str().expect("utf8"),
+        ]),
         "whole",
     );
     let read_yaml = |f: &str| {
@@ -291,9 +338,17 @@ fn the_kubernetes_indexed_job_runs_its_shards_and_merge() {
     assert!(job.contains("completionMode: Indexed"));
     let completions: String = job
         .lines()
-        .find_map(|l| l.trim().strip_prefix("completions:").map(|v| v.trim().to_owned()))
+        .find_map(|l| {
+            l.trim()
+                .strip_prefix("completions:")
+                .map(|v| v.trim().to_owned())
+        })
         .expect("completions");
-    assert_eq!(completions, env_value(&job, "SHARDS"), "completions and SHARDS differ");
+    assert_eq!(
+        completions,
+        env_value(&job, "SHARDS"),
+        "completions and SHARDS differ"
+    );
     assert_eq!(env_value(&job, "RESULTS"), env_value(&merge, "RESULTS"));
     // run each index's command as its pod would, with 3 shards and local paths
     let path = stub_bin(&t.join("stubs"));

@@ -6,7 +6,9 @@ fn main() {
     ehatune_tuner::ranks::main(|| {
         let cli = ehatune_tuner::cli::Cli::parse();
         // under MPI, ranks other than 0 take part in the commands that split their work
-        if ehatune_tuner::eval::distribute::is_worker() && !ehatune_tuner::ranks::distributed(&cli.command) {
+        if ehatune_tuner::eval::distribute::is_worker()
+            && !ehatune_tuner::ranks::distributed(&cli.command)
+        {
             return Ok(());
         }
         ehatune_tuner::cli::run(cli)

@@ -4,8 +4,9 @@
 //!
 //! [`main`] initialises MPI (when the feature is built in), installs the collectives, runs
 //! the command and ends the job: rank 0 prints the command's error; an interrupt (every rank
-//! stops at the same batch) finalises and exits 130; any other error aborts the whole job, so
-//! no rank waits forever for one that has gone. A rank that dies is the MPI launcher's to
+//! stops at the same batch) or an error every rank shares (outside the split work) finalises
+//! normally; an error inside the split work aborts the whole job, so no rank waits forever
+//! for one that has gone. A rank that dies is the MPI launcher's to
 //! report: it ends the job, and the run folder (written batch by batch by rank 0) resumes.
 //! Without the feature, [`main`] just runs the command.
 
@@ -26,10 +27,13 @@ pub fn main(run: impl FnOnce() -> anyhow::Result<()>) -> ! {
         Err(e) => crate::cli::exit_code(e),
     };
     let rank = crate::eval::distribute::rank();
+    // an interrupt stops every rank at the same batch, and an error outside the split work
+    // (a bad experiment file) is every rank's: rank 0 says it; a rank failing alone says so
+    let alone = crate::eval::distribute::section_failed() && code != 130;
     if let Err(e) = &result {
         if rank == 0 {
             eprintln!("error: {e:#}");
-        } else if code != 130 {
+        } else if alone {
             eprintln!("error on MPI rank {rank}: {e:#}");
         }
     }
@@ -120,7 +124,12 @@ mod mpi_binding {
                     bytes as f64 / 1e6
                 );
             }
-            if size > 1 && code != 0 && code != 130 {
+            // an error inside the split work may leave other ranks waiting for this one
+            if size > 1 && code != 130 && distribute::section_failed() {
+                eprintln!(
+                    "ehatune: ending the MPI job (rank {} failed); the run folder resumes with `--resume`",
+                    distribute::rank()
+                );
                 self.universe.world().abort(code);
             }
             drop(self.universe);

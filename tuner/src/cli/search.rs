@@ -94,11 +94,11 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
         let (k, n) = super::args::resolve_shard(arg)?;
         check_threads(args.run.threads)?;
         let e = Experiment::load(&path, &args.sets)?;
-        let out = args
-            .run
-            .out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("results").join(&e.name).join(format!("shard-{k}-of-{n}")));
+        let out = args.run.out.clone().unwrap_or_else(|| {
+            PathBuf::from("results")
+                .join(&e.name)
+                .join(format!("shard-{k}-of-{n}"))
+        });
         return run_shard(&e, (k, n), Some(out), false, &args.run);
     }
     if let Some(dir) = &args.run.resume {
@@ -149,7 +149,9 @@ fn run_shard(
         merged_shards: None,
     };
     let bar = Bar::new(args.quiet);
-    let o = with_threads(args.threads, || crate::run::run_shard(e, (k, n), &opts, &bar))??;
+    let o = with_threads(args.threads, || {
+        crate::run::run_shard(e, (k, n), &opts, &bar)
+    })??;
     let s = o.shard;
     say!(
         "shard {k}/{n}: design rows {}..{} ({} candidates) in {:.1} s → {}",

@@ -75,6 +75,24 @@ pub fn together<R>(f: impl FnOnce() -> R) -> R {
     r
 }
 
+static SECTION_FAILED: AtomicBool = AtomicBool::new(false);
+
+/// [`together`] for a fallible section: an error leaving it is recorded ([`section_failed`]),
+/// since the other ranks may still be waiting in a collective for this one.
+pub fn together_or<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    let r = together(f);
+    if r.is_err() && COLLECTIVE.get().is_some() {
+        SECTION_FAILED.store(true, Ordering::SeqCst);
+    }
+    r
+}
+
+/// Whether a section of this process ended in an error (then the job must be aborted: the
+/// other ranks may be waiting for this one).
+pub fn section_failed() -> bool {
+    SECTION_FAILED.load(Ordering::SeqCst)
+}
+
 /// Runs `f` on this process alone (rank 0's report and export after a run).
 pub fn alone<R>(f: impl FnOnce() -> R) -> R {
     let was = ACTIVE.swap(false, Ordering::SeqCst);
@@ -308,7 +326,10 @@ mod tests {
         let mut b = vec![];
         m.put(&mut b);
         let back = EpisodeMetrics::take(&mut b.into_iter()).expect("decodes");
-        assert_eq!(back.settling_time_s.map(f64::to_bits), m.settling_time_s.map(f64::to_bits));
+        assert_eq!(
+            back.settling_time_s.map(f64::to_bits),
+            m.settling_time_s.map(f64::to_bits)
+        );
         assert!(back.overshoot_pct.is_nan());
         assert_eq!(back.recovery_times_s, m.recovery_times_s);
         assert_eq!((back.reversals, back.limit_cycle), (7, true));

@@ -153,12 +153,21 @@ fn write_rows(shards: &[ShardDir], dir: &Path) -> anyhow::Result<usize> {
         let n = evaluations::for_each_checked_row(&path, sha, |header, text| {
             if header0.as_deref() != Some(header) {
                 if let Some(h) = &header0 {
-                    anyhow::bail!("{}: its header differs from the first shard's ({h})", path.display());
+                    anyhow::bail!(
+                        "{}: its header differs from the first shard's ({h})",
+                        path.display()
+                    );
                 }
                 header0 = Some(header.to_owned());
-                writer = Some(EvaluationsWriter::create(&dir.join(folder::EVALUATIONS), header, sha)?);
+                writer = Some(EvaluationsWriter::create(
+                    &dir.join(folder::EVALUATIONS),
+                    header,
+                    sha,
+                )?);
             }
-            let w = writer.as_mut().ok_or_else(|| anyhow::anyhow!("no writer"))?;
+            let w = writer
+                .as_mut()
+                .ok_or_else(|| anyhow::anyhow!("no writer"))?;
             // the first field is the row's index in its shard
             let rest = text.split_once(',').map_or("", |(_, r)| r);
             w.write_text(&format!("{index},{rest}"))?;

@@ -85,6 +85,9 @@ pub struct Interrupted {
     pub dir: String,
 }
 
+/// The command and run folder being written now (for what a signal handler says).
+pub static CURRENT: std::sync::Mutex<Option<(&'static str, PathBuf)>> = std::sync::Mutex::new(None);
+
 /// Seed of the held-out scenario set.
 pub fn holdout_seed(seed: u64) -> u64 {
     seed.wrapping_add(0x9E37_79B9_7F4A_7C15)
@@ -292,7 +295,7 @@ pub fn run(
     opts: &RunOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<Outcome> {
-    match distribute::together(|| execute(exp, mode, opts, None, progress))? {
+    match distribute::together_or(|| execute(exp, mode, opts, None, progress))? {
         Done::Run(o) => Ok(o),
         Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
     }
@@ -307,7 +310,9 @@ pub fn run_shard(
     opts: &RunOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<ShardOutcome> {
-    match distribute::together(|| execute(exp, Mode::Sweep, opts, Some((index, count)), progress))? {
+    match distribute::together_or(|| {
+        execute(exp, Mode::Sweep, opts, Some((index, count)), progress)
+    })? {
         Done::Shard(o) => Ok(o),
         Done::Run(_) => anyhow::bail!("a shard ended as a whole run"),
     }
@@ -345,6 +350,9 @@ fn execute(
     } else {
         folder::create(&exp.name, &opts.out)?
     };
+    if let Ok(mut c) = CURRENT.lock() {
+        *c = Some((mode.command(), dir.clone()));
+    }
     let _lock = match writes {
         true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
         false => None,

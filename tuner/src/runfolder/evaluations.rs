@@ -363,7 +363,10 @@ pub fn for_each_checked_row(
         }
         let line = String::from_utf8_lossy(&buf[..buf.len() - 1]).into_owned();
         before = check_line(path, header.len(), i_index, (n, n + 2), &line, &before)?.1;
-        each(&header_line, line.rsplit_once(',').map_or(&line[..], |(t, _)| t))?;
+        each(
+            &header_line,
+            line.rsplit_once(',').map_or(&line[..], |(t, _)| t),
+        )?;
         n += 1;
     }
     Ok(n)

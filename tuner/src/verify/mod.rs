@@ -125,7 +125,7 @@ pub fn verify(
     o: &VerifyOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<VerifyReport> {
-    distribute::together(|| verify_here(exp, ctrl, run_dir, candidate, o, progress))
+    distribute::together_or(|| verify_here(exp, ctrl, run_dir, candidate, o, progress))
 }
 
 /// [`verify`], on every rank of an MPI run (rank 0 writes).
