@@ -374,3 +374,152 @@ fn the_kubernetes_indexed_job_runs_its_shards_and_merge() {
     run(&container_command(&merge), None);
     assert_same_run(&whole, &results.join("run"));
 }
+
+#[test]
+fn simulate_and_verify_shards_merge_into_what_the_whole_commands_write() {
+    let t = TempDir::new("shards-episodes");
+    let s = |p: &Path| p.to_str().expect("utf8").to_owned();
+    // simulate --scenarios 40 as 3 shards against --json and --per-scenario
+    let whole_json = ehatune(&[
+        "simulate",
+        "experiments/default.toml",
+        "--scenarios",
+        "40",
+        "--json",
+    ]);
+    ok(&whole_json, "simulate --json");
+    let per = t.join("per-scenario.csv");
+    ok(
+        &ehatune(&[
+            "simulate",
+            "experiments/default.toml",
+            "--scenarios",
+            "40",
+            "--per-scenario",
+            &s(&per),
+        ]),
+        "simulate --per-scenario",
+    );
+    let mut dirs = vec![];
+    for k in [1, 0, 2] {
+        let d = t.join(format!("sim-{k}"));
+        let shard = format!("{k}/3");
+        ok(
+            &ehatune(&[
+                "simulate",
+                "experiments/default.toml",
+                "--scenarios",
+                "40",
+                "--shard",
+                &shard,
+                "--out",
+                &s(&d),
+            ]),
+            "simulate shard",
+        );
+        dirs.push(s(&d));
+    }
+    let merged = t.join("sim-merged");
+    let mut args = vec!["merge"];
+    args.extend(dirs.iter().map(String::as_str));
+    let m = s(&merged);
+    args.extend(["--out", &m]);
+    ok(&ehatune(&args), "merge simulate");
+    assert!(
+        read(&merged.join("scenarios.json")) == whole_json.stdout,
+        "scenarios.json differs from --json"
+    );
+    assert!(
+        read(&merged.join("per-scenario.csv")) == read(&per),
+        "per-scenario.csv differs"
+    );
+    // a simulate shard and a sweep shard do not merge
+    let sweep_shard = t.join("sweep-0");
+    ok(
+        &ehatune(&[
+            "sweep",
+            "experiments/sweep.toml",
+            "--quiet",
+            "--set",
+            "search.candidates=8",
+            "--set",
+            "scenarios.count=2",
+            "--shard",
+            "0/3",
+            "--out",
+            &s(&sweep_shard),
+        ]),
+        "sweep shard",
+    );
+    let out = ehatune(&[
+        "merge",
+        &dirs[1],
+        &s(&sweep_shard),
+        "--out",
+        &s(&t.join("never")),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("is a shard of `sweep`, the first one given of `simulate`"),
+        "{err}"
+    );
+
+    // verify's Monte Carlo as 2 shards against the whole verify
+    let run = t.join("run");
+    super::small_tune(&run);
+    let whole = t.join("verify-whole");
+    let v = ehatune(&[
+        "verify",
+        &s(&run),
+        "--scenarios",
+        "64",
+        "--quiet",
+        "--out",
+        &s(&whole),
+    ]);
+    let code = v.status.code();
+    assert!(
+        matches!(code, Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&v.stderr)
+    );
+    let mut vdirs = vec![];
+    for k in 0..2 {
+        let d = t.join(format!("verify-{k}"));
+        let shard = format!("{k}/2");
+        ok(
+            &ehatune(&[
+                "verify",
+                &s(&run),
+                "--scenarios",
+                "64",
+                "--shard",
+                &shard,
+                "--out",
+                &s(&d),
+            ]),
+            "verify shard",
+        );
+        vdirs.push(s(&d));
+    }
+    let vm = t.join("verify-merged");
+    let out = ehatune(&["merge", &vdirs[0], &vdirs[1], "--out", &s(&vm), "--quiet"]);
+    assert_eq!(
+        out.status.code(),
+        code,
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "verify.json",
+        "per-scenario.csv",
+        "worst-objective.csv",
+        "worst.svg",
+    ] {
+        assert!(
+            read(&whole.join(f)) == read(&vm.join(f)),
+            "{f} differs between the whole and the merged verify"
+        );
+    }
+}

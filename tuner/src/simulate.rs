@@ -131,8 +131,19 @@ pub fn simulate_scenarios(
     scenarios: &[crate::scenarios::Scenario],
     seed: u64,
 ) -> ScenariosReport {
+    let episodes = crate::eval::evaluate(scenarios, &exp.config.controller, &exp.config.metrics);
+    scenarios_report(exp, seed, episodes)
+}
+
+/// The report of the experiment's own controller from its `episodes` on the scenarios drawn
+/// with `seed` (in scenario order): what [`simulate_scenarios`] returns, and `ehatune merge`
+/// writes from the episodes of `simulate --scenarios N --shard K/N`.
+pub fn scenarios_report(
+    exp: &Experiment,
+    seed: u64,
+    episodes: Vec<EpisodeMetrics>,
+) -> ScenariosReport {
     let ctrl = &exp.config.controller;
-    let episodes = crate::eval::evaluate(scenarios, ctrl, &exp.config.metrics);
     let margins = crate::eval::constraint_margins(exp, ctrl).per_region();
     let (score, aggregate) = crate::eval::score_episodes(exp, &episodes, &margins);
     ScenariosReport {

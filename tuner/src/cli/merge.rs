@@ -14,11 +14,13 @@ use crate::run::Mode;
 /// Arguments of `merge`.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// The shard folders (written by `ehatune sweep --shard K/N`), every K from 0 to N-1
-    /// once, in any order: e.g. results/sweep/shard-*.
+    /// The shard folders (written by `sweep --shard K/N`, `simulate --scenarios N --shard
+    /// K/N` or `verify --shard K/N`), every K from 0 to N-1 once, in any order: e.g.
+    /// results/sweep/shard-*.
     #[arg(required = true, value_name = "SHARD_DIR")]
     shards: Vec<PathBuf>,
-    /// The run folder to write; must not exist or be empty.
+    /// The folder to write (must not exist or be empty): the run folder of a sweep, the
+    /// output folder of simulate (scenarios.json, per-scenario.csv) or verify.
     #[arg(long, value_name = "RUN_DIR")]
     out: PathBuf,
     /// Worker threads for the held-out and baseline episodes and the report (default:
@@ -41,6 +43,13 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             )));
         }
     }
+    match crate::runfolder::shards::command_of(&args.shards)? {
+        Mode::Simulate => return merge_simulate(&args),
+        Mode::Verify => {
+            return super::verify::merge_shards(&args.shards, &args.out, args.threads, args.quiet)
+        }
+        _ => {}
+    }
     install_interrupt_handler();
     let bar = Bar::new(args.quiet);
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
@@ -52,4 +61,18 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     say!("merged {} shards", args.shards.len());
     print_outcome(&out, &e);
     finish_outputs(&out.dir, &e, Mode::Sweep, args.threads, out.best.feasible)
+}
+
+/// Merges `simulate --scenarios N --shard K/N` folders.
+fn merge_simulate(args: &Args) -> anyhow::Result<()> {
+    use crate::run::scenario_shards::{merge_simulate, PER_SCENARIO, SCENARIOS_JSON};
+    let report = with_threads(args.threads, || merge_simulate(&args.shards, &args.out))??;
+    say!("merged {} shards", args.shards.len());
+    super::simulate::print_evaluation(&report);
+    say!(
+        "written: {} (the --json output) and {} (the --per-scenario file)",
+        args.out.join(SCENARIOS_JSON).display(),
+        args.out.join(PER_SCENARIO).display()
+    );
+    Ok(())
 }

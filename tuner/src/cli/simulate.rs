@@ -8,6 +8,7 @@ use clap::Args as ClapArgs;
 use super::args::{usage, ExperimentArgs};
 use super::output::opt;
 use crate::eval::with_threads;
+use crate::experiment::Experiment;
 use crate::simulate::{
     simulate, simulate_scenario, simulate_scenarios, write_per_scenario, write_trace,
     ScenariosReport, SimulateReport,
@@ -47,6 +48,16 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// With --scenarios N: simulate only shard K of N of the scenarios (by index) into a
+    /// shard folder (--out; default results/<experiment>/simulate-shard-K-of-N), which
+    /// `ehatune merge` joins with the others into what the whole command prints (its
+    /// --json) and writes (its --per-scenario). `auto` and `auto/N` read a Slurm job array
+    /// or a Kubernetes Indexed Job, as `sweep --shard` does.
+    #[arg(long, value_name = "K/N", value_parser = super::args::parse_shard, requires = "scenarios", conflicts_with_all = ["per_scenario", "json"])]
+    shard: Option<super::args::ShardArg>,
+    /// With --shard: the shard folder to write (must not exist or be empty).
+    #[arg(long, value_name = "DIR", requires = "shard")]
+    out: Option<PathBuf>,
 }
 
 /// Runs `simulate`.
@@ -86,6 +97,9 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
     super::args::check_threads(args.threads)?;
     let e = args.exp.load()?;
     let seed = args.seed.unwrap_or(e.config.seed);
+    if let Some(arg) = args.shard {
+        return shard(args, &e, seed, n, super::args::resolve_shard(arg)?);
+    }
     let set = crate::scenarios::draw_set(&e, seed, n)?;
     let ev = with_threads(args.threads, || simulate_scenarios(&e, &set, seed))?;
     if let Some(p) = &args.per_scenario {
@@ -99,6 +113,41 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
             say!("per scenario: {} ({} rows)", p.display(), set.len());
         }
     }
+    Ok(())
+}
+
+/// `simulate --scenarios N --shard K/N`.
+fn shard(
+    args: &Args,
+    e: &Experiment,
+    seed: u64,
+    n: usize,
+    (k, count): (usize, usize),
+) -> anyhow::Result<()> {
+    use crate::run::scenario_shards::{simulate_shard, EpisodesShard};
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from("results")
+            .join(&e.name)
+            .join(format!("simulate-shard-{k}-of-{count}"))
+    });
+    let what = EpisodesShard {
+        exp: e,
+        mode: crate::runfolder::Mode::Simulate,
+        seed,
+        total: n,
+        verifies: None,
+        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
+    };
+    let t0 = std::time::Instant::now();
+    let (dir, s) = with_threads(args.threads, || simulate_shard(&what, (k, count), &out))??;
+    say!(
+        "shard {k}/{count}: scenarios {}..{} of {n} (seed {seed}) in {:.1} s → {}",
+        s.first,
+        s.end,
+        t0.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    say!("when all {count} shards are done: ehatune merge SHARD_DIR... --out DIR");
     Ok(())
 }
 
@@ -214,7 +263,7 @@ fn print_simulation(r: &SimulateReport, what: &str) {
     );
 }
 
-fn print_evaluation(ev: &ScenariosReport) {
+pub(super) fn print_evaluation(ev: &ScenariosReport) {
     let a = &ev.aggregate;
     say!(
         "`{}` on {} scenarios (seed {})",

@@ -12,7 +12,7 @@ use crate::eval::with_threads;
 use crate::export::load_controller;
 use crate::runfolder::verify::{Verdict, VerifyReport, VERIFY_DIR};
 use crate::runfolder::{self, Mode};
-use crate::verify::{describe, verify, VerifyOptions};
+use crate::verify::{describe, monte_carlo_shard, verify, VerifyOptions};
 
 /// Arguments of `verify`.
 #[derive(Debug, ClapArgs)]
@@ -37,6 +37,13 @@ pub struct Args {
     /// depend on it.
     #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
     threads: Option<usize>,
+    /// Simulate only shard K of N of the Monte Carlo scenarios (by index) into a shard
+    /// folder (--out; default RUN_DIR/verify-shard-K-of-N); `ehatune merge` joins the N
+    /// shards and finishes the verification (worst cases, sensitivity, requirements) into its
+    /// --out, as this command would. `auto` and `auto/N` read a Slurm job array or a
+    /// Kubernetes Indexed Job, as `sweep --shard` does.
+    #[arg(long, value_name = "K/N", value_parser = super::args::parse_shard)]
+    shard: Option<super::args::ShardArg>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -76,6 +83,39 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     let ctrl = load_controller(&args.run, args.candidate)?;
     let candidate = args.candidate.unwrap_or(data.best.index);
     let default_out = args.out.is_none();
+    if let Some(arg) = args.shard {
+        let (k, n) = super::args::resolve_shard(arg)?;
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| args.run.join(format!("verify-shard-{k}-of-{n}")));
+        let o = VerifyOptions {
+            scenarios: args.scenarios,
+            seed: args.seed,
+            out,
+            monte_carlo: None,
+        };
+        let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+        let (dir, s) = with_threads(args.threads, || {
+            monte_carlo_shard(
+                &data.exp,
+                &ctrl,
+                (&args.run, args.candidate),
+                &o,
+                (k, n),
+                threads,
+            )
+        })??;
+        drop(lock);
+        say!(
+            "shard {k}/{n} of the Monte Carlo: scenarios {}..{} → {}",
+            s.first,
+            s.end,
+            dir.display()
+        );
+        say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out VERIFY_DIR");
+        return Ok(());
+    }
     let out = args
         .out
         .clone()
@@ -84,6 +124,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         scenarios: args.scenarios,
         seed: args.seed,
         out: out.clone(),
+        monte_carlo: None,
     };
     install_interrupt_handler();
     let bar = Bar::counting(args.quiet || worker, "episodes");
@@ -101,6 +142,11 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         let report = crate::report::write_report(&args.run)?;
         say!("report: {}", report.display());
     }
+    verdict(&r, &out)
+}
+
+/// Exit 0 when the verification passed; else the error naming the verdict.
+fn verdict(r: &VerifyReport, out: &std::path::Path) -> anyhow::Result<()> {
     match r.verdict {
         Verdict::Pass => Ok(()),
         v => Err(NotPassed(
@@ -197,4 +243,60 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
         );
     }
     say!("verdict: {}", format!("{:?}", r.verdict).to_uppercase());
+}
+
+/// `ehatune merge` of `verify --shard K/N` folders: the Monte Carlo episodes joined, then the
+/// verification finished into `out` as `verify RUN_DIR --out out` would.
+pub fn merge_shards(
+    dirs: &[PathBuf],
+    out: &std::path::Path,
+    threads: Option<usize>,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let (shards, locks) = runfolder::shards::read_set(dirs, Mode::Verify)?;
+    let m = &shards[0].manifest;
+    let Some((run, candidate)) = m.verifies.clone() else {
+        return Err(super::args::usage(&format!(
+            "{}: its manifest does not name the run it verifies",
+            shards[0].dir.display()
+        )));
+    };
+    for s in &shards[1..] {
+        if s.manifest.verifies.as_ref() != Some(&(run.clone(), candidate)) {
+            return Err(super::args::usage(&format!(
+                "{} verifies another run or candidate than {} ({run}): merge the shards of one verify",
+                s.dir.display(),
+                shards[0].dir.display()
+            )));
+        }
+    }
+    let run_dir = PathBuf::from(&run);
+    let _run_lock = runfolder::lock_run(&run_dir, "a verify")?;
+    let data = runfolder::load(&run_dir)?;
+    if data.manifest.experiment_sha256 != m.experiment_sha256 {
+        return Err(super::args::usage(&format!(
+            "{run} has changed since its verify shards were run (its experiment hash differs): run the shards again"
+        )));
+    }
+    let ctrl = load_controller(&run_dir, candidate)?;
+    let candidate = candidate.unwrap_or(data.best.index);
+    let (seed, total) = (m.seed, m.scenarios);
+    let mc = crate::run::scenario_shards::gather_episodes(&shards)?;
+    drop(locks);
+    let o = VerifyOptions {
+        scenarios: Some(total),
+        seed: Some(seed),
+        out: out.to_owned(),
+        monte_carlo: Some(mc),
+    };
+    install_interrupt_handler();
+    let bar = Bar::counting(quiet, "episodes");
+    let t0 = std::time::Instant::now();
+    let r = with_threads(threads, || {
+        verify(&data.exp, &ctrl, &run_dir, candidate, &o, &bar)
+    })??;
+    say!("merged {} shards", shards.len());
+    print_report(&r, t0.elapsed().as_secs_f64());
+    say!("verify folder: {}", out.display());
+    verdict(&r, out)
 }

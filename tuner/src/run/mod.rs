@@ -11,6 +11,7 @@
 mod best;
 mod fit;
 mod merge;
+pub mod scenario_shards;
 
 pub use merge::merge;
 
@@ -121,7 +122,7 @@ pub struct ShardOutcome {
 
 /// What [`execute`] ended with.
 enum Done {
-    Run(Outcome),
+    Run(Box<Outcome>),
     Shard(ShardOutcome),
 }
 
@@ -193,6 +194,8 @@ impl ManifestBase<'_> {
             resumed_from_evaluations: self.resumed_from,
             shard: self.shard,
             merged_shards: self.merged_shards,
+            episodes_sha256: None,
+            verifies: None,
             rustc: env!("EHATUNE_RUSTC_VERSION").into(),
             scenarios: c.scenarios.count,
             seed: c.seed,
@@ -296,7 +299,7 @@ pub fn run(
     progress: &dyn Progress,
 ) -> anyhow::Result<Outcome> {
     match distribute::together_or(|| execute(exp, mode, opts, None, progress))? {
-        Done::Run(o) => Ok(o),
+        Done::Run(o) => Ok(*o),
         Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
     }
 }
@@ -448,11 +451,11 @@ fn execute(
         rows.len(),
         rows.len() * per_candidate + extra_episodes,
     )?;
-    Ok(Done::Run(Outcome {
+    Ok(Done::Run(Box::new(Outcome {
         dir,
         best,
         evaluations: rows.len(),
         rows,
         wall_s,
-    }))
+    })))
 }

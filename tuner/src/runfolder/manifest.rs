@@ -13,6 +13,10 @@ pub enum Mode {
     Tune,
     /// A tune of experiment keys against measured traces.
     Fit,
+    /// A shard of `simulate --scenarios N`: its scenarios' episodes.
+    Simulate,
+    /// A shard of `verify`'s Monte Carlo: its scenarios' episodes.
+    Verify,
 }
 
 impl Mode {
@@ -22,6 +26,8 @@ impl Mode {
             Mode::Sweep => "sweep",
             Mode::Tune => "tune",
             Mode::Fit => "fit",
+            Mode::Simulate => "simulate",
+            Mode::Verify => "verify",
         }
     }
 }
@@ -75,6 +81,13 @@ pub struct Manifest {
     /// For a shard of a sweep: which part of the design it evaluates.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<Shard>,
+    /// For a shard of `simulate` or `verify`: the SHA-256 of its episodes.csv.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episodes_sha256: Option<String>,
+    /// For a shard of `verify`: the run folder and the candidate it verifies (`None`: the
+    /// best, as best.json holds it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verifies: Option<(String, Option<usize>)>,
     /// For a run merged from shards: how many.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merged_shards: Option<usize>,

@@ -13,12 +13,14 @@
 //! JSON files are written to a temporary file and renamed, so a kill never leaves half a file.
 
 pub mod best;
+pub mod episodes;
 pub mod evaluations;
 pub mod export_check;
 pub mod fit;
 pub mod history;
 pub mod lock;
 pub mod manifest;
+pub mod shards;
 pub mod verify;
 
 use std::path::{Path, PathBuf};

@@ -50,6 +50,9 @@ pub struct VerifyOptions {
     pub seed: Option<u64>,
     /// Output folder.
     pub out: PathBuf,
+    /// The Monte Carlo episodes, already simulated (by `verify --shard` shards, merged): used
+    /// instead of simulating them again.
+    pub monte_carlo: Option<Vec<EpisodeMetrics>>,
 }
 
 /// Ctrl-C stopped the verification between two batches.
@@ -157,7 +160,14 @@ fn verify_here(
             .with_context(|| format!("cannot create {}", o.out.display()))?;
     }
     progress.stage("monte carlo");
-    let (set, mc) = monte_carlo(&cx, seed, n)?;
+    let (set, mc) = match &o.monte_carlo {
+        Some(mc) => {
+            let set = crate::run::scenario_shards::draw_range(exp, seed, 0, n)?;
+            progress.position(mc.len() as u64);
+            (set, mc.clone())
+        }
+        None => monte_carlo(&cx, seed, n)?,
+    };
     let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
     progress.stage("worst case");
     let worst_cases = ["objective", "settling_time_s", "limit_cycle_amplitude_m"]
@@ -527,4 +537,34 @@ fn plot_sensitivity(s: &Sensitivity, out: &Path) -> anyhow::Result<()> {
 /// The worst-case values of one report by key, for printing.
 pub fn describe(values: &BTreeMap<String, String>) -> Vec<String> {
     values.iter().map(|(k, v)| format!("{k} = {v}")).collect()
+}
+
+/// Runs shard `(k, count)` of the Monte Carlo of `verify` into the shard folder `out`: the
+/// episodes of its scenarios (by index), for `ehatune merge` to join and finish (worst cases,
+/// sensitivity, requirements) as the whole verify would.
+pub fn monte_carlo_shard(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    (run_dir, candidate): (&Path, Option<usize>),
+    o: &VerifyOptions,
+    (k, count): (usize, usize),
+    threads: usize,
+) -> anyhow::Result<(PathBuf, crate::runfolder::Shard)> {
+    use crate::run::scenario_shards::{draw_range, write_episodes_shard, EpisodesShard};
+    let started = (std::time::SystemTime::now(), std::time::Instant::now());
+    let n = o.scenarios.unwrap_or(exp.config.verify.scenarios);
+    let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
+    let shard = crate::runfolder::Shard::of(k, count, n);
+    let set = draw_range(exp, seed, shard.first, shard.end)?;
+    let episodes = evaluate(&set, ctrl, &exp.config.metrics);
+    let what = EpisodesShard {
+        exp,
+        mode: crate::runfolder::Mode::Verify,
+        seed,
+        total: n,
+        verifies: Some((run_dir.display().to_string(), candidate)),
+        threads,
+    };
+    let dir = write_episodes_shard(&what, shard, &o.out, &episodes, started)?;
+    Ok((dir, shard))
 }

@@ -1,0 +1,181 @@
+//! Shard folders (`sweep --shard K/N`, `simulate --scenarios N --shard K/N`,
+//! `verify --shard K/N`) read back for `ehatune merge`: each checked on its own, then as a set.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::lock::RunLock;
+use super::{Manifest, Mode, Shard, Status};
+use crate::error::UsageError;
+use crate::experiment::Experiment;
+use crate::runfolder as folder;
+
+fn usage(m: String) -> anyhow::Error {
+    UsageError::new(m).into()
+}
+
+fn short(sha: &str) -> &str {
+    &sha[..sha.len().min(12)]
+}
+
+/// One shard folder, read and checked on its own.
+pub struct ShardDir {
+    /// Its folder.
+    pub dir: PathBuf,
+    /// The experiment, from its manifest.
+    pub exp: Experiment,
+    /// Its manifest.
+    pub manifest: Manifest,
+    /// Which part it holds.
+    pub shard: Shard,
+}
+
+/// Reads shard folder `dir`: a manifest of a shard of `mode`, complete.
+fn read_shard(dir: &Path, mode: Mode) -> anyhow::Result<ShardDir> {
+    let (exp, manifest) = folder::load_manifest(dir)?;
+    let Some(shard) = manifest.shard else {
+        return Err(usage(format!(
+            "{} is not a shard (its manifest has no `shard`): merge takes the folders that `ehatune {} --shard K/N` wrote",
+            dir.display(),
+            mode.command()
+        )));
+    };
+    if manifest.command != mode {
+        return Err(usage(format!(
+            "{} is a shard of `{}`, the first one given of `{}`: merge the shards of one command",
+            dir.display(),
+            manifest.command.command(),
+            mode.command()
+        )));
+    }
+    if manifest.status != Status::Complete {
+        let state = match manifest.status {
+            Status::Interrupted => "was interrupted",
+            _ => "is unfinished (still running, or killed)",
+        };
+        let finish = match mode {
+            Mode::Sweep => format!("finish it with `ehatune sweep --resume {}`", dir.display()),
+            m => format!(
+                "run `ehatune {} ... --shard {}/{}` again",
+                m.command(),
+                shard.index,
+                shard.count
+            ),
+        };
+        return Err(usage(format!(
+            "shard {}/{} ({}) {state}: {finish}, then merge",
+            shard.index,
+            shard.count,
+            dir.display(),
+        )));
+    }
+    Ok(ShardDir {
+        dir: dir.to_owned(),
+        exp,
+        manifest,
+        shard,
+    })
+}
+
+/// Every shard `0..N` exactly once, of one experiment, version and count; returned in order.
+fn check_set(shards: Vec<ShardDir>) -> anyhow::Result<Vec<ShardDir>> {
+    let Some(first) = shards.first() else {
+        return Err(usage("merge needs at least one shard folder".into()));
+    };
+    let (sha, version, count) = (
+        first.manifest.experiment_sha256.clone(),
+        first.manifest.version.clone(),
+        first.shard.count,
+    );
+    let name0 = first.dir.display().to_string();
+    let command = first.manifest.command;
+    for s in &shards[1..] {
+        let m = &s.manifest;
+        if m.experiment_sha256 != sha {
+            return Err(usage(format!(
+                "{} is a shard of another experiment (`{}`, sha256 {}) than {} (`{}`, sha256 {}): merge the shards of one sweep",
+                s.dir.display(),
+                m.experiment_name,
+                short(&m.experiment_sha256),
+                name0,
+                first.manifest.experiment_name,
+                short(&sha)
+            )));
+        }
+        if m.version != version {
+            return Err(usage(format!(
+                "{} was written by ehatune {}, {} by {}: run every shard with one version",
+                s.dir.display(),
+                m.version,
+                name0,
+                version
+            )));
+        }
+        if s.shard.count != count {
+            return Err(usage(format!(
+                "{} is shard {}/{}, {} is shard {}/{}: every shard of a sweep has the same count",
+                s.dir.display(),
+                s.shard.index,
+                s.shard.count,
+                name0,
+                first.shard.index,
+                count
+            )));
+        }
+    }
+    let mut by_index: BTreeMap<usize, ShardDir> = BTreeMap::new();
+    for s in shards {
+        if let Some(other) = by_index.get(&s.shard.index) {
+            return Err(usage(format!(
+                "shard {}/{count} is given twice: {} and {}",
+                s.shard.index,
+                other.dir.display(),
+                s.dir.display()
+            )));
+        }
+        by_index.insert(s.shard.index, s);
+    }
+    let rows = by_index.values().map(|s| s.shard.end).max().unwrap_or(0);
+    let missing: Vec<String> = (0..count)
+        .filter(|k| !by_index.contains_key(k))
+        .map(|k| {
+            let s = Shard::of(k, count, rows);
+            format!("{k}/{count} (rows {}..{})", s.first, s.end)
+        })
+        .collect();
+    if !missing.is_empty() {
+        return Err(usage(format!(
+            "missing shard{} {} of the {count}: run `ehatune {} ... --shard K/{count}` for {}, then merge all {count}",
+            if missing.len() == 1 { "" } else { "s" },
+            missing.join(", "),
+            command.command(),
+            if missing.len() == 1 { "it" } else { "each" }
+        )));
+    }
+    Ok(by_index.into_values().collect())
+}
+
+/// Reads and checks the shard folders `dirs` of `mode` (the first one's command when `None`)
+/// as one complete set, in shard order; each stays locked (a shard still being written is
+/// refused) until the locks returned are dropped.
+pub fn read_set(dirs: &[PathBuf], mode: Mode) -> anyhow::Result<(Vec<ShardDir>, Vec<RunLock>)> {
+    let mut locks = vec![];
+    let mut shards = vec![];
+    let mut seen = std::collections::BTreeSet::new();
+    for d in dirs {
+        if !seen.insert(d.canonicalize().unwrap_or_else(|_| d.clone())) {
+            return Err(usage(format!("{} is given twice", d.display())));
+        }
+        locks.push(folder::lock_run(d, "a merge")?);
+        shards.push(read_shard(d, mode)?);
+    }
+    Ok((check_set(shards)?, locks))
+}
+
+/// The command of the first shard folder of `dirs` (what `merge` is merging).
+pub fn command_of(dirs: &[PathBuf]) -> anyhow::Result<Mode> {
+    let Some(d) = dirs.first() else {
+        return Err(usage("merge needs at least one shard folder".into()));
+    };
+    Ok(folder::load_manifest(d)?.1.command)
+}
