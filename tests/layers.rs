@@ -21,7 +21,6 @@ const LAYERS: &[&[&str]] = &[
     &["paper", "export", "bench", "verify"],
     &["report"],
     &["cli"],
-    &["ranks"],
 ];
 
 fn src() -> PathBuf {
@@ -77,13 +76,26 @@ fn all_sources() -> Vec<(PathBuf, String)> {
 #[test]
 fn modules_import_only_lower_layers() {
     let mut uses: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for (path, code) in all_sources() {
-        let Some(m) = module_of(&path) else { continue };
+    let sources = all_sources();
+    // an exported macro (`crate::name!`) belongs to the module that defines it
+    let macro_home = |name: &str| -> Option<String> {
+        let def = format!("macro_rules! {name}");
+        sources
+            .iter()
+            .find(|(_, code)| code.contains(&def))
+            .and_then(|(p, _)| module_of(p))
+    };
+    for (path, code) in &sources {
+        let Some(m) = module_of(path) else { continue };
         for (i, _) in code.match_indices("crate::") {
-            let name: String = code[i + 7..]
+            let mut name: String = code[i + 7..]
                 .chars()
                 .take_while(|c| c.is_ascii_lowercase() || *c == '_')
                 .collect();
+            if code[i + 7 + name.len()..].starts_with('!') {
+                name = macro_home(&name)
+                    .unwrap_or_else(|| panic!("macro `{name}` is defined nowhere"));
+            }
             if !name.is_empty() && name != m {
                 uses.entry(m.clone()).or_default().push(name);
             }

@@ -26,8 +26,7 @@
 //! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume, shards and their merge |
 //! | 10 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
 //! | 11 | [`report`] | a run's report |
-//! | 12 | [`cli`] | one file per command |
-//! | 13 | [`ranks`] | the process's start and end; with `--features mpi`, the MPI binding |
+//! | 12 | [`cli`] | one file per command; the process's start and end (and, with `--features mpi`, the MPI binding) |
 //!
 //! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
 //! CONTRIBUTING.md at the repository root.
@@ -43,7 +42,6 @@ pub mod files;
 pub mod fit;
 pub mod paper;
 pub mod plots;
-pub mod ranks;
 pub mod reference;
 pub mod report;
 pub mod run;

@@ -3,11 +3,11 @@
 use clap::Parser;
 
 fn main() {
-    ehatune_tuner::ranks::main(|| {
+    ehatune_tuner::cli::ranks::main(|| {
         let cli = ehatune_tuner::cli::Cli::parse();
         // under MPI, ranks other than 0 take part in the commands that split their work
         if ehatune_tuner::eval::distribute::is_worker()
-            && !ehatune_tuner::ranks::distributed(&cli.command)
+            && !ehatune_tuner::cli::ranks::distributed(&cli.command)
         {
             return Ok(());
         }

@@ -17,6 +17,7 @@ mod keys;
 mod merge;
 mod paper;
 mod progress;
+pub mod ranks;
 mod report;
 mod reproduce;
 mod search;

@@ -12,7 +12,7 @@
 //! ([`rank0_flag`]), so the ranks never part ways.
 //!
 //! This module knows nothing of MPI: a binding installs a [`Collective`] (the `mpi` feature
-//! does, in `crate::ranks`); without one, or outside a section, everything runs locally.
+//! does, in `crate::cli::ranks`); without one, or outside a section, everything runs locally.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::OnceLock;

@@ -126,6 +126,17 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
 /// Reads a run folder back: the experiment from the manifest, and best.json.
 pub fn load(dir: &Path) -> anyhow::Result<RunData> {
     let (exp, manifest) = load_manifest(dir)?;
+    if let Some(s) = manifest.shard {
+        return Err(UsageError::new(format!(
+            "{} is shard {}/{} of a `{}`, not a whole run: join the {} shards with `ehatune merge SHARD_DIR... --out DIR` and use DIR",
+            dir.display(),
+            s.index,
+            s.count,
+            manifest.command.command(),
+            s.count
+        ))
+        .into());
+    }
     let best: Best = read_json(&dir.join(BEST))?;
     evaluations::verify(&dir.join(EVALUATIONS), &manifest.experiment_sha256)?;
     check_best(dir, &best)?;
