@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// The tuner's top-level modules from the bottom up; a module may use those of lower layers
 /// only.
 const LAYERS: &[&[&str]] = &[
-    &["files", "words"],
+    &["files", "words", "distribute"],
     &["error", "plots"],
     &["experiment"],
     &["analysis", "scenarios"],

@@ -15,10 +15,11 @@
 //! |---|---|---|
 //! | 0 | [`files`] | inputs read with a size cap, outputs written atomically |
 //! | 0 | [`words`] | how reports and the CLI say things: enum spellings, plurals, lengths |
+//! | 0 | [`distribute`] | independent work split across MPI ranks (when there are any), exactly |
 //! | 1 | [`error`], [`plots`] | usage errors; SVG charts |
 //! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
 //! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
-//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines, its split across MPI ranks |
+//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines |
 //! | 5 | [`simulate`] | one nominal episode, or one controller on N scenarios |
 //! | 6 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
 //! | 7 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
@@ -34,6 +35,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod cli;
+pub mod distribute;
 pub mod error;
 pub mod eval;
 pub mod experiment;

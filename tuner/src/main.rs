@@ -6,7 +6,7 @@ fn main() {
     ehatune_tuner::cli::ranks::main(|| {
         let cli = ehatune_tuner::cli::Cli::parse();
         // under MPI, ranks other than 0 take part in the commands that split their work
-        if ehatune_tuner::eval::distribute::is_worker()
+        if ehatune_tuner::distribute::is_worker()
             && !ehatune_tuner::cli::ranks::distributed(&cli.command)
         {
             return Ok(());

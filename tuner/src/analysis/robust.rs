@@ -22,7 +22,6 @@ use std::collections::BTreeMap;
 
 use ehatune_sim::linear::{LinearModel, Margins};
 use ehatune_sim::prelude::ControllerConfig;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use super::MarginModel;
@@ -105,10 +104,10 @@ pub fn robust_margins(
     let np = models.len();
     // every region at every plant, in parallel (a single candidate of a Nelder-Mead step
     // would leave cores idle) and gathered in order
-    let all: Vec<Margins> = (0..gains.len() * np)
-        .into_par_iter()
-        .map(|k| model.margins(&models[k % np], gains[k / np].0, gains[k / np].1))
-        .collect();
+    // (and, in an MPI run, across the ranks: a Nelder-Mead step is one candidate)
+    let all: Vec<Margins> = crate::distribute::map(gains.len() * np, |k| {
+        model.margins(&models[k % np], gains[k / np].0, gains[k / np].1)
+    });
     let mut evaluated = np;
     let mut regions = Vec::new();
     for (r, &(kp, ki)) in gains.iter().enumerate() {
@@ -467,3 +466,10 @@ mod tests {
         }
     }
 }
+
+crate::wire_struct!(Margins {
+    gain_margin_db,
+    phase_margin_deg,
+    gain_crossover_rad_s,
+    phase_crossover_rad_s,
+});

@@ -88,10 +88,10 @@ pub fn install_interrupt_handler() {
         if INTERRUPTED.swap(true, SeqCst) {
             std::process::exit(130);
         }
-        if crate::eval::distribute::size() > 1 {
+        if crate::distribute::size() > 1 {
             // under MPI a signal usually means the launcher is ending the job (a rank died,
             // or it was cancelled): this rank may never reach the end of its batch
-            if crate::eval::distribute::rank() == 0 {
+            if crate::distribute::rank() == 0 {
                 let resume = match crate::run::CURRENT.lock().ok().and_then(|c| c.clone()) {
                     Some((cmd, dir)) => format!("ehatune {cmd} --resume {}", dir.display()),
                     None => "--resume RUN_DIR".to_owned(),

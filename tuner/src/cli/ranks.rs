@@ -1,5 +1,5 @@
 //! The `mpi` feature: `mpirun -n P ehatune tune|fit|sweep|verify ...` with the episodes of
-//! every batch split across the P ranks ([`crate::eval::distribute`] says how, and why the
+//! every batch split across the P ranks ([`crate::distribute`] says how, and why the
 //! results are byte-identical to one process's for any P).
 //!
 //! [`main`] initialises MPI (when the feature is built in), installs the collectives, runs
@@ -26,10 +26,10 @@ pub fn main(run: impl FnOnce() -> anyhow::Result<()>) -> ! {
         Ok(()) => 0,
         Err(e) => crate::cli::exit_code(e),
     };
-    let rank = crate::eval::distribute::rank();
+    let rank = crate::distribute::rank();
     // an interrupt stops every rank at the same batch, and an error outside the split work
     // (a bad experiment file) is every rank's: rank 0 says it; a rank failing alone says so
-    let alone = crate::eval::distribute::section_failed() && code != 130;
+    let alone = crate::distribute::section_failed() && code != 130;
     if let Err(e) = &result {
         if rank == 0 {
             eprintln!("error: {e:#}");
@@ -52,7 +52,7 @@ mod mpi_binding {
     use mpi::traits::*;
     use mpi::Count;
 
-    use crate::eval::distribute::{self, Collective};
+    use crate::distribute::{self, Collective};
 
     /// MPI, initialised; finalised by [`Session::end`].
     pub struct Session {

@@ -196,7 +196,7 @@ fn experiment_and_folder(
         )));
     }
     if m.status == Status::Complete {
-        if crate::eval::distribute::is_worker() {
+        if crate::distribute::is_worker() {
             return Ok(None);
         }
         let missing = missing_outputs(dir, &exp, mode)?;
@@ -242,7 +242,7 @@ fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyho
         resume: args.resume.is_some(),
         merged_shards: None,
     };
-    let worker = crate::eval::distribute::is_worker();
+    let worker = crate::distribute::is_worker();
     let bar = Bar::new(args.quiet || worker);
     let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
     if worker {

@@ -67,7 +67,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             runfolder::MANIFEST
         )));
     }
-    let worker = crate::eval::distribute::is_worker();
+    let worker = crate::distribute::is_worker();
     // in an MPI run rank 0 holds the lock and writes; the other ranks compute their share
     let lock = match worker {
         false => Some(runfolder::lock_run(&args.run, "a verify")?),

@@ -12,7 +12,6 @@
 //! - [`baselines`]: the paper's controllers, the yardstick of every report.
 
 mod baselines;
-pub mod distribute;
 
 use std::cmp::Ordering;
 
@@ -20,6 +19,8 @@ use ehatune_objectives::aggregate::{score, violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
+
+use crate::distribute;
 use rayon::prelude::*;
 
 pub use baselines::{baselines, OWN as OWN_BASELINE};

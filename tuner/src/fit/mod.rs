@@ -154,10 +154,9 @@ impl Fit {
         };
         let nt = traces.len();
         // in parallel, and in an MPI run across the ranks
-        let flat: Vec<Option<TraceLoss>> =
-            crate::eval::distribute::map(candidates.len() * nt, |k| {
-                self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt])
-            });
+        let flat: Vec<Option<TraceLoss>> = crate::distribute::map(candidates.len() * nt, |k| {
+            self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt])
+        });
         flat.chunks(nt.max(1)).map(<[_]>::to_vec).collect()
     }
 

@@ -23,7 +23,8 @@ use rand_chacha::ChaCha8Rng;
 
 pub use crate::runfolder::Mode;
 
-use crate::eval::{distribute, CandidateResult};
+use crate::distribute;
+use crate::eval::CandidateResult;
 use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};

@@ -9,8 +9,8 @@ use anyhow::Context;
 use ehatune_objectives::EpisodeMetrics;
 use sha2::{Digest, Sha256};
 
+use crate::distribute::Wire;
 use crate::error::UsageError;
-use crate::eval::distribute::Wire;
 
 /// The file's name in a shard folder.
 pub const EPISODES: &str = "episodes.csv";

@@ -12,7 +12,8 @@ use rand_distr::{Distribution as _, StandardNormal};
 
 use super::calibration::{calibrate_many, Calibration};
 use super::space::SearchSpace;
-use crate::eval::{distribute, evaluate_many, rank, CandidateResult};
+use crate::distribute;
+use crate::eval::{evaluate_many, rank, CandidateResult};
 use crate::experiment::Experiment;
 use crate::fit::Fit;
 use crate::scenarios::Scenario;

@@ -28,7 +28,8 @@ use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
 use crate::analysis::robust::robust_margins;
-use crate::eval::{constraint_margins, distribute, evaluate, score_episodes, RegionMargins};
+use crate::distribute;
+use crate::eval::{constraint_margins, evaluate, score_episodes, RegionMargins};
 use crate::experiment::scenarios::Distribution;
 use crate::experiment::Experiment;
 use crate::plots::{self, Line};

@@ -252,12 +252,12 @@ impl Wire for String {
 #[doc(hidden)]
 macro_rules! wire_struct {
     ($t:ty { $($f:ident),* $(,)? }) => {
-        impl $crate::eval::distribute::Wire for $t {
+        impl $crate::distribute::Wire for $t {
             fn put(&self, out: &mut Vec<f64>) {
-                $( $crate::eval::distribute::Wire::put(&self.$f, out); )*
+                $( $crate::distribute::Wire::put(&self.$f, out); )*
             }
             fn take(it: &mut impl Iterator<Item = f64>) -> Option<Self> {
-                Some(Self { $( $f: $crate::eval::distribute::Wire::take(it)?, )* })
+                Some(Self { $( $f: $crate::distribute::Wire::take(it)?, )* })
             }
         }
     };
