@@ -76,11 +76,12 @@ fn mpirun_two_ranks_tune_byte_identical_to_one_process() {
     let default_build = env!("CARGO_BIN_EXE_ehatune");
     run(&mut Command::new(default_build), &one, &[], "one process");
     let two = t.join("two");
-    // one thread per rank: 2 ranks on 2 cores
+    // two threads per rank (oversubscribed on 2 cores): each rank's own parallel loops run in
+    // their own order, and the split work must still come out the same
     let o = run(
         mpirun(2).arg(&bin),
         &two,
-        &["--threads", "1"],
+        &["--threads", "2"],
         "mpirun -n 2",
     );
     let stderr = String::from_utf8_lossy(&o.stderr);

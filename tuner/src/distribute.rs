@@ -107,14 +107,25 @@ pub fn share(n: usize, rank: usize, size: usize) -> (usize, usize) {
     (at(rank), at(rank + 1))
 }
 
+/// Set while a split [`map`] computes its share: a `map` inside it (a candidate's margins
+/// inside a batch) runs locally, since its calls are not made in the same order on every rank.
+static IN_MAP: AtomicBool = AtomicBool::new(false);
+
 /// `f(0..n)` in index order: on this process's threads, or split across the ranks in a
 /// [`together`] section.
+///
+/// A split `map` is a collective: every rank must make the same calls in the same order. So
+/// it must be called from the section's own control flow, never from inside a rayon parallel
+/// loop (whose closures run in a different order on each rank); a `map` nested in another
+/// `map`'s `f` is safe (it runs locally).
 pub fn map<T: Wire + Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
-    let Some(c) = active() else {
+    let Some(c) = active().filter(|_| !IN_MAP.load(Ordering::SeqCst)) else {
         return (0..n).into_par_iter().map(f).collect();
     };
     let (lo, hi) = share(n, c.rank, c.size);
+    IN_MAP.store(true, Ordering::SeqCst);
     let mine: Vec<T> = (lo..hi).into_par_iter().map(f).collect();
+    IN_MAP.store(false, Ordering::SeqCst);
     let mut block = Vec::new();
     for t in &mine {
         t.put(&mut block);
@@ -199,6 +210,16 @@ impl Wire for u32 {
     }
     fn take(it: &mut impl Iterator<Item = f64>) -> Option<Self> {
         it.next().map(|x| x as u32)
+    }
+}
+
+impl<A: Wire, B: Wire> Wire for (A, B) {
+    fn put(&self, out: &mut Vec<f64>) {
+        self.0.put(out);
+        self.1.put(out);
+    }
+    fn take(it: &mut impl Iterator<Item = f64>) -> Option<Self> {
+        Some((A::take(it)?, B::take(it)?))
     }
 }
 

@@ -173,11 +173,14 @@ pub fn evaluate_many(
 ) -> Vec<CandidateResult> {
     let ns = scenarios.len();
     let episodes = episodes(ctrls, scenarios, &exp.config.metrics);
+    // one candidate after another, each over its regions × plants in parallel (and in an MPI
+    // run across the ranks: a split computation is called in the same order on every rank)
+    let robust: Vec<RobustMargins> = ctrls.iter().map(|c| constraint_margins(exp, c)).collect();
     ctrls
         .par_iter()
+        .zip(robust)
         .enumerate()
-        .map(|(i, ctrl)| {
-            let robust = constraint_margins(exp, ctrl);
+        .map(|(i, (ctrl, robust))| {
             let margins = robust.per_region();
             let (score, aggregate) = score_episodes(exp, &episodes[i * ns..(i + 1) * ns], &margins);
             let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);

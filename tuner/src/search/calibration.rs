@@ -43,11 +43,20 @@ pub fn calibrate_many(
     space: &SearchSpace,
     points: &[Vec<f64>],
 ) -> Vec<CandidateResult> {
+    // split across the ranks of an MPI run (the paper runs inside each are then local)
+    let scores = crate::distribute::map(points.len(), |i| {
+        calibration_objective(
+            &cal.dir,
+            space,
+            &points[i],
+            cal.perturbation,
+            &cal.fixed_sets,
+        )
+    });
     points
-        .par_iter()
-        .map(|u| {
-            let (objective, feasible) =
-                calibration_objective(&cal.dir, space, u, cal.perturbation, &cal.fixed_sets);
+        .iter()
+        .zip(scores)
+        .map(|(u, (objective, feasible))| {
             CandidateResult::score_only(space.decode(u), objective, feasible)
         })
         .collect()
