@@ -1,6 +1,6 @@
 //! Shards of `simulate --scenarios N` (and the manifest of any episodes shard, which
-//! `verify --shard` writes too): shard K simulates scenarios `⌊K·N/K⌋..` of the N, by index,
-//! into a shard folder; `ehatune merge` concatenates their episodes and writes what the
+//! `verify --shard` writes too): shard K of N simulates scenarios `⌊K·S/N⌋..⌊(K+1)·S/N⌋` of
+//! the S, by index, into a shard folder; `ehatune merge` concatenates their episodes and writes what the
 //! whole command would have: `scenarios.json` (its `--json` output) and `per-scenario.csv`
 //! (its `--per-scenario` file).
 
