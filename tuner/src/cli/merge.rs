@@ -1,5 +1,6 @@
 //! `ehatune merge`: the shard folders of a sweep joined into one run folder, then its
-//! firmware export and report, as `sweep` ends.
+//! firmware export and report, as `sweep` ends; or those of `simulate --scenarios` or
+//! `verify` into what the whole command writes.
 
 use std::path::PathBuf;
 
@@ -21,7 +22,7 @@ pub struct Args {
     shards: Vec<PathBuf>,
     /// The folder to write (must not exist or be empty): the run folder of a sweep, the
     /// output folder of simulate (scenarios.json, per-scenario.csv) or verify.
-    #[arg(long, value_name = "RUN_DIR")]
+    #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Worker threads for the held-out and baseline episodes and the report (default:
     /// RAYON_NUM_THREADS if set, else all cores). Results do not depend on it.

@@ -54,9 +54,11 @@ pub enum Command {
     /// Evaluate the [search] design (grid, random, lhs or sobol) on the scenarios and write
     /// every candidate to evaluations.csv.
     Sweep(search::SweepArgs),
-    /// Join the shard folders of a sweep (`sweep --shard K/N`, e.g. the tasks of a Slurm or
-    /// Kubernetes job array) into one run folder, byte-identical to the sweep run on one
-    /// machine, then export the firmware and write the report.
+    /// Join shard folders (the tasks of a Slurm or Kubernetes job array): those of `sweep
+    /// --shard K/N` into one run folder, byte-identical to the sweep run on one machine, then
+    /// the firmware export and the report; those of `simulate --scenarios S --shard K/N` into
+    /// its --json output and --per-scenario file; those of `verify --shard K/N` into the
+    /// verify folder.
     Merge(merge::Args),
     /// Tune the gain-scheduled controller: the [search] design, then the optimizer; writes
     /// evaluations.csv, history.csv, best.json, manifest.json, report.md/.html and the
