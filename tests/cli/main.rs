@@ -55,6 +55,16 @@ pub fn small_tune(dir: &std::path::Path) {
     );
 }
 
+/// Asserts that a command exited 0, showing its output otherwise.
+pub fn ok(out: &Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what}: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Runs the binary from the repository root.
 pub fn ehatune(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ehatune"))

@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use super::{root, TempDir, SMALL};
+use super::{ok, root, TempDir, SMALL};
 
 /// The MPI build and `mpirun`, or why the test cannot run.
 fn mpi_setup() -> Option<String> {
@@ -43,15 +43,6 @@ fn is_root() -> bool {
         .arg("-u")
         .output()
         .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
-}
-
-fn ok(out: &std::process::Output, what: &str) {
-    assert!(
-        out.status.success(),
-        "{what}: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 #[test]

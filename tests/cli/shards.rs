@@ -4,19 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use super::{ehatune, root, TempDir};
+use super::{ehatune, ok, root, TempDir};
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_ehatune")
-}
-
-fn ok(out: &std::process::Output, what: &str) {
-    assert!(
-        out.status.success(),
-        "{what}: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 fn read(p: &Path) -> Vec<u8> {
@@ -74,6 +65,15 @@ fn small_sweep_file(dir: &Path, candidates: usize) -> PathBuf {
     let p = dir.join("small-sweep.toml");
     std::fs::write(&p, text).expect("write");
     p
+}
+
+/// The 40-point small sweep file in `dir` and its whole run (`dir`/whole).
+fn whole_small_sweep(dir: &Path) -> (PathBuf, PathBuf) {
+    let exp = small_sweep_file(dir, 40);
+    let whole = dir.join("whole");
+    let (e, w) = (exp.to_str().expect("utf8"), whole.to_str().expect("utf8"));
+    ok(&ehatune(&["sweep", e, "--quiet", "--out", w]), "whole");
+    (exp, whole)
 }
 
 #[test]
@@ -253,18 +253,7 @@ fn stub_bin(dir: &Path) -> String {
 #[test]
 fn the_slurm_scripts_run_their_shards_and_merge_with_stub_schedulers() {
     let t = TempDir::new("shards-slurm");
-    let exp = small_sweep_file(&t, 40);
-    let whole = t.join("whole");
-    ok(
-        &ehatune(&[
-            "sweep",
-            exp.to_str().expect("utf8"),
-            "--quiet",
-            "--out",
-            whole.to_str().expect("utf8"),
-        ]),
-        "whole",
-    );
+    let (exp, whole) = whole_small_sweep(&t);
     let path = stub_bin(&t.join("stubs"));
     let results = t.join("slurm");
     let out = Command::new("bash")
@@ -319,18 +308,7 @@ fn env_value(yaml: &str, name: &str) -> String {
 #[test]
 fn the_kubernetes_indexed_job_runs_its_shards_and_merge() {
     let t = TempDir::new("shards-k8s");
-    let exp = small_sweep_file(&t, 40);
-    let whole = t.join("whole");
-    ok(
-        &ehatune(&[
-            "sweep",
-            exp.to_str().expect("utf8"),
-            "--quiet",
-            "--out",
-            whole.to_str().expect("utf8"),
-        ]),
-        "whole",
-    );
+    let (exp, whole) = whole_small_sweep(&t);
     let read_yaml = |f: &str| {
         std::fs::read_to_string(root().join("experiments/cluster").join(f)).expect("yaml")
     };

@@ -133,14 +133,7 @@ fn run_shard(
     resume: bool,
     args: &RunArgs,
 ) -> anyhow::Result<()> {
-    if e.config.search.free.is_empty() {
-        return Err(InputError::Key {
-            path: e.path.clone(),
-            key: "search.free".into(),
-            message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
-        }
-        .into());
-    }
+    require_free(e)?;
     install_interrupt_handler();
     let opts = RunOptions {
         out,
@@ -222,18 +215,26 @@ fn experiment_and_folder(
     Ok(Some((exp, Some(dir.clone()))))
 }
 
-fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyhow::Result<()> {
-    check_threads(args.threads)?;
-    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode)? else {
-        return Ok(());
-    };
-    if mode != Mode::Fit && e.config.search.free.is_empty() {
+/// An input error unless the experiment has free parameters to search.
+fn require_free(e: &Experiment) -> anyhow::Result<()> {
+    if e.config.search.free.is_empty() {
         return Err(InputError::Key {
             path: e.path.clone(),
             key: "search.free".into(),
             message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
         }
         .into());
+    }
+    Ok(())
+}
+
+fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyhow::Result<()> {
+    check_threads(args.threads)?;
+    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode)? else {
+        return Ok(());
+    };
+    if mode != Mode::Fit {
+        require_free(&e)?;
     }
     install_interrupt_handler();
     let opts = RunOptions {

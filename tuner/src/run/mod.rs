@@ -266,6 +266,40 @@ fn open_evaluations(
     Ok((recovered.rows, w))
 }
 
+/// A shard's part of the design the whole sweep would evaluate (capped by the budget), and
+/// its budget; or the whole design.
+fn take_shard(
+    design: Vec<Vec<f64>>,
+    budget: usize,
+    shard: Option<(usize, usize)>,
+) -> (Vec<Vec<f64>>, usize, Option<Shard>) {
+    match shard {
+        None => (design, budget, None),
+        Some((k, n)) => {
+            let s = Shard::of(k, n, design.len().min(budget));
+            (design[s.first..s.end].to_vec(), s.len(), Some(s))
+        }
+    }
+}
+
+/// The rows on disk (resuming) and the observer that writes evaluations.csv and history.csv.
+fn open_outputs<'p>(
+    dir: &std::path::Path,
+    space: &SearchSpace,
+    resume: bool,
+    sha: &str,
+    progress: &'p dyn Progress,
+) -> anyhow::Result<(Vec<CachedRow>, Box<dyn Observer + 'p>)> {
+    let (cache, evaluations) = open_evaluations(dir, space, resume, sha, progress)?;
+    let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
+    let observer = RunObserver {
+        evaluations,
+        history,
+        progress,
+    };
+    Ok((cache, Box::new(observer)))
+}
+
 /// The design in batches of 64, then (tune) the optimizer, until the budget; each phase named
 /// to `progress` with its total (`planned`: the optimizer's most).
 fn search(
@@ -361,29 +395,14 @@ fn execute(
         true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
         false => None,
     };
-    let mut budget = c.search.max_evaluations.unwrap_or(usize::MAX);
-    let mut design = design;
-    let shard = shard.map(|(k, n)| {
-        // a shard takes its part of the design the whole sweep would evaluate
-        let s = Shard::of(k, n, design.len().min(budget));
-        design = design[s.first..s.end].to_vec();
-        budget = s.len();
-        s
-    });
+    let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
+    let (design, budget, shard) = take_shard(design, budget, shard);
     let planned = planned(exp, mode, &space, design.len());
     progress.start(planned.min(budget) as u64);
     let (toml_text, sha) = folder::resolved(exp);
-    let (cache, observer): (Vec<CachedRow>, Box<dyn Observer + '_>) = if writes {
-        let (cache, evaluations) = open_evaluations(&dir, &space, opts.resume, &sha, progress)?;
-        let history = HistoryWriter::create(&dir.join(folder::HISTORY))?;
-        let observer = RunObserver {
-            evaluations,
-            history,
-            progress,
-        };
-        (cache, Box::new(observer))
-    } else {
-        (vec![], Box::new(Unobserved))
+    let (cache, observer) = match writes {
+        true => open_outputs(&dir, &space, opts.resume, &sha, progress)?,
+        false => (vec![], Box::new(Unobserved) as Box<dyn Observer>),
     };
     // a resumed run's rows, read by rank 0, replayed by every rank
     let cache = distribute::from_rank0(cache);
