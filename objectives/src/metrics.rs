@@ -358,7 +358,7 @@ impl MetricsAccumulator {
 }
 
 impl Observer for MetricsAccumulator {
-    #[inline]
+    #[inline(always)]
     fn sample(&mut self, s: &Sample) {
         let t = s.t_s;
         let e = s.error_m;
@@ -384,12 +384,15 @@ impl Observer for MetricsAccumulator {
                 self.delta = s.x_ref_m - x0;
             }
             if self.delta != 0.0 {
-                let moved = (s.x_meas_m - x0) / self.delta;
-                if self.t10.is_none() && moved >= 0.1 {
-                    self.t10 = Some(t);
-                }
-                if self.t90.is_none() && moved >= 0.9 {
-                    self.t90 = Some(t);
+                if self.t90.is_none() {
+                    // (t90 comes after t10)
+                    let moved = (s.x_meas_m - x0) / self.delta;
+                    if self.t10.is_none() && moved >= 0.1 {
+                        self.t10 = Some(t);
+                    }
+                    if moved >= 0.9 {
+                        self.t90 = Some(t);
+                    }
                 }
                 let over = (s.x_meas_m - self.target) * self.delta.signum();
                 self.peak_over = self.peak_over.max(over);

@@ -69,6 +69,21 @@ impl EncoderParams {
         }
     }
 
+    /// [`EncoderParams::error`] for a target already in counts (`counts(target_m)`, which
+    /// stays the same while the target does), or in metres for an ideal encoder.
+    #[inline]
+    pub fn error_to(&self, target_counts: i64, target_m: f64, x_m: f64) -> ErrorSample {
+        if self.resolution > 0.0 {
+            let c = target_counts - self.counts(x_m);
+            ErrorSample {
+                counts: c,
+                m: c as f64 * self.resolution,
+            }
+        } else {
+            self.error(target_m, x_m)
+        }
+    }
+
     /// The measured position, m (quantised when the encoder quantises).
     #[inline]
     pub fn measure(&self, x_m: f64) -> f64 {
@@ -430,7 +445,7 @@ pub enum Controller {
 
 impl Controller {
     /// One controller sample: the command voltage for this error (before saturation).
-    #[inline]
+    #[inline(always)]
     pub fn step(&mut self, e: ErrorSample) -> f64 {
         match self {
             Controller::P { kp } => *kp * e.m,
@@ -479,7 +494,7 @@ impl Controller {
 }
 
 impl Scheduled {
-    #[inline]
+    #[inline(always)]
     fn step(&mut self, e: ErrorSample) -> f64 {
         let w = if self.blend_m > 0.0 {
             let a = e.m.abs();

@@ -5,9 +5,9 @@
 //! (monomorphised, so a metric accumulator costs what its arithmetic costs). Given the same
 //! setup and controller it is bit-for-bit deterministic.
 
-use crate::controller::{ControllerConfig, EncoderParams};
-use crate::plant::{idx, Plant, PlantState};
-use crate::signal::Signal;
+use crate::controller::{ControllerConfig, EncoderParams, ErrorSample};
+use crate::plant::{idx, Held, Plant, PlantState};
+use crate::signal::{Signal, QUIET_GUARD_S};
 
 /// Everything one episode needs except the controller: plant, encoder, reference, disturbances.
 #[derive(Debug, Clone)]
@@ -136,12 +136,66 @@ pub fn run<O: Observer>(
     let n = sample_count(setup.duration_s, ts);
     let delay = (controller.delay_samples as usize).min(MAX_DELAY);
     let mut held = [0.0f64; MAX_DELAY];
-    for k in 0..n {
+    let mut quiet = Quiet::default();
+    // the reading and error of the last sample, reused while target and position repeat
+    let mut last: Option<(u64, u64, ErrorSample, f64)> = None;
+    // and the target in counts (bits of the target, its counts)
+    let mut target = (setup.reference.initial().to_bits() ^ 1, 0i64);
+    // a stuck load with a noiseless encoder reads the same every sample: such stretches go
+    // through `StuckRun`, the same arithmetic with less around it
+    let lean = enc.noise == 0.0 && delay == 0;
+    let mut k = 0;
+    while k < n {
+        if lean && st.friction.stuck {
+            if let (Some(end_s), Some((a, b, e, m))) = (quiet.stretch_end(k as f64 * ts, ts), last)
+            {
+                let x_seen = st.s[idx::X] + 0.0;
+                let (x_ref, f, q) = quiet.values;
+                if a == x_ref.to_bits() && b == x_seen.to_bits() {
+                    let run = StuckRun {
+                        setup,
+                        ts,
+                        u_max,
+                        dac,
+                        n,
+                        end_s,
+                        x_ref,
+                        f,
+                        q,
+                        e,
+                        x_meas: m,
+                    };
+                    match run.go(k, &mut ctrl, &mut st, obs) {
+                        Ok(next) if next > k => {
+                            k = next;
+                            continue;
+                        }
+                        Ok(_) => {}
+                        Err(diverged) => return diverged,
+                    }
+                }
+            }
+        }
         let t = k as f64 * ts;
         let x = st.s[idx::X];
         let x_seen = x + noise.next();
-        let x_ref = setup.reference.value(t);
-        let e = enc.error(x_ref, x_seen);
+        let signals = quiet.at(setup, t, ts);
+        let x_ref = match signals {
+            Some((x_ref, ..)) => x_ref,
+            None => setup.reference.value(t),
+        };
+        let (e, x_meas) = match last {
+            Some((a, b, e, m)) if a == x_ref.to_bits() && b == x_seen.to_bits() => (e, m),
+            _ => {
+                if target.0 != x_ref.to_bits() {
+                    target = (x_ref.to_bits(), enc.counts(x_ref));
+                }
+                let e = enc.error_to(target.1, x_ref, x_seen);
+                let m = enc.measure(x_seen);
+                last = Some((x_ref.to_bits(), x_seen.to_bits(), e, m));
+                (e, m)
+            }
+        };
         let cmd = ctrl.step(e);
         let mut u_new = cmd.clamp(-u_max, u_max);
         if let Some(q) = dac {
@@ -156,12 +210,16 @@ pub fn run<O: Observer>(
                 std::mem::replace(&mut held[slot], u_new)
             }
         };
+        let (f_dis, q_dis) = match signals {
+            Some((_, f, q)) => (f, q),
+            None => (setup.force.value(t), setup.flow.value(t)),
+        };
         obs.sample(&Sample {
             k,
             t_s: t,
             x_ref_m: x_ref,
             x_m: x,
-            x_meas_m: enc.measure(x_seen),
+            x_meas_m: x_meas,
             error_m: e.m,
             error_counts: e.counts,
             v_m_s: st.s[idx::V],
@@ -170,19 +228,27 @@ pub fn run<O: Observer>(
             saturated: cmd.abs() > u_max,
             w_p_rad_s: plant.pump_speed(&st),
             f_friction_n: st.f_friction_n,
-            f_dis_n: setup.force.value(t),
-            q_dis_m3_s: setup.flow.value(t),
+            f_dis_n: f_dis,
+            q_dis_m3_s: q_dis,
             stuck: st.friction.stuck,
         });
         if k + 1 == n {
             break;
         }
-        plant.advance(&mut st, u, t, &setup.force, &setup.flow);
+        k += 1;
+        // most samples of a tuning episode are stuck ones in a quiet stretch: those first
+        if let Some((_, f, q)) = signals {
+            if !plant.stay_stuck(&mut st, u, f, q) {
+                plant.advance_held(&mut st, u, t, Held::Quiet(f, q), &setup.force, &setup.flow);
+            }
+        } else {
+            plant.advance(&mut st, u, t, &setup.force, &setup.flow);
+        }
         let xs = st.s[idx::X];
         if !(xs.is_finite() && xs.abs() <= limit && st.s[idx::DP].is_finite()) {
             return Outcome {
                 diverged: true,
-                samples: k + 1,
+                samples: k,
                 state: st,
             };
         }
@@ -191,6 +257,135 @@ pub fn run<O: Observer>(
         diverged: false,
         samples: n,
         state: st,
+    }
+}
+
+/// A stretch of samples over which the load is stuck, the reference and disturbances are
+/// quiet and the reading repeats (a noiseless encoder, no output delay): [`run`]'s sample with
+/// everything that cannot change taken out, bit for bit the same.
+struct StuckRun<'a> {
+    setup: &'a EpisodeSetup,
+    ts: f64,
+    u_max: f64,
+    dac: Option<f64>,
+    n: usize,
+    /// End of the quiet stretch ([`Quiet::stretch_end`]), s.
+    end_s: f64,
+    x_ref: f64,
+    f: f64,
+    q: f64,
+    e: ErrorSample,
+    x_meas: f64,
+}
+
+impl StuckRun<'_> {
+    /// Samples from `k0` while the load stays stuck; `Ok` with the sample the general loop
+    /// takes up at, `Err` with the outcome if the state diverged.
+    #[inline(never)]
+    fn go<O: Observer>(
+        &self,
+        k0: usize,
+        ctrl: &mut crate::controller::Controller,
+        st: &mut PlantState,
+        obs: &mut O,
+    ) -> Result<usize, Outcome> {
+        let (ts, u_max) = (self.ts, self.u_max);
+        let (plant, limit) = (&self.setup.plant, self.setup.plant.numerics().travel_limit);
+        let x = st.s[idx::X];
+        for k in k0..self.n {
+            let t = k as f64 * ts;
+            // (a sample that breaks away and sticks again within itself moves the load)
+            let same = st.friction.stuck && st.s[idx::X].to_bits() == x.to_bits();
+            if !(same && t + ts + QUIET_GUARD_S < self.end_s) {
+                return Ok(k);
+            }
+            let cmd = ctrl.step(self.e);
+            let mut u = cmd.clamp(-u_max, u_max);
+            if let Some(q) = self.dac {
+                u = ((u / q).round() * q).clamp(-u_max, u_max);
+            }
+            obs.sample(&Sample {
+                k,
+                t_s: t,
+                x_ref_m: self.x_ref,
+                x_m: x,
+                x_meas_m: self.x_meas,
+                error_m: self.e.m,
+                error_counts: self.e.counts,
+                v_m_s: st.s[idx::V],
+                dp_pa: st.s[idx::DP],
+                u_v: u,
+                saturated: cmd.abs() > u_max,
+                w_p_rad_s: plant.pump_speed(st),
+                f_friction_n: st.f_friction_n,
+                f_dis_n: self.f,
+                q_dis_m3_s: self.q,
+                stuck: true,
+            });
+            if k + 1 == self.n {
+                return Ok(self.n);
+            }
+            if !plant.stay_stuck(st, u, self.f, self.q) {
+                let held = Held::Quiet(self.f, self.q);
+                plant.advance_held(st, u, t, held, &self.setup.force, &self.setup.flow);
+            }
+            let xs = st.s[idx::X];
+            if !(xs.is_finite() && xs.abs() <= limit && st.s[idx::DP].is_finite()) {
+                return Err(Outcome {
+                    diverged: true,
+                    samples: k + 1,
+                    state: *st,
+                });
+            }
+        }
+        Ok(self.n)
+    }
+}
+
+/// Where the reference and both disturbances are quiet ([`Signal::quiet_until`]), with their
+/// values there: the episode reads them once per quiet stretch, not every sample.
+#[derive(Default)]
+struct Quiet {
+    /// Sample times below this minus a sample and the guard are quiet, s (0: look again).
+    end_s: f64,
+    /// Reference (m), force (N) and flow (m³/s) in the stretch.
+    values: (f64, f64, f64),
+}
+
+impl Quiet {
+    /// The three signals' values if the sample `[t, t + ts)` lies in a quiet stretch.
+    #[inline(always)]
+    fn at(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<(f64, f64, f64)> {
+        if t + ts + QUIET_GUARD_S < self.end_s {
+            return Some(self.values);
+        }
+        self.look(setup, t, ts)
+    }
+
+    /// The end of the quiet stretch the sample `[t, t + ts)` lies in (looked up before, by
+    /// [`Quiet::at`]), if it does.
+    #[inline(always)]
+    fn stretch_end(&self, t: f64, ts: f64) -> Option<f64> {
+        (t + ts + QUIET_GUARD_S < self.end_s).then_some(self.end_s)
+    }
+
+    /// Past the end of the stretch: where the next one ends, if this sample starts one.
+    #[inline(never)]
+    fn look(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<(f64, f64, f64)> {
+        self.end_s = setup
+            .reference
+            .quiet_until(t)
+            .min(setup.force.quiet_until(t))
+            .min(setup.flow.quiet_until(t));
+        if t + ts + QUIET_GUARD_S < self.end_s {
+            self.values = (
+                setup.reference.value(t),
+                setup.force.value(t),
+                setup.flow.value(t),
+            );
+            return Some(self.values);
+        }
+        None
     }
 }
 
@@ -225,5 +420,225 @@ impl Noise {
         let u1 = ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
         let u2 = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
         self.std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::{ControllerKind, EncoderParams};
+    use crate::friction::{FrictionModel, FrictionParams};
+    use crate::params::PlantParams;
+    use crate::plant::Numerics;
+    use crate::signal::{Impulse, Ramp, SignalConfig, Step};
+
+    /// The episode loop as it was before quiet stretches and stuck runs: every sample asks
+    /// the signals and the plant's general step.
+    fn reference_loop(
+        setup: &EpisodeSetup,
+        controller: &ControllerConfig,
+    ) -> (Vec<Sample>, Outcome) {
+        let plant = &setup.plant;
+        let ts = controller.sample_time;
+        let u_max = controller.command_limit_v(plant.params().u_max, plant.params().motor_gain());
+        let enc = &setup.encoder;
+        let mut ctrl = controller.build(enc.resolution);
+        let mut st = plant.rest_state(setup.reference.initial());
+        let mut noise = Noise::new(setup.noise_seed, enc.noise);
+        let n = sample_count(setup.duration_s, ts);
+        let d = controller.delay_samples as usize;
+        let mut held = [0.0f64; MAX_DELAY];
+        let mut out = vec![];
+        for k in 0..n {
+            let t = k as f64 * ts;
+            let x = st.s[idx::X];
+            let x_seen = x + noise.next();
+            let x_ref = setup.reference.value(t);
+            let e = enc.error(x_ref, x_seen);
+            let cmd = ctrl.step(e);
+            let mut u_new = cmd.clamp(-u_max, u_max);
+            if let Some(q) = controller.dac_resolution_v {
+                u_new = ((u_new / q).round() * q).clamp(-u_max, u_max);
+            }
+            let u = if d == 0 {
+                u_new
+            } else {
+                std::mem::replace(&mut held[k % d], u_new)
+            };
+            out.push(Sample {
+                k,
+                t_s: t,
+                x_ref_m: x_ref,
+                x_m: x,
+                x_meas_m: enc.measure(x_seen),
+                error_m: e.m,
+                error_counts: e.counts,
+                v_m_s: st.s[idx::V],
+                dp_pa: st.s[idx::DP],
+                u_v: u,
+                saturated: cmd.abs() > u_max,
+                w_p_rad_s: plant.pump_speed(&st),
+                f_friction_n: st.f_friction_n,
+                f_dis_n: setup.force.value(t),
+                q_dis_m3_s: setup.flow.value(t),
+                stuck: st.friction.stuck,
+            });
+            if k + 1 == n {
+                break;
+            }
+            plant.advance(&mut st, u, t, &setup.force, &setup.flow);
+            let xs = st.s[idx::X];
+            let limit = plant.numerics().travel_limit;
+            if !(xs.is_finite() && xs.abs() <= limit && st.s[idx::DP].is_finite()) {
+                let o = Outcome {
+                    diverged: true,
+                    samples: k + 1,
+                    state: st,
+                };
+                return (out, o);
+            }
+        }
+        let o = Outcome {
+            diverged: false,
+            samples: n,
+            state: st,
+        };
+        (out, o)
+    }
+
+    fn signal(cfg: SignalConfig) -> Signal {
+        Signal::new(&cfg, vec![])
+    }
+
+    /// Bit for bit the reference loop, on episodes that exercise every way a sample is taken:
+    /// stuck runs, steps, ramps and impulses in the reference and disturbances, a noisy
+    /// encoder, an output delay, a DAC, stick-slip, LuGre and no friction.
+    #[test]
+    fn quiet_stretches_and_stuck_runs_change_no_bit() {
+        let steps = |v: &[(f64, f64)]| {
+            v.iter()
+                .map(|&(time_s, size)| Step { time_s, size })
+                .collect()
+        };
+        let references = [
+            signal(SignalConfig {
+                steps: steps(&[(0.0, 0.01)]),
+                ..Default::default()
+            }),
+            signal(SignalConfig {
+                initial: -0.0,
+                steps: steps(&[(0.1, 2e-3), (0.4, -1e-3), (0.4, 0.0), (0.7005, 5e-6)]),
+                ramps: vec![Ramp {
+                    start_s: 0.55,
+                    end_s: Some(0.6),
+                    rate: 0.01,
+                }],
+                ..Default::default()
+            }),
+        ];
+        let forces = [
+            Signal::constant(0.0),
+            signal(SignalConfig {
+                steps: steps(&[(0.3, 40.0)]),
+                impulses: vec![Impulse {
+                    time_s: 0.5,
+                    peak: 40.0,
+                    duration_s: 1.5e-3,
+                }],
+                ramps: vec![Ramp {
+                    start_s: 0.8,
+                    end_s: None,
+                    rate: -20.0,
+                }],
+                ..Default::default()
+            }),
+        ];
+        let flows = [
+            Signal::constant(0.0),
+            signal(SignalConfig {
+                steps: steps(&[(0.65, 2e-8)]),
+                ..Default::default()
+            }),
+        ];
+        let frictions = [
+            FrictionParams::default(),
+            FrictionParams {
+                model: FrictionModel::StickSlip,
+                ..Default::default()
+            },
+            FrictionParams {
+                model: FrictionModel::Lugre,
+                ..Default::default()
+            },
+            FrictionParams {
+                model: FrictionModel::None,
+                ..Default::default()
+            },
+        ];
+        let controllers = [
+            ControllerConfig {
+                kind: ControllerKind::Scheduled,
+                kp: 600.0,
+                switched_gain: 3000.0,
+                switch_threshold: 8e-6,
+                ki: 900.0,
+                ..Default::default()
+            },
+            // an integrator that winds up while stuck: hunting by a few counts
+            ControllerConfig {
+                kind: ControllerKind::Scheduled,
+                kp: 1200.0,
+                switched_gain: 5000.0,
+                switch_threshold: 20e-6,
+                ki: 40000.0,
+                integral_threshold: 50e-6,
+                ..Default::default()
+            },
+            ControllerConfig {
+                delay_samples: 2,
+                dac_resolution_v: Some(10.0 / 32768.0),
+                ..Default::default()
+            },
+        ];
+        let mut cases = 0;
+        for (i, friction) in frictions.iter().enumerate() {
+            let plant = Plant::new(
+                &PlantParams::default(),
+                friction,
+                &Numerics::default(),
+                1e-3,
+            );
+            for (j, reference) in references.iter().enumerate() {
+                for (force, flow) in forces.iter().zip(&flows) {
+                    for noise in [0.0, 0.3e-6] {
+                        let setup = EpisodeSetup {
+                            plant: plant.clone(),
+                            encoder: EncoderParams {
+                                noise,
+                                ..Default::default()
+                            },
+                            reference: reference.clone(),
+                            force: force.clone(),
+                            flow: flow.clone(),
+                            duration_s: if i == 2 { 0.3 } else { 1.0 },
+                            noise_seed: 7,
+                        };
+                        for c in &controllers {
+                            let (want, want_out) = reference_loop(&setup, c);
+                            let mut rec = Recorder::default();
+                            let got_out = run(&setup, c, &mut rec);
+                            assert_eq!(got_out, want_out, "case {i} {j} {noise}");
+                            assert_eq!(rec.samples.len(), want.len());
+                            for (a, b) in rec.samples.iter().zip(&want) {
+                                // compare bits: NaN-free, and −0 ≠ +0
+                                assert_eq!(format!("{a:?}"), format!("{b:?}"), "case {i} {j}");
+                            }
+                            cases += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(cases, 96);
     }
 }

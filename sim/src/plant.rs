@@ -90,6 +90,19 @@ impl Numerics {
     }
 }
 
+/// What the force and flow disturbances do over one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Held {
+    /// Constant at these values (force N, flow m³/s) throughout, substeps included: the
+    /// episode loop's quiet stretches ([`Signal::quiet_until`]).
+    Quiet(f64, f64),
+    /// `constant_on` holds for both; these are their values at the sample's start (substeps
+    /// still read the signals).
+    Constant(f64, f64),
+    /// At least one changes within the sample.
+    Varying,
+}
+
 /// The largest change of the dwell-slip excess over one sample that a whole-sample slide
 /// takes (with the mid-sample friction); a faster-decaying excess is substepped. N.
 const DWELL_SLIDE_MAX_CHANGE_N: f64 = 0.5;
@@ -245,39 +258,53 @@ impl Plant {
     /// Advances the plant over one sample `[t0, t0 + T_s)` with motor voltage `u` held.
     #[inline]
     pub fn advance(&self, st: &mut PlantState, u: f64, t0: f64, force: &Signal, flow: &Signal) {
+        let t1 = t0 + self.ts;
+        let held = if force.constant_on(t0, t1) && flow.constant_on(t0, t1) {
+            Held::Constant(force.value(t0), flow.value(t0))
+        } else {
+            Held::Varying
+        };
+        self.advance_held(st, u, t0, held, force, flow);
+    }
+
+    /// [`Plant::advance`] told what the disturbances do over the sample (the episode loop
+    /// knows it from [`Signal::quiet_until`] without asking the signals every sample).
+    #[inline]
+    pub fn advance_held(
+        &self,
+        st: &mut PlantState,
+        u: f64,
+        t0: f64,
+        held: Held,
+        force: &Signal,
+        flow: &Signal,
+    ) {
         if self.friction.model.needs_fine_substeps() {
             self.advance_lugre(st, u, t0, force, flow);
             return;
         }
-        let t1 = t0 + self.ts;
-        if st.friction.stuck && force.constant_on(t0, t1) && flow.constant_on(t0, t1) {
-            let f = force.value(t0);
-            let q = flow.value(t0);
-            let mut s3 = self
-                .stick_sample
-                .apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
-            s3[2] = self.relieve(s3[2]);
-            let dwell = st.friction.dwell_s + self.ts;
-            let excess =
-                friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
-            let level = self.static_level(excess, st.s[idx::X]);
-            let fa = self.params.area * s3[2] + f;
-            if fa.abs() <= level {
-                st.s[..3].copy_from_slice(&s3);
-                st.friction.dwell_s = dwell;
-                st.friction.excess_n = excess;
-                st.f_friction_n = fa;
+        let constant = match held {
+            Held::Quiet(f, q) | Held::Constant(f, q) => Some((f, q)),
+            Held::Varying => None,
+        };
+        if let Some((f, q)) = constant {
+            if self.stay_stuck(st, u, f, q) {
                 return;
             }
         }
-        if self.numerics.whole_sample_slide
-            && !st.friction.stuck
-            && self.slide_whole_sample(st, u, t0, t1, force, flow)
-        {
-            return;
+        if let (true, false, Some((f, q))) = (
+            self.numerics.whole_sample_slide,
+            st.friction.stuck,
+            constant,
+        ) {
+            if self.slide_whole_sample(st, u, f, q) {
+                return;
+            }
         }
+        let t1 = t0 + self.ts;
         // a blow changes the force within the sample: finer substeps there
-        let (n, slip, stick) = if force.impulse_on(t0, t1) || flow.impulse_on(t0, t1) {
+        let blow = constant.is_none() && (force.impulse_on(t0, t1) || flow.impulse_on(t0, t1));
+        let (n, slip, stick) = if blow {
             (
                 self.numerics.impulse_substeps.max(self.numerics.substeps),
                 &self.slip_impulse,
@@ -288,22 +315,47 @@ impl Plant {
         };
         let h = self.ts / n as f64;
         for j in 0..n {
-            let tm = t0 + (j as f64 + 0.5) * h;
-            self.substep(st, u, flow.value(tm), force.value(tm), h, slip, stick);
+            let (f, q) = match held {
+                Held::Quiet(f, q) => (f, q),
+                Held::Constant(..) | Held::Varying => {
+                    let tm = t0 + (j as f64 + 0.5) * h;
+                    (force.value(tm), flow.value(tm))
+                }
+            };
+            self.substep(st, u, q, f, h, slip, stick);
         }
+    }
+
+    /// Step 1 of [`Plant::advance`]: true if the stuck load stays stuck over the whole sample
+    /// (then the sample is done), with force `f` and flow `q` constant over it. False (and
+    /// `st` untouched) if it breaks away or is not stuck; then [`Plant::advance_held`] does the
+    /// sample. The episode loop calls this first: most samples of a tuning episode are stuck.
+    #[inline(always)]
+    pub fn stay_stuck(&self, st: &mut PlantState, u: f64, f: f64, q: f64) -> bool {
+        if !st.friction.stuck || self.friction.model.needs_fine_substeps() {
+            return false;
+        }
+        let mut s3 = self
+            .stick_sample
+            .apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+        s3[2] = self.relieve(s3[2]);
+        let dwell = st.friction.dwell_s + self.ts;
+        let excess = friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
+        let level = self.static_level(excess, st.s[idx::X]);
+        let fa = self.params.area * s3[2] + f;
+        if fa.abs() <= level {
+            st.s[..3].copy_from_slice(&s3);
+            st.friction.dwell_s = dwell;
+            st.friction.excess_n = excess;
+            st.f_friction_n = fa;
+            return true;
+        }
+        false
     }
 
     /// Step 2 of [`Plant::advance`]: true if the sample was taken in one exact step.
     #[inline]
-    fn slide_whole_sample(
-        &self,
-        st: &mut PlantState,
-        u: f64,
-        t0: f64,
-        t1: f64,
-        force: &Signal,
-        flow: &Signal,
-    ) -> bool {
+    fn slide_whole_sample(&self, st: &mut PlantState, u: f64, f: f64, q: f64) -> bool {
         // friction changes by less than this over the sample, N
         const EPS_N: f64 = 1e-3;
         let fp = &self.friction;
@@ -313,11 +365,6 @@ impl Plant {
         if v0 == 0.0 && !fp.model.is_viscous_only() || !constant_friction {
             return false;
         }
-        if !(force.constant_on(t0, t1) && flow.constant_on(t0, t1)) {
-            return false;
-        }
-        let f = force.value(t0);
-        let q = flow.value(t0);
         let x0 = st.s[idx::X];
         let sgn = v0.signum();
         let ff = if fp.model.is_viscous_only() {
@@ -333,7 +380,11 @@ impl Plant {
             // sample; otherwise substeps.
             let dx = (s[idx::X] - x0).abs();
             let d = st.friction.excess_n;
-            if d * (1.0 - (-dx / fp.slip_distance).exp()) > DWELL_SLIDE_MAX_CHANGE_N {
+            // 1 − e^(−y) ≤ y, so the exponential only decides when d·y exceeds the limit
+            // (the same answer for any excess below 10⁶ N)
+            let y = dx / fp.slip_distance;
+            if d * y > DWELL_SLIDE_MAX_CHANGE_N && d * (1.0 - (-y).exp()) > DWELL_SLIDE_MAX_CHANGE_N
+            {
                 return false;
             }
             let mid = d * (-0.5 * dx / fp.slip_distance).exp();

@@ -11,6 +11,10 @@ use crate::error::{finite, positive, SimError};
 /// Times within this of a step's time count as at the step (guards `k·T_s` rounding).
 const TIME_EPS_S: f64 = 1e-12;
 
+/// How far a change must lie from a quiet stretch ([`Signal::quiet_until`]), s: far more than
+/// [`TIME_EPS_S`] and the rounding of `k·T_s`, far less than any sample time.
+pub const QUIET_GUARD_S: f64 = 1e-9;
+
 /// A step of `size` added from `time_s` on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -191,6 +195,40 @@ impl Signal {
                 .iter()
                 .all(|p| p.peak == 0.0 || p.time_s + p.duration_s <= t0 || p.time_s >= t1)
             && table_constant_on(&self.table, t0, t1)
+    }
+
+    /// A time up to which the signal is quiet from `t` on: every change it makes (a step, a
+    /// ramp's or an impulse's start or end) lies at or before `t − QUIET_GUARD_S` or at or
+    /// after the returned time. Then for every `t' ≥ t` with `t' + h + QUIET_GUARD_S` below
+    /// it, `value(t')` is bit-for-bit `value(t)` and `constant_on(t', t' + h)` holds. While a
+    /// ramp or an impulse acts, or the signal has a table, `−∞` (never quiet).
+    pub fn quiet_until(&self, t: f64) -> f64 {
+        if self.table.len() >= 2 {
+            return f64::NEG_INFINITY;
+        }
+        let behind = t - QUIET_GUARD_S;
+        let mut end = f64::INFINITY;
+        for s in &self.steps {
+            if s.time_s > behind {
+                end = end.min(s.time_s);
+            }
+        }
+        // components of size 0 count too: adding 0 can turn a −0 into +0
+        for &(a, b, _) in &self.ramps {
+            if a > behind {
+                end = end.min(a);
+            } else if b > behind {
+                return f64::NEG_INFINITY;
+            }
+        }
+        for p in &self.impulses {
+            if p.time_s > behind {
+                end = end.min(p.time_s);
+            } else if p.time_s + p.duration_s > behind {
+                return f64::NEG_INFINITY;
+            }
+        }
+        end
     }
 
     /// Whether a half-sine impulse acts somewhere on `[t0, t1)`.
