@@ -146,6 +146,8 @@ pub fn run<O: Observer>(
     let lean = enc.noise == 0.0 && delay == 0;
     let mut k = 0;
     while k < n {
+        // the sample's output, and the quiet values of the signals if it is in a stretch
+        let mut taken: Option<(f64, Option<(f64, f64, f64)>)> = None;
         if lean && st.friction.stuck {
             if let (Some(end_s), Some((a, b, e, m))) = (quiet.stretch_end(k as f64 * ts, ts), last)
             {
@@ -166,75 +168,86 @@ pub fn run<O: Observer>(
                         x_meas: m,
                     };
                     match run.go(k, &mut ctrl, &mut st, obs) {
-                        Ok(next) if next > k => {
+                        StuckEnd::Take(next) if next > k => {
                             k = next;
                             continue;
                         }
-                        Ok(_) => {}
-                        Err(diverged) => return diverged,
+                        StuckEnd::Take(_) => {}
+                        StuckEnd::Advance(at, u) => {
+                            k = at;
+                            taken = Some((u, Some(quiet.values)));
+                        }
+                        StuckEnd::Done => break,
                     }
                 }
             }
         }
-        let t = k as f64 * ts;
-        let x = st.s[idx::X];
-        let x_seen = x + noise.next();
-        let signals = quiet.at(setup, t, ts);
-        let x_ref = match signals {
-            Some((x_ref, ..)) => x_ref,
-            None => setup.reference.value(t),
-        };
-        let (e, x_meas) = match last {
-            Some((a, b, e, m)) if a == x_ref.to_bits() && b == x_seen.to_bits() => (e, m),
-            _ => {
-                if target.0 != x_ref.to_bits() {
-                    target = (x_ref.to_bits(), enc.counts(x_ref));
+        let (u, signals) = match taken {
+            Some(taken) => taken,
+            None => {
+                let t = k as f64 * ts;
+                let x = st.s[idx::X];
+                let x_seen = x + noise.next();
+                let signals = quiet.at(setup, t, ts);
+                let x_ref = match signals {
+                    Some((x_ref, ..)) => x_ref,
+                    None => setup.reference.value(t),
+                };
+                let (e, x_meas) = match last {
+                    Some((a, b, e, m)) if a == x_ref.to_bits() && b == x_seen.to_bits() => (e, m),
+                    _ => {
+                        if target.0 != x_ref.to_bits() {
+                            target = (x_ref.to_bits(), enc.counts(x_ref));
+                        }
+                        let e = enc.error_to(target.1, x_ref, x_seen);
+                        let m = enc.measure(x_seen);
+                        last = Some((x_ref.to_bits(), x_seen.to_bits(), e, m));
+                        (e, m)
+                    }
+                };
+                let cmd = ctrl.step(e);
+                let mut u_new = cmd.clamp(-u_max, u_max);
+                if let Some(q) = dac {
+                    // the DAC writes whole counts, never beyond the limit
+                    u_new = ((u_new / q).round() * q).clamp(-u_max, u_max);
                 }
-                let e = enc.error_to(target.1, x_ref, x_seen);
-                let m = enc.measure(x_seen);
-                last = Some((x_ref.to_bits(), x_seen.to_bits(), e, m));
-                (e, m)
+                // a delay of d samples: the output of sample k waits in slot k mod d until k + d
+                let u = match delay {
+                    0 => u_new,
+                    d => {
+                        let slot = k % d;
+                        std::mem::replace(&mut held[slot], u_new)
+                    }
+                };
+                let (f_dis, q_dis) = match signals {
+                    Some((_, f, q)) => (f, q),
+                    None => (setup.force.value(t), setup.flow.value(t)),
+                };
+                obs.sample(&Sample {
+                    k,
+                    t_s: t,
+                    x_ref_m: x_ref,
+                    x_m: x,
+                    x_meas_m: x_meas,
+                    error_m: e.m,
+                    error_counts: e.counts,
+                    v_m_s: st.s[idx::V],
+                    dp_pa: st.s[idx::DP],
+                    u_v: u,
+                    saturated: cmd.abs() > u_max,
+                    w_p_rad_s: plant.pump_speed(&st),
+                    f_friction_n: st.f_friction_n,
+                    f_dis_n: f_dis,
+                    q_dis_m3_s: q_dis,
+                    stuck: st.friction.stuck,
+                });
+                if k + 1 == n {
+                    break;
+                }
+                (u, signals)
             }
         };
-        let cmd = ctrl.step(e);
-        let mut u_new = cmd.clamp(-u_max, u_max);
-        if let Some(q) = dac {
-            // the DAC writes whole counts, never beyond the limit
-            u_new = ((u_new / q).round() * q).clamp(-u_max, u_max);
-        }
-        // a delay of d samples: the output of sample k waits in slot k mod d until k + d
-        let u = match delay {
-            0 => u_new,
-            d => {
-                let slot = k % d;
-                std::mem::replace(&mut held[slot], u_new)
-            }
-        };
-        let (f_dis, q_dis) = match signals {
-            Some((_, f, q)) => (f, q),
-            None => (setup.force.value(t), setup.flow.value(t)),
-        };
-        obs.sample(&Sample {
-            k,
-            t_s: t,
-            x_ref_m: x_ref,
-            x_m: x,
-            x_meas_m: x_meas,
-            error_m: e.m,
-            error_counts: e.counts,
-            v_m_s: st.s[idx::V],
-            dp_pa: st.s[idx::DP],
-            u_v: u,
-            saturated: cmd.abs() > u_max,
-            w_p_rad_s: plant.pump_speed(&st),
-            f_friction_n: st.f_friction_n,
-            f_dis_n: f_dis,
-            q_dis_m3_s: q_dis,
-            stuck: st.friction.stuck,
-        });
-        if k + 1 == n {
-            break;
-        }
+        let t = k as f64 * ts;
         k += 1;
         // most samples of a tuning episode are stuck ones in a quiet stretch: those first
         if let Some((_, f, q)) = signals {
@@ -279,8 +292,7 @@ struct StuckRun<'a> {
 }
 
 impl StuckRun<'_> {
-    /// Samples from `k0` while the load stays stuck; `Ok` with the sample the general loop
-    /// takes up at, `Err` with the outcome if the state diverged.
+    /// Samples from `k0` while the load stays stuck.
     #[inline(never)]
     fn go<O: Observer>(
         &self,
@@ -288,16 +300,13 @@ impl StuckRun<'_> {
         ctrl: &mut crate::controller::Controller,
         st: &mut PlantState,
         obs: &mut O,
-    ) -> Result<usize, Outcome> {
+    ) -> StuckEnd {
         let (ts, u_max) = (self.ts, self.u_max);
-        let (plant, limit) = (&self.setup.plant, self.setup.plant.numerics().travel_limit);
-        let x = st.s[idx::X];
+        let plant = &self.setup.plant;
         for k in k0..self.n {
             let t = k as f64 * ts;
-            // (a sample that breaks away and sticks again within itself moves the load)
-            let same = st.friction.stuck && st.s[idx::X].to_bits() == x.to_bits();
-            if !(same && t + ts + QUIET_GUARD_S < self.end_s) {
-                return Ok(k);
+            if !(t + ts + QUIET_GUARD_S < self.end_s) {
+                return StuckEnd::Take(k);
             }
             let cmd = ctrl.step(self.e);
             let mut u = cmd.clamp(-u_max, u_max);
@@ -308,7 +317,7 @@ impl StuckRun<'_> {
                 k,
                 t_s: t,
                 x_ref_m: self.x_ref,
-                x_m: x,
+                x_m: st.s[idx::X],
                 x_meas_m: self.x_meas,
                 error_m: self.e.m,
                 error_counts: self.e.counts,
@@ -323,23 +332,26 @@ impl StuckRun<'_> {
                 stuck: true,
             });
             if k + 1 == self.n {
-                return Ok(self.n);
+                return StuckEnd::Done;
             }
+            // (staying stuck leaves the position and a finite pressure)
             if !plant.stay_stuck(st, u, self.f, self.q) {
-                let held = Held::Quiet(self.f, self.q);
-                plant.advance_held(st, u, t, held, &self.setup.force, &self.setup.flow);
-            }
-            let xs = st.s[idx::X];
-            if !(xs.is_finite() && xs.abs() <= limit && st.s[idx::DP].is_finite()) {
-                return Err(Outcome {
-                    diverged: true,
-                    samples: k + 1,
-                    state: *st,
-                });
+                return StuckEnd::Advance(k, u);
             }
         }
-        Ok(self.n)
+        StuckEnd::Done
     }
+}
+
+/// Where a [`StuckRun`] ended.
+enum StuckEnd {
+    /// At sample `k`, not yet taken: the general loop takes it.
+    Take(usize),
+    /// Sample `k` taken and reported with output `u`; the load breaks away in it, so the
+    /// plant's general step remains.
+    Advance(usize, f64),
+    /// After the episode's last sample.
+    Done,
 }
 
 /// Where the reference and both disturbances are quiet ([`Signal::quiet_until`]), with their

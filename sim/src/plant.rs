@@ -269,7 +269,7 @@ impl Plant {
 
     /// [`Plant::advance`] told what the disturbances do over the sample (the episode loop
     /// knows it from [`Signal::quiet_until`] without asking the signals every sample).
-    #[inline]
+    #[inline(always)]
     pub fn advance_held(
         &self,
         st: &mut PlantState,
@@ -354,7 +354,7 @@ impl Plant {
     }
 
     /// Step 2 of [`Plant::advance`]: true if the sample was taken in one exact step.
-    #[inline]
+    #[inline(always)]
     fn slide_whole_sample(&self, st: &mut PlantState, u: f64, f: f64, q: f64) -> bool {
         // friction changes by less than this over the sample, N
         const EPS_N: f64 = 1e-3;
