@@ -147,7 +147,7 @@ pub fn run<O: Observer>(
     let mut k = 0;
     while k < n {
         // the sample's output, and the quiet values of the signals if it is in a stretch
-        let mut taken: Option<(f64, Option<(f64, f64, f64)>)> = None;
+        let mut taken: Option<(f64, Option<Values>)> = None;
         if lean && st.friction.stuck {
             if let (Some(end_s), Some((a, b, e, m))) = (quiet.stretch_end(k as f64 * ts, ts), last)
             {
@@ -303,10 +303,19 @@ impl StuckRun<'_> {
     ) -> StuckEnd {
         let (ts, u_max) = (self.ts, self.u_max);
         let plant = &self.setup.plant;
+        // a force below this stays stuck without its level computed (`stay_stuck_lean`)
+        let mut floor_n = f64::NEG_INFINITY;
+        let mut lean = false;
+        let end = |st: &mut PlantState, lean: bool, how: StuckEnd| {
+            if lean {
+                plant.settle_excess(st);
+            }
+            how
+        };
         for k in k0..self.n {
             let t = k as f64 * ts;
-            if !(t + ts + QUIET_GUARD_S < self.end_s) {
-                return StuckEnd::Take(k);
+            if t + ts + QUIET_GUARD_S >= self.end_s {
+                return end(st, lean, StuckEnd::Take(k));
             }
             let cmd = ctrl.step(self.e);
             let mut u = cmd.clamp(-u_max, u_max);
@@ -332,14 +341,15 @@ impl StuckRun<'_> {
                 stuck: true,
             });
             if k + 1 == self.n {
-                return StuckEnd::Done;
+                return end(st, lean, StuckEnd::Done);
             }
             // (staying stuck leaves the position and a finite pressure)
-            if !plant.stay_stuck(st, u, self.f, self.q) {
-                return StuckEnd::Advance(k, u);
+            if !plant.stay_stuck_lean(st, u, self.f, self.q, &mut floor_n) {
+                return end(st, lean, StuckEnd::Advance(k, u));
             }
+            lean = true;
         }
-        StuckEnd::Done
+        end(st, lean, StuckEnd::Done)
     }
 }
 
@@ -354,20 +364,23 @@ enum StuckEnd {
     Done,
 }
 
+/// Reference (m), force (N) and flow (m³/s) at a sample.
+type Values = (f64, f64, f64);
+
 /// Where the reference and both disturbances are quiet ([`Signal::quiet_until`]), with their
 /// values there: the episode reads them once per quiet stretch, not every sample.
 #[derive(Default)]
 struct Quiet {
     /// Sample times below this minus a sample and the guard are quiet, s (0: look again).
     end_s: f64,
-    /// Reference (m), force (N) and flow (m³/s) in the stretch.
-    values: (f64, f64, f64),
+    /// Reference, force and flow in the stretch.
+    values: Values,
 }
 
 impl Quiet {
     /// The three signals' values if the sample `[t, t + ts)` lies in a quiet stretch.
     #[inline(always)]
-    fn at(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<(f64, f64, f64)> {
+    fn at(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<Values> {
         if t + ts + QUIET_GUARD_S < self.end_s {
             return Some(self.values);
         }
@@ -383,7 +396,7 @@ impl Quiet {
 
     /// Past the end of the stretch: where the next one ends, if this sample starts one.
     #[inline(never)]
-    fn look(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<(f64, f64, f64)> {
+    fn look(&mut self, setup: &EpisodeSetup, t: f64, ts: f64) -> Option<Values> {
         self.end_s = setup
             .reference
             .quiet_until(t)

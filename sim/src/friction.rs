@@ -161,6 +161,12 @@ impl FrictionParams {
         }
     }
 
+    /// The excess over Coulomb that a long dwell reaches, N.
+    #[inline]
+    pub fn full_excess(&self) -> f64 {
+        (self.static_level - self.coulomb).max(0.0)
+    }
+
     /// The force a stuck load must exceed to break away, N (before the rail factor), given
     /// the dwell-slip excess `excess_n`.
     pub fn breakaway_level(&self, excess_n: f64) -> f64 {
@@ -247,7 +253,7 @@ impl FrictionState {
 /// Excess over Coulomb after dwelling `dwell_s` (dwell-slip law).
 #[inline]
 pub fn dwell_excess(p: &FrictionParams, d0: f64, dwell_s: f64) -> f64 {
-    let full = (p.static_level - p.coulomb).max(0.0);
+    let full = p.full_excess();
     d0 + (full - d0) * dwell_s / (dwell_s + p.dwell_time)
 }
 

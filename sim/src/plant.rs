@@ -353,6 +353,60 @@ impl Plant {
         false
     }
 
+    /// [`Plant::stay_stuck`] without the dwell-slip excess, for a run of stuck samples: the
+    /// breakaway level only grows with the dwell while the excess grows, so a force below
+    /// `floor_n` (a level already passed, a little lowered against rounding) stays stuck
+    /// without computing it. `st.friction.excess_n` is left as it was; [`Plant::settle_excess`]
+    /// sets it to what the samples would have left once the run is over.
+    #[inline(always)]
+    pub fn stay_stuck_lean(
+        &self,
+        st: &mut PlantState,
+        u: f64,
+        f: f64,
+        q: f64,
+        floor_n: &mut f64,
+    ) -> bool {
+        if !st.friction.stuck || self.friction.model.needs_fine_substeps() {
+            return false;
+        }
+        let mut s3 = self
+            .stick_sample
+            .apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
+        s3[2] = self.relieve(s3[2]);
+        let dwell = st.friction.dwell_s + self.ts;
+        let fa = self.params.area * s3[2] + f;
+        // (as in `stay_stuck`, a force that is not a number breaks away)
+        if fa.abs() <= *floor_n {
+        } else {
+            let excess =
+                friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
+            let level = self.static_level(excess, st.s[idx::X]);
+            if fa.abs() <= level {
+                if self.friction.full_excess() >= st.friction.excess_at_stick_n {
+                    *floor_n = level * (1.0 - 1e-9);
+                }
+            } else {
+                return false;
+            }
+        }
+        st.s[..3].copy_from_slice(&s3);
+        st.friction.dwell_s = dwell;
+        st.f_friction_n = fa;
+        true
+    }
+
+    /// The dwell-slip excess that whole stuck samples up to the current dwell leave (after
+    /// [`Plant::stay_stuck_lean`]).
+    #[inline]
+    pub fn settle_excess(&self, st: &mut PlantState) {
+        st.friction.excess_n = friction::dwell_excess(
+            &self.friction,
+            st.friction.excess_at_stick_n,
+            st.friction.dwell_s,
+        );
+    }
+
     /// Step 2 of [`Plant::advance`]: true if the sample was taken in one exact step.
     #[inline(always)]
     fn slide_whole_sample(&self, st: &mut PlantState, u: f64, f: f64, q: f64) -> bool {
