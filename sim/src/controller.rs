@@ -493,6 +493,145 @@ impl Controller {
     }
 }
 
+/// [`Controller::step`] for a run of samples that all see the same error (a stuck load read
+/// by a noiseless encoder): what depends on the error alone is worked out once, the rest is
+/// the same arithmetic, so every output is bit for bit what `step` gives. From
+/// [`Controller::same_error`]; [`Controller::resume`] hands the state back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SameError {
+    /// The proportional part, V.
+    p: f64,
+    /// Integral gain, V/(m·s); `None`: the law has no integral term.
+    ki: Option<f64>,
+    /// T_s·e, m·s, added to the integral each sample while `integrates`.
+    dt_e: f64,
+    integrates: bool,
+    /// Anti-windup clamp of the integral, m·s (`None`: unclamped).
+    limit: Option<f64>,
+    integral: f64,
+    /// The scheduled law's switching state after a sample with this error.
+    fine: bool,
+    /// Samples taken.
+    taken: bool,
+}
+
+impl SameError {
+    /// The next sample's command, V (before saturation).
+    #[inline(always)]
+    pub fn step(&mut self) -> f64 {
+        self.taken = true;
+        let Some(ki) = self.ki else {
+            return self.p;
+        };
+        if self.integrates {
+            let i = self.integral + self.dt_e;
+            self.integral = match self.limit {
+                Some(l) => i.clamp(-l, l),
+                None => i,
+            };
+        }
+        self.p + ki * self.integral
+    }
+}
+
+impl Controller {
+    /// The law for a run of samples with error `e` (see [`SameError`]).
+    pub fn same_error(&self, e: ErrorSample) -> SameError {
+        let plain = |p: f64| SameError {
+            p,
+            ki: None,
+            dt_e: 0.0,
+            integrates: false,
+            limit: None,
+            integral: 0.0,
+            fine: false,
+            taken: false,
+        };
+        match self {
+            Controller::P { kp } => plain(*kp * e.m),
+            Controller::NlProportional { kp, ks, gate } => {
+                let g = if gate.inside(&e) { *kp + *ks } else { *kp };
+                plain(g * e.m)
+            }
+            Controller::Pi {
+                kp,
+                ki,
+                ts,
+                integral,
+            } => SameError {
+                ki: Some(*ki),
+                dt_e: *ts * e.m,
+                integrates: true,
+                integral: *integral,
+                ..plain(*kp * e.m)
+            },
+            Controller::NlIntegral {
+                kp,
+                ki,
+                ts,
+                gate,
+                integral,
+            } => SameError {
+                ki: Some(*ki),
+                dt_e: *ts * e.m,
+                integrates: gate.inside(&e),
+                integral: *integral,
+                ..plain(*kp * e.m)
+            },
+            Controller::Scheduled(s) => {
+                let mut fine = s.fine;
+                let w = if s.blend_m > 0.0 {
+                    let a = e.m.abs();
+                    if s.switch.inside(&e) {
+                        1.0
+                    } else {
+                        ((s.switch.m + s.blend_m - a) / s.blend_m).clamp(0.0, 1.0)
+                    }
+                } else {
+                    // the same update as `step`'s; a second one with the same error changes
+                    // nothing
+                    if s.switch.inside(&e) {
+                        fine = true;
+                    } else if !s.leave.inside(&e) {
+                        fine = false;
+                    }
+                    if fine {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                };
+                SameError {
+                    ki: Some(s.ki),
+                    dt_e: s.ts * e.m,
+                    integrates: s.gate.inside(&e),
+                    limit: Some(s.integral_limit),
+                    integral: s.integral,
+                    fine,
+                    ..plain((s.kp + s.ks * w) * e.m)
+                }
+            }
+        }
+    }
+
+    /// Takes back the state a [`SameError`] run left (nothing if it took no sample).
+    pub fn resume(&mut self, law: &SameError) {
+        if !law.taken {
+            return;
+        }
+        match self {
+            Controller::P { .. } | Controller::NlProportional { .. } => {}
+            Controller::Pi { integral, .. } | Controller::NlIntegral { integral, .. } => {
+                *integral = law.integral
+            }
+            Controller::Scheduled(s) => {
+                s.integral = law.integral;
+                s.fine = law.fine;
+            }
+        }
+    }
+}
+
 impl Scheduled {
     #[inline(always)]
     fn step(&mut self, e: ErrorSample) -> f64 {

@@ -5,7 +5,7 @@
 //! (monomorphised, so a metric accumulator costs what its arithmetic costs). Given the same
 //! setup and controller it is bit-for-bit deterministic.
 
-use crate::controller::{ControllerConfig, EncoderParams, ErrorSample};
+use crate::controller::{ControllerConfig, EncoderParams, ErrorSample, SameError};
 use crate::plant::{idx, Held, Plant, PlantState};
 use crate::signal::{Signal, QUIET_GUARD_S};
 
@@ -306,18 +306,20 @@ impl StuckRun<'_> {
         // a force below this stays stuck without its level computed (`stay_stuck_lean`)
         let mut floor_n = f64::NEG_INFINITY;
         let mut lean = false;
-        let end = |st: &mut PlantState, lean: bool, how: StuckEnd| {
+        let mut law = ctrl.same_error(self.e);
+        let mut end = |st: &mut PlantState, lean: bool, law: &SameError, how: StuckEnd| {
             if lean {
                 plant.settle_excess(st);
             }
+            ctrl.resume(law);
             how
         };
         for k in k0..self.n {
             let t = k as f64 * ts;
             if t + ts + QUIET_GUARD_S >= self.end_s {
-                return end(st, lean, StuckEnd::Take(k));
+                return end(st, lean, &law, StuckEnd::Take(k));
             }
-            let cmd = ctrl.step(self.e);
+            let cmd = law.step();
             let mut u = cmd.clamp(-u_max, u_max);
             if let Some(q) = self.dac {
                 u = ((u / q).round() * q).clamp(-u_max, u_max);
@@ -341,15 +343,15 @@ impl StuckRun<'_> {
                 stuck: true,
             });
             if k + 1 == self.n {
-                return end(st, lean, StuckEnd::Done);
+                return end(st, lean, &law, StuckEnd::Done);
             }
             // (staying stuck leaves the position and a finite pressure)
             if !plant.stay_stuck_lean(st, u, self.f, self.q, &mut floor_n) {
-                return end(st, lean, StuckEnd::Advance(k, u));
+                return end(st, lean, &law, StuckEnd::Advance(k, u));
             }
             lean = true;
         }
-        end(st, lean, StuckEnd::Done)
+        end(st, lean, &law, StuckEnd::Done)
     }
 }
 
@@ -620,6 +622,44 @@ mod tests {
                 ..Default::default()
             },
             ControllerConfig {
+                kind: ControllerKind::Pi,
+                kp: 500.0,
+                ki: 300.0,
+                ..Default::default()
+            },
+            ControllerConfig {
+                kind: ControllerKind::NlI,
+                kp: 500.0,
+                ki: 3000.0,
+                integral_threshold: 6e-6,
+                ..Default::default()
+            },
+            ControllerConfig {
+                kind: ControllerKind::NlP,
+                kp: 400.0,
+                switched_gain: 2000.0,
+                switch_threshold: 4e-6,
+                ..Default::default()
+            },
+            ControllerConfig {
+                kind: ControllerKind::Scheduled,
+                kp: 600.0,
+                switched_gain: 2500.0,
+                switch_threshold: 5e-6,
+                hysteresis: 3e-6,
+                ki: 1500.0,
+                ..Default::default()
+            },
+            ControllerConfig {
+                kind: ControllerKind::Scheduled,
+                kp: 600.0,
+                switched_gain: 2500.0,
+                switch_threshold: 5e-6,
+                blend: 4e-6,
+                ki: 1500.0,
+                ..Default::default()
+            },
+            ControllerConfig {
                 delay_samples: 2,
                 dac_resolution_v: Some(10.0 / 32768.0),
                 ..Default::default()
@@ -664,6 +704,6 @@ mod tests {
                 }
             }
         }
-        assert_eq!(cases, 96);
+        assert_eq!(cases, 256);
     }
 }
