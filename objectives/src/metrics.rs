@@ -179,6 +179,8 @@ pub struct MetricsAccumulator {
     back_since: Option<f64>,
     /// Noisy encoder: the filters' gains (0 = no filter) and states.
     noise: NoiseFilters,
+    /// The last sample ran the limit-cycle search.
+    cycled: bool,
 }
 
 /// The low-pass filters a noisy reading goes through before the band and cycle tests, and the
@@ -255,6 +257,7 @@ impl MetricsAccumulator {
             recovering: false,
             back_since: None,
             noise: NoiseFilters::default(),
+            cycled: false,
         }
     }
 
@@ -362,7 +365,6 @@ impl Observer for MetricsAccumulator {
     fn sample(&mut self, s: &Sample) {
         let t = s.t_s;
         let e = s.error_m;
-        let ae = e.abs();
         let f = &mut self.noise;
         let (e_band, x_cycle) = if f.a_cycle > 0.0 {
             let ef = f.e.map_or(e, |y| y + f.a_settle * (e - y));
@@ -377,29 +379,36 @@ impl Observer for MetricsAccumulator {
         self.last_t = t;
         self.last_e = e;
         self.n += 1;
-        if t >= self.step_time_s - 1e-12 {
-            let x0 = *self.x_start.get_or_insert(s.x_meas_m);
-            if self.delta == 0.0 && s.x_ref_m != x0 {
-                self.target = s.x_ref_m;
-                self.delta = s.x_ref_m - x0;
-            }
-            if self.delta != 0.0 {
-                if self.t90.is_none() {
-                    // (t90 comes after t10)
-                    let moved = (s.x_meas_m - x0) / self.delta;
-                    if self.t10.is_none() && moved >= 0.1 {
-                        self.t10 = Some(t);
-                    }
-                    if moved >= 0.9 {
-                        self.t90 = Some(t);
-                    }
-                }
-                let over = (s.x_meas_m - self.target) * self.delta.signum();
-                self.peak_over = self.peak_over.max(over);
-            }
-            if outside {
-                self.last_outside = Some(t);
-            }
+        self.band_and_cycles(s, outside, x_cycle, true);
+    }
+
+    /// A sample with the reading, error and target of the one before.
+    #[inline(always)]
+    fn sample_same_reading(&mut self, s: &Sample) {
+        // the noise filters move even when the reading does not
+        if self.noise.a_cycle > 0.0 {
+            return self.sample(s);
+        }
+        let outside = s.error_m.abs() > self.cfg.band_m * (1.0 + 1e-9);
+        self.last_t = s.t_s;
+        self.last_e = s.error_m;
+        self.n += 1;
+        self.band_and_cycles(s, outside, s.x_meas_m, false);
+    }
+}
+
+impl MetricsAccumulator {
+    /// The part of a sample after the noise filters: `outside` the band, `x_cycle` the
+    /// reading the cycle search follows. With `moved` false the reading, error and target are
+    /// those of the sample before, which then did all that depends on them alone (where the
+    /// reading stands against the step; the cycle search, if it ran): that is skipped, and
+    /// would change nothing.
+    #[inline(always)]
+    fn band_and_cycles(&mut self, s: &Sample, outside: bool, x_cycle: f64, moved: bool) {
+        let t = s.t_s;
+        let ae = s.error_m.abs();
+        if moved || self.x_start.is_none() {
+            self.against_step(s, t, outside);
         } else if outside {
             self.last_outside = Some(t);
         }
@@ -436,6 +445,8 @@ impl Observer for MetricsAccumulator {
             self.armed = false;
             self.recovering = true;
         }
+        // whether the sample before ran the cycle search
+        let was = std::mem::replace(&mut self.cycled, false);
         if self.recovering {
             if outside {
                 self.back_since = None;
@@ -451,30 +462,70 @@ impl Observer for MetricsAccumulator {
             self.dir = 0;
         }
         if t >= self.cycle_start() - 1e-12 {
-            let x = x_cycle;
-            self.win_min = self.win_min.min(x);
-            self.win_max = self.win_max.max(x);
-            if self.dir == 0 {
-                if x - self.win_min >= self.quantum {
-                    self.dir = 1;
-                    self.extreme = x;
-                } else if self.win_max - x >= self.quantum {
-                    self.dir = -1;
-                    self.extreme = x;
-                }
-            } else {
-                let d = self.dir as f64;
-                if (x - self.extreme) * d > 0.0 {
-                    self.extreme = x;
-                } else if (self.extreme - x) * d >= self.quantum {
-                    if self.reversals == 0 {
-                        self.first_rev = t;
+            self.cycled = true;
+            if moved || !was {
+                self.follow_cycle(t, x_cycle);
+            }
+        }
+    }
+
+    /// Settling and rise against the step, once the step is on.
+    #[inline(always)]
+    fn against_step(&mut self, s: &Sample, t: f64, outside: bool) {
+        if t >= self.step_time_s - 1e-12 {
+            let x0 = *self.x_start.get_or_insert(s.x_meas_m);
+            if self.delta == 0.0 && s.x_ref_m != x0 {
+                self.target = s.x_ref_m;
+                self.delta = s.x_ref_m - x0;
+            }
+            if self.delta != 0.0 {
+                if self.t90.is_none() {
+                    // (t90 comes after t10)
+                    let moved = (s.x_meas_m - x0) / self.delta;
+                    if self.t10.is_none() && moved >= 0.1 {
+                        self.t10 = Some(t);
                     }
-                    self.reversals += 1;
-                    self.last_rev = t;
-                    self.dir = -self.dir;
-                    self.extreme = x;
+                    if moved >= 0.9 {
+                        self.t90 = Some(t);
+                    }
                 }
+                let over = (s.x_meas_m - self.target) * self.delta.signum();
+                self.peak_over = self.peak_over.max(over);
+            }
+            if outside {
+                self.last_outside = Some(t);
+            }
+        } else if outside {
+            self.last_outside = Some(t);
+        }
+    }
+
+    /// The limit-cycle search: reversals of the reading by at least the quantum.
+    #[inline(always)]
+    fn follow_cycle(&mut self, t: f64, x_cycle: f64) {
+        let x = x_cycle;
+        self.win_min = self.win_min.min(x);
+        self.win_max = self.win_max.max(x);
+        if self.dir == 0 {
+            if x - self.win_min >= self.quantum {
+                self.dir = 1;
+                self.extreme = x;
+            } else if self.win_max - x >= self.quantum {
+                self.dir = -1;
+                self.extreme = x;
+            }
+        } else {
+            let d = self.dir as f64;
+            if (x - self.extreme) * d > 0.0 {
+                self.extreme = x;
+            } else if (self.extreme - x) * d >= self.quantum {
+                if self.reversals == 0 {
+                    self.first_rev = t;
+                }
+                self.reversals += 1;
+                self.last_rev = t;
+                self.dir = -self.dir;
+                self.extreme = x;
             }
         }
     }
@@ -483,6 +534,84 @@ impl Observer for MetricsAccumulator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Readings that stand still for a while, step by a count or two, and stand again (a
+    /// load that sticks, hunts and settles), with an event and noise filters or not: the
+    /// repeated samples given to `sample_same_reading` leave every metric bit for bit as
+    /// `sample` does.
+    #[test]
+    fn same_reading_samples_change_no_metric() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let (mut checked, mut settled, mut cycles) = (0, 0, 0);
+        for case in 0..200 {
+            let duration = 2.5;
+            let events: &[f64] = if case % 3 == 0 { &[0.7] } else { &[] };
+            let cfg = MetricsConfig::default();
+            let make = || {
+                let a = MetricsAccumulator::new(&cfg, TS, duration, 0.05, events, RES);
+                if case % 5 == 0 {
+                    a.with_encoder_noise(0.2e-6, RES)
+                } else {
+                    a
+                }
+            };
+            let (mut plain, mut lean) = (make(), make());
+            let n = (duration / TS).round() as usize + 1;
+            let (mut counts, mut target) = (0i64, 0i64);
+            let mut prev: Option<(i64, i64)> = None;
+            for k in 0..n {
+                let t = k as f64 * TS;
+                if k == 50 {
+                    target = 10_000;
+                }
+                let r = next();
+                // mostly still; sometimes a move toward the target, sometimes a count back
+                if r % 23 == 0 && counts < target - 3 {
+                    counts += ((target - counts) / 3).clamp(1, 4000);
+                } else if r % 61 == 0 && k > 300 {
+                    // hunting about the target: out of the band at times, then (in most
+                    // cases) inside
+                    let late = if case % 2 == 0 { 0.8 } else { 2.0 };
+                    let spread = if t < late { 9 } else { 3 };
+                    counts = target + ((r >> 8) % spread) as i64 - spread as i64 / 2;
+                }
+                let s = Sample {
+                    k,
+                    t_s: t,
+                    x_ref_m: target as f64 * RES,
+                    x_m: counts as f64 * RES,
+                    x_meas_m: counts as f64 * RES,
+                    error_m: (target - counts) as f64 * RES,
+                    error_counts: target - counts,
+                    u_v: (r % 1000) as f64 * 1e-3,
+                    dp_pa: (r % 777) as f64,
+                    ..Default::default()
+                };
+                plain.sample(&s);
+                if prev == Some((counts, target)) {
+                    lean.sample_same_reading(&s);
+                    checked += 1;
+                } else {
+                    lean.sample(&s);
+                }
+                prev = Some((counts, target));
+            }
+            let (a, b) = (plain.finish(false), lean.finish(false));
+            settled += usize::from(a.settling_time_s.is_some());
+            cycles += usize::from(a.limit_cycle);
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "case {case}");
+        }
+        assert!(checked > 200 * 1500, "{checked}");
+        // the cases settle and cycle both ways
+        assert!((20..180).contains(&settled), "{settled}");
+        assert!((20..180).contains(&cycles), "{cycles}");
+    }
 
     const TS: f64 = 1e-3;
     const RES: f64 = 1e-6;

@@ -70,6 +70,14 @@ pub struct Sample {
 pub trait Observer {
     /// Called once per controller sample, in time order.
     fn sample(&mut self, s: &Sample);
+
+    /// Called instead of [`Observer::sample`] for a sample whose target, reading and error
+    /// are bit for bit those of the one before (a stuck load read by a noiseless encoder):
+    /// an observer may skip the work that depends on those alone. The default does not.
+    #[inline(always)]
+    fn sample_same_reading(&mut self, s: &Sample) {
+        self.sample(s);
+    }
 }
 
 /// Ignores every sample.
@@ -96,6 +104,12 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn sample(&mut self, s: &Sample) {
         self.0.sample(s);
         self.1.sample(s);
+    }
+
+    #[inline(always)]
+    fn sample_same_reading(&mut self, s: &Sample) {
+        self.0.sample_same_reading(s);
+        self.1.sample_same_reading(s);
     }
 }
 
@@ -324,7 +338,8 @@ impl StuckRun<'_> {
             if let Some(q) = self.dac {
                 u = ((u / q).round() * q).clamp(-u_max, u_max);
             }
-            obs.sample(&Sample {
+            // (the run starts where the sample before read the same: `run` checks)
+            obs.sample_same_reading(&Sample {
                 k,
                 t_s: t,
                 x_ref_m: self.x_ref,
