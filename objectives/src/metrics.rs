@@ -535,6 +535,69 @@ impl MetricsAccumulator {
 mod tests {
     use super::*;
 
+    /// Whole episodes through `run`, whose stuck runs and repeated readings take the lean
+    /// calls, against an observer that only has `sample`: the same metrics, bit for bit.
+    #[test]
+    fn episodes_lean_and_plain_agree() {
+        use ehatune_sim::prelude::*;
+        struct Plain(MetricsAccumulator);
+        impl Observer for Plain {
+            fn sample(&mut self, s: &Sample) {
+                self.0.sample(s);
+            }
+        }
+        let setup = |friction: FrictionParams, force: Signal| EpisodeSetup {
+            plant: ehatune_sim::plant::Plant::new(
+                &ehatune_sim::params::PlantParams::default(),
+                &friction,
+                &ehatune_sim::plant::Numerics::default(),
+                TS,
+            ),
+            encoder: EncoderParams::default(),
+            reference: Signal::step(0.0, 0.01),
+            force,
+            flow: Signal::constant(0.0),
+            duration_s: 3.0,
+            noise_seed: 1,
+        };
+        let mut n = 0;
+        for friction in [
+            FrictionParams::default(),
+            FrictionParams {
+                model: FrictionModel::StickSlip,
+                ..Default::default()
+            },
+        ] {
+            for force in [Signal::constant(0.0), Signal::step(1.5, 35.0)] {
+                let sc = setup(friction.clone(), force);
+                for (kp, ks, ki) in [
+                    (300.0, 0.0, 0.0),
+                    (700.0, 4000.0, 1500.0),
+                    (1200.0, 5000.0, 0.0),
+                ] {
+                    let c = ControllerConfig {
+                        kind: ControllerKind::Scheduled,
+                        kp,
+                        switched_gain: ks,
+                        switch_threshold: 10e-6,
+                        ki,
+                        ..Default::default()
+                    };
+                    let events = sc.force.event_times();
+                    let cfg = MetricsConfig::default();
+                    let make = || MetricsAccumulator::new(&cfg, TS, 3.0, 0.0, &events, RES);
+                    let (mut lean, mut plain) = (make(), Plain(make()));
+                    let a = run(&sc, &c, &mut lean);
+                    let b = run(&sc, &c, &mut plain);
+                    let (a, b) = (lean.finish(a.diverged), plain.0.finish(b.diverged));
+                    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+                    n += 1;
+                }
+            }
+        }
+        assert_eq!(n, 12);
+    }
+
     /// Readings that stand still for a while, step by a count or two, and stand again (a
     /// load that sticks, hunts and settles), with an event and noise filters or not: the
     /// repeated samples given to `sample_same_reading` leave every metric bit for bit as

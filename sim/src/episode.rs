@@ -153,6 +153,8 @@ pub fn run<O: Observer>(
     let mut quiet = Quiet::default();
     // the reading and error of the last sample, reused while target and position repeat
     let mut last: Option<(u64, u64, ErrorSample, f64)> = None;
+    // the reading of the last sample the general path reported (a stuck run's are the same)
+    let mut before: Option<(u64, u64, u64, i64)> = None;
     // and the target in counts (bits of the target, its counts)
     let mut target = (setup.reference.initial().to_bits() ^ 1, 0i64);
     // a stuck load with a noiseless encoder reads the same every sample: such stretches go
@@ -237,7 +239,7 @@ pub fn run<O: Observer>(
                     Some((_, f, q)) => (f, q),
                     None => (setup.force.value(t), setup.flow.value(t)),
                 };
-                obs.sample(&Sample {
+                let sample = Sample {
                     k,
                     t_s: t,
                     x_ref_m: x_ref,
@@ -254,7 +256,15 @@ pub fn run<O: Observer>(
                     f_dis_n: f_dis,
                     q_dis_m3_s: q_dis,
                     stuck: st.friction.stuck,
-                });
+                };
+                // (the target, reading and error of the sample before, bits and counts)
+                let reading = (x_ref.to_bits(), x_meas.to_bits(), e.m.to_bits(), e.counts);
+                if before == Some(reading) {
+                    obs.sample_same_reading(&sample);
+                } else {
+                    obs.sample(&sample);
+                }
+                before = Some(reading);
                 if k + 1 == n {
                     break;
                 }
