@@ -13,6 +13,7 @@ mod init;
 mod keys;
 mod mpi;
 mod paper;
+mod racing;
 mod rig;
 mod robust;
 mod scenarios;

@@ -443,3 +443,47 @@ fn an_edited_best_json_or_manifest_is_refused() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("experiment_sha256"), "{err}");
 }
+
+/// A raced tune (`experiments/racing.toml`, smaller) stopped by SIGINT inside the optimizer
+/// and resumed ends byte for byte as the uninterrupted one: the incumbent each batch races
+/// against is rebuilt from the rows on disk.
+#[test]
+fn an_interrupted_raced_tune_resumes_to_the_same_result() {
+    let args = |dir: &Path| {
+        let mut a = tune_args(
+            dir,
+            &[],
+            &[
+                "scenarios.count=16",
+                "search.racing.stages=[4, 16]",
+                "search.rerank.scenarios=16",
+                "search.candidates=256",
+                "search.iterations=150",
+                "search.starts=3",
+            ],
+        );
+        a[1] = "experiments/racing.toml".into();
+        a
+    };
+    let a = tmp("race-ref");
+    let out = ehatune(&args(&a).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d = tmp("race-int");
+    let mut child = spawn(&args(&d));
+    wait_rows(&mut child, &d, 300);
+    signal(&child, "-INT");
+    let out = child.wait_with_output().expect("exits");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(rows(&d) >= 256, "stopped inside the optimizer stage");
+    resume("tune", &d);
+    same(&a, &d);
+}

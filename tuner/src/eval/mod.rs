@@ -181,23 +181,33 @@ pub fn evaluate_many(
         .zip(robust)
         .enumerate()
         .map(|(i, (ctrl, robust))| {
-            let margins = robust.per_region();
-            let (score, aggregate) = score_episodes(exp, &episodes[i * ns..(i + 1) * ns], &margins);
-            let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);
-            let pm = margins
-                .iter()
-                .map(|m| m.1.unwrap_or(-180.0))
-                .reduce(f64::min);
-            CandidateResult {
-                controller: ctrl.clone(),
-                score,
-                aggregate,
-                min_gain_margin_db: gm,
-                min_phase_margin_deg: pm,
-                margins: Some(robust),
-            }
+            candidate_result(exp, ctrl, &episodes[i * ns..(i + 1) * ns], robust)
         })
         .collect()
+}
+
+/// The result of `ctrl` from its episodes and robust margins.
+pub fn candidate_result(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    episodes: &[EpisodeMetrics],
+    robust: RobustMargins,
+) -> CandidateResult {
+    let margins = robust.per_region();
+    let (score, aggregate) = score_episodes(exp, episodes, &margins);
+    let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);
+    let pm = margins
+        .iter()
+        .map(|m| m.1.unwrap_or(-180.0))
+        .reduce(f64::min);
+    CandidateResult {
+        controller: ctrl.clone(),
+        score,
+        aggregate,
+        min_gain_margin_db: gm,
+        min_phase_margin_deg: pm,
+        margins: Some(robust),
+    }
 }
 
 /// The order every selection of a best candidate uses: feasible before infeasible, then the

@@ -137,6 +137,19 @@ impl Experiment {
         c.verify.validate().map_err(invalid)?;
         c.export.validate().map_err(invalid)?;
         c.search.validate().map_err(invalid)?;
+        if let Some(r) = &c.search.racing {
+            let last = r.stages.last().copied().unwrap_or(0);
+            if last > c.scenarios.count {
+                return Err(invalid(SimError::invalid(
+                    "search.racing.stages",
+                    format!("{:?}", r.stages),
+                    format!(
+                        "the last stage exceeds scenarios.count = {}",
+                        c.scenarios.count
+                    ),
+                )));
+            }
+        }
         if let Some(cal) = &c.calibration {
             if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {
                 return Err(invalid(SimError::invalid(

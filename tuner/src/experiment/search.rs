@@ -116,6 +116,77 @@ pub struct SearchConfig {
     /// Stop `tune` after this many candidate evaluations (design included). Absent = no limit.
     #[serde(default)]
     pub max_evaluations: Option<usize>,
+    /// Racing over scenarios: a candidate meets the scenarios in stages and stops at the
+    /// first that shows it worse than the best so far. Absent = every candidate on every
+    /// scenario.
+    #[serde(default)]
+    pub racing: Option<Racing>,
+    /// `tune`'s final re-ranking: the leading candidates scored again on a fresh, larger
+    /// scenario set, which picks the best. Absent = the best row is the best.
+    #[serde(default)]
+    pub rerank: Option<Rerank>,
+}
+
+/// `[search.racing]`: successive stages over the tuning scenarios (common random numbers:
+/// every candidate meets the same scenarios in the same order).
+///
+/// A candidate is scored on the first `stages[0]` scenarios, then the first `stages[1]`, ...
+/// After each stage but the last it is compared with the incumbent (the best row of the
+/// batches before its own, scored on the same scenarios): a paired bootstrap over those
+/// scenarios (`resamples` resamplings with replacement, the same for both) counts how often
+/// the candidate ranks no worse; below `1 − confidence` of the resamplings it is raced out.
+/// Its row then holds the incumbent's objective plus its difference to the incumbent on the
+/// scenarios it met (never below the incumbent's). Deterministic: the resamplings are seeded
+/// by the experiment's seed, the row and the stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Racing {
+    /// Scenarios of each stage, increasing; the last at most `scenarios.count` (a candidate
+    /// that wins every stage is scored on the last's).
+    pub stages: Vec<usize>,
+    /// How sure the bootstrap must be that a candidate is worse to race it out, 0.5-0.9999.
+    /// Default 0.95.
+    #[serde(default = "d_confidence")]
+    pub confidence: f64,
+    /// Bootstrap resamplings per comparison, 20-100000. Default 200.
+    #[serde(default = "d_resamples")]
+    pub resamples: usize,
+}
+
+fn d_confidence() -> f64 {
+    0.95
+}
+fn d_resamples() -> usize {
+    200
+}
+
+/// `[search.rerank]`: the final choice of `tune`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Rerank {
+    /// How many of the best rows (distinct candidates) are scored again. Default 8.
+    #[serde(default = "d_top")]
+    pub top: usize,
+    /// Size of the fresh scenario set they are scored on (drawn like the tuning set, with its
+    /// own seed). Default 256.
+    #[serde(default = "d_rerank_scenarios")]
+    pub scenarios: usize,
+    /// How far apart the candidates must be, as a fraction of every free parameter's range
+    /// (the largest over the parameters, on their search scale): an optimizer's last steps
+    /// are one candidate, not several. Default 0.02.
+    #[serde(default = "d_separation")]
+    pub separation: f64,
+}
+
+fn d_separation() -> f64 {
+    0.02
+}
+
+fn d_top() -> usize {
+    8
+}
+fn d_rerank_scenarios() -> usize {
+    256
 }
 
 fn d_design() -> Design {
@@ -137,6 +208,8 @@ impl Default for SearchConfig {
             iterations: d_iters(),
             particles: d_particles(),
             max_evaluations: None,
+            racing: None,
+            rerank: None,
         }
     }
 }
@@ -271,6 +344,49 @@ impl SearchConfig {
         }
         if self.starts == 0 {
             return Err(SimError::invalid("search.starts", 0, "must be >= 1"));
+        }
+        if let Some(r) = &self.racing {
+            let st = &r.stages;
+            if st.is_empty() || st[0] < 2 || st.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(SimError::invalid(
+                    "search.racing.stages",
+                    format!("{st:?}"),
+                    "must be increasing scenario counts, the first >= 2 (e.g. [16, 64])",
+                ));
+            }
+            if !(0.5..=0.9999).contains(&r.confidence) {
+                return Err(SimError::invalid(
+                    "search.racing.confidence",
+                    r.confidence,
+                    "must be 0.5-0.9999",
+                ));
+            }
+            if !(20..=100_000).contains(&r.resamples) {
+                return Err(SimError::invalid(
+                    "search.racing.resamples",
+                    r.resamples,
+                    "must be 20-100000",
+                ));
+            }
+        }
+        if let Some(r) = &self.rerank {
+            if r.top == 0 {
+                return Err(SimError::invalid("search.rerank.top", 0, "must be >= 1"));
+            }
+            if !(0.0..1.0).contains(&r.separation) {
+                return Err(SimError::invalid(
+                    "search.rerank.separation",
+                    r.separation,
+                    "must be a fraction of the ranges in [0, 1)",
+                ));
+            }
+            if r.scenarios < 2 {
+                return Err(SimError::invalid(
+                    "search.rerank.scenarios",
+                    r.scenarios,
+                    "must be >= 2",
+                ));
+            }
         }
         Ok(())
     }

@@ -72,6 +72,14 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
             count(c.search.iterations, "iteration")
         )
     };
+    let optimizer = match &c.search.racing {
+        Some(r) => format!(
+            "{optimizer}, every batch raced over the scenarios in stages of {} (a candidate stops where a paired bootstrap is {} % sure it is worse than the best so far)",
+            r.stages.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "),
+            r.confidence * 100.0
+        ),
+        None => optimizer,
+    };
     doc.push(Block::P(format!(
         "Plant: {whose}M = {} kg, A = {:.3e} m², V₀ = {:.2e} m³, β = {:.2e} Pa, ±{} V; friction `{}` (F_c {} N, F_s {} N, B {} N·s/m); {encoder}; the controller at {} Hz (T_s = {} ms{delay}). \
          {} (seed {seed}; held-out set: seed {}) of {} s drawing {}. Objective: {}; constraints `{}`: GM ≥ {} dB and PM ≥ {}° ({} loop) at every gain of the schedule, \
@@ -247,6 +255,81 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
         ]
         .map(String::from)
         .to_vec(),
+        rows,
+    ));
+    intervals(run, doc);
+}
+
+/// The held-out objectives' intervals, the best against each baseline with one, and the
+/// final re-ranking (when best.json has them).
+fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let b = run.best;
+    let ci = |c: (f64, f64)| format!("[{}, {}]", f(c.0, 4), f(c.1, 4));
+    let mut who = vec![];
+    if let Some(c) = b.summary.holdout_objective_ci95 {
+        who.push(format!("tuned {} {}", f(b.holdout_objective, 4), ci(c)));
+    }
+    for (name, s) in &b.baselines {
+        if let Some(c) = s.holdout_objective_ci95 {
+            who.push(format!("`{name}` {} {}", f(s.holdout_objective, 4), ci(c)));
+        }
+    }
+    if who.is_empty() {
+        return;
+    }
+    let n = run.exp.config.scenarios.count;
+    let mut text = format!(
+        "Held-out objectives with their 95 % interval (bootstrap over the {n} held-out scenarios): {}.",
+        who.join("; ")
+    );
+    let diffs: Vec<String> = b
+        .holdout_differences
+        .iter()
+        .map(|(name, d)| {
+            let verdict = if d.raw_ci95.1 < 0.0 {
+                "better with 95 % confidence"
+            } else if d.raw_ci95.0 > 0.0 {
+                "worse with 95 % confidence"
+            } else {
+                "not distinguishable on these scenarios"
+            };
+            format!("`{name}` {} {}: {verdict}", f(d.raw_difference, 4), ci(d.raw_ci95))
+        })
+        .collect();
+    if !diffs.is_empty() {
+        text.push_str(&format!(
+            " Tuned minus each baseline on the same held-out scenarios (paired bootstrap, objectives before constraint penalties): {}.",
+            diffs.join("; ")
+        ));
+    }
+    doc.push(Block::P(text));
+    let Some(r) = &b.rerank else {
+        return;
+    };
+    doc.push(Block::P(format!(
+        "The final choice: the {} best candidates of the search (at least {} % of every range apart) scored again on {} fresh scenarios (seed {}); the best there is the result (row {}).",
+        r.candidates.len(),
+        run.exp.config.search.rerank.as_ref().map_or(0.0, |c| c.separation * 100.0),
+        r.scenarios,
+        r.seed,
+        b.index
+    )));
+    let rows = r
+        .candidates
+        .iter()
+        .map(|c| {
+            vec![
+                c.index.to_string(),
+                f(c.objective, 4),
+                format!("{}{}", f(c.rerank_objective, 4), if c.feasible { "" } else { " ✗" }),
+                ci(c.rerank_ci95),
+            ]
+        })
+        .collect();
+    doc.push(Block::Table(
+        ["row", "objective (search)", "objective (re-ranking)", "95 % interval"]
+            .map(String::from)
+            .to_vec(),
         rows,
     ));
 }

@@ -3,10 +3,11 @@
 
 use ehatune_objectives::Metric;
 
-use crate::eval::{baselines, evaluate_many, CandidateResult};
+use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
+use crate::runfolder::best::{Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
-use crate::scenarios::Scenario;
-use crate::search::{Problem, Row};
+use crate::scenarios::{draw_set, Scenario};
+use crate::search::{race, Problem, Row};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     let s = t.aggregate.stats_of(Metric::SettlingTime).copied();
@@ -25,13 +26,36 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
         min_phase_margin_deg: t.min_phase_margin_deg,
         min_gain_margin_at: worst.gain_margin_at,
         min_phase_margin_at: worst.phase_margin_at,
+        holdout_objective_ci95: None,
     }
 }
 
-/// `best.json` for `best_row`, and the episodes it took to score it.
-pub fn summarise(problem: &Problem<'_>, best_row: &Row, holdout: &[Scenario]) -> (Best, usize) {
+/// Bootstrap resamplings of the intervals in best.json.
+const RESAMPLES: usize = 1000;
+
+/// Seed of the re-ranking scenario set.
+pub fn rerank_seed(seed: u64) -> u64 {
+    seed.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(2))
+}
+
+/// `best.json`: `best_row` (or, with `[search.rerank]`, the winner of the re-ranking of
+/// `rows`), and the episodes it took to score it.
+pub fn summarise(
+    problem: &Problem<'_>,
+    rows: &[Row],
+    best_row: &Row,
+    holdout: &[Scenario],
+) -> anyhow::Result<(Best, usize)> {
     let exp = problem.experiment();
     let space = &problem.space;
+    let scored = problem.fit().is_some() || problem.calibration().is_some();
+    let (best_row, rerank, mut episodes) = match &exp.config.search.rerank {
+        Some(cfg) if !scored => {
+            let (row, report, n) = rerank(problem, rows, cfg)?;
+            (row, Some(report), n)
+        }
+        _ => (best_row.clone(), None, 0),
+    };
     let best_ctrl = space.controller(&best_row.values);
     let parameters = space
         .names
@@ -51,8 +75,10 @@ pub fn summarise(problem: &Problem<'_>, best_row: &Row, holdout: &[Scenario]) ->
         summary: Summary::default(),
         baselines: Default::default(),
         calibration_sets: vec![],
+        holdout_differences: Default::default(),
+        rerank,
     };
-    if problem.fit().is_some() || problem.calibration().is_some() {
+    if scored {
         // no controller to compare: the objective is the traces' loss or the paper table's
         let r = CandidateResult::score_only(best_ctrl, best_row.objective, best_row.feasible);
         best.summary = summary(&r, &r);
@@ -61,25 +87,128 @@ pub fn summarise(problem: &Problem<'_>, best_row: &Row, holdout: &[Scenario]) ->
             best.calibration_sets
                 .extend(space.overrides(&best_row.values));
         }
-        return (best, 0);
+        return Ok((best, 0));
     }
     let mut ctrls = vec![best_ctrl];
     let bl = baselines(exp);
     ctrls.extend(bl.iter().map(|b| b.1.clone()));
     let on_tuning = evaluate_many(exp, &ctrls, &problem.scenarios);
-    let on_holdout = evaluate_many(exp, &ctrls, holdout);
+    // on the held-out set with the episodes kept, for the intervals
+    let n = holdout.len();
+    let held = eval::episodes(&ctrls, holdout, &exp.config.metrics);
+    let robust: Vec<_> = ctrls
+        .iter()
+        .map(|c| eval::constraint_margins(exp, c))
+        .collect();
+    let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
+    let on_holdout: Vec<CandidateResult> = ctrls
+        .iter()
+        .zip(robust)
+        .enumerate()
+        .map(|(i, (c, r))| eval::candidate_result(exp, c, &held[i * n..(i + 1) * n], r))
+        .collect();
+    let seed = exp.config.seed;
+    let eps = |i: usize| (&held[i * n..(i + 1) * n], regions[i].as_slice());
+    let ci = |i: usize| {
+        let (e, m) = eps(i);
+        race::objective_ci(
+            exp,
+            e,
+            m,
+            RESAMPLES,
+            race::resampling_seed(seed, i, 1 << 20),
+        )
+    };
     best.holdout_objective = on_holdout[0].score.objective;
     best.summary = summary(&on_tuning[0], &on_holdout[0]);
-    best.baselines = bl
+    best.summary.holdout_objective_ci95 = Some(ci(0));
+    for (i, (name, _)) in bl.iter().enumerate() {
+        let mut s = summary(&on_tuning[i + 1], &on_holdout[i + 1]);
+        s.holdout_objective_ci95 = Some(ci(i + 1));
+        best.baselines.insert((*name).to_owned(), s);
+        let seed = race::resampling_seed(seed, i + 1, 1 << 21);
+        let (ci95, raw_ci95) = race::difference_ci(exp, eps(0), eps(i + 1), RESAMPLES, seed);
+        let (a, b) = (&on_holdout[0].score, &on_holdout[i + 1].score);
+        best.holdout_differences.insert(
+            bl[i].0.to_owned(),
+            Difference {
+                difference: a.objective - b.objective,
+                ci95,
+                raw_difference: a.raw - b.raw,
+                raw_ci95,
+            },
+        );
+    }
+    episodes += 2 * ctrls.len() * problem.scenarios.len();
+    Ok((best, episodes))
+}
+
+/// The re-ranking: the `top` best distinct rows scored on a fresh scenario set; the best
+/// there wins.
+fn rerank(
+    problem: &Problem<'_>,
+    rows: &[Row],
+    cfg: &crate::experiment::search::Rerank,
+) -> anyhow::Result<(Row, Rerank, usize)> {
+    let exp = problem.experiment();
+    let mut order: Vec<&Row> = rows.iter().collect();
+    order.sort_by(|a, b| {
+        eval::rank((a.feasible, a.objective), (b.feasible, b.objective)).then(a.index.cmp(&b.index))
+    });
+    // the best rows at least `separation` apart (on the search cube)
+    let space = &problem.space;
+    let mut top: Vec<(&Row, Vec<f64>)> = vec![];
+    for r in order {
+        let u = space.unit(&r.values);
+        let apart = |v: &Vec<f64>| {
+            let d = u
+                .iter()
+                .zip(v)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            d > cfg.separation || (cfg.separation == 0.0 && r.values != space.values(v))
+        };
+        if top.iter().all(|(_, v)| apart(v)) {
+            top.push((r, u));
+            if top.len() == cfg.top {
+                break;
+            }
+        }
+    }
+    let top: Vec<&Row> = top.into_iter().map(|(r, _)| r).collect();
+    let seed = rerank_seed(exp.config.seed);
+    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
+    let ctrls: Vec<_> = top
         .iter()
-        .enumerate()
-        .map(|(i, b)| {
-            (
-                b.0.to_owned(),
-                summary(&on_tuning[i + 1], &on_holdout[i + 1]),
-            )
-        })
+        .map(|r| problem.space.controller(&r.values))
         .collect();
-    let episodes = 2 * ctrls.len() * problem.scenarios.len();
-    (best, episodes)
+    let n = scenarios.len();
+    let eps = eval::episodes(&ctrls, &scenarios, &exp.config.metrics);
+    let mut candidates = vec![];
+    let mut winner: Option<(usize, (bool, f64))> = None;
+    for (i, (row, ctrl)) in top.iter().zip(&ctrls).enumerate() {
+        let robust = eval::constraint_margins(exp, ctrl);
+        let regions = robust.per_region();
+        let e = &eps[i * n..(i + 1) * n];
+        let r = eval::candidate_result(exp, ctrl, e, robust);
+        let key = (r.score.feasible, r.score.objective);
+        if winner.is_none_or(|(_, w)| eval::rank(key, w) == std::cmp::Ordering::Less) {
+            winner = Some((i, key));
+        }
+        let ci_seed = race::resampling_seed(exp.config.seed, row.index, 1 << 22);
+        candidates.push(Reranked {
+            index: row.index,
+            objective: row.objective,
+            rerank_objective: r.score.objective,
+            rerank_ci95: race::objective_ci(exp, e, &regions, RESAMPLES, ci_seed),
+            feasible: r.score.feasible,
+        });
+    }
+    let (w, _) = winner.ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
+    let report = Rerank {
+        scenarios: n,
+        seed,
+        candidates,
+    };
+    Ok((top[w].clone(), report, ctrls.len() * n))
 }

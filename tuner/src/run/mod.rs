@@ -356,6 +356,15 @@ pub fn run_shard(
     }
 }
 
+/// The episodes behind the rows: `unraced` (rows × scenarios), or with racing those this
+/// process ran (a resumed raced run cannot know its replayed rows').
+fn row_episodes(exp: &Experiment, problem: &Problem<'_>, unraced: usize) -> usize {
+    match exp.config.search.racing {
+        Some(_) => problem.episodes_run(),
+        None => unraced,
+    }
+}
+
 /// The run, or one shard of a sweep.
 fn execute(
     exp: &Experiment,
@@ -365,6 +374,13 @@ fn execute(
     progress: &dyn Progress,
 ) -> anyhow::Result<Done> {
     crate::reference::check_calibration_sets(exp)?;
+    if shard.is_some() && exp.config.search.racing.is_some() {
+        return Err(crate::error::UsageError::new(format!(
+            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or [search.racing] for a sharded sweep",
+            exp.path.display()
+        ))
+        .into());
+    }
     let started = SystemTime::now();
     let t0 = Instant::now();
     let c = &exp.config;
@@ -439,7 +455,8 @@ fn execute(
         }
         let n = problem.evaluated();
         let fresh = n.saturating_sub(problem.cached());
-        base.write_if(writes, &dir, Status::Interrupted, n, fresh * per_candidate)?;
+        let episodes = row_episodes(exp, &problem, fresh * per_candidate);
+        base.write_if(writes, &dir, Status::Interrupted, n, episodes)?;
         return Err(Interrupted {
             evaluations: n,
             command: mode.command(),
@@ -449,7 +466,7 @@ fn execute(
     }
     let rows = problem.rows()?;
     if let Some(shard) = shard {
-        let episodes = rows.len() * per_candidate;
+        let episodes = row_episodes(exp, &problem, rows.len() * per_candidate);
         base.write_if(writes, &dir, Status::Complete, rows.len(), episodes)?;
         return Ok(Done::Shard(ShardOutcome {
             dir,
@@ -458,18 +475,19 @@ fn execute(
         }));
     }
     let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
-    let (best, extra_episodes) = best::summarise(&problem, best_row, &holdout);
+    let (best, extra_episodes) = best::summarise(&problem, &rows, best_row, &holdout)?;
     if writes {
         folder::write_json(&dir.join(folder::BEST), &best)?;
     }
     let extra_episodes = extra_episodes + fit::finish(&problem, best_row, writes.then_some(&dir))?;
     let wall_s = t0.elapsed().as_secs_f64();
+    let episodes = row_episodes(exp, &problem, rows.len() * per_candidate);
     base.write_if(
         writes,
         &dir,
         Status::Complete,
         rows.len(),
-        rows.len() * per_candidate + extra_episodes,
+        episodes + extra_episodes,
     )?;
     Ok(Done::Run(Box::new(Outcome {
         dir,

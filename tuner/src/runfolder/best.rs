@@ -40,6 +40,53 @@ pub struct Summary {
     /// Where the smallest phase margin occurs.
     #[serde(default)]
     pub min_phase_margin_at: BTreeMap<String, f64>,
+    /// A 95 % bootstrap interval of the held-out objective (resampling the held-out
+    /// scenarios).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub holdout_objective_ci95: Option<(f64, f64)>,
+}
+
+/// The held-out objective of the best minus a baseline's, on the same scenarios.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Difference {
+    /// The difference of the objectives.
+    pub difference: f64,
+    /// Its 95 % paired-bootstrap interval (each resampling takes the same scenarios for
+    /// both): wholly below 0 means the best is better with 95 % confidence.
+    pub ci95: (f64, f64),
+    /// The difference of the objectives before constraint penalties (what the scenarios
+    /// say, whatever the margins).
+    #[serde(default)]
+    pub raw_difference: f64,
+    /// Its 95 % paired-bootstrap interval.
+    #[serde(default)]
+    pub raw_ci95: (f64, f64),
+}
+
+/// `tune`'s final re-ranking (`[search.rerank]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rerank {
+    /// Size of the fresh scenario set.
+    pub scenarios: usize,
+    /// Its seed.
+    pub seed: u64,
+    /// The candidates re-scored, best row first.
+    pub candidates: Vec<Reranked>,
+}
+
+/// One re-scored candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reranked {
+    /// Row of `evaluations.csv`.
+    pub index: usize,
+    /// The objective its row holds.
+    pub objective: f64,
+    /// Its objective on the re-ranking scenarios.
+    pub rerank_objective: f64,
+    /// A 95 % bootstrap interval of that.
+    pub rerank_ci95: (f64, f64),
+    /// Whether the constraints hold there.
+    pub feasible: bool,
 }
 
 /// `best.json`.
@@ -68,6 +115,12 @@ pub struct Best {
     /// For a calibration: the best parameters as `--set` overrides of the paper experiments.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub calibration_sets: Vec<String>,
+    /// The best's held-out objective minus each baseline's, with intervals.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub holdout_differences: BTreeMap<String, Difference>,
+    /// The final re-ranking that chose the best, if the experiment asks for one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rerank: Option<Rerank>,
 }
 
 impl Best {

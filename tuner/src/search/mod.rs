@@ -6,7 +6,9 @@
 //!   points in, objectives out, rows reported to an [`Observer`];
 //! - [`optimizers`]: Nelder-Mead (multi-start), particle swarm, simulated annealing, through
 //!   argmin;
-//! - [`calibration`]: candidates scored by the paper table instead of scenarios.
+//! - [`calibration`]: candidates scored by the paper table instead of scenarios;
+//! - [`race`]: racing a batch over the scenarios in stages, and the bootstrap intervals of
+//!   the final choice.
 //!
 //! # The contract of an optimizer
 //!
@@ -29,6 +31,7 @@
 pub mod calibration;
 pub mod optimizers;
 pub mod problem;
+pub mod race;
 pub mod space;
 
 pub use optimizers::optimize;

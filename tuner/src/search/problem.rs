@@ -1,7 +1,7 @@
 //! The search problem every optimizer drives: points of the unit cube in, objectives out,
 //! every batch evaluated through [`crate::eval`] and reported to an [`Observer`].
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use argmin::core::CostFunction;
@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution as _, StandardNormal};
 
 use super::calibration::{calibrate_many, Calibration};
+use super::race::{self, Incumbent};
 use super::space::SearchSpace;
 use crate::distribute;
 use crate::eval::{evaluate_many, rank, CandidateResult};
@@ -109,6 +110,10 @@ pub struct Problem<'a> {
     calibration: Option<Calibration>,
     fit: Option<Fit>,
     halt: Mutex<Option<Halt>>,
+    /// Racing: the incumbent of the batches so far (rebuilt when the best row changes).
+    incumbent: Mutex<Option<Incumbent>>,
+    /// Episodes this process ran for the rows (not for the final scoring).
+    episodes: AtomicUsize,
 }
 
 fn poisoned<T>(_: T) -> anyhow::Error {
@@ -143,6 +148,8 @@ impl<'a> Problem<'a> {
             calibration: Calibration::of(exp),
             fit: None,
             halt: Mutex::new(None),
+            incumbent: Mutex::new(None),
+            episodes: AtomicUsize::new(0),
         }
     }
 
@@ -207,7 +214,7 @@ impl<'a> Problem<'a> {
         if cached < points.len() && distribute::rank0_flag(INTERRUPTED.load(Ordering::SeqCst)) {
             return Err(StopRequested.into());
         }
-        let results = self.evaluate(&points[cached..]);
+        let results = self.evaluate(&points[cached..], done + cached)?;
         let stage = *self.stage.lock().map_err(poisoned)?;
         let mut log = self.log.lock().map_err(poisoned)?;
         let mut out = Vec::with_capacity(points.len());
@@ -249,22 +256,87 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
-    /// The candidates of `points` scored: on the scenarios, by the paper table for a
-    /// calibration, or by the loss on measured traces for a fit.
-    fn evaluate(&self, points: &[Vec<f64>]) -> Vec<CandidateResult> {
+    /// The candidates of `points` (rows from `first_row` on) scored: on the scenarios (raced,
+    /// with `[search.racing]`), by the paper table for a calibration, or by the loss on
+    /// measured traces for a fit.
+    fn evaluate(
+        &self,
+        points: &[Vec<f64>],
+        first_row: usize,
+    ) -> anyhow::Result<Vec<CandidateResult>> {
         if let Some(fit) = &self.fit {
             let values: Vec<Vec<f64>> = points.iter().map(|u| self.space.values(u)).collect();
             let ctrls = points.iter().map(|u| self.space.decode(u)).collect();
-            return fit.evaluate(self.exp, &values, ctrls);
+            return Ok(fit.evaluate(self.exp, &values, ctrls));
         }
-        match &self.calibration {
-            None => {
-                let ctrls: Vec<ControllerConfig> =
-                    points.iter().map(|u| self.space.decode(u)).collect();
-                evaluate_many(self.exp, &ctrls, &self.scenarios)
-            }
-            Some(cal) => calibrate_many(cal, &self.space, points),
+        let Some(cal) = &self.calibration else {
+            let ctrls: Vec<ControllerConfig> =
+                points.iter().map(|u| self.space.decode(u)).collect();
+            let Some(racing) = &self.exp.config.search.racing else {
+                let n = ctrls.len() * self.scenarios.len();
+                self.episodes.fetch_add(n, Ordering::SeqCst);
+                return Ok(evaluate_many(self.exp, &ctrls, &self.scenarios));
+            };
+            let mut inc = self.incumbent.lock().map_err(poisoned)?;
+            self.refresh_incumbent(&mut inc, first_row)?;
+            let (results, n) = race::evaluate(
+                self.exp,
+                racing,
+                &ctrls,
+                &self.scenarios,
+                inc.as_ref(),
+                first_row,
+            );
+            self.episodes.fetch_add(n, Ordering::SeqCst);
+            return Ok(results);
+        };
+        Ok(calibrate_many(cal, &self.space, points))
+    }
+
+    /// Makes `inc` the incumbent of the rows before this batch (the best of them, re-scored
+    /// from its row's values, so a resumed run gets the same one).
+    fn refresh_incumbent(
+        &self,
+        inc: &mut Option<Incumbent>,
+        first_row: usize,
+    ) -> anyhow::Result<()> {
+        let log = self.log.lock().map_err(poisoned)?;
+        // the rows before the batch (a resumed run's cached rows of this batch excepted)
+        let before = log.rows.len().min(first_row);
+        let Some(best) = Row::best(&log.rows[..before]) else {
+            return Ok(());
+        };
+        if inc.as_ref().is_some_and(|i| i.index == best.index) {
+            return Ok(());
         }
+        let stages = self
+            .exp
+            .config
+            .search
+            .racing
+            .as_ref()
+            .map(|r| r.stages.clone());
+        let upto = stages
+            .and_then(|s| s.last().copied())
+            .unwrap_or(self.scenarios.len());
+        let ctrl = self.space.controller(&best.values);
+        let (index, objective) = (best.index, best.objective);
+        drop(log);
+        *inc = Some(Incumbent::of(
+            self.exp,
+            index,
+            objective,
+            &ctrl,
+            &self.scenarios[..upto],
+        ));
+        self.episodes.fetch_add(upto, Ordering::SeqCst);
+        Ok(())
+    }
+
+    /// Episodes this process ran for the rows (the final scoring excepted; a resumed run's
+    /// replayed rows are not counted).
+    pub fn episodes_run(&self) -> usize {
+        self.episodes.load(Ordering::SeqCst)
     }
 
     /// The objective and feasibility of row `index` on disk, after checking that it is the

@@ -55,6 +55,18 @@ impl SearchSpace {
             .collect()
     }
 
+    /// The point of the unit cube of parameter values (the inverse of [`SearchSpace::values`]).
+    pub fn unit(&self, values: &[f64]) -> Vec<f64> {
+        self.bounds
+            .iter()
+            .zip(values)
+            .map(|(b, &v)| match b.scale {
+                Scale::Linear => (v - b.low) / (b.high - b.low),
+                Scale::Log => (v / b.low).ln() / (b.high / b.low).ln(),
+            })
+            .collect()
+    }
+
     /// The controller at a point of the unit cube.
     pub fn decode(&self, u: &[f64]) -> ControllerConfig {
         self.controller(&self.values(u))

@@ -1,0 +1,158 @@
+//! Racing over scenarios and the final re-ranking (`[search.racing]`, `[search.rerank]`):
+//! the same rows on any thread count, fewer episodes than the unraced search, a best that the
+//! re-ranking chose, intervals in best.json, and the inputs refused.
+
+use std::path::Path;
+
+use crate::{ehatune, num};
+
+fn tmp(name: &str) -> crate::TempDir {
+    crate::TempDir::new(&format!("racing-{name}"))
+}
+
+/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing.toml raced in
+/// stages of 4 and 16: [`STAGES`]).
+const SMALL: [&str; 12] = [
+    "--set",
+    "scenarios.count=16",
+    "--set",
+    "search.rerank.scenarios=32",
+    "--set",
+    "search.candidates=128",
+    "--set",
+    "search.iterations=40",
+    "--set",
+    "search.starts=2",
+    "--set",
+    "duration_s=3.0",
+];
+
+const STAGES: [&str; 2] = ["--set", "search.racing.stages=[4, 16]"];
+
+fn tune(exp: &str, dir: &Path, threads: &str, extra: &[&str]) {
+    let mut args = vec![
+        "tune",
+        exp,
+        "--quiet",
+        "--threads",
+        threads,
+        "--out",
+        dir.to_str().expect("utf8"),
+    ];
+    args.extend(SMALL);
+    if exp.ends_with("racing.toml") {
+        args.extend(STAGES);
+    }
+    args.extend(extra);
+    let out = ehatune(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn read(dir: &Path, f: &str) -> String {
+    std::fs::read_to_string(dir.join(f)).expect("read")
+}
+
+fn json(dir: &Path, f: &str) -> serde_json::Value {
+    serde_json::from_str(&read(dir, f)).expect("JSON")
+}
+
+#[test]
+fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
+    let (a, b, full) = (tmp("t1"), tmp("t2"), tmp("full"));
+    tune("experiments/racing.toml", &a, "1", &[]);
+    tune("experiments/racing.toml", &b, "2", &[]);
+    for f in ["evaluations.csv", "best.json", "history.csv"] {
+        assert_eq!(read(&a, f), read(&b, f), "{f}");
+    }
+    // the same search unraced: every candidate on all 16 scenarios
+    tune("experiments/default.toml", &full, "2", &[]);
+    let (m, mf) = (json(&a, "manifest.json"), json(&full, "manifest.json"));
+    let (raced, unraced) = (num(&m, "/episodes"), num(&mf, "/episodes"));
+    let evals = num(&m, "/evaluations");
+    assert!(
+        raced < 16.0 * evals,
+        "{raced} episodes for {evals} candidates"
+    );
+    // (4 scenarios convict few candidates; the main job saves more: docs/racing.md)
+    assert!(raced < 0.95 * unraced, "raced {raced} vs unraced {unraced}");
+    // raced-out rows hold at least the incumbent's objective: the best is a row scored on
+    // every scenario, and the re-ranking's winner
+    let best = json(&a, "best.json");
+    let rr = &best["rerank"];
+    assert_eq!(rr["scenarios"], 32);
+    let cands = rr["candidates"].as_array().expect("candidates");
+    assert!(cands.len() >= 2 && cands.len() <= 8, "{}", cands.len());
+    let winner = cands
+        .iter()
+        .filter(|c| c["feasible"] == true)
+        .min_by(|x, y| num(x, "/rerank_objective").total_cmp(&num(y, "/rerank_objective")))
+        .expect("a feasible candidate");
+    assert_eq!(winner["index"], best["index"]);
+    for c in cands {
+        let (lo, hi) = (num(c, "/rerank_ci95/0"), num(c, "/rerank_ci95/1"));
+        assert!(lo <= hi, "{c}");
+    }
+}
+
+#[test]
+fn best_json_gives_the_held_out_objectives_with_intervals() {
+    let a = tmp("ci");
+    tune("experiments/default.toml", &a, "2", &[]);
+    let best = json(&a, "best.json");
+    for who in ["/summary", "/baselines/p585", "/baselines/nl_p"] {
+        let h = num(&best, &format!("{who}/holdout_objective"));
+        let (lo, hi) = (
+            num(&best, &format!("{who}/holdout_objective_ci95/0")),
+            num(&best, &format!("{who}/holdout_objective_ci95/1")),
+        );
+        assert!(lo <= h && h <= hi, "{who}: {h} outside [{lo}, {hi}]");
+    }
+    // the paired difference to P-585 (a controller it beats by a lot): wholly below 0
+    let d = &best["holdout_differences"]["p585"];
+    assert!(num(d, "/raw_ci95/1") < 0.0, "{d}");
+    assert!(num(d, "/raw_ci95/0") <= num(d, "/raw_difference"));
+    let report = read(&a, "report.md");
+    assert!(report.contains("95 % interval"), "{report}");
+}
+
+#[test]
+fn bad_racing_and_rerank_keys_are_refused() {
+    for (set, key) in [
+        ("search.racing.stages=[16, 8]", "search.racing.stages"),
+        ("search.racing.stages=[8, 128]", "search.racing.stages"),
+        ("search.racing.confidence=1.5", "search.racing.confidence"),
+        ("search.rerank.top=0", "search.rerank.top"),
+        ("search.rerank.separation=2", "search.rerank.separation"),
+    ] {
+        let d = tmp("bad");
+        let out = ehatune(&[
+            "tune",
+            "experiments/racing.toml",
+            "--quiet",
+            "--out",
+            d.to_str().expect("utf8"),
+            "--set",
+            set,
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{set}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains(key), "{set}: {e}");
+        assert!(!d.exists(), "nothing written for {set}");
+    }
+    let d = tmp("shard");
+    let out = ehatune(&[
+        "sweep",
+        "experiments/racing.toml",
+        "--quiet",
+        "--shard",
+        "0/2",
+        "--out",
+        d.to_str().expect("utf8"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be cut into shards"));
+}

@@ -1,0 +1,267 @@
+//! Racing over scenarios (`[search.racing]`) and the bootstrap statistics it and the final
+//! re-ranking use.
+//!
+//! A batch is raced stage by stage: every candidate on the first `stages[0]` tuning
+//! scenarios, then those still in on the first `stages[1]`, and so on (common random
+//! numbers: the same scenarios in the same order for all). After each stage but the last, a
+//! candidate is compared with the incumbent, the best row of the batches before its own,
+//! re-scored scenario by scenario on the same prefix: a paired bootstrap resamples the
+//! prefix's scenarios with replacement (the same indices for both) and counts how often the
+//! candidate ranks no worse (feasible first, then the objective). Below `1 − confidence` of
+//! the resamplings it is raced out, and its row holds the incumbent's objective plus the
+//! candidate's difference to it on the prefix (at least the incumbent's, so a raced-out row
+//! never becomes the best). The incumbent changes only between batches and every random
+//! draw is seeded by the experiment's seed, the row and the stage, so a raced search gives
+//! the same rows on any thread count and when resumed.
+
+use std::cmp::Ordering;
+
+use ehatune_objectives::EpisodeMetrics;
+use ehatune_sim::prelude::ControllerConfig;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::eval::{self, rank, score_episodes, CandidateResult, RegionMargins};
+use crate::experiment::search::Racing;
+use crate::experiment::Experiment;
+use crate::scenarios::Scenario;
+
+/// The best row of the batches so far, scored scenario by scenario on the last stage's
+/// scenarios.
+#[derive(Debug, Clone)]
+pub struct Incumbent {
+    /// Its row.
+    pub index: usize,
+    /// The objective its row holds.
+    pub row_objective: f64,
+    /// Its episodes on the last stage's scenarios, in scenario order.
+    pub episodes: Vec<EpisodeMetrics>,
+    /// Its margins per region.
+    pub margins: Vec<RegionMargins>,
+}
+
+impl Incumbent {
+    /// Scores row `index` (controller `ctrl`, objective `row_objective`) on `scenarios`.
+    pub fn of(
+        exp: &Experiment,
+        index: usize,
+        row_objective: f64,
+        ctrl: &ControllerConfig,
+        scenarios: &[Scenario],
+    ) -> Self {
+        let episodes = eval::evaluate(scenarios, ctrl, &exp.config.metrics);
+        let margins = eval::constraint_margins(exp, ctrl).per_region();
+        Self {
+            index,
+            row_objective,
+            episodes,
+            margins,
+        }
+    }
+
+    /// (feasible, objective) on the first `n` scenarios.
+    fn score_on(&self, exp: &Experiment, n: usize) -> (bool, f64) {
+        let (s, _) = score_episodes(exp, &self.episodes[..n], &self.margins);
+        (s.feasible, s.objective)
+    }
+}
+
+/// The seed of the resamplings of row `row` at stage `stage` (or of another use `stage`
+/// names) for an experiment seeded `seed`.
+pub fn resampling_seed(seed: u64, row: usize, stage: usize) -> u64 {
+    let mut z = seed ^ (row as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((stage as u64) << 56);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// `resamples` bootstrap draws of `n` scenario indices (with replacement), from `seed`.
+fn draws(n: usize, resamples: usize, seed: u64) -> impl Iterator<Item = Vec<usize>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..resamples).map(move |_| (0..n).map(|_| rng.gen_range(0..n)).collect())
+}
+
+fn pick(episodes: &[EpisodeMetrics], idx: &[usize]) -> Vec<EpisodeMetrics> {
+    idx.iter().map(|&j| episodes[j].clone()).collect()
+}
+
+/// The fraction of paired resamplings of the scenarios in which `a` ranks no worse than `b`.
+fn no_worse_fraction(
+    exp: &Experiment,
+    a: (&[EpisodeMetrics], &[RegionMargins]),
+    b: (&[EpisodeMetrics], &[RegionMargins]),
+    resamples: usize,
+    seed: u64,
+) -> f64 {
+    let n = a.0.len().min(b.0.len());
+    let no_worse = draws(n, resamples, seed)
+        .filter(|idx| {
+            let (sa, _) = score_episodes(exp, &pick(a.0, idx), a.1);
+            let (sb, _) = score_episodes(exp, &pick(b.0, idx), b.1);
+            rank((sa.feasible, sa.objective), (sb.feasible, sb.objective)) != Ordering::Greater
+        })
+        .count();
+    no_worse as f64 / resamples as f64
+}
+
+/// A 95 % percentile-bootstrap interval of the objective of `episodes` (with `margins`).
+pub fn objective_ci(
+    exp: &Experiment,
+    episodes: &[EpisodeMetrics],
+    margins: &[RegionMargins],
+    resamples: usize,
+    seed: u64,
+) -> (f64, f64) {
+    let v = draws(episodes.len(), resamples, seed)
+        .map(|idx| {
+            score_episodes(exp, &pick(episodes, &idx), margins)
+                .0
+                .objective
+        })
+        .collect();
+    percentiles(v)
+}
+
+/// 95 % percentile-bootstrap intervals of objective(a) − objective(b) and of the same for
+/// the objectives before constraint penalties, on the same scenarios (paired: each
+/// resampling takes the same scenarios for both).
+pub fn difference_ci(
+    exp: &Experiment,
+    a: (&[EpisodeMetrics], &[RegionMargins]),
+    b: (&[EpisodeMetrics], &[RegionMargins]),
+    resamples: usize,
+    seed: u64,
+) -> ((f64, f64), (f64, f64)) {
+    let (d, raw): (Vec<f64>, Vec<f64>) = draws(a.0.len().min(b.0.len()), resamples, seed)
+        .map(|idx| {
+            let (sa, _) = score_episodes(exp, &pick(a.0, &idx), a.1);
+            let (sb, _) = score_episodes(exp, &pick(b.0, &idx), b.1);
+            (sa.objective - sb.objective, sa.raw - sb.raw)
+        })
+        .unzip();
+    (percentiles(d), percentiles(raw))
+}
+
+/// The 2.5 % and 97.5 % points of `v` (nearest rank).
+fn percentiles(mut v: Vec<f64>) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    (at(0.025), at(0.975))
+}
+
+/// A raced batch: the results in candidate order (a raced-out candidate's objective is its
+/// estimate, see the module documentation) and the episodes run.
+pub fn evaluate(
+    exp: &Experiment,
+    racing: &Racing,
+    ctrls: &[ControllerConfig],
+    scenarios: &[Scenario],
+    incumbent: Option<&Incumbent>,
+    first_row: usize,
+) -> (Vec<CandidateResult>, usize) {
+    let n = ctrls.len();
+    let cfg = &exp.config.metrics;
+    // candidate after candidate, as `evaluate_many` does (the same order on every MPI rank)
+    let robust: Vec<_> = ctrls
+        .iter()
+        .map(|c| eval::constraint_margins(exp, c))
+        .collect();
+    let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
+    let mut episodes: Vec<Vec<EpisodeMetrics>> = vec![vec![]; n];
+    let mut estimate: Vec<Option<f64>> = vec![None; n];
+    let mut alive: Vec<usize> = (0..n).collect();
+    let (mut before, mut run) = (0, 0);
+    let last = racing.stages.len() - 1;
+    for (stage, &upto) in racing.stages.iter().enumerate() {
+        if alive.is_empty() {
+            break;
+        }
+        let some: Vec<ControllerConfig> = alive.iter().map(|&i| ctrls[i].clone()).collect();
+        let got = eval::episodes(&some, &scenarios[before..upto], cfg);
+        let w = upto - before;
+        for (k, &i) in alive.iter().enumerate() {
+            episodes[i].extend_from_slice(&got[k * w..(k + 1) * w]);
+        }
+        run += got.len();
+        before = upto;
+        let Some(inc) = incumbent else {
+            continue;
+        };
+        if stage == last {
+            break;
+        }
+        let (inc_feasible, inc_objective) = inc.score_on(exp, upto);
+        let full = inc.score_on(exp, inc.episodes.len()).1;
+        let out: Vec<Option<f64>> = alive
+            .par_iter()
+            .map(|&i| {
+                let (s, _) = score_episodes(exp, &episodes[i], &regions[i]);
+                let raced_out = match (s.feasible, inc_feasible) {
+                    (false, true) => true,
+                    (true, false) => false,
+                    _ => {
+                        let seed = resampling_seed(exp.config.seed, first_row + i, stage);
+                        let f = no_worse_fraction(
+                            exp,
+                            (&episodes[i], &regions[i]),
+                            (&inc.episodes[..upto], &inc.margins),
+                            racing.resamples,
+                            seed,
+                        );
+                        f < 1.0 - racing.confidence
+                    }
+                };
+                raced_out.then(|| {
+                    let d = (s.objective - inc_objective).max(0.0);
+                    (full + d).max(inc.row_objective)
+                })
+            })
+            .collect();
+        let mut still = vec![];
+        for (&i, o) in alive.iter().zip(out) {
+            match o {
+                Some(e) => estimate[i] = Some(e),
+                None => still.push(i),
+            }
+        }
+        alive = still;
+    }
+    let results = ctrls
+        .iter()
+        .zip(robust)
+        .enumerate()
+        .map(|(i, (ctrl, robust))| {
+            let mut r = eval::candidate_result(exp, ctrl, &episodes[i], robust);
+            if let Some(e) = estimate[i] {
+                r.score.objective = e;
+            }
+            r
+        })
+        .collect();
+    (results, run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_take_the_nearest_ranks() {
+        let v: Vec<f64> = (0..=100).rev().map(f64::from).collect();
+        assert_eq!(percentiles(v), (3.0, 98.0));
+        assert!(percentiles(vec![]).0.is_nan());
+    }
+
+    #[test]
+    fn resampling_seeds_differ_by_row_and_stage() {
+        let a = resampling_seed(1, 0, 0);
+        assert_ne!(a, resampling_seed(1, 1, 0));
+        assert_ne!(a, resampling_seed(1, 0, 1));
+        assert_ne!(a, resampling_seed(2, 0, 0));
+        assert_eq!(a, resampling_seed(1, 0, 0));
+    }
+}
