@@ -293,7 +293,11 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
             } else {
                 "not distinguishable on these scenarios"
             };
-            format!("`{name}` {} {}: {verdict}", f(d.raw_difference, 4), ci(d.raw_ci95))
+            format!(
+                "`{name}` {} {}: {verdict}",
+                f(d.raw_difference, 4),
+                ci(d.raw_ci95)
+            )
         })
         .collect();
     if !diffs.is_empty() {
@@ -321,15 +325,24 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
             vec![
                 c.index.to_string(),
                 f(c.objective, 4),
-                format!("{}{}", f(c.rerank_objective, 4), if c.feasible { "" } else { " ✗" }),
+                format!(
+                    "{}{}",
+                    f(c.rerank_objective, 4),
+                    if c.feasible { "" } else { " ✗" }
+                ),
                 ci(c.rerank_ci95),
             ]
         })
         .collect();
     doc.push(Block::Table(
-        ["row", "objective (search)", "objective (re-ranking)", "95 % interval"]
-            .map(String::from)
-            .to_vec(),
+        [
+            "row",
+            "objective (search)",
+            "objective (re-ranking)",
+            "95 % interval",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows,
     ));
 }
