@@ -322,11 +322,14 @@ impl StuckRun<'_> {
         &self,
         k0: usize,
         ctrl: &mut crate::controller::Controller,
-        st: &mut PlantState,
+        outer: &mut PlantState,
         obs: &mut O,
     ) -> StuckEnd {
         let (ts, u_max) = (self.ts, self.u_max);
         let plant = &self.setup.plant;
+        // the state in a local (registers), handed back at every end of the run
+        let mut here = *outer;
+        let st = &mut here;
         // a force below this stays stuck without its level computed (`stay_stuck_lean`)
         let mut floor_n = f64::NEG_INFINITY;
         let mut lean = false;
@@ -336,6 +339,7 @@ impl StuckRun<'_> {
                 plant.settle_excess(st);
             }
             ctrl.resume(law);
+            *outer = *st;
             how
         };
         for k in k0..self.n {
