@@ -270,7 +270,13 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
         who.push(format!("tuned {} {}", f(b.holdout_objective, 4), ci(c)));
     }
     for (name, s) in &b.baselines {
-        if let Some(c) = s.holdout_objective_ci95 {
+        if !s.feasible {
+            // its objective is the penalty: say so, as the table does
+            who.push(format!(
+                "`{name}` ✗ (violates the constraints; {} before the penalty)",
+                f(s.holdout_raw_objective, 4)
+            ));
+        } else if let Some(c) = s.holdout_objective_ci95 {
             who.push(format!("`{name}` {} {}", f(s.holdout_objective, 4), ci(c)));
         }
     }
