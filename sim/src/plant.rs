@@ -332,25 +332,13 @@ impl Plant {
     /// sample. The episode loop calls this first: most samples of a tuning episode are stuck.
     #[inline(always)]
     pub fn stay_stuck(&self, st: &mut PlantState, u: f64, f: f64, q: f64) -> bool {
-        if !st.friction.stuck || self.friction.model.needs_fine_substeps() {
-            return false;
+        // the lean step with no level passed yet computes it, then the excess it leaves
+        let mut no_level_yet = f64::NEG_INFINITY;
+        let stays = self.stay_stuck_lean(st, u, f, q, &mut no_level_yet);
+        if stays {
+            self.settle_excess(st);
         }
-        let mut s3 = self
-            .stick_sample
-            .apply(&[st.s[0], st.s[1], st.s[2]], &[u, q]);
-        s3[2] = self.relieve(s3[2]);
-        let dwell = st.friction.dwell_s + self.ts;
-        let excess = friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
-        let level = self.static_level(excess, st.s[idx::X]);
-        let fa = self.params.area * s3[2] + f;
-        if fa.abs() <= level {
-            st.s[..3].copy_from_slice(&s3);
-            st.friction.dwell_s = dwell;
-            st.friction.excess_n = excess;
-            st.f_friction_n = fa;
-            return true;
-        }
-        false
+        stays
     }
 
     /// [`Plant::stay_stuck`] without the dwell-slip excess, for a run of stuck samples: the
