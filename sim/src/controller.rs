@@ -579,28 +579,9 @@ impl Controller {
                 ..plain(*kp * e.m)
             },
             Controller::Scheduled(s) => {
+                // the same update as `step`'s; a second one with the same error changes nothing
                 let mut fine = s.fine;
-                let w = if s.blend_m > 0.0 {
-                    let a = e.m.abs();
-                    if s.switch.inside(&e) {
-                        1.0
-                    } else {
-                        ((s.switch.m + s.blend_m - a) / s.blend_m).clamp(0.0, 1.0)
-                    }
-                } else {
-                    // the same update as `step`'s; a second one with the same error changes
-                    // nothing
-                    if s.switch.inside(&e) {
-                        fine = true;
-                    } else if !s.leave.inside(&e) {
-                        fine = false;
-                    }
-                    if fine {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                };
+                let w = s.weight(&e, &mut fine);
                 SameError {
                     ki: Some(s.ki),
                     dt_e: s.ts * e.m,
@@ -633,27 +614,36 @@ impl Controller {
 }
 
 impl Scheduled {
+    /// The weight of the switched gain for error `e` (1 inside the switch, a blend ramp or
+    /// the hysteresis flag `fine` outside), updating `fine`.
     #[inline(always)]
-    fn step(&mut self, e: ErrorSample) -> f64 {
-        let w = if self.blend_m > 0.0 {
+    fn weight(&self, e: &ErrorSample, fine: &mut bool) -> f64 {
+        if self.blend_m > 0.0 {
             let a = e.m.abs();
-            if self.switch.inside(&e) {
+            if self.switch.inside(e) {
                 1.0
             } else {
                 ((self.switch.m + self.blend_m - a) / self.blend_m).clamp(0.0, 1.0)
             }
         } else {
-            if self.switch.inside(&e) {
-                self.fine = true;
-            } else if !self.leave.inside(&e) {
-                self.fine = false;
+            if self.switch.inside(e) {
+                *fine = true;
+            } else if !self.leave.inside(e) {
+                *fine = false;
             }
-            if self.fine {
+            if *fine {
                 1.0
             } else {
                 0.0
             }
-        };
+        }
+    }
+
+    #[inline(always)]
+    fn step(&mut self, e: ErrorSample) -> f64 {
+        let mut fine = self.fine;
+        let w = self.weight(&e, &mut fine);
+        self.fine = fine;
         if self.gate.inside(&e) {
             self.integral =
                 (self.integral + self.ts * e.m).clamp(-self.integral_limit, self.integral_limit);
