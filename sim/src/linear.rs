@@ -9,6 +9,8 @@
 //! References: the paper's Eqs. 2-17; Franklin, Powell & Workman, *Digital Control of Dynamic
 //! Systems*, for the ZOH equivalent.
 
+use std::sync::{Arc, OnceLock};
+
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 
@@ -64,7 +66,37 @@ pub struct LinearModel {
     b: DMatrix<f64>,
     /// Φ, Γ_u of the plant from u to x at T_s.
     disc: Discrete<5, 3>,
+    /// κ_h, ω_nh, ζ_h (what `g_h` needs at every frequency).
+    hyd: Hydraulics,
+    /// The plant's part of the continuous loop on the margin grid (computed once, for the
+    /// margins of every gain).
+    continuous: OnceLock<Arc<Response>>,
+    /// The plant's part of the sampled-data loop on its margin grid.
+    sampled: OnceLock<Arc<Response>>,
 }
+
+/// The grid `margins_*` search (1500 log-spaced frequencies) and the gain-independent factors
+/// of the loop at each, in the order the loop multiplies them, so a loop built from them is
+/// bit for bit the loop computed from scratch.
+#[derive(Debug)]
+struct Response {
+    /// Frequencies, rad/s.
+    ws: Vec<f64>,
+    /// Continuous: [G_V(jω), G_H(jω), e^(−jωnT_s)]; sampled: [z, P_zoh(z), z⁻ⁿ].
+    at: Vec<[C64; 3]>,
+}
+
+/// The margin search grid: `MARGIN_GRID` log-spaced frequencies from `w0` to `w1`.
+fn log_grid(w0: f64, w1: f64) -> Vec<f64> {
+    (0..MARGIN_GRID)
+        .map(|i| w0 * (w1 / w0).powf(i as f64 / (MARGIN_GRID - 1) as f64))
+        .collect()
+}
+
+/// Frequencies of the margin search grid.
+const MARGIN_GRID: usize = 1500;
+/// The continuous loop's margin grid, rad/s.
+const CONTINUOUS_GRID: (f64, f64) = (1e-3, 1e5);
 
 impl LinearModel {
     /// The linear model for plant `p`, viscous coefficient `viscous` (N·s/m), sample time `ts`.
@@ -72,6 +104,7 @@ impl LinearModel {
         let (a, b, _) = continuous_matrices(p, viscous);
         let disc = Discrete::new(&a, &b, ts);
         Self {
+            hyd: hydraulics(p, viscous),
             p: p.clone(),
             viscous,
             ts,
@@ -79,22 +112,14 @@ impl LinearModel {
             a,
             b,
             disc,
+            continuous: OnceLock::new(),
+            sampled: OnceLock::new(),
         }
     }
 
     /// κ_h, ω_nh, ζ_h of Eq. 7.
     pub fn hydraulics(&self) -> Hydraulics {
-        let p = &self.p;
-        let k2 = 2.0 * p.leakage_total(); // 2ξ + L
-        let (a, b, m, v0, be) = (p.area, self.viscous, p.mass, p.volume, p.bulk_modulus);
-        let kappa_h = 2.0 * a / (2.0 * a * a + k2 * b);
-        let w = ((2.0 * be * a * a + k2 * be * b) / (m * v0)).sqrt();
-        let zeta = b / (2.0 * m * w) + k2 * be / (2.0 * v0 * w);
-        Hydraulics {
-            kappa_h,
-            omega_nh_rad_s: w,
-            zeta_h: zeta,
-        }
+        self.hyd
     }
 
     /// G_V(s), rad/s per V (Eq. 2).
@@ -106,7 +131,7 @@ impl LinearModel {
 
     /// G_H(s) = X/(D_p·ω_p + Q_dis), m per m³/s (Eq. 7).
     pub fn g_h(&self, s: C64) -> C64 {
-        let h = self.hydraulics();
+        let h = self.hyd;
         let w2 = h.omega_nh_rad_s * h.omega_nh_rad_s;
         C64::from(h.kappa_h * w2) / (s * (s * s + s * (2.0 * h.zeta_h * h.omega_nh_rad_s) + w2))
     }
@@ -133,11 +158,27 @@ impl LinearModel {
 
     /// Open loop L(s) = C(s)·D_p·G_V(s)·G_H(s), times e^(−s·n·T_s) with a delay of n samples.
     pub fn loop_continuous(&self, s: C64, kp: f64, ki: f64) -> C64 {
-        let l = Self::c_s(s, kp, ki) * self.p.displacement * self.g_v(s) * self.g_h(s);
+        self.loop_continuous_of(s, kp, ki, self.continuous_factors(s))
+    }
+
+    /// The gain-independent factors of the continuous loop at `s`.
+    fn continuous_factors(&self, s: C64) -> [C64; 3] {
+        let delay = if self.delay_samples == 0 {
+            C64::from(1.0)
+        } else {
+            (-s * (f64::from(self.delay_samples) * self.ts)).exp()
+        };
+        [self.g_v(s), self.g_h(s), delay]
+    }
+
+    /// The continuous loop at `s` from its factors there.
+    #[inline]
+    fn loop_continuous_of(&self, s: C64, kp: f64, ki: f64, [gv, gh, delay]: [C64; 3]) -> C64 {
+        let l = Self::c_s(s, kp, ki) * self.p.displacement * gv * gh;
         if self.delay_samples == 0 {
             l
         } else {
-            l * (-s * (f64::from(self.delay_samples) * self.ts)).exp()
+            l * delay
         }
     }
 
@@ -162,6 +203,11 @@ impl LinearModel {
 
     /// Sampled-data open loop at frequency ω (rad/s): C(z)·P_zoh(z) (· z⁻¹ with a delay).
     pub fn loop_sampled(&self, w: f64, kp: f64, ki: f64) -> C64 {
+        self.loop_sampled_of(kp, ki, self.sampled_factors(w))
+    }
+
+    /// The gain-independent factors of the sampled-data loop at ω: z, P_zoh(z), z⁻ⁿ.
+    fn sampled_factors(&self, w: f64) -> [C64; 3] {
         let z = C64::from_polar(1.0, w * self.ts);
         let n = 5;
         let mut m = DMatrix::<C64>::zeros(n, n);
@@ -178,28 +224,51 @@ impl LinearModel {
             .solve(&g)
             .map(|v| v[(4, 0)])
             .unwrap_or(C64::new(f64::INFINITY, 0.0));
-        let c = C64::from(kp) + C64::from(ki * self.ts) * z / (z - 1.0);
         let d = match self.delay_samples {
             0 => C64::from(1.0),
             1 => C64::from(1.0) / z,
             n => C64::from(1.0) / z.powu(n),
         };
+        [z, x, d]
+    }
+
+    /// The sampled-data loop from its factors at one frequency.
+    #[inline]
+    fn loop_sampled_of(&self, kp: f64, ki: f64, [z, x, d]: [C64; 3]) -> C64 {
+        let c = C64::from(kp) + C64::from(ki * self.ts) * z / (z - 1.0);
         c * x * d
     }
 
     /// Margins of the continuous loop with gains (kp, ki).
     pub fn margins_continuous(&self, kp: f64, ki: f64) -> Margins {
-        margins(
+        let r = self.continuous.get_or_init(|| {
+            let ws = log_grid(CONTINUOUS_GRID.0, CONTINUOUS_GRID.1);
+            let at = ws
+                .iter()
+                .map(|&w| self.continuous_factors(C64::new(0.0, w)))
+                .collect();
+            Arc::new(Response { ws, at })
+        });
+        margins_on(
+            &r.ws,
+            |i| self.loop_continuous_of(C64::new(0.0, r.ws[i]), kp, ki, r.at[i]),
             |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
-            1e-3,
-            1e5,
         )
     }
 
     /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency.
     pub fn margins_sampled(&self, kp: f64, ki: f64) -> Margins {
-        let nyq = std::f64::consts::PI / self.ts;
-        margins(|w| self.loop_sampled(w, kp, ki), 1e-3, nyq * (1.0 - 1e-9))
+        let r = self.sampled.get_or_init(|| {
+            let nyq = std::f64::consts::PI / self.ts;
+            let ws = log_grid(1e-3, nyq * (1.0 - 1e-9));
+            let at = ws.iter().map(|&w| self.sampled_factors(w)).collect();
+            Arc::new(Response { ws, at })
+        });
+        margins_on(
+            &r.ws,
+            |i| self.loop_sampled_of(kp, ki, r.at[i]),
+            |w| self.loop_sampled(w, kp, ki),
+        )
     }
 
     /// Static position error per unit step of flow disturbance, m per m³/s (Eq. 10); 0 with
@@ -261,6 +330,20 @@ impl LinearModel {
     }
 }
 
+/// κ_h, ω_nh, ζ_h of Eq. 7 for plant `p` with viscous coefficient `viscous`.
+fn hydraulics(p: &PlantParams, viscous: f64) -> Hydraulics {
+    let k2 = 2.0 * p.leakage_total(); // 2ξ + L
+    let (a, b, m, v0, be) = (p.area, viscous, p.mass, p.volume, p.bulk_modulus);
+    let kappa_h = 2.0 * a / (2.0 * a * a + k2 * b);
+    let w = ((2.0 * be * a * a + k2 * be * b) / (m * v0)).sqrt();
+    let zeta = b / (2.0 * m * w) + k2 * be / (2.0 * v0 * w);
+    Hydraulics {
+        kappa_h,
+        omega_nh_rad_s: w,
+        zeta_h: zeta,
+    }
+}
+
 /// Rise (10-90 %), 2 % settling and overshoot of a step response `y` (sampled every `dt`)
 /// towards `target`.
 pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
@@ -293,19 +376,28 @@ pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
 /// Margins of a loop given as ω → L(jω), searched on a log grid from `w0` to `w1` and refined
 /// by bisection. Where several crossings exist the smallest margin is reported.
 pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
-    const N: usize = 1500;
-    let ws: Vec<f64> = (0..N)
-        .map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64))
-        .collect();
-    let mut ph = Vec::with_capacity(N);
-    let mut mag = Vec::with_capacity(N);
+    let ws = log_grid(w0, w1);
+    margins_on(&ws, |i| l(ws[i]), &l)
+}
+
+/// [`margins`] on the grid `ws`, with the loop at grid point i given by `at(i)` (the same
+/// value as `l(ws[i])`, from factors computed once) and anywhere else by `l`.
+fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> Margins {
+    let n = ws.len();
+    let pi = std::f64::consts::PI;
+    // per grid point: the unwrapped phase, its turn count ⌊(φ + π)/2π⌋, and which side of
+    // |L| = 1 it is on (±1; NaN where |L| is 0, ∞ or NaN: ln|L| is not finite there)
+    let mut ph = Vec::with_capacity(n);
+    let mut turn = Vec::with_capacity(n);
+    let mut side = Vec::with_capacity(n);
     let mut prev = 0.0;
-    for (i, &w) in ws.iter().enumerate() {
-        let v = l(w);
+    for i in 0..n {
+        let v = at(i);
         let a = unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
         prev = a;
         ph.push(a);
-        mag.push(v.norm().ln());
+        turn.push(((a + pi) / (2.0 * pi)).floor());
+        side.push(above_one(v.norm()));
     }
     let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
     let mut out = Margins {
@@ -314,11 +406,10 @@ pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
         gain_crossover_rad_s: None,
         phase_crossover_rad_s: None,
     };
-    let pi = std::f64::consts::PI;
-    for i in 1..N {
-        // gain crossover: ln|L| through 0
-        if mag[i - 1].signum() != mag[i].signum() && mag[i - 1].is_finite() && mag[i].is_finite() {
-            let w = bisect(|w| l(w).norm().ln(), ws[i - 1], ws[i]);
+    for i in 1..n {
+        // gain crossover: |L| through 1
+        if side[i - 1] != side[i] && side[i - 1].is_finite() && side[i].is_finite() {
+            let w = bisect(|w| l(w).norm() - 1.0, ws[i - 1], ws[i]);
             let phi = phase_at(w, ph[i - 1]);
             let pm = (phi + pi).rem_euclid(2.0 * pi);
             let pm = if pm > pi { pm - 2.0 * pi } else { pm }.to_degrees();
@@ -328,8 +419,7 @@ pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
             }
         }
         // phase crossover: unwrapped phase through −180° (mod 360°)
-        let k0 = ((ph[i - 1] + pi) / (2.0 * pi)).floor();
-        let k1 = ((ph[i] + pi) / (2.0 * pi)).floor();
+        let (k0, k1) = (turn[i - 1], turn[i]);
         if k0 != k1 {
             let target = k0.max(k1) * 2.0 * pi - pi;
             let near = ph[i - 1];
@@ -344,20 +434,38 @@ pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
     out
 }
 
+/// The sign of ln|L| from |L| without the logarithm: 1 for |L| ≥ 1, −1 below, NaN where
+/// ln|L| is not finite (|L| = 0, ∞ or NaN).
+fn above_one(norm: f64) -> f64 {
+    if !(norm > 0.0 && norm.is_finite()) {
+        f64::NAN
+    } else if norm >= 1.0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
 fn unwrap(a: f64, near: f64) -> f64 {
     let tau = std::f64::consts::TAU;
     a + ((near - a) / tau).round() * tau
 }
 
+/// Bisection (on the log scale) for a sign change of `f` in [lo, hi]: 80 halvings, or fewer
+/// when an interval of adjacent floats has stopped changing (the rest would change nothing).
 fn bisect(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
     let flo = f(lo);
     for _ in 0..80 {
         let mid = (lo * hi).sqrt();
-        if (f(mid) > 0.0) == (flo > 0.0) {
-            lo = mid;
+        let (l2, h2) = if (f(mid) > 0.0) == (flo > 0.0) {
+            (mid, hi)
         } else {
-            hi = mid;
+            (lo, mid)
+        };
+        if l2.to_bits() == lo.to_bits() && h2.to_bits() == hi.to_bits() {
+            break;
         }
+        (lo, hi) = (l2, h2);
     }
     (lo * hi).sqrt()
 }
@@ -368,6 +476,118 @@ mod tests {
 
     fn model() -> LinearModel {
         LinearModel::new(&PlantParams::default(), 760.0, 1e-3, 0)
+    }
+
+    /// The margin search as it was before the loop's factors were kept per model: from
+    /// scratch at every frequency, ln|L| for the gain crossings, 80 halvings.
+    fn margins_from_scratch(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
+        const N: usize = 1500;
+        let bisect80 = |f: &dyn Fn(f64) -> f64, mut lo: f64, mut hi: f64| {
+            let flo = f(lo);
+            for _ in 0..80 {
+                let mid = (lo * hi).sqrt();
+                if (f(mid) > 0.0) == (flo > 0.0) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            (lo * hi).sqrt()
+        };
+        let ws: Vec<f64> = (0..N)
+            .map(|i| w0 * (w1 / w0).powf(i as f64 / (N - 1) as f64))
+            .collect();
+        let (mut ph, mut mag, mut prev) = (vec![], vec![], 0.0);
+        for (i, &w) in ws.iter().enumerate() {
+            let v = l(w);
+            let a = unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
+            prev = a;
+            ph.push(a);
+            mag.push(v.norm().ln());
+        }
+        let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
+        let mut out = Margins {
+            gain_margin_db: None,
+            phase_margin_deg: None,
+            gain_crossover_rad_s: None,
+            phase_crossover_rad_s: None,
+        };
+        let pi = std::f64::consts::PI;
+        for i in 1..N {
+            if mag[i - 1].signum() != mag[i].signum()
+                && mag[i - 1].is_finite()
+                && mag[i].is_finite()
+            {
+                let w = bisect80(&|w| l(w).norm().ln(), ws[i - 1], ws[i]);
+                let pm = (phase_at(w, ph[i - 1]) + pi).rem_euclid(2.0 * pi);
+                let pm = if pm > pi { pm - 2.0 * pi } else { pm }.to_degrees();
+                if out.phase_margin_deg.is_none_or(|m| pm < m) {
+                    out.phase_margin_deg = Some(pm);
+                    out.gain_crossover_rad_s = Some(w);
+                }
+            }
+            let k0 = ((ph[i - 1] + pi) / (2.0 * pi)).floor();
+            let k1 = ((ph[i] + pi) / (2.0 * pi)).floor();
+            if k0 != k1 {
+                let target = k0.max(k1) * 2.0 * pi - pi;
+                let near = ph[i - 1];
+                let w = bisect80(&|w| phase_at(w, near) - target, ws[i - 1], ws[i]);
+                let gm = -20.0 * l(w).norm().log10();
+                if out.gain_margin_db.is_none_or(|m| gm < m) {
+                    out.gain_margin_db = Some(gm);
+                    out.phase_crossover_rad_s = Some(w);
+                }
+            }
+        }
+        out
+    }
+
+    fn bits(m: &Margins) -> [Option<u64>; 4] {
+        [
+            m.gain_margin_db.map(f64::to_bits),
+            m.phase_margin_deg.map(f64::to_bits),
+            m.gain_crossover_rad_s.map(f64::to_bits),
+            m.phase_crossover_rad_s.map(f64::to_bits),
+        ]
+    }
+
+    #[test]
+    fn kept_factors_and_early_bisection_change_no_margin_bit() {
+        // plants, sample times, delays and gains from stable to unstable loops; the same
+        // model asked for many gains (its kept factors reused) and the sampled loop too
+        let mut checked = 0;
+        for (mass, bulk) in [(20.0, 2.1e8), (25.0, 1.68e8), (18.0, 2.52e8)] {
+            let p = PlantParams {
+                mass,
+                bulk_modulus: bulk,
+                ..PlantParams::default()
+            };
+            for (ts, delay) in [(1e-3, 0), (1e-3, 1), (5e-4, 3)] {
+                let m = LinearModel::new(&p, 760.0, ts, delay);
+                for kp in [50.0, 585.0, 2000.0, 3585.0, 9000.0, 40000.0] {
+                    for ki in [0.0, 300.0, 1900.0, 20000.0] {
+                        let c = margins_from_scratch(
+                            |w| m.loop_continuous(C64::new(0.0, w), kp, ki),
+                            1e-3,
+                            1e5,
+                        );
+                        assert_eq!(bits(&m.margins_continuous(kp, ki)), bits(&c), "{kp} {ki}");
+                        let nyq = std::f64::consts::PI / ts;
+                        let s = margins_from_scratch(
+                            |w| m.loop_sampled(w, kp, ki),
+                            1e-3,
+                            nyq * (1.0 - 1e-9),
+                        );
+                        assert_eq!(bits(&m.margins_sampled(kp, ki)), bits(&s), "{kp} {ki}");
+                        checked += usize::from(c.gain_margin_db.is_some());
+                    }
+                }
+            }
+        }
+        assert!(
+            checked > 50,
+            "too few loops with a phase crossover: {checked}"
+        );
     }
 
     #[test]

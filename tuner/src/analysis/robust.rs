@@ -96,10 +96,8 @@ pub fn robust_margins(
     model: MarginModel,
 ) -> RobustMargins {
     let bx = exp.plant_box();
-    let lin = |p: &PlantPoint| {
-        LinearModel::new(&p.plant, p.viscous, ctrl.sample_time, ctrl.delay_samples)
-    };
-    let models: Vec<LinearModel> = bx.points.iter().map(lin).collect();
+    let lin = |p: &PlantPoint| p.model(ctrl.sample_time, ctrl.delay_samples);
+    let models = bx.models(ctrl.sample_time, ctrl.delay_samples);
     let gains = ctrl.regions();
     let np = models.len();
     // every region at every plant, in parallel (a single candidate of a Nelder-Mead step
@@ -422,6 +420,30 @@ mod tests {
             assert!(g.worst_gain_margin.at.is_empty());
         }
         assert_eq!(r.plants_evaluated, 1);
+    }
+
+    #[test]
+    fn the_box_models_kept_between_candidates_change_no_margin() {
+        // one experiment asked for two sample times / delays in turn: each candidate's margins
+        // are those of a fresh experiment (a clone keeps no models)
+        let e = default_exp(&[]);
+        let a = tuned(&e);
+        let mut b = tuned(&e);
+        b.sample_time = 2e-3;
+        b.delay_samples = 1;
+        b.kp = 900.0;
+        let first = [a.clone(), b.clone(), a.clone(), b.clone()]
+            .map(|c| robust_margins(&e, &c, MarginModel::Continuous));
+        assert_eq!(first[0], first[2]);
+        assert_eq!(first[1], first[3]);
+        assert_ne!(first[0], first[1]);
+        assert_eq!(
+            robust_margins(&e.clone(), &b, MarginModel::Continuous),
+            first[1]
+        );
+        assert_eq!(robust_margins(&e.clone(), &a, MarginModel::Sampled), {
+            robust_margins(&e, &a, MarginModel::Sampled)
+        });
     }
 
     #[test]

@@ -7,8 +7,11 @@
 //! not a side. The evaluation points are the nominal plant, every corner, and three interior
 //! points (¼, ½, ¾) of every edge; `crate::analysis::robust` searches the margins over them.
 
+use std::sync::{Arc, Mutex};
+
 use super::scenarios::Distribution;
 use super::{Experiment, ExperimentConfig, InputError};
+use ehatune_sim::linear::LinearModel;
 use ehatune_sim::prelude::PlantParams;
 use serde::Serialize;
 
@@ -34,6 +37,13 @@ pub struct PlantPoint {
     pub viscous: f64,
 }
 
+impl PlantPoint {
+    /// The linear model of this plant with sample time `ts` (s) and `delay_samples`.
+    pub fn model(&self, ts: f64, delay_samples: u32) -> LinearModel {
+        LinearModel::new(&self.plant, self.viscous, ts, delay_samples)
+    }
+}
+
 /// An edge of the box: two corners differing in `axis`, and its interior points.
 #[derive(Debug, Clone)]
 pub struct Edge {
@@ -52,6 +62,29 @@ pub struct PlantBox {
     pub points: Vec<PlantPoint>,
     /// The d·2^(d−1) edges.
     pub edges: Vec<Edge>,
+    /// The linear models of the points, per sample time and delay.
+    models: ModelCache,
+}
+
+/// The linear models of a box's points for each (sample time, delay) asked for, built once:
+/// a model keeps its frequency response on the margin grid, so every candidate's margins
+/// reuse it. A clone starts empty.
+#[derive(Default)]
+struct ModelCache(Mutex<Vec<(ModelKey, Arc<Vec<LinearModel>>)>>);
+
+/// (sample time's bits, delay in samples).
+type ModelKey = (u64, u32);
+
+impl Clone for ModelCache {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl std::fmt::Debug for ModelCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ModelCache")
+    }
 }
 
 impl PlantBox {
@@ -65,7 +98,27 @@ impl PlantBox {
                 viscous: c.friction.viscous,
             }],
             edges: Vec::new(),
+            models: ModelCache::default(),
         }
+    }
+
+    /// The linear models of the points (in order) for sample time `ts` (s) and a delay of
+    /// `delay_samples`, built on the first call for that pair.
+    pub fn models(&self, ts: f64, delay_samples: u32) -> Arc<Vec<LinearModel>> {
+        let key = (ts.to_bits(), delay_samples);
+        let build = || {
+            let models = self.points.iter().map(|p| p.model(ts, delay_samples));
+            Arc::new(models.collect::<Vec<_>>())
+        };
+        let Ok(mut cache) = self.models.0.lock() else {
+            return build();
+        };
+        if let Some((_, m)) = cache.iter().find(|(k, _)| *k == key) {
+            return m.clone();
+        }
+        let m = build();
+        cache.push((key, m.clone()));
+        m
     }
 
     /// The box of `exp`'s scenarios and its evaluation points. An end of a range that gives an
