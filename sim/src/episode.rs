@@ -5,7 +5,7 @@
 //! (monomorphised, so a metric accumulator costs what its arithmetic costs). Given the same
 //! setup and controller it is bit-for-bit deterministic.
 
-use crate::controller::{ControllerConfig, EncoderParams, ErrorSample, SameError};
+use crate::controller::{Controller, ControllerConfig, EncoderParams, ErrorSample, SameError};
 use crate::plant::{idx, Held, Plant, PlantState};
 use crate::signal::{Signal, QUIET_GUARD_S};
 
@@ -140,32 +140,37 @@ pub fn run<O: Observer>(
 ) -> Outcome {
     let plant = &setup.plant;
     let ts = controller.sample_time;
-    let u_max = controller.command_limit_v(plant.params().u_max, plant.params().motor_gain());
-    let dac = controller.dac_resolution_v;
     let limit = plant.numerics().travel_limit;
     let enc = &setup.encoder;
+    let cx = Context {
+        setup,
+        ts,
+        u_max: controller.command_limit_v(plant.params().u_max, plant.params().motor_gain()),
+        dac: controller.dac_resolution_v,
+        delay: (controller.delay_samples as usize).min(MAX_DELAY),
+    };
     let mut ctrl = controller.build(enc.resolution);
     let mut st = plant.rest_state(setup.reference.initial());
-    let mut noise = Noise::new(setup.noise_seed, enc.noise);
+    let mut sig = Sampling {
+        noise: Noise::new(setup.noise_seed, enc.noise),
+        held: [0.0f64; MAX_DELAY],
+        quiet: Quiet::default(),
+        last: None,
+        before: None,
+        target: (setup.reference.initial().to_bits() ^ 1, 0i64),
+    };
     let n = sample_count(setup.duration_s, ts);
-    let delay = (controller.delay_samples as usize).min(MAX_DELAY);
-    let mut held = [0.0f64; MAX_DELAY];
-    let mut quiet = Quiet::default();
-    // the reading and error of the last sample, reused while target and position repeat
-    let mut last: Option<(u64, u64, ErrorSample, f64)> = None;
-    // the reading of the last sample the general path reported (a stuck run's are the same)
-    let mut before: Option<(u64, u64, u64, i64)> = None;
-    // and the target in counts (bits of the target, its counts)
-    let mut target = (setup.reference.initial().to_bits() ^ 1, 0i64);
     // a stuck load with a noiseless encoder reads the same every sample: such stretches go
     // through `StuckRun`, the same arithmetic with less around it
-    let lean = enc.noise == 0.0 && delay == 0;
+    let lean = enc.noise == 0.0 && cx.delay == 0;
     let mut k = 0;
     while k < n {
         // the sample's output, and the quiet values of the signals if it is in a stretch
         let mut taken: Option<(f64, Option<Values>)> = None;
         if lean && st.friction.stuck {
-            if let (Some(end_s), Some((a, b, e, m))) = (quiet.stretch_end(k as f64 * ts, ts), last)
+            let quiet = &sig.quiet;
+            if let (Some(end_s), Some((a, b, e, m))) =
+                (quiet.stretch_end(k as f64 * ts, ts), sig.last)
             {
                 let x_seen = st.s[idx::X] + 0.0;
                 let (x_ref, f, q) = quiet.values;
@@ -173,8 +178,8 @@ pub fn run<O: Observer>(
                     let run = StuckRun {
                         setup,
                         ts,
-                        u_max,
-                        dac,
+                        u_max: cx.u_max,
+                        dac: cx.dac,
                         n,
                         end_s,
                         x_ref,
@@ -201,74 +206,11 @@ pub fn run<O: Observer>(
         let (u, signals) = match taken {
             Some(taken) => taken,
             None => {
-                let t = k as f64 * ts;
-                let x = st.s[idx::X];
-                let x_seen = x + noise.next();
-                let signals = quiet.at(setup, t, ts);
-                let x_ref = match signals {
-                    Some((x_ref, ..)) => x_ref,
-                    None => setup.reference.value(t),
-                };
-                let (e, x_meas) = match last {
-                    Some((a, b, e, m)) if a == x_ref.to_bits() && b == x_seen.to_bits() => (e, m),
-                    _ => {
-                        if target.0 != x_ref.to_bits() {
-                            target = (x_ref.to_bits(), enc.counts(x_ref));
-                        }
-                        let e = enc.error_to(target.1, x_ref, x_seen);
-                        let m = enc.measure(x_seen);
-                        last = Some((x_ref.to_bits(), x_seen.to_bits(), e, m));
-                        (e, m)
-                    }
-                };
-                let cmd = ctrl.step(e);
-                let mut u_new = cmd.clamp(-u_max, u_max);
-                if let Some(q) = dac {
-                    // the DAC writes whole counts, never beyond the limit
-                    u_new = ((u_new / q).round() * q).clamp(-u_max, u_max);
-                }
-                // a delay of d samples: the output of sample k waits in slot k mod d until k + d
-                let u = match delay {
-                    0 => u_new,
-                    d => {
-                        let slot = k % d;
-                        std::mem::replace(&mut held[slot], u_new)
-                    }
-                };
-                let (f_dis, q_dis) = match signals {
-                    Some((_, f, q)) => (f, q),
-                    None => (setup.force.value(t), setup.flow.value(t)),
-                };
-                let sample = Sample {
-                    k,
-                    t_s: t,
-                    x_ref_m: x_ref,
-                    x_m: x,
-                    x_meas_m: x_meas,
-                    error_m: e.m,
-                    error_counts: e.counts,
-                    v_m_s: st.s[idx::V],
-                    dp_pa: st.s[idx::DP],
-                    u_v: u,
-                    saturated: cmd.abs() > u_max,
-                    w_p_rad_s: plant.pump_speed(&st),
-                    f_friction_n: st.f_friction_n,
-                    f_dis_n: f_dis,
-                    q_dis_m3_s: q_dis,
-                    stuck: st.friction.stuck,
-                };
-                // (the target, reading and error of the sample before, bits and counts)
-                let reading = (x_ref.to_bits(), x_meas.to_bits(), e.m.to_bits(), e.counts);
-                if before == Some(reading) {
-                    obs.sample_same_reading(&sample);
-                } else {
-                    obs.sample(&sample);
-                }
-                before = Some(reading);
+                let out = sig.sample(&cx, k, &st, &mut ctrl, obs);
                 if k + 1 == n {
                     break;
                 }
-                (u, signals)
+                out
             }
         };
         let t = k as f64 * ts;
@@ -297,6 +239,115 @@ pub fn run<O: Observer>(
     }
 }
 
+/// What stays the same over an episode of [`run`].
+struct Context<'a> {
+    setup: &'a EpisodeSetup,
+    ts: f64,
+    /// The command limit, V.
+    u_max: f64,
+    /// The DAC's step, V (`None`: a continuous command).
+    dac: Option<f64>,
+    /// Output delay, samples.
+    delay: usize,
+}
+
+/// What [`run`]'s general sample keeps from one sample to the next.
+struct Sampling {
+    noise: Noise,
+    /// Outputs waiting out the delay, one slot per sample of it.
+    held: [f64; MAX_DELAY],
+    quiet: Quiet,
+    /// The reading and error of the last sample (bits of the target and the seen position),
+    /// reused while target and position repeat.
+    last: Option<(u64, u64, ErrorSample, f64)>,
+    /// The reading of the last sample reported (a stuck run's are the same): bits of target,
+    /// reading and error, error counts.
+    before: Option<(u64, u64, u64, i64)>,
+    /// The target in counts: (bits of the target, its counts).
+    target: (u64, i64),
+}
+
+impl Sampling {
+    /// Sample `k` in general: read, control, report; the command to apply and the quiet
+    /// values of the signals if the sample is in a quiet stretch.
+    #[inline(always)]
+    fn sample<O: Observer>(
+        &mut self,
+        cx: &Context<'_>,
+        k: usize,
+        st: &PlantState,
+        ctrl: &mut Controller,
+        obs: &mut O,
+    ) -> (f64, Option<Values>) {
+        let (setup, enc) = (cx.setup, &cx.setup.encoder);
+        let t = k as f64 * cx.ts;
+        let x = st.s[idx::X];
+        let x_seen = x + self.noise.next();
+        let signals = self.quiet.at(setup, t, cx.ts);
+        let x_ref = match signals {
+            Some((x_ref, ..)) => x_ref,
+            None => setup.reference.value(t),
+        };
+        let (e, x_meas) = match self.last {
+            Some((a, b, e, m)) if a == x_ref.to_bits() && b == x_seen.to_bits() => (e, m),
+            _ => {
+                if self.target.0 != x_ref.to_bits() {
+                    self.target = (x_ref.to_bits(), enc.counts(x_ref));
+                }
+                let e = enc.error_to(self.target.1, x_ref, x_seen);
+                let m = enc.measure(x_seen);
+                self.last = Some((x_ref.to_bits(), x_seen.to_bits(), e, m));
+                (e, m)
+            }
+        };
+        let cmd = ctrl.step(e);
+        let mut u_new = cmd.clamp(-cx.u_max, cx.u_max);
+        if let Some(q) = cx.dac {
+            // the DAC writes whole counts, never beyond the limit
+            u_new = ((u_new / q).round() * q).clamp(-cx.u_max, cx.u_max);
+        }
+        // a delay of d samples: the output of sample k waits in slot k mod d until k + d
+        let u = match cx.delay {
+            0 => u_new,
+            d => {
+                let slot = k % d;
+                std::mem::replace(&mut self.held[slot], u_new)
+            }
+        };
+        let (f_dis, q_dis) = match signals {
+            Some((_, f, q)) => (f, q),
+            None => (setup.force.value(t), setup.flow.value(t)),
+        };
+        let sample = Sample {
+            k,
+            t_s: t,
+            x_ref_m: x_ref,
+            x_m: x,
+            x_meas_m: x_meas,
+            error_m: e.m,
+            error_counts: e.counts,
+            v_m_s: st.s[idx::V],
+            dp_pa: st.s[idx::DP],
+            u_v: u,
+            saturated: cmd.abs() > cx.u_max,
+            w_p_rad_s: setup.plant.pump_speed(st),
+            f_friction_n: st.f_friction_n,
+            f_dis_n: f_dis,
+            q_dis_m3_s: q_dis,
+            stuck: st.friction.stuck,
+        };
+        // (the target, reading and error of the sample before, bits and counts)
+        let reading = (x_ref.to_bits(), x_meas.to_bits(), e.m.to_bits(), e.counts);
+        if self.before == Some(reading) {
+            obs.sample_same_reading(&sample);
+        } else {
+            obs.sample(&sample);
+        }
+        self.before = Some(reading);
+        (u, signals)
+    }
+}
+
 /// A stretch of samples over which the load is stuck, the reference and disturbances are
 /// quiet and the reading repeats (a noiseless encoder, no output delay): [`run`]'s sample with
 /// everything that cannot change taken out, bit for bit the same.
@@ -321,7 +372,7 @@ impl StuckRun<'_> {
     fn go<O: Observer>(
         &self,
         k0: usize,
-        ctrl: &mut crate::controller::Controller,
+        ctrl: &mut Controller,
         outer: &mut PlantState,
         obs: &mut O,
     ) -> StuckEnd {
