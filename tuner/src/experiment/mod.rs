@@ -110,82 +110,7 @@ impl Experiment {
             error,
         };
         let c = &config;
-        if !(c.duration_s.is_finite() && c.duration_s > 0.0 && c.duration_s <= 3600.0) {
-            return Err(invalid(SimError::invalid(
-                "duration_s",
-                c.duration_s,
-                "must be in (0, 3600] s",
-            )));
-        }
-        limits::check_sizes(c).map_err(invalid)?;
-        c.plant.validate().map_err(invalid)?;
-        c.friction.validate().map_err(invalid)?;
-        c.encoder.validate().map_err(invalid)?;
-        c.controller.validate().map_err(invalid)?;
-        c.numerics.validate().map_err(invalid)?;
-        c.reference.validate("reference").map_err(invalid)?;
-        c.disturbance
-            .force
-            .validate("disturbance.force")
-            .map_err(invalid)?;
-        c.disturbance
-            .flow
-            .validate("disturbance.flow")
-            .map_err(invalid)?;
-        validate_metrics(&c.metrics).map_err(invalid)?;
-        c.analysis.validate().map_err(invalid)?;
-        c.verify.validate().map_err(invalid)?;
-        c.export.validate().map_err(invalid)?;
-        c.search.validate().map_err(invalid)?;
-        if let Some(r) = &c.search.racing {
-            let last = r.stages.last().copied().unwrap_or(0);
-            if last > c.scenarios.count {
-                return Err(invalid(SimError::invalid(
-                    "search.racing.stages",
-                    format!("{:?}", r.stages),
-                    format!(
-                        "the last stage exceeds scenarios.count = {}",
-                        c.scenarios.count
-                    ),
-                )));
-            }
-        }
-        if let Some(cal) = &c.calibration {
-            if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {
-                return Err(invalid(SimError::invalid(
-                    "calibration.perturbation",
-                    cal.perturbation,
-                    "must be a fraction in [0, 0.5), e.g. 0.1 for ±10 %",
-                )));
-            }
-        }
-        if let Some(fit) = &c.fit {
-            fit.validate().map_err(invalid)?;
-            if c.calibration.is_some() {
-                return Err(invalid(SimError::invalid(
-                    "fit",
-                    "[fit] and [calibration]",
-                    "an experiment is a fit to traces or a calibration to the paper, not both",
-                )));
-            }
-        }
-        for name in c.search.free.keys() {
-            if name.contains('.') != c.calibration.is_some() {
-                let allowed = if c.calibration.is_some() {
-                    "a calibration ([calibration]) searches experiment keys such as \"friction.static\", not controller parameters"
-                } else {
-                    "experiment keys can be free only in a calibration experiment (add [calibration])"
-                };
-                return Err(invalid(SimError::invalid(
-                    format!("search.free.\"{name}\""),
-                    name,
-                    allowed,
-                )));
-            }
-        }
-        c.objective
-            .validate()
-            .map_err(|(key, value, allowed)| invalid(SimError::invalid(key, value, allowed)))?;
+        check(c).map_err(invalid)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
             let table = match &sig.csv {
@@ -406,6 +331,82 @@ pub fn reference_step_time(r: &SignalConfig) -> f64 {
     let steps = r.steps.iter().filter(|s| s.size != 0.0).map(|s| s.time_s);
     let ramps = r.ramps.iter().map(|r| r.end_s.unwrap_or(r.start_s));
     steps.chain(ramps).fold(0.0, f64::max)
+}
+
+/// The checks of a resolved configuration that need no file: ranges, sizes, and the keys
+/// that exclude each other.
+fn check(c: &ExperimentConfig) -> Result<(), SimError> {
+    if !(c.duration_s.is_finite() && c.duration_s > 0.0 && c.duration_s <= 3600.0) {
+        return Err(SimError::invalid(
+            "duration_s",
+            c.duration_s,
+            "must be in (0, 3600] s",
+        ));
+    }
+    limits::check_sizes(c)?;
+    c.plant.validate()?;
+    c.friction.validate()?;
+    c.encoder.validate()?;
+    c.controller.validate()?;
+    c.numerics.validate()?;
+    c.reference.validate("reference")?;
+    c.disturbance.force.validate("disturbance.force")?;
+    c.disturbance.flow.validate("disturbance.flow")?;
+    validate_metrics(&c.metrics)?;
+    c.analysis.validate()?;
+    c.verify.validate()?;
+    c.export.validate()?;
+    c.search.validate()?;
+    if let Some(r) = &c.search.racing {
+        let last = r.stages.last().copied().unwrap_or(0);
+        if last > c.scenarios.count {
+            return Err(SimError::invalid(
+                "search.racing.stages",
+                format!("{:?}", r.stages),
+                format!(
+                    "the last stage exceeds scenarios.count = {}",
+                    c.scenarios.count
+                ),
+            ));
+        }
+    }
+    if let Some(cal) = &c.calibration {
+        if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {
+            return Err(SimError::invalid(
+                "calibration.perturbation",
+                cal.perturbation,
+                "must be a fraction in [0, 0.5), e.g. 0.1 for ±10 %",
+            ));
+        }
+    }
+    if let Some(fit) = &c.fit {
+        fit.validate()?;
+        if c.calibration.is_some() {
+            return Err(SimError::invalid(
+                "fit",
+                "[fit] and [calibration]",
+                "an experiment is a fit to traces or a calibration to the paper, not both",
+            ));
+        }
+    }
+    for name in c.search.free.keys() {
+        if name.contains('.') != c.calibration.is_some() {
+            let allowed = if c.calibration.is_some() {
+                "a calibration ([calibration]) searches experiment keys such as \"friction.static\", not controller parameters"
+            } else {
+                "experiment keys can be free only in a calibration experiment (add [calibration])"
+            };
+            return Err(SimError::invalid(
+                format!("search.free.\"{name}\""),
+                name,
+                allowed,
+            ));
+        }
+    }
+    c.objective
+        .validate()
+        .map_err(|(key, value, allowed)| SimError::invalid(key, value, allowed))?;
+    Ok(())
 }
 
 #[cfg(test)]

@@ -365,6 +365,41 @@ fn row_episodes(exp: &Experiment, problem: &Problem<'_>, unraced: usize) -> usiz
     }
 }
 
+/// A raced sweep cut into shards is refused: each batch depends on the ones before it.
+fn refuse_raced_shards(exp: &Experiment, shard: Option<(usize, usize)>) -> anyhow::Result<()> {
+    if shard.is_some() && exp.config.search.racing.is_some() {
+        return Err(crate::error::UsageError::new(format!(
+            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or [search.racing] for a sharded sweep",
+            exp.path.display()
+        ))
+        .into());
+    }
+    Ok(())
+}
+
+/// The run folder (new, or the one resumed; a worker rank's is only a name) and, where this
+/// process writes it, its lock.
+fn open_folder(
+    exp: &Experiment,
+    mode: Mode,
+    opts: &RunOptions,
+    writes: bool,
+) -> anyhow::Result<(PathBuf, Option<folder::lock::RunLock>)> {
+    let dir = if opts.resume || !writes {
+        opts.out.clone().unwrap_or_default()
+    } else {
+        folder::create(&exp.name, &opts.out)?
+    };
+    if let Ok(mut c) = CURRENT.lock() {
+        *c = Some((mode.command(), dir.clone()));
+    }
+    let lock = match writes {
+        true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
+        false => None,
+    };
+    Ok((dir, lock))
+}
+
 /// The run, or one shard of a sweep.
 fn execute(
     exp: &Experiment,
@@ -374,13 +409,7 @@ fn execute(
     progress: &dyn Progress,
 ) -> anyhow::Result<Done> {
     crate::reference::check_calibration_sets(exp)?;
-    if shard.is_some() && exp.config.search.racing.is_some() {
-        return Err(crate::error::UsageError::new(format!(
-            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or [search.racing] for a sharded sweep",
-            exp.path.display()
-        ))
-        .into());
-    }
+    refuse_raced_shards(exp, shard)?;
     let started = SystemTime::now();
     let t0 = Instant::now();
     let c = &exp.config;
@@ -399,18 +428,7 @@ fn execute(
     crate::search::WRITING.store(true, std::sync::atomic::Ordering::SeqCst);
     // in an MPI run rank 0 alone writes the run folder; the other ranks compute their share
     let writes = !distribute::is_worker();
-    let dir = if opts.resume || !writes {
-        opts.out.clone().unwrap_or_default()
-    } else {
-        folder::create(&exp.name, &opts.out)?
-    };
-    if let Ok(mut c) = CURRENT.lock() {
-        *c = Some((mode.command(), dir.clone()));
-    }
-    let _lock = match writes {
-        true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
-        false => None,
-    };
+    let (dir, _lock) = open_folder(exp, mode, opts, writes)?;
     let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
     let (design, budget, shard) = take_shard(design, budget, shard);
     let planned = planned(exp, mode, &space, design.len());
