@@ -78,12 +78,17 @@ pub struct LinearModel {
 /// The grid `margins_*` search (1500 log-spaced frequencies) and the gain-independent factors
 /// of the loop at each, in the order the loop multiplies them, so a loop built from them is
 /// bit for bit the loop computed from scratch.
-#[derive(Debug)]
 struct Response {
     /// Frequencies, rad/s.
     ws: Vec<f64>,
     /// Continuous: [G_V(jω), G_H(jω), e^(−jωnT_s)]; sampled: [z, P_zoh(z), z⁻ⁿ].
     at: Vec<[C64; 3]>,
+}
+
+impl std::fmt::Debug for Response {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Response({} frequencies)", self.ws.len())
+    }
 }
 
 /// The margin search grid: `MARGIN_GRID` log-spaced frequencies from `w0` to `w1`.
