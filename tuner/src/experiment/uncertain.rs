@@ -72,6 +72,9 @@ pub struct PlantBox {
 #[derive(Default)]
 struct ModelCache(Mutex<Vec<(ModelKey, Arc<Vec<LinearModel>>)>>);
 
+/// How many (sample time, delay) model sets a box keeps (≈ 1.3 MB each with their responses).
+const MAX_KEPT_MODEL_SETS: usize = 8;
+
 /// (sample time's bits, delay in samples).
 type ModelKey = (u64, u32);
 
@@ -117,7 +120,11 @@ impl PlantBox {
             return m.clone();
         }
         let m = build();
-        cache.push((key, m.clone()));
+        // a tune asks for one pair; many pairs (a caller varying the sample time) are built
+        // each time rather than kept without bound
+        if cache.len() < MAX_KEPT_MODEL_SETS {
+            cache.push((key, m.clone()));
+        }
         m
     }
 
