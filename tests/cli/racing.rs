@@ -99,6 +99,46 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
 }
 
 #[test]
+fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full() {
+    let (design, whole, raced) = (tmp("d0"), tmp("d40"), tmp("all"));
+    let only = ["--set", "search.racing.design_only=true"];
+    tune(
+        "experiments/racing.toml",
+        &design,
+        "2",
+        &[&only[..], &["--set", "search.iterations=0"]].concat(),
+    );
+    tune("experiments/racing.toml", &whole, "2", &only);
+    tune("experiments/racing.toml", &raced, "2", &[]);
+    let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
+    let optimizer_rows = |d: &Path| {
+        let evals = read(d, "evaluations.csv");
+        evals
+            .lines()
+            .filter(|l| l.contains(",nelder-mead,"))
+            .count()
+    };
+    let design_rows = |d: &Path| {
+        read(d, "evaluations.csv")
+            .lines()
+            .take(129)
+            // (each row's checksum covers the experiment, which differs)
+            .map(|l| l.rsplit_once(',').map_or(l, |(row, _)| row).to_string())
+            .collect::<Vec<_>>()
+    };
+    // the same raced design (Nelder-Mead's initial simplices come after it either way) ...
+    assert_eq!(design_rows(&design), design_rows(&whole));
+    let steps = optimizer_rows(&whole) - optimizer_rows(&design);
+    assert!(steps > 20, "{steps} Nelder-Mead steps");
+    // ... and every Nelder-Mead row took all 16 scenarios (no incumbent scored again for them)
+    assert_eq!(episodes(&whole) - episodes(&design), 16.0 * steps as f64);
+    assert!(episodes(&design) < 16.0 * 128.0, "the design is raced");
+    // racing every batch takes fewer
+    assert!(episodes(&raced) < episodes(&whole));
+    assert!(read(&whole, "report.md").contains("the design raced over the scenarios"));
+}
+
+#[test]
 fn best_json_gives_the_held_out_objectives_with_intervals() {
     let a = tmp("ci");
     tune("experiments/default.toml", &a, "2", &[]);

@@ -151,6 +151,10 @@ pub struct Racing {
     /// Bootstrap resamplings per comparison, 20-100000. Default 200.
     #[serde(default = "d_resamples")]
     pub resamples: usize,
+    /// Race only the design's candidates; the optimizer's then meet every scenario, so each
+    /// of its steps compares full scores, as without racing. Default false (every batch).
+    #[serde(default)]
+    pub design_only: bool,
 }
 
 fn d_confidence() -> f64 {

@@ -74,7 +74,8 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
     };
     let optimizer = match &c.search.racing {
         Some(r) => format!(
-            "{optimizer}, every batch raced over the scenarios in stages of {} (a candidate stops where a paired bootstrap is {} % sure it is worse than the best so far)",
+            "{optimizer}, {} raced over the scenarios in stages of {} (a candidate stops where a paired bootstrap is {} % sure it is worse than the best so far)",
+            if r.design_only { "the design" } else { "every batch" },
             r.stages.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "),
             r.confidence * 100.0
         ),

@@ -272,7 +272,10 @@ impl<'a> Problem<'a> {
         let Some(cal) = &self.calibration else {
             let ctrls: Vec<ControllerConfig> =
                 points.iter().map(|u| self.space.decode(u)).collect();
-            let Some(racing) = &self.exp.config.search.racing else {
+            let stage = *self.stage.lock().map_err(poisoned)?;
+            let racing = (self.exp.config.search.racing.as_ref())
+                .filter(|r| !r.design_only || stage == "design");
+            let Some(racing) = racing else {
                 let n = ctrls.len() * self.scenarios.len();
                 self.episodes.fetch_add(n, Ordering::SeqCst);
                 return Ok(evaluate_many(self.exp, &ctrls, &self.scenarios));
