@@ -10,7 +10,7 @@ fn tmp(name: &str) -> crate::TempDir {
     crate::TempDir::new(&format!("racing-{name}"))
 }
 
-/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing.toml raced in
+/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing*.toml raced in
 /// stages of 4 and 16: [`STAGES`]).
 const SMALL: [&str; 12] = [
     "--set",
@@ -40,7 +40,7 @@ fn tune(exp: &str, dir: &Path, threads: &str, extra: &[&str]) {
         dir.to_str().expect("utf8"),
     ];
     args.extend(SMALL);
-    if exp.ends_with("racing.toml") {
+    if exp.contains("racing") {
         args.extend(STAGES);
     }
     args.extend(extra);
@@ -100,15 +100,11 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
 
 #[test]
 fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full() {
+    // experiments/racing-design.toml: the design raced, Nelder-Mead on every scenario
     let (design, whole, raced) = (tmp("d0"), tmp("d40"), tmp("all"));
-    let only = ["--set", "search.racing.design_only=true"];
-    tune(
-        "experiments/racing.toml",
-        &design,
-        "2",
-        &[&only[..], &["--set", "search.iterations=0"]].concat(),
-    );
-    tune("experiments/racing.toml", &whole, "2", &only);
+    let exp = "experiments/racing-design.toml";
+    tune(exp, &design, "2", &["--set", "search.iterations=0"]);
+    tune(exp, &whole, "2", &[]);
     tune("experiments/racing.toml", &raced, "2", &[]);
     let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
     let optimizer_rows = |d: &Path| {
