@@ -163,6 +163,27 @@ fn bad_racing_and_rerank_keys_are_refused() {
         ("search.racing.confidence=1.5", "search.racing.confidence"),
         ("search.rerank.top=0", "search.rerank.top"),
         ("search.rerank.separation=2", "search.rerank.separation"),
+        (
+            "search.halving={after=[20, 10], keep=[2, 1]}",
+            "search.halving.after",
+        ),
+        (
+            "search.halving={after=[60], keep=[2]}",
+            "search.halving.after",
+        ),
+        (
+            "search.halving={after=[10], keep=[2, 1]}",
+            "search.halving.keep",
+        ),
+        (
+            "search.halving={after=[10, 20], keep=[1, 2]}",
+            "search.halving.keep",
+        ),
+        (
+            "search.halving={after=[10], keep=[9]}",
+            "search.halving.keep",
+        ),
+        ("search.halving={after=[10]}", "keep"),
     ] {
         let d = tmp("bad");
         let out = ehatune(&[
@@ -191,4 +212,80 @@ fn bad_racing_and_rerank_keys_are_refused() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be cut into shards"));
+}
+
+/// The rows without their checksums (which cover the experiment) and indices.
+fn rows_of(d: &Path) -> Vec<String> {
+    read(d, "evaluations.csv")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let row = l.rsplit_once(',').map_or(l, |(row, _)| row);
+            row.split_once(',')
+                .map_or(row, |(_, rest)| rest)
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
+    let (alone, paused, all, halved) = (tmp("h1"), tmp("h1p"), tmp("h4"), tmp("h4h"));
+    let exp = "experiments/default.toml";
+    // one start paused at two rungs takes the same steps as one run straight through
+    tune(exp, &alone, "2", &["--set", "search.starts=1"]);
+    let rungs = "search.halving={after=[5, 17], keep=[1, 1]}";
+    tune(
+        exp,
+        &paused,
+        "2",
+        &["--set", "search.starts=1", "--set", rungs],
+    );
+    assert_eq!(rows_of(&alone), rows_of(&paused));
+    // two starts of four go on after 5 iterations: every row is one the unhalved search
+    // evaluates (each start's path is its own), in fewer episodes, and the same on 1 thread
+    let four = ["--set", "search.starts=4"];
+    tune(exp, &all, "2", &four);
+    let halving = "search.halving={after=[5], keep=[2]}";
+    tune(
+        exp,
+        &halved,
+        "2",
+        &[&four[..], &["--set", halving]].concat(),
+    );
+    let (full, some) = (rows_of(&all), rows_of(&halved));
+    assert!(
+        some.len() < full.len(),
+        "{} of {} rows",
+        some.len(),
+        full.len()
+    );
+    let missing: Vec<_> = some.iter().filter(|r| !full.contains(r)).collect();
+    assert!(
+        missing.is_empty(),
+        "rows no start would evaluate: {missing:?}"
+    );
+    let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
+    assert!(episodes(&halved) < episodes(&all));
+    let one = tmp("h4h1");
+    tune(exp, &one, "1", &[&four[..], &["--set", halving]].concat());
+    for f in ["evaluations.csv", "best.json", "history.csv"] {
+        assert_eq!(read(&one, f), read(&halved, f), "{f}");
+    }
+    // halving races Nelder-Mead's starts only
+    let out = ehatune(&[
+        "tune",
+        exp,
+        "--quiet",
+        "--set",
+        "search.optimizer=\"particle-swarm\"",
+        "--set",
+        halving,
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("search.optimizer") && e.contains("halving"),
+        "{e}"
+    );
 }

@@ -125,6 +125,23 @@ pub struct SearchConfig {
     /// scenario set, which picks the best. Absent = the best row is the best.
     #[serde(default)]
     pub rerank: Option<Rerank>,
+    /// Successive halving over the Nelder-Mead starts: all start, and after each rung the
+    /// best of them (by their best vertex) go on. Absent = every start runs all `iterations`.
+    #[serde(default)]
+    pub halving: Option<Halving>,
+}
+
+/// `[search.halving]`: Nelder-Mead's starts raced against each other. Every start runs
+/// `after[0]` iterations; the `keep[0]` with the best vertex go on to `after[1]`, and so on;
+/// the last `keep` run to `iterations`. A start that goes on continues its own simplex, so
+/// it follows the path it would without halving.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Halving {
+    /// Iterations per start at each rung, increasing, each below `search.iterations`.
+    pub after: Vec<u64>,
+    /// Starts that go on after each rung, non-increasing, at least 1.
+    pub keep: Vec<usize>,
 }
 
 /// `[search.racing]`: successive stages over the tuning scenarios (common random numbers:
@@ -214,6 +231,7 @@ impl Default for SearchConfig {
             max_evaluations: None,
             racing: None,
             rerank: None,
+            halving: None,
         }
     }
 }
@@ -373,6 +391,9 @@ impl SearchConfig {
                 ));
             }
         }
+        if let Some(h) = &self.halving {
+            self.check_halving(h)?;
+        }
         if let Some(r) = &self.rerank {
             if r.top == 0 {
                 return Err(SimError::invalid("search.rerank.top", 0, "must be >= 1"));
@@ -391,6 +412,58 @@ impl SearchConfig {
                     "must be >= 2",
                 ));
             }
+        }
+        Ok(())
+    }
+
+    /// `[search.halving]` against the optimizer, `starts` and `iterations`.
+    fn check_halving(&self, h: &Halving) -> Result<(), SimError> {
+        if self.optimizer != Optimizer::NelderMead {
+            let name = serde_json::to_value(self.optimizer).unwrap_or_default();
+            return Err(SimError::invalid(
+                "search.optimizer",
+                name,
+                "[search.halving] races Nelder-Mead's starts: needs \"nelder-mead\" (or no [search.halving])",
+            ));
+        }
+        let a = &h.after;
+        if a.is_empty() || a[0] == 0 || a.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(SimError::invalid(
+                "search.halving.after",
+                format!("{a:?}"),
+                "must be increasing iteration counts, the first >= 1 (e.g. [10, 20])",
+            ));
+        }
+        if a.last().is_some_and(|&l| l >= self.iterations) {
+            return Err(SimError::invalid(
+                "search.halving.after",
+                format!("{a:?}"),
+                format!(
+                    "every rung must come before the last iteration (search.iterations = {})",
+                    self.iterations
+                ),
+            ));
+        }
+        let k = &h.keep;
+        if k.len() != a.len() {
+            return Err(SimError::invalid(
+                "search.halving.keep",
+                format!("{k:?}"),
+                format!(
+                    "needs one count per rung of search.halving.after ({})",
+                    a.len()
+                ),
+            ));
+        }
+        if k[0] == 0 || k[0] > self.starts || k.windows(2).any(|w| w[0] < w[1]) {
+            return Err(SimError::invalid(
+                "search.halving.keep",
+                format!("{k:?}"),
+                format!(
+                    "must be non-increasing counts of starts, from 1 to search.starts ({})",
+                    self.starts
+                ),
+            ));
         }
         Ok(())
     }

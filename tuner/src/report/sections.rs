@@ -70,7 +70,14 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
             spelled(&c.search.optimizer),
             count(c.search.starts, "start"),
             count(c.search.iterations, "iteration")
-        )
+        ) + &c.search.halving.as_ref().map_or(String::new(), |h| {
+            let list = |v: Vec<String>| v.join(", ");
+            format!(
+                ", the starts raced by successive halving (after {} iterations, the best {} go on)",
+                list(h.after.iter().map(|a| a.to_string()).collect()),
+                list(h.keep.iter().map(|k| k.to_string()).collect())
+            )
+        })
     };
     let optimizer = match &c.search.racing {
         Some(r) => format!(

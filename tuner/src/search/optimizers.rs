@@ -3,7 +3,7 @@
 //! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on the interrupt flag
 //! ([`ProblemRef`] turns both into halted costs; [`finish`] passes an interrupt up).
 
-use argmin::core::Executor;
+use argmin::core::{Executor, IterState, TerminationReason, TerminationStatus};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::ParticleSwarm;
 use argmin::solver::simulatedannealing::SimulatedAnnealing;
@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use super::problem::{Halt, Problem, ProblemRef, Row, StopRequested};
 use super::space::SearchSpace;
 use crate::eval::rank;
-use crate::experiment::search::Optimizer;
+use crate::experiment::search::{Halving, Optimizer};
 
 /// Runs the experiment's optimizer on `problem` (after its design).
 pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
@@ -44,7 +44,11 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
         .collect();
     order.sort_by(|a, b| rank((a.0, a.1), (b.0, b.1)));
     order.dedup_by(|a, b| a.2 == b.2);
-    for (_, _, u0) in order.into_iter().take(cfg.starts) {
+    let starts = order.into_iter().take(cfg.starts).map(|(_, _, u0)| u0);
+    if let Some(h) = &cfg.halving {
+        return halving(problem, starts.collect(), h);
+    }
+    for u0 in starts {
         let solver = NelderMead::new(simplex(&u0, 0.1)).with_sd_tolerance(1e-6)?;
         let r = Executor::new(ProblemRef(problem), solver)
             .configure(|s| s.max_iters(cfg.iterations))
@@ -54,6 +58,64 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
         if problem.evaluated() >= problem.budget || problem.halted().is_some() {
             break;
         }
+    }
+    Ok(())
+}
+
+type Simplex = NelderMead<Vec<f64>, f64>;
+type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
+
+/// Nelder-Mead's starts raced by successive halving (`[search.halving]`): rung by rung, each
+/// start still in runs on to the rung's iterations from where it stopped (its own simplex and
+/// iteration count, so its path is the one it would take alone), then the `keep` with the
+/// best vertex go on (ties: the earlier start). A start that has converged stays as it is.
+fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow::Result<()> {
+    let cfg = &problem.experiment().config.search;
+    let mut runs: Vec<(Option<Simplex>, Option<NmState>)> = vec![];
+    for u0 in &starts {
+        let solver = NelderMead::new(simplex(u0, 0.1)).with_sd_tolerance(1e-6)?;
+        runs.push((Some(solver), None));
+    }
+    let mut alive: Vec<usize> = (0..runs.len()).collect();
+    let rungs = h.after.iter().zip(&h.keep).map(|(&a, &k)| (a, k));
+    for (iterations, keep) in rungs.chain([(cfg.iterations, 0)]) {
+        for &i in &alive {
+            let (solver, state) = &mut runs[i];
+            let converged = state.as_ref().is_some_and(|s| {
+                s.termination_status
+                    == TerminationStatus::Terminated(TerminationReason::SolverConverged)
+            });
+            let Some(nm) = solver.take().filter(|_| !converged) else {
+                continue;
+            };
+            let before = state.take();
+            let r = Executor::new(ProblemRef(problem), nm)
+                .configure(|fresh| {
+                    let mut s = before.unwrap_or(fresh);
+                    s.termination_status = TerminationStatus::NotTerminated;
+                    s.max_iters(iterations)
+                })
+                .run();
+            match r {
+                Ok(done) => {
+                    *solver = Some(done.solver);
+                    *state = Some(done.state);
+                    finish(problem, Ok(()))?;
+                }
+                Err(e) => return finish(problem, Err(e)),
+            }
+            if problem.evaluated() >= problem.budget || problem.halted().is_some() {
+                return Ok(());
+            }
+        }
+        let best = |i: &usize| {
+            runs[*i]
+                .1
+                .as_ref()
+                .map_or(f64::INFINITY, |s| s.get_best_cost())
+        };
+        alive.sort_by(|a, b| best(a).total_cmp(&best(b)));
+        alive.truncate(keep.max(1));
     }
     Ok(())
 }
