@@ -168,7 +168,7 @@ fn bad_racing_and_rerank_keys_are_refused() {
             "search.halving.after",
         ),
         (
-            "search.halving={after=[60], keep=[2]}",
+            "search.halving={after=[0], keep=[2]}",
             "search.halving.after",
         ),
         (
@@ -180,7 +180,7 @@ fn bad_racing_and_rerank_keys_are_refused() {
             "search.halving.keep",
         ),
         (
-            "search.halving={after=[10], keep=[9]}",
+            "search.halving={after=[10], keep=[0]}",
             "search.halving.keep",
         ),
         ("search.halving={after=[10]}", "keep"),
@@ -267,6 +267,8 @@ fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
     );
     let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
     assert!(episodes(&halved) < episodes(&all));
+    let report = read(&halved, "report.md");
+    assert!(report.contains("successive halving (after 5 iterations, the best 2 go on)"));
     let one = tmp("h4h1");
     tune(exp, &one, "1", &[&four[..], &["--set", halving]].concat());
     for f in ["evaluations.csv", "best.json", "history.csv"] {

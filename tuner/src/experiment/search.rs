@@ -138,9 +138,11 @@ pub struct SearchConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Halving {
-    /// Iterations per start at each rung, increasing, each below `search.iterations`.
+    /// Iterations per start at each rung, increasing (a rung at or past
+    /// `search.iterations` is never reached).
     pub after: Vec<u64>,
-    /// Starts that go on after each rung, non-increasing, at least 1.
+    /// Starts that go on after each rung, non-increasing, at least 1 (at most all of them:
+    /// more than `search.starts` keeps every start).
     pub keep: Vec<usize>,
 }
 
@@ -416,7 +418,7 @@ impl SearchConfig {
         Ok(())
     }
 
-    /// `[search.halving]` against the optimizer, `starts` and `iterations`.
+    /// `[search.halving]`: increasing rungs, non-increasing counts, Nelder-Mead.
     fn check_halving(&self, h: &Halving) -> Result<(), SimError> {
         if self.optimizer != Optimizer::NelderMead {
             let name = serde_json::to_value(self.optimizer).unwrap_or_default();
@@ -434,16 +436,6 @@ impl SearchConfig {
                 "must be increasing iteration counts, the first >= 1 (e.g. [10, 20])",
             ));
         }
-        if a.last().is_some_and(|&l| l >= self.iterations) {
-            return Err(SimError::invalid(
-                "search.halving.after",
-                format!("{a:?}"),
-                format!(
-                    "every rung must come before the last iteration (search.iterations = {})",
-                    self.iterations
-                ),
-            ));
-        }
         let k = &h.keep;
         if k.len() != a.len() {
             return Err(SimError::invalid(
@@ -455,14 +447,11 @@ impl SearchConfig {
                 ),
             ));
         }
-        if k[0] == 0 || k[0] > self.starts || k.windows(2).any(|w| w[0] < w[1]) {
+        if k.iter().any(|&n| n == 0) || k.windows(2).any(|w| w[0] < w[1]) {
             return Err(SimError::invalid(
                 "search.halving.keep",
                 format!("{k:?}"),
-                format!(
-                    "must be non-increasing counts of starts, from 1 to search.starts ({})",
-                    self.starts
-                ),
+                "must be non-increasing counts of starts, each >= 1 (e.g. [4, 2])",
             ));
         }
         Ok(())

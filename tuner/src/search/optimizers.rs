@@ -78,7 +78,8 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
     }
     let mut alive: Vec<usize> = (0..runs.len()).collect();
     let rungs = h.after.iter().zip(&h.keep).map(|(&a, &k)| (a, k));
-    for (iterations, keep) in rungs.chain([(cfg.iterations, 0)]) {
+    for (rung, keep) in rungs.chain([(cfg.iterations, 0)]) {
+        let iterations = rung.min(cfg.iterations);
         for &i in &alive {
             let (solver, state) = &mut runs[i];
             let converged = state.as_ref().is_some_and(|s| {
