@@ -447,7 +447,7 @@ impl SearchConfig {
                 ),
             ));
         }
-        if k.iter().any(|&n| n == 0) || k.windows(2).any(|w| w[0] < w[1]) {
+        if k.contains(&0) || k.windows(2).any(|w| w[0] < w[1]) {
             return Err(SimError::invalid(
                 "search.halving.keep",
                 format!("{k:?}"),
