@@ -10,8 +10,8 @@ fn tmp(name: &str) -> crate::TempDir {
     crate::TempDir::new(&format!("racing-{name}"))
 }
 
-/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing*.toml raced in
-/// stages of 4 and 16: [`STAGES`]).
+/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing.toml and
+/// halving.toml raced in stages of 4 and 16: [`STAGES`]).
 const SMALL: [&str; 12] = [
     "--set",
     "scenarios.count=16",
@@ -40,7 +40,7 @@ fn tune(exp: &str, dir: &Path, threads: &str, extra: &[&str]) {
         dir.to_str().expect("utf8"),
     ];
     args.extend(SMALL);
-    if exp.contains("racing") {
+    if exp.contains("racing") || exp.contains("halving") {
         args.extend(STAGES);
     }
     args.extend(extra);
@@ -100,9 +100,9 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
 
 #[test]
 fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full() {
-    // experiments/racing-design.toml: the design raced, Nelder-Mead on every scenario
+    // experiments/halving.toml: the design raced, Nelder-Mead on every scenario
     let (design, whole, raced) = (tmp("d0"), tmp("d40"), tmp("all"));
-    let exp = "experiments/racing-design.toml";
+    let exp = "experiments/halving.toml";
     tune(exp, &design, "2", &["--set", "search.iterations=0"]);
     tune(exp, &whole, "2", &[]);
     tune("experiments/racing.toml", &raced, "2", &[]);

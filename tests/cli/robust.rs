@@ -449,30 +449,45 @@ fn an_edited_best_json_or_manifest_is_refused() {
 /// against is rebuilt from the rows on disk.
 #[test]
 fn an_interrupted_raced_tune_resumes_to_the_same_result() {
+    interrupt_and_resume("race", "experiments/racing.toml", &["search.starts=3"]);
+}
+
+/// The same for halved Nelder-Mead starts (`experiments/halving.toml`): the rungs replay
+/// from the rows on disk.
+#[test]
+fn an_interrupted_halved_tune_resumes_to_the_same_result() {
+    interrupt_and_resume(
+        "halve",
+        "experiments/halving.toml",
+        &[
+            "search.starts=6",
+            "search.halving={after=[3, 6], keep=[4, 2]}",
+        ],
+    );
+}
+
+fn interrupt_and_resume(name: &str, exp: &str, sets: &[&str]) {
     let args = |dir: &Path| {
-        let mut a = tune_args(
-            dir,
-            &[],
-            &[
-                "scenarios.count=16",
-                "search.racing.stages=[4, 16]",
-                "search.rerank.scenarios=16",
-                "search.candidates=256",
-                "search.iterations=150",
-                "search.starts=3",
-            ],
-        );
-        a[1] = "experiments/racing.toml".into();
+        let mut all = vec![
+            "scenarios.count=16",
+            "search.racing.stages=[4, 16]",
+            "search.rerank.scenarios=16",
+            "search.candidates=256",
+            "search.iterations=150",
+        ];
+        all.extend(sets);
+        let mut a = tune_args(dir, &[], &all);
+        a[1] = exp.into();
         a
     };
-    let a = tmp("race-ref");
+    let a = tmp(&format!("{name}-ref"));
     let out = ehatune(&args(&a).iter().map(String::as_str).collect::<Vec<_>>());
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let d = tmp("race-int");
+    let d = tmp(&format!("{name}-int"));
     let mut child = spawn(&args(&d));
     wait_rows(&mut child, &d, 300);
     signal(&child, "-INT");

@@ -3,7 +3,7 @@
 //! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on the interrupt flag
 //! ([`ProblemRef`] turns both into halted costs; [`finish`] passes an interrupt up).
 
-use argmin::core::{Executor, IterState, TerminationReason, TerminationStatus};
+use argmin::core::{Executor, IterState, State, TerminationReason, TerminationStatus};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::ParticleSwarm;
 use argmin::solver::simulatedannealing::SimulatedAnnealing;
@@ -82,11 +82,16 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
         let iterations = rung.min(cfg.iterations);
         for &i in &alive {
             let (solver, state) = &mut runs[i];
+            // converged, or already this far (a rung at 0 iterations: `iterations = 0`)
             let converged = state.as_ref().is_some_and(|s| {
                 s.termination_status
                     == TerminationStatus::Terminated(TerminationReason::SolverConverged)
+                    || s.get_iter() >= iterations
             });
-            let Some(nm) = solver.take().filter(|_| !converged) else {
+            if converged {
+                continue;
+            }
+            let Some(nm) = solver.take() else {
                 continue;
             };
             let before = state.take();
