@@ -10,8 +10,8 @@ fn tmp(name: &str) -> crate::TempDir {
     crate::TempDir::new(&format!("racing-{name}"))
 }
 
-/// The main job, small: 16 scenarios, re-ranked on 32 (and experiments/racing.toml and
-/// halving.toml raced in stages of 4 and 16: [`STAGES`]).
+/// The main job, small: 16 scenarios, re-ranked on 32 (its design raced in stages of 8 and
+/// 16, and experiments/racing.toml raced in stages of 4 and 16: [`STAGES`]).
 const SMALL: [&str; 12] = [
     "--set",
     "scenarios.count=16",
@@ -40,7 +40,7 @@ fn tune(exp: &str, dir: &Path, threads: &str, extra: &[&str]) {
         dir.to_str().expect("utf8"),
     ];
     args.extend(SMALL);
-    if exp.contains("racing") || exp.contains("halving") {
+    if exp.contains("racing") {
         args.extend(STAGES);
     }
     args.extend(extra);
@@ -68,8 +68,18 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
     for f in ["evaluations.csv", "best.json", "history.csv"] {
         assert_eq!(read(&a, f), read(&b, f), "{f}");
     }
-    // the same search unraced: every candidate on all 16 scenarios
-    tune("experiments/default.toml", &full, "2", &[]);
+    // the same search unraced (one stage races nothing): every candidate on all 16 scenarios
+    tune(
+        "experiments/racing.toml",
+        &full,
+        "2",
+        &["--set", "search.racing.stages=[16]"],
+    );
+    let evals_full = num(&json(&full, "manifest.json"), "/evaluations");
+    assert_eq!(
+        num(&json(&full, "manifest.json"), "/episodes"),
+        16.0 * evals_full
+    );
     let (m, mf) = (json(&a, "manifest.json"), json(&full, "manifest.json"));
     let (raced, unraced) = (num(&m, "/episodes"), num(&mf, "/episodes"));
     let evals = num(&m, "/evaluations");
@@ -100,9 +110,9 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
 
 #[test]
 fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full() {
-    // experiments/halving.toml: the design raced, Nelder-Mead on every scenario
+    // experiments/default.toml: the design raced, Nelder-Mead on every scenario
     let (design, whole, raced) = (tmp("d0"), tmp("d40"), tmp("all"));
-    let exp = "experiments/halving.toml";
+    let exp = "experiments/default.toml";
     tune(exp, &design, "2", &["--set", "search.iterations=0"]);
     tune(exp, &whole, "2", &[]);
     tune("experiments/racing.toml", &raced, "2", &[]);
@@ -159,7 +169,7 @@ fn best_json_gives_the_held_out_objectives_with_intervals() {
 fn bad_racing_and_rerank_keys_are_refused() {
     for (set, key) in [
         ("search.racing.stages=[16, 8]", "search.racing.stages"),
-        ("search.racing.stages=[8, 128]", "search.racing.stages"),
+        ("search.racing.stages=[1, 8]", "search.racing.stages"),
         ("search.racing.confidence=1.5", "search.racing.confidence"),
         ("search.rerank.top=0", "search.rerank.top"),
         ("search.rerank.separation=2", "search.rerank.separation"),
@@ -233,7 +243,13 @@ fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
     let (alone, paused, all, halved) = (tmp("h1"), tmp("h1p"), tmp("h4"), tmp("h4h"));
     let exp = "experiments/default.toml";
     // one start paused at two rungs takes the same steps as one run straight through
-    tune(exp, &alone, "2", &["--set", "search.starts=1"]);
+    let none = ["--set", "search.halving={after=[], keep=[]}"];
+    tune(
+        exp,
+        &alone,
+        "2",
+        &[&none[..], &["--set", "search.starts=1"]].concat(),
+    );
     let rungs = "search.halving={after=[5, 17], keep=[1, 1]}";
     tune(
         exp,
@@ -245,7 +261,7 @@ fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
     // two starts of four go on after 5 iterations: every row is one the unhalved search
     // evaluates (each start's path is its own), in fewer episodes, and the same on 1 thread
     let four = ["--set", "search.starts=4"];
-    tune(exp, &all, "2", &four);
+    tune(exp, &all, "2", &[&four[..], &none[..]].concat());
     let halving = "search.halving={after=[5], keep=[2]}";
     tune(
         exp,

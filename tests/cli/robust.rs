@@ -452,13 +452,13 @@ fn an_interrupted_raced_tune_resumes_to_the_same_result() {
     interrupt_and_resume("race", "experiments/racing.toml", &["search.starts=3"]);
 }
 
-/// The same for halved Nelder-Mead starts (`experiments/halving.toml`): the rungs replay
+/// The same for halved Nelder-Mead starts (`experiments/default.toml`): the rungs replay
 /// from the rows on disk.
 #[test]
 fn an_interrupted_halved_tune_resumes_to_the_same_result() {
     interrupt_and_resume(
         "halve",
-        "experiments/halving.toml",
+        "experiments/default.toml",
         &[
             "search.starts=6",
             "search.halving={after=[3, 6], keep=[4, 2]}",

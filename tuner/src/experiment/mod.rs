@@ -104,13 +104,20 @@ impl Experiment {
     }
 
     /// [`Experiment::from_config`] with the nominal plant as its only plant.
-    fn build(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
+    fn build(mut config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
         let invalid = |error| InputError::Invalid {
             path: path.to_owned(),
             error,
         };
+        check(&config).map_err(invalid)?;
+        // racing stages past the scenarios stop at them (`--set scenarios.count=16` on a file
+        // raced in stages of 8, 32 and 64 races in 8 and 16)
+        if let Some(r) = &mut config.search.racing {
+            let count = config.scenarios.count;
+            r.stages = r.stages.iter().map(|&n| n.min(count)).collect();
+            r.stages.dedup();
+        }
         let c = &config;
-        check(c).map_err(invalid)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
             let table = match &sig.csv {
@@ -357,19 +364,6 @@ fn check(c: &ExperimentConfig) -> Result<(), SimError> {
     c.verify.validate()?;
     c.export.validate()?;
     c.search.validate()?;
-    if let Some(r) = &c.search.racing {
-        let last = r.stages.last().copied().unwrap_or(0);
-        if last > c.scenarios.count {
-            return Err(SimError::invalid(
-                "search.racing.stages",
-                format!("{:?}", r.stages),
-                format!(
-                    "the last stage exceeds scenarios.count = {}",
-                    c.scenarios.count
-                ),
-            ));
-        }
-    }
     if let Some(cal) = &c.calibration {
         if !(cal.perturbation.is_finite() && (0.0..0.5).contains(&cal.perturbation)) {
             return Err(SimError::invalid(

@@ -139,7 +139,8 @@ pub struct SearchConfig {
 #[serde(deny_unknown_fields)]
 pub struct Halving {
     /// Iterations per start at each rung, increasing (a rung at or past
-    /// `search.iterations` is never reached).
+    /// `search.iterations` is never reached; none, `[]`, runs every start to the end, one
+    /// after the other, as without halving).
     pub after: Vec<u64>,
     /// Starts that go on after each rung, non-increasing, at least 1 (at most all of them:
     /// more than `search.starts` keeps every start).
@@ -160,8 +161,8 @@ pub struct Halving {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Racing {
-    /// Scenarios of each stage, increasing; the last at most `scenarios.count` (a candidate
-    /// that wins every stage is scored on the last's).
+    /// Scenarios of each stage, increasing (a stage past `scenarios.count` stops at it; a
+    /// candidate that wins every stage is scored on the last's; a single stage races nothing).
     pub stages: Vec<usize>,
     /// How sure the bootstrap must be that a candidate is worse to race it out, 0.5-0.9999.
     /// Default 0.95.
@@ -429,7 +430,7 @@ impl SearchConfig {
             ));
         }
         let a = &h.after;
-        if a.is_empty() || a[0] == 0 || a.windows(2).any(|w| w[0] >= w[1]) {
+        if a.first() == Some(&0) || a.windows(2).any(|w| w[0] >= w[1]) {
             return Err(SimError::invalid(
                 "search.halving.after",
                 format!("{a:?}"),

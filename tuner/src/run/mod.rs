@@ -367,7 +367,8 @@ fn row_episodes(exp: &Experiment, problem: &Problem<'_>, unraced: usize) -> usiz
 
 /// A raced sweep cut into shards is refused: each batch depends on the ones before it.
 fn refuse_raced_shards(exp: &Experiment, shard: Option<(usize, usize)>) -> anyhow::Result<()> {
-    if shard.is_some() && exp.config.search.racing.is_some() {
+    let raced = (exp.config.search.racing.as_ref()).is_some_and(|r| r.stages.len() > 1);
+    if shard.is_some() && raced {
         return Err(crate::error::UsageError::new(format!(
             "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or [search.racing] for a sharded sweep",
             exp.path.display()

@@ -274,7 +274,7 @@ impl<'a> Problem<'a> {
                 points.iter().map(|u| self.space.decode(u)).collect();
             let stage = *self.stage.lock().map_err(poisoned)?;
             let racing = (self.exp.config.search.racing.as_ref())
-                .filter(|r| !r.design_only || stage == "design");
+                .filter(|r| r.stages.len() > 1 && (!r.design_only || stage == "design"));
             let Some(racing) = racing else {
                 let n = ctrls.len() * self.scenarios.len();
                 self.episodes.fetch_add(n, Ordering::SeqCst);
