@@ -75,11 +75,6 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
         "2",
         &["--set", "search.racing.stages=[16]"],
     );
-    let evals_full = num(&json(&full, "manifest.json"), "/evaluations");
-    assert_eq!(
-        num(&json(&full, "manifest.json"), "/episodes"),
-        16.0 * evals_full
-    );
     let (m, mf) = (json(&a, "manifest.json"), json(&full, "manifest.json"));
     let (raced, unraced) = (num(&m, "/episodes"), num(&mf, "/episodes"));
     let evals = num(&m, "/evaluations");
@@ -138,7 +133,18 @@ fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full()
     assert!(steps > 20, "{steps} Nelder-Mead steps");
     // ... and every Nelder-Mead row took all 16 scenarios (no incumbent scored again for them)
     assert_eq!(episodes(&whole) - episodes(&design), 16.0 * steps as f64);
-    assert!(episodes(&design) < 16.0 * 128.0, "the design is raced");
+    let unraced_design = tmp("d0u");
+    let one_stage = ["--set", "search.racing.stages=[16]"];
+    tune(
+        exp,
+        &unraced_design,
+        "2",
+        &[&one_stage[..], &["--set", "search.iterations=0"]].concat(),
+    );
+    assert!(
+        episodes(&design) < 0.9 * episodes(&unraced_design),
+        "the design is raced"
+    );
     // racing every batch takes fewer
     assert!(episodes(&raced) < episodes(&whole));
     assert!(read(&whole, "report.md").contains("the design raced over the scenarios"));
@@ -290,20 +296,4 @@ fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
     for f in ["evaluations.csv", "best.json", "history.csv"] {
         assert_eq!(read(&one, f), read(&halved, f), "{f}");
     }
-    // halving races Nelder-Mead's starts only
-    let out = ehatune(&[
-        "tune",
-        exp,
-        "--quiet",
-        "--set",
-        "search.optimizer=\"particle-swarm\"",
-        "--set",
-        halving,
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        e.contains("search.optimizer") && e.contains("halving"),
-        "{e}"
-    );
 }

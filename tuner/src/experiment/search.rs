@@ -126,7 +126,8 @@ pub struct SearchConfig {
     #[serde(default)]
     pub rerank: Option<Rerank>,
     /// Successive halving over the Nelder-Mead starts: all start, and after each rung the
-    /// best of them (by their best vertex) go on. Absent = every start runs all `iterations`.
+    /// best of them (by their best vertex) go on (the other optimizers have no starts and
+    /// ignore it). Absent = every start runs all `iterations`.
     #[serde(default)]
     pub halving: Option<Halving>,
 }
@@ -419,16 +420,8 @@ impl SearchConfig {
         Ok(())
     }
 
-    /// `[search.halving]`: increasing rungs, non-increasing counts, Nelder-Mead.
+    /// `[search.halving]`: increasing rungs, non-increasing counts.
     fn check_halving(&self, h: &Halving) -> Result<(), SimError> {
-        if self.optimizer != Optimizer::NelderMead {
-            let name = serde_json::to_value(self.optimizer).unwrap_or_default();
-            return Err(SimError::invalid(
-                "search.optimizer",
-                name,
-                "[search.halving] races Nelder-Mead's starts: needs \"nelder-mead\" (or no [search.halving])",
-            ));
-        }
         let a = &h.after;
         if a.first() == Some(&0) || a.windows(2).any(|w| w[0] >= w[1]) {
             return Err(SimError::invalid(

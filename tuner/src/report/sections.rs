@@ -79,7 +79,7 @@ pub fn experiment(run: &Run<'_>, doc: &mut Vec<Block>) {
             )
         })
     };
-    let optimizer = match &c.search.racing {
+    let optimizer = match c.search.racing.as_ref().filter(|r| r.stages.len() > 1) {
         Some(r) => format!(
             "{optimizer}, {} raced over the scenarios in stages of {} (a candidate stops where a paired bootstrap is {} % sure it is worse than the best so far)",
             if r.design_only { "the design" } else { "every batch" },
