@@ -227,7 +227,31 @@ fn bad_racing_and_rerank_keys_are_refused() {
         d.to_str().expect("utf8"),
     ]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be cut into shards"));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("cannot be cut into shards"), "{e}");
+    assert!(e.contains("--set search.racing.stages=[N]"), "{e}");
+    // one stage races nothing: that sweep shards
+    let d = tmp("shard1");
+    let out = ehatune(&[
+        "sweep",
+        "experiments/racing.toml",
+        "--quiet",
+        "--shard",
+        "0/2",
+        "--set",
+        "search.racing.stages=[64]",
+        "--set",
+        "search.candidates=8",
+        "--set",
+        "scenarios.count=4",
+        "--out",
+        d.to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// The rows without their checksums (which cover the experiment) and indices.

@@ -370,7 +370,7 @@ fn refuse_raced_shards(exp: &Experiment, shard: Option<(usize, usize)>) -> anyho
     let raced = (exp.config.search.racing.as_ref()).is_some_and(|r| r.stages.len() > 1);
     if shard.is_some() && raced {
         return Err(crate::error::UsageError::new(format!(
-            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or [search.racing] for a sharded sweep",
+            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or race nothing for a sharded sweep (--set search.racing.stages=[N] with N = scenarios.count: one stage races nothing)",
             exp.path.display()
         ))
         .into());
