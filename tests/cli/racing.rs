@@ -111,7 +111,6 @@ fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full()
     tune(exp, &design, "2", &["--set", "search.iterations=0"]);
     tune(exp, &whole, "2", &[]);
     tune("experiments/racing.toml", &raced, "2", &[]);
-    let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
     let optimizer_rows = |d: &Path| {
         let evals = read(d, "evaluations.csv");
         evals
@@ -119,14 +118,7 @@ fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full()
             .filter(|l| l.contains(",nelder-mead,"))
             .count()
     };
-    let design_rows = |d: &Path| {
-        read(d, "evaluations.csv")
-            .lines()
-            .take(129)
-            // (each row's checksum covers the experiment, which differs)
-            .map(|l| l.rsplit_once(',').map_or(l, |(row, _)| row).to_string())
-            .collect::<Vec<_>>()
-    };
+    let design_rows = |d: &Path| rows_of(d)[..128].to_vec();
     // the same raced design (Nelder-Mead's initial simplices come after it either way) ...
     assert_eq!(design_rows(&design), design_rows(&whole));
     let steps = optimizer_rows(&whole) - optimizer_rows(&design);
@@ -254,6 +246,11 @@ fn bad_racing_and_rerank_keys_are_refused() {
     );
 }
 
+/// The episodes a run's manifest counts.
+fn episodes(d: &Path) -> f64 {
+    num(&json(d, "manifest.json"), "/episodes")
+}
+
 /// The rows without their checksums (which cover the experiment) and indices.
 fn rows_of(d: &Path) -> Vec<String> {
     read(d, "evaluations.csv")
@@ -311,7 +308,6 @@ fn halving_continues_each_start_on_its_own_path_and_drops_the_worst() {
         missing.is_empty(),
         "rows no start would evaluate: {missing:?}"
     );
-    let episodes = |d: &Path| num(&json(d, "manifest.json"), "/episodes");
     assert!(episodes(&halved) < episodes(&all));
     let report = read(&halved, "report.md");
     assert!(report.contains("successive halving (after 5 iterations, the best 2 go on)"));
