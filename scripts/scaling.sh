@@ -3,7 +3,7 @@
 # threads, shard processes and MPI ranks, each variant back to back in a pass (ratios are taken
 # within a pass: a shared machine's speed drifts), then a check that every variant wrote the same
 # files. Needs the default build (target/release) and the MPI build (target/mpi/release:
-# `cargo build --release --features mpi --target-dir target/mpi`) and mpirun.
+# `cargo build --release -p ehatune-cli --features mpi --target-dir target/mpi`) and mpirun.
 #
 #   scripts/scaling.sh [PASSES] [WORK_DIR]
 set -euo pipefail

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 /// only.
 const LAYERS: &[&[&str]] = &[
     &["files", "words", "distribute"],
-    &["error", "plots"],
+    &["error", "plots", "context"],
     &["experiment"],
     &["analysis", "scenarios"],
     &["eval"],
@@ -20,7 +20,6 @@ const LAYERS: &[&[&str]] = &[
     &["run"],
     &["paper", "export", "bench", "verify"],
     &["report"],
-    &["cli"],
 ];
 
 fn src() -> PathBuf {
@@ -116,17 +115,14 @@ fn modules_import_only_lower_layers() {
         "imports that go up or sideways: {wrong:?}"
     );
     assert!(
-        uses.contains_key("cli") && uses.contains_key("run"),
+        uses.contains_key("report") && uses.contains_key("run"),
         "{uses:?}"
     );
 }
 
 #[test]
-fn only_the_cli_knows_clap_or_prints() {
+fn the_library_knows_no_terminal() {
     for (path, code) in all_sources() {
-        if matches!(module_of(&path).as_deref(), Some("cli") | None) {
-            continue;
-        }
         for banned in [
             "clap::",
             "println!",
@@ -137,7 +133,7 @@ fn only_the_cli_knows_clap_or_prints() {
         ] {
             assert!(
                 !code.contains(banned),
-                "{} uses `{banned}`: only cli/ talks to the terminal",
+                "{} uses `{banned}`: only the command line (cli/) talks to the terminal",
                 path.display()
             );
         }

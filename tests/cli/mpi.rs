@@ -1,7 +1,7 @@
 //! `mpirun -n 2 ehatune tune` (a build with `--features mpi`) against the single-process run.
 //!
-//! The binary is `EHATUNE_MPI_BIN` (`.ci/run` builds it with `cargo build --release
-//! --features mpi --target-dir target/mpi`); without it, or without `mpirun`, the test says so
+//! The binary is `EHATUNE_MPI_BIN` (`.ci/run` builds it with `cargo build --release -p
+//! ehatune-cli --features mpi --target-dir target/mpi`); without it, or without `mpirun`, the test says so
 //! and passes, unless `EHATUNE_REQUIRE_MPI=1` (set by `.ci/run` when it has both).
 
 use std::path::Path;

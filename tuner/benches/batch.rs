@@ -6,6 +6,7 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ehatune_tuner::bench::{all, candidates, workload};
+use ehatune_tuner::distribute::Dist;
 use ehatune_tuner::eval::constraint_margins;
 use ehatune_tuner::experiment::Experiment;
 
@@ -39,7 +40,7 @@ fn margins(c: &mut Criterion) {
             b.iter(|| {
                 pool.install(|| {
                     cs.iter()
-                        .map(|c| constraint_margins(&exp, c).plants_evaluated)
+                        .map(|c| constraint_margins(Dist::LOCAL, &exp, c).plants_evaluated)
                         .sum::<usize>()
                 })
             })

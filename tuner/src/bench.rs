@@ -15,6 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::distribute::Dist;
 use crate::experiment::Experiment;
 use crate::scenarios::{draw_set, Scenario};
 
@@ -109,7 +110,7 @@ pub fn workload(
 
 /// Every candidate on every scenario (parallel over episodes, in index order).
 pub fn all(exp: &Experiment, sc: &[Scenario], cs: &[ControllerConfig]) -> Vec<EpisodeMetrics> {
-    crate::eval::episodes(cs, sc, &exp.config.metrics)
+    crate::eval::episodes(Dist::LOCAL, cs, sc, &exp.config.metrics)
 }
 
 /// Runs the benchmark on the current rayon pool.

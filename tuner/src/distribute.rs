@@ -3,178 +3,221 @@
 //! Under `mpirun -n P ehatune tune ...` (a build with `--features mpi`) every rank runs the
 //! same command on the same experiment: it draws the same scenarios and its optimizer
 //! proposes the same candidates, because every one is deterministic given the objectives.
-//! Only the episodes are split: inside a [`together`] section each call of [`map`] (which
-//! [`super::episodes`] and the fit's trace replays go through) has rank `r` evaluate items
+//! Only the episodes are split: in a split operation each call of [`Dist::map`] (which
+//! `eval::episodes` and the fit's trace replays go through) has rank `r` evaluate items
 //! `⌊r·n/P⌋..⌊(r+1)·n/P⌋` on its own threads, and an all-gather hands every rank all `n`
 //! results in index order. So every rank holds the numbers a single process would have
 //! computed, byte for byte, for any P; rank 0 alone writes the run folder and prints.
 //! Anything a rank decides on its own (a Ctrl-C) is first made rank 0's decision for all
-//! ([`rank0_flag`]), so the ranks never part ways.
+//! ([`Dist::rank0_flag`]), so the ranks never part ways.
 //!
-//! This module knows nothing of MPI: a binding installs a [`Collective`] (the `mpi` feature
-//! does, in `crate::cli::ranks`); without one, or outside a section, everything runs locally.
+//! This module knows nothing of MPI: a binding implements [`Collective`] (the `mpi` feature of
+//! the command line does) and wraps it in a [`Group`]; every operation is handed a [`Dist`]
+//! (in its [`crate::context::Context`]) that says whether its work is split, and nothing
+//! here is process-wide state.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::OnceLock;
 
 use ehatune_objectives::EpisodeMetrics;
 use rayon::prelude::*;
 
 /// The collective operations a process group provides.
-#[derive(Debug, Clone, Copy)]
-pub struct Collective {
+pub trait Collective: Send + Sync {
     /// This process's rank, 0 to `size − 1`.
-    pub rank: usize,
+    fn rank(&self) -> usize;
     /// The number of processes.
-    pub size: usize,
+    fn size(&self) -> usize;
     /// Every rank's block, concatenated in rank order, on every rank (blocks may differ in
     /// length).
-    pub all_gather: fn(&[f64]) -> Vec<f64>,
+    fn all_gather(&self, block: &[f64]) -> Vec<f64>;
     /// Rank 0's vector on every rank (the others' argument is ignored).
-    pub broadcast: fn(Vec<f64>) -> Vec<f64>,
+    fn broadcast(&self, v: Vec<f64>) -> Vec<f64>;
 }
 
-static COLLECTIVE: OnceLock<Collective> = OnceLock::new();
-static ACTIVE: AtomicBool = AtomicBool::new(false);
-static GATHERS: AtomicU64 = AtomicU64::new(0);
-static GATHERED_BYTES: AtomicU64 = AtomicU64::new(0);
-static GATHER_NS: AtomicU64 = AtomicU64::new(0);
+/// A process group and what it has done: whether a split section failed on this rank, and the
+/// traffic of its gathers.
+pub struct Group {
+    collective: Box<dyn Collective>,
+    failed: AtomicBool,
+    gathers: AtomicU64,
+    gathered_bytes: AtomicU64,
+    gather_ns: AtomicU64,
+}
 
-/// Installs the process group (once, at start-up). A group of one is not installed.
-pub fn install(c: Collective) {
-    if c.size > 1 {
-        let _ = COLLECTIVE.set(c);
+impl Group {
+    /// The group of `collective`, or `None` for a group of one (then everything is local).
+    pub fn new(collective: Box<dyn Collective>) -> Option<Self> {
+        (collective.size() > 1).then(|| Self {
+            collective,
+            failed: AtomicBool::new(false),
+            gathers: AtomicU64::new(0),
+            gathered_bytes: AtomicU64::new(0),
+            gather_ns: AtomicU64::new(0),
+        })
+    }
+
+    /// This process's rank.
+    pub fn rank(&self) -> usize {
+        self.collective.rank()
+    }
+
+    /// The number of processes.
+    pub fn size(&self) -> usize {
+        self.collective.size()
+    }
+
+    /// Whether a split section of this process ended in an error (then the job must be
+    /// aborted: the other ranks may be waiting for this one in a collective).
+    pub fn section_failed(&self) -> bool {
+        self.failed.load(Ordering::SeqCst)
+    }
+
+    /// What the gathers moved so far: (gathers, bytes received by this rank, seconds in them).
+    pub fn traffic(&self) -> (u64, u64, f64) {
+        (
+            self.gathers.load(Ordering::Relaxed),
+            self.gathered_bytes.load(Ordering::Relaxed),
+            self.gather_ns.load(Ordering::Relaxed) as f64 * 1e-9,
+        )
     }
 }
 
-/// This process's rank (0 without a group).
-pub fn rank() -> usize {
-    COLLECTIVE.get().map_or(0, |c| c.rank)
+/// Where an operation's independent work runs: on this process's threads, or split across
+/// the ranks of a [`Group`]. Every rank of a split operation must make the same calls in the
+/// same order; work handed to [`Dist::map`]'s closure is local by construction (the closure
+/// gets no `Dist`), so nothing nested in it can start a collective.
+#[derive(Clone, Copy)]
+pub struct Dist<'g> {
+    group: Option<&'g Group>,
+    split: bool,
 }
 
-/// The number of processes (1 without a group).
-pub fn size() -> usize {
-    COLLECTIVE.get().map_or(1, |c| c.size)
-}
-
-/// Whether this process is a rank other than 0: it computes its share and writes nothing.
-pub fn is_worker() -> bool {
-    rank() != 0
-}
-
-fn active() -> Option<&'static Collective> {
-    COLLECTIVE.get().filter(|_| ACTIVE.load(Ordering::SeqCst))
-}
-
-/// Runs `f` with the work of [`map`] split across the ranks. Every rank must run the same
-/// section, making the same calls in the same order.
-pub fn together<R>(f: impl FnOnce() -> R) -> R {
-    let was = ACTIVE.swap(COLLECTIVE.get().is_some(), Ordering::SeqCst);
-    let r = f();
-    ACTIVE.store(was, Ordering::SeqCst);
-    r
-}
-
-static SECTION_FAILED: AtomicBool = AtomicBool::new(false);
-
-/// [`together`] for a fallible section: an error leaving it is recorded ([`section_failed`]),
-/// since the other ranks may still be waiting in a collective for this one.
-pub fn together_or<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
-    let r = together(f);
-    if r.is_err() && COLLECTIVE.get().is_some() {
-        SECTION_FAILED.store(true, Ordering::SeqCst);
+impl std::fmt::Debug for Dist<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Dist {{ rank: {}, size: {}, split: {} }}",
+            self.rank(),
+            self.size(),
+            self.split
+        )
     }
-    r
 }
 
-/// Whether a section of this process ended in an error (then the job must be aborted: the
-/// other ranks may be waiting for this one).
-pub fn section_failed() -> bool {
-    SECTION_FAILED.load(Ordering::SeqCst)
-}
+impl<'g> Dist<'g> {
+    /// Everything on this process.
+    pub const LOCAL: Dist<'static> = Dist {
+        group: None,
+        split: false,
+    };
 
-/// Runs `f` on this process alone (rank 0's report and export after a run).
-pub fn alone<R>(f: impl FnOnce() -> R) -> R {
-    let was = ACTIVE.swap(false, Ordering::SeqCst);
-    let r = f();
-    ACTIVE.store(was, Ordering::SeqCst);
-    r
+    /// The work of [`Dist::map`] split across `group` (local without one).
+    pub fn split(group: Option<&'g Group>) -> Self {
+        Self {
+            group,
+            split: group.is_some(),
+        }
+    }
+
+    /// The same process, its work kept local (rank 0's report and export after a run).
+    pub fn alone(self) -> Self {
+        Self {
+            split: false,
+            ..self
+        }
+    }
+
+    /// This process's rank (0 without a group).
+    pub fn rank(&self) -> usize {
+        self.group.map_or(0, Group::rank)
+    }
+
+    /// The number of processes (1 without a group).
+    pub fn size(&self) -> usize {
+        self.group.map_or(1, Group::size)
+    }
+
+    /// Whether this process is a rank other than 0: it computes its share and writes nothing.
+    pub fn is_worker(&self) -> bool {
+        self.rank() != 0
+    }
+
+    fn active(&self) -> Option<&'g Group> {
+        self.group.filter(|_| self.split)
+    }
+
+    /// Runs a fallible section of split work: an error leaving it is recorded in the group
+    /// ([`Group::section_failed`]), since the other ranks may still be waiting for this one.
+    pub fn section<T>(&self, f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+        let r = f();
+        if let (Err(_), Some(g)) = (&r, self.active()) {
+            g.failed.store(true, Ordering::SeqCst);
+        }
+        r
+    }
+
+    /// `f(0..n)` in index order: on this process's threads, or split across the ranks (rank
+    /// `r` computes items `⌊r·n/P⌋..⌊(r+1)·n/P⌋`, an all-gather hands every rank all `n`).
+    pub fn map<T: Wire + Send>(&self, n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+        let Some(g) = self.active() else {
+            return (0..n).into_par_iter().map(f).collect();
+        };
+        let (lo, hi) = share(n, g.rank(), g.size());
+        let mine: Vec<T> = (lo..hi).into_par_iter().map(f).collect();
+        let mut block = Vec::new();
+        for t in &mine {
+            t.put(&mut block);
+        }
+        let t0 = std::time::Instant::now();
+        let all = g.collective.all_gather(&block);
+        g.gather_ns
+            .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        g.gathers.fetch_add(1, Ordering::Relaxed);
+        g.gathered_bytes
+            .fetch_add(all.len() as u64 * 8, Ordering::Relaxed);
+        let mut it = all.into_iter();
+        let out: Vec<T> = (0..n).map_while(|_| T::take(&mut it)).collect();
+        assert!(
+            out.len() == n && it.next().is_none(),
+            "rank {}: the gathered results do not decode ({} of {n})",
+            g.rank(),
+            out.len()
+        );
+        out
+    }
+
+    /// Rank 0's `flag` on every rank (when split; else `flag`).
+    pub fn rank0_flag(&self, flag: bool) -> bool {
+        match self.active() {
+            Some(g) => {
+                g.collective
+                    .broadcast(vec![f64::from(u8::from(flag))])
+                    .first()
+                    == Some(&1.0)
+            }
+            None => flag,
+        }
+    }
+
+    /// Rank 0's values on every rank (when split; else `v`).
+    pub fn from_rank0<T: Wire>(&self, v: Vec<T>) -> Vec<T> {
+        let Some(g) = self.active() else {
+            return v;
+        };
+        let mut block = vec![v.len() as f64];
+        for t in &v {
+            t.put(&mut block);
+        }
+        let mut it = g.collective.broadcast(block).into_iter();
+        let n = it.next().unwrap_or(0.0) as usize;
+        (0..n).map_while(|_| T::take(&mut it)).collect()
+    }
 }
 
 /// Items `lo..hi` of `n` that `rank` of `size` computes.
 pub fn share(n: usize, rank: usize, size: usize) -> (usize, usize) {
     let at = |r: usize| (r as u128 * n as u128 / size.max(1) as u128) as usize;
     (at(rank), at(rank + 1))
-}
-
-/// Set while a split [`map`] computes its share: a `map` inside it (a candidate's margins
-/// inside a batch) runs locally, since its calls are not made in the same order on every rank.
-static IN_MAP: AtomicBool = AtomicBool::new(false);
-
-/// `f(0..n)` in index order: on this process's threads, or split across the ranks in a
-/// [`together`] section.
-///
-/// A split `map` is a collective: every rank must make the same calls in the same order. So
-/// it must be called from the section's own control flow, never from inside a rayon parallel
-/// loop (whose closures run in a different order on each rank); a `map` nested in another
-/// `map`'s `f` is safe (it runs locally).
-pub fn map<T: Wire + Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
-    let Some(c) = active().filter(|_| !IN_MAP.load(Ordering::SeqCst)) else {
-        return (0..n).into_par_iter().map(f).collect();
-    };
-    let (lo, hi) = share(n, c.rank, c.size);
-    IN_MAP.store(true, Ordering::SeqCst);
-    let mine: Vec<T> = (lo..hi).into_par_iter().map(f).collect();
-    IN_MAP.store(false, Ordering::SeqCst);
-    let mut block = Vec::new();
-    for t in &mine {
-        t.put(&mut block);
-    }
-    let t0 = std::time::Instant::now();
-    let all = (c.all_gather)(&block);
-    GATHER_NS.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
-    GATHERS.fetch_add(1, Ordering::Relaxed);
-    GATHERED_BYTES.fetch_add(all.len() as u64 * 8, Ordering::Relaxed);
-    let mut it = all.into_iter();
-    let out: Vec<T> = (0..n).map_while(|_| T::take(&mut it)).collect();
-    assert!(
-        out.len() == n && it.next().is_none(),
-        "rank {}: the gathered results do not decode ({} of {n})",
-        c.rank,
-        out.len()
-    );
-    out
-}
-
-/// Rank 0's `flag` on every rank (in a section; else `flag`).
-pub fn rank0_flag(flag: bool) -> bool {
-    match active() {
-        Some(c) => (c.broadcast)(vec![f64::from(u8::from(flag))]).first() == Some(&1.0),
-        None => flag,
-    }
-}
-
-/// Rank 0's values on every rank (in a section; else `v`).
-pub fn from_rank0<T: Wire>(v: Vec<T>) -> Vec<T> {
-    let Some(c) = active() else {
-        return v;
-    };
-    let mut block = vec![v.len() as f64];
-    for t in &v {
-        t.put(&mut block);
-    }
-    let mut it = (c.broadcast)(block).into_iter();
-    let n = it.next().unwrap_or(0.0) as usize;
-    (0..n).map_while(|_| T::take(&mut it)).collect()
-}
-
-/// What the gathers moved so far: (gathers, bytes received by this rank, seconds in them).
-pub fn traffic() -> (u64, u64, f64) {
-    (
-        GATHERS.load(Ordering::Relaxed),
-        GATHERED_BYTES.load(Ordering::Relaxed),
-        GATHER_NS.load(Ordering::Relaxed) as f64 * 1e-9,
-    )
 }
 
 /// A value that travels between ranks as `f64`s, exactly (bit for bit: NaN, infinities and
@@ -365,7 +408,10 @@ mod tests {
                 assert_eq!(next, n);
             }
         }
-        // outside a group, map is the local parallel map
-        assert_eq!(map(5, |i| i as f64 * 2.0), vec![0.0, 2.0, 4.0, 6.0, 8.0]);
+        // without a group, map is the local parallel map
+        assert_eq!(
+            Dist::LOCAL.map(5, |i| i as f64 * 2.0),
+            vec![0.0, 2.0, 4.0, 6.0, 8.0]
+        );
     }
 }

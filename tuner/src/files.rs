@@ -8,7 +8,7 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::Context as _;
 
 /// The largest experiment or controller file read, bytes (16 MiB).
 pub const MAX_TOML_BYTES: u64 = 16 << 20;

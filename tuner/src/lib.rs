@@ -16,7 +16,7 @@
 //! | 0 | [`files`] | inputs read with a size cap, outputs written atomically |
 //! | 0 | [`words`] | how reports and the CLI say things: enum spellings, plurals, lengths |
 //! | 0 | [`distribute`] | independent work split across MPI ranks (when there are any), exactly |
-//! | 1 | [`error`], [`plots`] | usage errors; SVG charts |
+//! | 1 | [`error`], [`plots`], [`context`] | usage errors; SVG charts; the context an operation runs in (cancellation, distribution, progress) |
 //! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
 //! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
 //! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines |
@@ -34,7 +34,7 @@
 
 pub mod analysis;
 pub mod bench;
-pub mod cli;
+pub mod context;
 pub mod distribute;
 pub mod error;
 pub mod eval;

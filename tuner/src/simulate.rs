@@ -3,11 +3,12 @@
 use std::io::Write;
 use std::path::Path;
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_objectives::{EpisodeMetrics, MetricsAccumulator};
 use ehatune_sim::episode::{run, EpisodeSetup, Recorder, Sample};
 use serde::Serialize;
 
+use crate::distribute::Dist;
 use crate::experiment::Experiment;
 use crate::scenarios::Scenario;
 
@@ -131,7 +132,12 @@ pub fn simulate_scenarios(
     scenarios: &[crate::scenarios::Scenario],
     seed: u64,
 ) -> ScenariosReport {
-    let episodes = crate::eval::evaluate(scenarios, &exp.config.controller, &exp.config.metrics);
+    let episodes = crate::eval::evaluate(
+        Dist::LOCAL,
+        scenarios,
+        &exp.config.controller,
+        &exp.config.metrics,
+    );
     scenarios_report(exp, seed, episodes)
 }
 
@@ -144,7 +150,7 @@ pub fn scenarios_report(
     episodes: Vec<EpisodeMetrics>,
 ) -> ScenariosReport {
     let ctrl = &exp.config.controller;
-    let margins = crate::eval::constraint_margins(exp, ctrl).per_region();
+    let margins = crate::eval::constraint_margins(Dist::LOCAL, exp, ctrl).per_region();
     let (score, aggregate) = crate::eval::score_episodes(exp, &episodes, &margins);
     ScenariosReport {
         experiment: exp.name.clone(),

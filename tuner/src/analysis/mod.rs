@@ -122,10 +122,14 @@ pub fn analyze(exp: &Experiment) -> Analysis {
             0.01
         }
     };
-    let robust = exp
-        .plant_box()
-        .is_uncertain()
-        .then(|| robust::robust_margins(exp, &c.controller, c.analysis.margin_model));
+    let robust = exp.plant_box().is_uncertain().then(|| {
+        robust::robust_margins(
+            crate::distribute::Dist::LOCAL,
+            exp,
+            &c.controller,
+            c.analysis.margin_model,
+        )
+    });
     let margins_ok = match &robust {
         Some(r) => r.per_region().iter().all(|m| meets(&c.analysis, m.0, m.1)),
         None => regions.iter().all(|r| r.meets_constraints),

@@ -25,6 +25,7 @@ use ehatune_sim::prelude::ControllerConfig;
 use serde::Serialize;
 
 use super::MarginModel;
+use crate::distribute::Dist;
 use crate::experiment::uncertain::{PlantBox, PlantPoint, UncertainParameter};
 use crate::experiment::Experiment;
 
@@ -91,6 +92,7 @@ fn key(v: Option<f64>, gain: bool) -> f64 {
 
 /// The margins of `ctrl` under `model` over the uncertain plant of `exp`.
 pub fn robust_margins(
+    dist: Dist<'_>,
     exp: &Experiment,
     ctrl: &ControllerConfig,
     model: MarginModel,
@@ -103,7 +105,7 @@ pub fn robust_margins(
     // every region at every plant, in parallel (a single candidate of a Nelder-Mead step
     // would leave cores idle) and gathered in order
     // (and, in an MPI run, across the ranks: a Nelder-Mead step is one candidate)
-    let all: Vec<Margins> = crate::distribute::map(gains.len() * np, |k| {
+    let all: Vec<Margins> = dist.map(gains.len() * np, |k| {
         model.margins(&models[k % np], gains[k / np].0, gains[k / np].1)
     });
     let mut evaluated = np;
@@ -365,7 +367,7 @@ mod tests {
         let e = default_exp(&[]);
         let c = tuned(&e);
         for model in [MarginModel::Continuous, MarginModel::Sampled] {
-            let r = robust_margins(&e, &c, model);
+            let r = robust_margins(Dist::LOCAL, &e, &c, model);
             for (ri, g) in r.regions.iter().enumerate() {
                 let (kp, ki) = (g.gain_v_per_m, g.integral_gain_v_per_m_s);
                 let (mut gm, mut pm) = (f64::INFINITY, f64::INFINITY);
@@ -411,7 +413,7 @@ mod tests {
     fn without_uncertainty_the_margins_are_the_nominal_ones() {
         let e = default_exp(&["scenarios.vary={}"]);
         let c = tuned(&e);
-        let r = robust_margins(&e, &c, MarginModel::Continuous);
+        let r = robust_margins(Dist::LOCAL, &e, &c, MarginModel::Continuous);
         let lin = crate::analysis::linear_model(&e.config, &c);
         for g in &r.regions {
             let m = lin.margins_continuous(g.gain_v_per_m, g.integral_gain_v_per_m_s);
@@ -433,17 +435,18 @@ mod tests {
         b.delay_samples = 1;
         b.kp = 900.0;
         let first = [a.clone(), b.clone(), a.clone(), b.clone()]
-            .map(|c| robust_margins(&e, &c, MarginModel::Continuous));
+            .map(|c| robust_margins(Dist::LOCAL, &e, &c, MarginModel::Continuous));
         assert_eq!(first[0], first[2]);
         assert_eq!(first[1], first[3]);
         assert_ne!(first[0], first[1]);
         assert_eq!(
-            robust_margins(&e.clone(), &b, MarginModel::Continuous),
+            robust_margins(Dist::LOCAL, &e.clone(), &b, MarginModel::Continuous),
             first[1]
         );
-        assert_eq!(robust_margins(&e.clone(), &a, MarginModel::Sampled), {
-            robust_margins(&e, &a, MarginModel::Sampled)
-        });
+        assert_eq!(
+            robust_margins(Dist::LOCAL, &e.clone(), &a, MarginModel::Sampled),
+            { robust_margins(Dist::LOCAL, &e, &a, MarginModel::Sampled) }
+        );
     }
 
     #[test]
@@ -467,7 +470,7 @@ mod tests {
             "scenarios.vary={ \"friction.viscous\" = { dist = \"uniform\", low = 380.0, high = 2280.0 } }",
         ]);
         let c = tuned(&e);
-        let r = robust_margins(&e, &c, MarginModel::Continuous);
+        let r = robust_margins(Dist::LOCAL, &e, &c, MarginModel::Continuous);
         assert_eq!(r.parameters.len(), 1);
         for g in &r.regions {
             let (kp, ki) = (g.gain_v_per_m, g.integral_gain_v_per_m_s);

@@ -20,7 +20,7 @@ use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsC
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
 
-use crate::distribute;
+use crate::distribute::Dist;
 use rayon::prelude::*;
 
 pub use baselines::{baselines, OWN as OWN_BASELINE};
@@ -50,26 +50,28 @@ pub fn episode_metrics(
 
 /// Every controller on every scenario, candidate-major (`ctrls.len() × scenarios.len()`
 /// metrics, episode `k` = controller `k / n_s` on scenario `k % n_s`), in parallel over
-/// episodes (and, in an MPI run, across the ranks: [`distribute`]) and gathered in index
+/// episodes (and, in an MPI run, across the ranks: [`Dist`]) and gathered in index
 /// order.
 pub fn episodes(
+    dist: Dist<'_>,
     ctrls: &[ControllerConfig],
     scenarios: &[Scenario],
     cfg: &MetricsConfig,
 ) -> Vec<EpisodeMetrics> {
     let ns = scenarios.len();
-    distribute::map(ctrls.len() * ns, |k| {
+    dist.map(ctrls.len() * ns, |k| {
         episode_metrics(&scenarios[k % ns], &ctrls[k / ns], cfg)
     })
 }
 
 /// Metrics of `ctrl` on every scenario, in scenario order.
 pub fn evaluate(
+    dist: Dist<'_>,
     scenarios: &[Scenario],
     ctrl: &ControllerConfig,
     cfg: &MetricsConfig,
 ) -> Vec<EpisodeMetrics> {
-    episodes(std::slice::from_ref(ctrl), scenarios, cfg)
+    episodes(dist, std::slice::from_ref(ctrl), scenarios, cfg)
 }
 
 /// Runs `f` on a pool of `threads` threads, or on rayon's global pool (which honours
@@ -117,8 +119,12 @@ pub fn score_episodes(
 
 /// The margins of `ctrl` the constraints check: under the experiment's margin model, the
 /// worst over its uncertain plant ([`robust_margins`]).
-pub fn constraint_margins(exp: &Experiment, ctrl: &ControllerConfig) -> RobustMargins {
-    robust_margins(exp, ctrl, exp.config.analysis.margin_model)
+pub fn constraint_margins(
+    dist: Dist<'_>,
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+) -> RobustMargins {
+    robust_margins(dist, exp, ctrl, exp.config.analysis.margin_model)
 }
 
 /// One candidate's result on a scenario set.
@@ -167,15 +173,18 @@ impl CandidateResult {
 /// Evaluates many candidates on the same scenarios (common random numbers); results come back
 /// in candidate order.
 pub fn evaluate_many(
+    dist: Dist<'_>,
     exp: &Experiment,
     ctrls: &[ControllerConfig],
     scenarios: &[Scenario],
 ) -> Vec<CandidateResult> {
     let ns = scenarios.len();
-    let episodes = episodes(ctrls, scenarios, &exp.config.metrics);
+    let episodes = episodes(dist, ctrls, scenarios, &exp.config.metrics);
     // one candidate after another, each over its regions × plants in parallel (and in an MPI
     // run across the ranks: a split computation is called in the same order on every rank)
-    let robust: Vec<RobustMargins> = ctrls.iter().map(|c| constraint_margins(exp, c)).collect();
+    let robust: Vec<RobustMargins> = (ctrls.iter())
+        .map(|c| constraint_margins(dist, exp, c))
+        .collect();
     ctrls
         .par_iter()
         .zip(robust)

@@ -16,7 +16,7 @@ pub mod values;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_objectives::aggregate::Violations;
 use ehatune_sim::prelude::ControllerConfig;
 
@@ -25,6 +25,7 @@ pub use fixed::Fixed;
 pub use values::{ExportMargins, ExportValues, FirmwareValues, SiValues, SCHEMA_VERSION};
 
 use crate::analysis::robust::robust_margins;
+use crate::distribute::Dist;
 use crate::error::UsageError;
 use crate::eval::evaluate_many;
 use crate::experiment::Experiment;
@@ -299,7 +300,7 @@ fn values(
         .unwrap_or_default();
     v.candidate = index;
     let model = c.analysis.margin_model;
-    let m = robust_margins(&data.exp, ctrl, model).summary();
+    let m = robust_margins(Dist::LOCAL, &data.exp, ctrl, model).summary();
     v.margins = Some(ExportMargins {
         margin_model: model.key().to_owned(),
         min_gain_margin_db: m.gain_margin_db,
@@ -352,7 +353,7 @@ fn quantisation_checks(
             ..x.as_controller(v)
         });
     }
-    let results = evaluate_many(exp, &ctrls, &scenarios);
+    let results = evaluate_many(Dist::LOCAL, exp, &ctrls, &scenarios);
     if !results[0].score.feasible && !force {
         return Err(UsageError::new(format!(
             "candidate {index} violates the constraints ({}); pass --force to export it anyway",

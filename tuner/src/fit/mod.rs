@@ -19,6 +19,7 @@ pub mod trace;
 use ehatune_sim::episode::{run, Recorder, Sample};
 use ehatune_sim::prelude::{Signal, SignalConfig};
 
+use crate::distribute::Dist;
 use crate::eval::CandidateResult;
 use crate::experiment::fit::{FitConfig, LossWeights};
 use crate::experiment::{Experiment, InputError};
@@ -143,6 +144,7 @@ impl Fit {
     /// parallel over candidates × traces, gathered in order. `None` marks invalid values.
     pub fn losses(
         &self,
+        dist: Dist<'_>,
         exp: &Experiment,
         candidates: &[Vec<f64>],
         holdout: bool,
@@ -154,15 +156,20 @@ impl Fit {
         };
         let nt = traces.len();
         // in parallel, and in an MPI run across the ranks
-        let flat: Vec<Option<TraceLoss>> = crate::distribute::map(candidates.len() * nt, |k| {
+        let flat: Vec<Option<TraceLoss>> = dist.map(candidates.len() * nt, |k| {
             self.replay(exp, &candidates[k / nt], &traces[k % nt], &measured[k % nt])
         });
         flat.chunks(nt.max(1)).map(<[_]>::to_vec).collect()
     }
 
     /// The total loss of each candidate (1e6 and infeasible where its values are invalid).
-    pub fn objectives(&self, exp: &Experiment, candidates: &[Vec<f64>]) -> Vec<(f64, bool)> {
-        self.losses(exp, candidates, false)
+    pub fn objectives(
+        &self,
+        dist: Dist<'_>,
+        exp: &Experiment,
+        candidates: &[Vec<f64>],
+    ) -> Vec<(f64, bool)> {
+        self.losses(dist, exp, candidates, false)
             .iter()
             .map(|per| {
                 if per.iter().any(Option::is_none) {
@@ -176,11 +183,12 @@ impl Fit {
     /// Candidates as search results (the objective is the loss; no scenarios were run).
     pub fn evaluate(
         &self,
+        dist: Dist<'_>,
         exp: &Experiment,
         candidates: &[Vec<f64>],
         controllers: Vec<ehatune_sim::prelude::ControllerConfig>,
     ) -> Vec<CandidateResult> {
-        self.objectives(exp, candidates)
+        self.objectives(dist, exp, candidates)
             .into_iter()
             .zip(controllers)
             .map(|((objective, feasible), controller)| {

@@ -59,6 +59,7 @@ impl FittedParameter {
 
 /// The interval and identifiability of every parameter at `best` (loss `best_loss`).
 pub fn slices(
+    dist: crate::distribute::Dist<'_>,
     fit: &Fit,
     exp: &Experiment,
     best: &[f64],
@@ -76,7 +77,7 @@ pub fn slices(
             }
         }
     }
-    let losses = fit.objectives(exp, &candidates);
+    let losses = fit.objectives(dist, exp, &candidates);
     let n = STEPS.len();
     bounds
         .iter()

@@ -14,7 +14,7 @@ pub mod study;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_sim::prelude::FrictionParams;
 use serde::Serialize;
 

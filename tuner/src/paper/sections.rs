@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use crate::distribute::Dist;
 use crate::eval::evaluate;
 use crate::plots::{self, Line};
 use crate::reference::{us, Runner};
@@ -111,7 +112,7 @@ pub fn robustness(r: &Runner) -> anyhow::Result<Vec<RobustnessCase>> {
         sets.extend(vary);
         let e = r.load("nl-p.toml", &sets)?;
         let sc = draw_set(&e, 1, 32)?;
-        let ms = evaluate(&sc, &e.config.controller, &e.config.metrics);
+        let ms = evaluate(Dist::LOCAL, &sc, &e.config.controller, &e.config.metrics);
         let mut t: Vec<f64> = ms.iter().filter_map(|m| m.settling_time_s).collect();
         t.sort_by(f64::total_cmp);
         let frac = t.len() as f64 / ms.len() as f64;

@@ -7,6 +7,7 @@ use nalgebra::Complex;
 
 use super::render::Block;
 use super::Run;
+use crate::distribute::Dist;
 use crate::words::length;
 use std::collections::BTreeMap;
 
@@ -359,7 +360,7 @@ pub fn bode(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     let c = &run.exp.config;
     let model = c.analysis.margin_model;
     let controller = &run.best.controller;
-    let robust = robust_margins(run.exp, controller, model);
+    let robust = robust_margins(Dist::LOCAL, run.exp, controller, model);
     let w_max = match model {
         MarginModel::Continuous => 2e4,
         MarginModel::Sampled => std::f64::consts::PI / controller.sample_time * (1.0 - 1e-9),

@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::prelude::ControllerConfig;
 
+use crate::distribute::Dist;
 use crate::eval::{baselines, episodes};
 use crate::experiment::Experiment;
 use crate::runfolder::{self, Best, Manifest};
@@ -74,7 +75,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
             .map(|(n, c)| (n.to_owned(), c)),
     );
     let all: Vec<ControllerConfig> = ctrls.iter().map(|(_, k)| k.clone()).collect();
-    let flat = episodes(&all, &scenarios, &c.metrics);
+    let flat = episodes(Dist::LOCAL, &all, &scenarios, &c.metrics);
     let per = flat.chunks(scenarios.len()).map(<[_]>::to_vec).collect();
     let run = Run {
         dir,

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
+use anyhow::Context as _;
 
 /// One block of the report.
 pub enum Block {

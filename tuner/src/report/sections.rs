@@ -5,6 +5,7 @@ use ehatune_sim::prelude::Threshold;
 use super::render::Block;
 use super::Run;
 use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
+use crate::distribute::Dist;
 use crate::runfolder::{self, Summary};
 use crate::words::{self, count, is_paper_rig, length, spelled};
 
@@ -381,7 +382,12 @@ pub fn margins_what(run: &Run<'_>) -> String {
 /// plant and the worst over the uncertain plant, with where.
 pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
     let c = &run.exp.config;
-    let r = robust_margins(run.exp, &run.best.controller, c.analysis.margin_model);
+    let r = robust_margins(
+        Dist::LOCAL,
+        run.exp,
+        &run.best.controller,
+        c.analysis.margin_model,
+    );
     let mrows: Vec<Vec<String>> = r
         .regions
         .iter()

@@ -92,13 +92,13 @@ pub fn summarise(
     let mut ctrls = vec![best_ctrl];
     let bl = baselines(exp);
     ctrls.extend(bl.iter().map(|b| b.1.clone()));
-    let on_tuning = evaluate_many(exp, &ctrls, &problem.scenarios);
+    let on_tuning = evaluate_many(problem.dist(), exp, &ctrls, &problem.scenarios);
     // on the held-out set with the episodes kept, for the intervals
     let n = holdout.len();
-    let held = eval::episodes(&ctrls, holdout, &exp.config.metrics);
+    let held = eval::episodes(problem.dist(), &ctrls, holdout, &exp.config.metrics);
     let robust: Vec<_> = ctrls
         .iter()
-        .map(|c| eval::constraint_margins(exp, c))
+        .map(|c| eval::constraint_margins(problem.dist(), exp, c))
         .collect();
     let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
     let on_holdout: Vec<CandidateResult> = ctrls
@@ -183,11 +183,11 @@ fn rerank(
         .map(|r| problem.space.controller(&r.values))
         .collect();
     let n = scenarios.len();
-    let eps = eval::episodes(&ctrls, &scenarios, &exp.config.metrics);
+    let eps = eval::episodes(problem.dist(), &ctrls, &scenarios, &exp.config.metrics);
     let mut candidates = vec![];
     let mut winner: Option<(usize, (bool, f64))> = None;
     for (i, (row, ctrl)) in top.iter().zip(&ctrls).enumerate() {
-        let robust = eval::constraint_margins(exp, ctrl);
+        let robust = eval::constraint_margins(problem.dist(), exp, ctrl);
         let regions = robust.per_region();
         let e = &eps[i * n..(i + 1) * n];
         let r = eval::candidate_result(exp, ctrl, e, robust);

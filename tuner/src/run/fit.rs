@@ -52,10 +52,10 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     };
     let bounds: Vec<_> = fit.names.iter().filter_map(|n| cfg.free.get(n)).collect();
     let best = &best_row.values;
-    let parameters = slices(fit, exp, best, &bounds, best_row.objective);
+    let parameters = slices(problem.dist(), fit, exp, best, &bounds, best_row.objective);
     let per = |holdout: bool| -> Vec<TraceResult> {
         let specs = if holdout { &cfg.holdout } else { &cfg.traces };
-        let losses = fit.losses(exp, std::slice::from_ref(best), holdout);
+        let losses = fit.losses(problem.dist(), exp, std::slice::from_ref(best), holdout);
         specs
             .iter()
             .zip(losses.into_iter().next().unwrap_or_default())

@@ -11,7 +11,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{run, Outcome, Progress, RunOptions};
+use super::{run, Outcome, RunOptions};
+use crate::context::Context;
 use crate::error::UsageError;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::shards::{read_set, ShardDir};
@@ -92,16 +93,16 @@ pub fn merge(
     dirs: &[PathBuf],
     out: &Path,
     threads: usize,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<Outcome> {
     let (shards, locks) = read_set(dirs, Mode::Sweep)?;
     let exp = shards[0].exp.clone();
-    crate::search::WRITING.store(true, std::sync::atomic::Ordering::SeqCst);
+    ctx.cancel.arm();
     let dir = folder::create(&exp.name, &Some(out.to_owned()))?;
     {
         let _lock = folder::lock::RunLock::acquire(&dir, "merge")?;
         let rows = write_rows(&shards, &dir)?;
-        progress.note(&format!(
+        ctx.progress.note(&format!(
             "merge: {rows} rows of {} shards written to {}",
             shards.len(),
             dir.join(folder::EVALUATIONS).display()
@@ -114,5 +115,5 @@ pub fn merge(
         resume: true,
         merged_shards: Some(shards.len()),
     };
-    run(&exp, Mode::Sweep, &opts, progress)
+    run(&exp, Mode::Sweep, &opts, ctx)
 }

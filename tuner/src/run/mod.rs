@@ -6,7 +6,7 @@
 //! optimizer, and finally scores the best row against the paper's controllers. Every row
 //! reaches `evaluations.csv` as its batch finishes, so an interrupted run keeps what it did;
 //! a resumed one replays the rows on disk and ends byte-identical to an uninterrupted run.
-//! Progress reaches the caller through [`Progress`]; nothing here prints.
+//! Progress reaches the caller through the context's [`Progress`]; nothing here prints.
 
 mod best;
 mod fit;
@@ -23,7 +23,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use crate::runfolder::Mode;
 
-use crate::distribute;
+use crate::context::{Cancelled, Context, Progress, Resumable};
 use crate::eval::CandidateResult;
 use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
@@ -31,9 +31,7 @@ use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
 use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
 use crate::scenarios::draw_set;
-use crate::search::{
-    optimize, BudgetReached, CachedRow, Observer, Problem, Row, SearchSpace, StopRequested,
-};
+use crate::search::{optimize, BudgetReached, CachedRow, Observer, Problem, Row, SearchSpace};
 
 /// Options of a run.
 #[derive(Debug, Clone, Default)]
@@ -48,47 +46,6 @@ pub struct RunOptions {
     /// replays them (as a resume does) and writes best.json, history.csv and the manifest.
     pub merged_shards: Option<usize>,
 }
-
-/// What a long run tells whoever watches it (the CLI draws a progress bar).
-pub trait Progress: Sync {
-    /// The run will evaluate about `total` candidates.
-    fn start(&self, _total: u64) {}
-    /// A stage begins (`design`, `nelder-mead`, ...).
-    fn stage(&self, _name: &str) {}
-    /// A phase of a search begins: `name`, ending at `total` candidates evaluated in all
-    /// (exactly, or at most when `exact` is false: an optimizer may converge sooner).
-    fn phase(&self, name: &str, _total: u64, _exact: bool) {
-        self.stage(name);
-    }
-    /// Candidates evaluated so far.
-    fn position(&self, _done: u64) {}
-    /// The search is over (or stopped).
-    fn finish(&self) {}
-    /// Something worth saying that is not an error (a torn row discarded on resume).
-    fn note(&self, _message: &str) {}
-}
-
-/// No progress shown.
-pub struct NoProgress;
-
-impl Progress for NoProgress {}
-
-/// The run was stopped by SIGINT or SIGTERM; what was finished is on disk.
-#[derive(Debug, thiserror::Error)]
-#[error(
-    "interrupted after {evaluations} evaluations; continue with: ehatune {command} --resume {dir}"
-)]
-pub struct Interrupted {
-    /// Evaluations on disk.
-    pub evaluations: usize,
-    /// `tune` or `sweep`.
-    pub command: &'static str,
-    /// The run folder.
-    pub dir: String,
-}
-
-/// The command and run folder being written now (for what a signal handler says).
-pub static CURRENT: std::sync::Mutex<Option<(&'static str, PathBuf)>> = std::sync::Mutex::new(None);
 
 /// Seed of the held-out scenario set.
 pub fn holdout_seed(seed: u64) -> u64 {
@@ -331,9 +288,9 @@ pub fn run(
     exp: &Experiment,
     mode: Mode,
     opts: &RunOptions,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<Outcome> {
-    match distribute::together_or(|| execute(exp, mode, opts, None, progress))? {
+    match ctx.dist.section(|| execute(exp, mode, opts, None, ctx))? {
         Done::Run(o) => Ok(*o),
         Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
     }
@@ -346,11 +303,12 @@ pub fn run_shard(
     exp: &Experiment,
     (index, count): (usize, usize),
     opts: &RunOptions,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<ShardOutcome> {
-    match distribute::together_or(|| {
-        execute(exp, Mode::Sweep, opts, Some((index, count)), progress)
-    })? {
+    match ctx
+        .dist
+        .section(|| execute(exp, Mode::Sweep, opts, Some((index, count)), ctx))?
+    {
         Done::Shard(o) => Ok(o),
         Done::Run(_) => anyhow::bail!("a shard ended as a whole run"),
     }
@@ -384,16 +342,15 @@ fn open_folder(
     exp: &Experiment,
     mode: Mode,
     opts: &RunOptions,
-    writes: bool,
+    ctx: Context<'_>,
 ) -> anyhow::Result<(PathBuf, Option<folder::lock::RunLock>)> {
+    let writes = ctx.writes();
     let dir = if opts.resume || !writes {
         opts.out.clone().unwrap_or_default()
     } else {
         folder::create(&exp.name, &opts.out)?
     };
-    if let Ok(mut c) = CURRENT.lock() {
-        *c = Some((mode.command(), dir.clone()));
-    }
+    ctx.cancel.writing(mode, dir.clone());
     let lock = match writes {
         true => Some(folder::lock::RunLock::acquire(&dir, mode.command())?),
         false => None,
@@ -407,8 +364,9 @@ fn execute(
     mode: Mode,
     opts: &RunOptions,
     shard: Option<(usize, usize)>,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<Done> {
+    let progress = ctx.progress;
     crate::reference::check_calibration_sets(exp)?;
     refuse_raced_shards(exp, shard)?;
     let started = SystemTime::now();
@@ -425,11 +383,11 @@ fn execute(
     let loaded_fit = fit::load(exp, mode)?;
     // episodes per candidate: its scenarios, or for a fit its traces
     let per_candidate = loaded_fit.as_ref().map_or(n_s, |f| f.traces.len());
-    // from here on a signal must leave the run folder consistent
-    crate::search::WRITING.store(true, std::sync::atomic::Ordering::SeqCst);
+    // from here on a stop must leave the run folder consistent
+    ctx.cancel.arm();
     // in an MPI run rank 0 alone writes the run folder; the other ranks compute their share
-    let writes = !distribute::is_worker();
-    let (dir, _lock) = open_folder(exp, mode, opts, writes)?;
+    let writes = ctx.writes();
+    let (dir, _lock) = open_folder(exp, mode, opts, ctx)?;
     let budget = c.search.max_evaluations.unwrap_or(usize::MAX);
     let (design, budget, shard) = take_shard(design, budget, shard);
     let planned = planned(exp, mode, &space, design.len());
@@ -440,7 +398,7 @@ fn execute(
         false => (vec![], Box::new(Unobserved) as Box<dyn Observer>),
     };
     // a resumed run's rows, read by rank 0, replayed by every rank
-    let cache = distribute::from_rank0(cache);
+    let cache = ctx.dist.from_rank0(cache);
     let base = ManifestBase {
         exp,
         mode,
@@ -456,6 +414,7 @@ fn execute(
     base.write_if(writes, &dir, Status::Running, cache.len(), 0)?;
     let mut problem = Problem::new(
         exp,
+        ctx,
         space,
         scenarios,
         budget,
@@ -469,17 +428,19 @@ fn execute(
     let searched = search(&problem, &design, mode, seed, progress, planned);
     progress.finish();
     if let Err(e) = searched {
-        if !e.is::<StopRequested>() {
+        if !e.is::<Cancelled>() {
             return Err(e);
         }
         let n = problem.evaluated();
         let fresh = n.saturating_sub(problem.cached());
         let episodes = row_episodes(exp, &problem, fresh * per_candidate);
         base.write_if(writes, &dir, Status::Interrupted, n, episodes)?;
-        return Err(Interrupted {
-            evaluations: n,
-            command: mode.command(),
-            dir: dir.display().to_string(),
+        return Err(Cancelled {
+            resumable: Some(Resumable {
+                mode,
+                dir,
+                evaluations: n,
+            }),
         }
         .into());
     }

@@ -10,6 +10,7 @@ use std::time::{Instant, SystemTime};
 use ehatune_objectives::EpisodeMetrics;
 use rayon::prelude::*;
 
+use crate::distribute::Dist;
 use crate::experiment::Experiment;
 use crate::runfolder::shards::{read_set, ShardDir};
 use crate::runfolder::{self as folder, episodes, Manifest, Mode, Shard, Status};
@@ -112,7 +113,12 @@ pub fn simulate_shard(
     let exp = what.exp;
     let shard = Shard::of(k, n, what.total);
     let set = draw_range(exp, what.seed, shard.first, shard.end)?;
-    let ep = crate::eval::evaluate(&set, &exp.config.controller, &exp.config.metrics);
+    let ep = crate::eval::evaluate(
+        Dist::LOCAL,
+        &set,
+        &exp.config.controller,
+        &exp.config.metrics,
+    );
     let dir = write_episodes_shard(what, shard, out, &ep, started)?;
     Ok((dir, shard))
 }

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_objectives::EpisodeMetrics;
 use sha2::{Digest, Sha256};
 

@@ -17,7 +17,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_objectives::{Metric, Stat};
 use sha2::{Digest, Sha256};
 

@@ -3,34 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Which command made the run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// The design only.
-    Sweep,
-    /// The design, then the optimizer.
-    Tune,
-    /// A tune of experiment keys against measured traces.
-    Fit,
-    /// A shard of `simulate --scenarios N`: its scenarios' episodes.
-    Simulate,
-    /// A shard of `verify`'s Monte Carlo: its scenarios' episodes.
-    Verify,
-}
-
-impl Mode {
-    /// The command's name.
-    pub fn command(self) -> &'static str {
-        match self {
-            Mode::Sweep => "sweep",
-            Mode::Tune => "tune",
-            Mode::Fit => "fit",
-            Mode::Simulate => "simulate",
-            Mode::Verify => "verify",
-        }
-    }
-}
+pub use crate::context::Mode;
 
 /// How far a run got.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

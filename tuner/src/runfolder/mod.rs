@@ -25,7 +25,7 @@ pub mod verify;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_sim::prelude::ControllerConfig;
 use serde::de::DeserializeOwned;
 use serde::Serialize;

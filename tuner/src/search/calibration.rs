@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::space::SearchSpace;
+use crate::distribute::Dist;
 use crate::eval::CandidateResult;
 use crate::experiment::{Experiment, PerturbationStat};
 
@@ -39,12 +40,13 @@ impl Calibration {
 /// set: the set itself, each free parameter alone at (1 ± p) times its value, and every corner
 /// of the ±p box (1 + 2n + 2ⁿ paper runs).
 pub fn calibrate_many(
+    dist: Dist<'_>,
     cal: &Calibration,
     space: &SearchSpace,
     points: &[Vec<f64>],
 ) -> Vec<CandidateResult> {
     // split across the ranks of an MPI run (the paper runs inside each are then local)
-    let scores = crate::distribute::map(points.len(), |i| {
+    let scores = dist.map(points.len(), |i| {
         calibration_objective(
             &cal.dir,
             space,

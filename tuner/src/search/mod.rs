@@ -20,12 +20,12 @@
 //! 2. **evaluate only through [`Problem::batch`]** (argmin solvers through [`ProblemRef`]'s
 //!    `cost`/`bulk_cost`), so rows reach evaluations.csv in order, resumed runs replay the
 //!    rows on disk, and a population is evaluated in parallel as one batch;
-//! 3. **stop on the budget and on the interrupt**: `batch` returns [`BudgetReached`] when
-//!    `search.max_evaluations` is spent (a normal end) and [`StopRequested`] once
-//!    [`INTERRUPTED`] is set. Through [`ProblemRef`] a solver never sees these errors (argmin's
-//!    Nelder-Mead unwraps some): it gets [`problem::HALTED_COST`] until its run returns, and the
-//!    optimizer then asks [`Problem::halted`] and passes a stop up (the run is marked
-//!    interrupted) or ends normally on the budget;
+//! 3. **stop on the budget and on a cancellation**: `batch` returns [`BudgetReached`] when
+//!    `search.max_evaluations` is spent (a normal end) and
+//!    [`Cancelled`](crate::context::Cancelled) once the context's token is set. Through
+//!    [`ProblemRef`] both are the error of the solver's cost function, which ends its run;
+//!    the optimizer passes a stop up (the run is marked interrupted) and ends normally on the
+//!    budget. No solver is ever handed a made-up cost;
 //! 4. name its stage with [`Problem::set_stage`] (it is the `stage` column).
 
 pub mod calibration;
@@ -35,8 +35,5 @@ pub mod race;
 pub mod space;
 
 pub use optimizers::optimize;
-pub use problem::{
-    BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row, StopRequested, INTERRUPTED,
-    WRITING,
-};
+pub use problem::{BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row};
 pub use space::SearchSpace;

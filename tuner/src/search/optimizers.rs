@@ -1,16 +1,20 @@
 //! The optimizers `tune` runs after its design, one function each. Each keeps the contract
 //! of [`crate::search`]: deterministic given its costs, evaluates only through
-//! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on the interrupt flag
-//! ([`ProblemRef`] turns both into halted costs; [`finish`] passes an interrupt up).
+//! [`Problem::batch`] (via [`ProblemRef`]), and stops on the budget and on a cancellation:
+//! both reach the solver as the error of its cost function, which ends its run, and
+//! [`finish`] tells a normal end (the budget) from a stop.
 
-use argmin::core::{Executor, IterState, State, TerminationReason, TerminationStatus};
+use argmin::core::{
+    Error, Executor, IterState, Problem as Counted, Solver, State, TerminationReason,
+    TerminationStatus, KV,
+};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::ParticleSwarm;
 use argmin::solver::simulatedannealing::SimulatedAnnealing;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::problem::{Halt, Problem, ProblemRef, Row, StopRequested};
+use super::problem::{BudgetReached, Problem, ProblemRef, Row};
 use super::space::SearchSpace;
 use crate::eval::rank;
 use crate::experiment::search::{Halving, Optimizer};
@@ -24,13 +28,80 @@ pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     }
 }
 
-/// After a solver's run: an interrupt the problem recorded goes on up as [`StopRequested`];
-/// a spent budget is a normal end (the solver only saw halted costs); any other error goes up.
-fn finish(problem: &Problem<'_>, r: Result<(), argmin::core::Error>) -> anyhow::Result<()> {
-    if problem.halted() == Some(Halt::Stop) {
-        return Err(StopRequested.into());
+/// After a solver's run: a spent budget is a normal end; a stop or any other error goes up.
+fn finish(r: Result<(), Error>) -> anyhow::Result<()> {
+    match r {
+        Err(e) if e.is::<BudgetReached>() => Ok(()),
+        r => r,
     }
-    r
+}
+
+/// Whether the search ended in the run just finished (its budget is spent).
+fn spent(problem: &Problem<'_>) -> bool {
+    problem.evaluated() >= problem.budget
+}
+
+type Simplex = NelderMead<Vec<f64>, f64>;
+type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
+
+/// Nelder-Mead whose first simplex is scored through the problem before argmin's `init`
+/// (which cannot pass on an error of its cost function): vertex by vertex, one batch each as
+/// argmin would, so a stop or a spent budget there ends the run with its error; `init` then
+/// reads the costs back.
+struct Started {
+    nm: Simplex,
+    vertices: Vec<Vec<f64>>,
+}
+
+impl Started {
+    fn new(u0: &[f64]) -> Result<Self, Error> {
+        let vertices = simplex(u0, 0.1);
+        Ok(Self {
+            nm: NelderMead::new(vertices.clone()).with_sd_tolerance(1e-6)?,
+            vertices,
+        })
+    }
+}
+
+/// The costs of the first simplex, already scored.
+struct Scored(Vec<(Vec<f64>, f64)>);
+
+impl argmin::core::CostFunction for Scored {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    fn cost(&self, p: &Vec<f64>) -> Result<f64, Error> {
+        (self.0.iter().find(|(v, _)| v == p).map(|(_, c)| *c))
+            .ok_or_else(|| anyhow::anyhow!("Nelder-Mead asked for a vertex it was not given"))
+    }
+}
+
+impl<'p, 'a> Solver<ProblemRef<'p, 'a>, NmState> for Started {
+    const NAME: &'static str = "Nelder-Mead method";
+
+    fn init(
+        &mut self,
+        problem: &mut Counted<ProblemRef<'p, 'a>>,
+        state: NmState,
+    ) -> Result<(NmState, Option<KV>), Error> {
+        let mut scored = vec![];
+        for v in &self.vertices {
+            scored.push((v.clone(), problem.cost(v)?));
+        }
+        self.nm.init(&mut Counted::new(Scored(scored)), state)
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Counted<ProblemRef<'p, 'a>>,
+        state: NmState,
+    ) -> Result<(NmState, Option<KV>), Error> {
+        self.nm.next_iter(problem, state)
+    }
+
+    fn terminate(&mut self, state: &NmState) -> TerminationStatus {
+        <Simplex as Solver<ProblemRef<'p, 'a>, NmState>>::terminate(&mut self.nm, state)
+    }
 }
 
 /// Multi-start Nelder-Mead from the best distinct design points, feasible first.
@@ -49,21 +120,17 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
         return halving(problem, starts.collect(), h);
     }
     for u0 in starts {
-        let solver = NelderMead::new(simplex(&u0, 0.1)).with_sd_tolerance(1e-6)?;
-        let r = Executor::new(ProblemRef(problem), solver)
+        let r = Executor::new(ProblemRef(problem), Started::new(&u0)?)
             .configure(|s| s.max_iters(cfg.iterations))
             .run()
             .map(|_| ());
-        finish(problem, r)?;
-        if problem.evaluated() >= problem.budget || problem.halted().is_some() {
+        finish(r)?;
+        if spent(problem) {
             break;
         }
     }
     Ok(())
 }
-
-type Simplex = NelderMead<Vec<f64>, f64>;
-type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
 
 /// Nelder-Mead's starts raced by successive halving (`[search.halving]`): rung by rung, each
 /// start still in runs on to the rung's iterations from where it stopped (its own simplex and
@@ -71,10 +138,9 @@ type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
 /// best vertex go on (ties: the earlier start). A start that has converged stays as it is.
 fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
-    let mut runs: Vec<(Option<Simplex>, Option<NmState>)> = vec![];
+    let mut runs: Vec<(Option<Started>, Option<NmState>)> = vec![];
     for u0 in &starts {
-        let solver = NelderMead::new(simplex(u0, 0.1)).with_sd_tolerance(1e-6)?;
-        runs.push((Some(solver), None));
+        runs.push((Some(Started::new(u0)?), None));
     }
     let mut alive: Vec<usize> = (0..runs.len()).collect();
     let rungs = h.after.iter().zip(&h.keep).map(|(&a, &k)| (a, k));
@@ -106,11 +172,10 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
                 Ok(done) => {
                     *solver = Some(done.solver);
                     *state = Some(done.state);
-                    finish(problem, Ok(()))?;
                 }
-                Err(e) => return finish(problem, Err(e)),
+                Err(e) => return finish(Err(e)),
             }
-            if problem.evaluated() >= problem.budget || problem.halted().is_some() {
+            if spent(problem) {
                 return Ok(());
             }
         }
@@ -137,7 +202,7 @@ fn particle_swarm(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
         .configure(|s| s.max_iters(cfg.iterations))
         .run()
         .map(|_| ());
-    finish(problem, r)
+    finish(r)
 }
 
 /// Simulated annealing from the best design point.
@@ -152,7 +217,7 @@ fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
         .configure(|s| s.param(u0).max_iters(cfg.iterations))
         .run()
         .map(|_| ());
-    finish(problem, r)
+    finish(r)
 }
 
 /// The unit-cube point of SI values (inverse of the decode mapping).

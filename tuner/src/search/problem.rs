@@ -1,7 +1,7 @@
 //! The search problem every optimizer drives: points of the unit cube in, objectives out,
 //! every batch evaluated through [`crate::eval`] and reported to an [`Observer`].
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use argmin::core::CostFunction;
@@ -13,7 +13,7 @@ use rand_distr::{Distribution as _, StandardNormal};
 use super::calibration::{calibrate_many, Calibration};
 use super::race::{self, Incumbent};
 use super::space::SearchSpace;
-use crate::distribute;
+use crate::context::{Cancelled, Context};
 use crate::eval::{evaluate_many, rank, CandidateResult};
 use crate::experiment::Experiment;
 use crate::fit::Fit;
@@ -73,21 +73,6 @@ pub trait Observer: Send {
 #[error("evaluation budget reached")]
 pub struct BudgetReached;
 
-/// [`INTERRUPTED`] was set: the search stopped between batches.
-#[derive(Debug, thiserror::Error)]
-#[error("stop requested")]
-pub struct StopRequested;
-
-/// Set by the SIGINT/SIGTERM handler; checked before every batch that evaluates (each well
-/// under a second), so a run stops about a second after the signal.
-pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Set while a command has state on disk that an interrupt must leave consistent (a run
-/// folder being written, a verify under way): then a signal sets [`INTERRUPTED`] and the
-/// work stops at its next check. Before that (reading, drawing scenarios, building the
-/// design) nothing is written yet, and a signal ends the process at once.
-pub static WRITING: AtomicBool = AtomicBool::new(false);
-
 struct Log<'o> {
     rows: Vec<Row>,
     best: f64,
@@ -97,6 +82,7 @@ struct Log<'o> {
 /// The evaluation context shared by the design and the optimizers.
 pub struct Problem<'a> {
     exp: &'a Experiment,
+    ctx: Context<'a>,
     /// The free parameters.
     pub space: SearchSpace,
     /// The tuning scenarios.
@@ -109,7 +95,6 @@ pub struct Problem<'a> {
     cache: Vec<CachedRow>,
     calibration: Option<Calibration>,
     fit: Option<Fit>,
-    halt: Mutex<Option<Halt>>,
     /// Racing: the incumbent of the batches so far (rebuilt when the best row changes).
     incumbent: Mutex<Option<Incumbent>>,
     /// Episodes this process ran for the rows (not for the final scoring).
@@ -125,6 +110,7 @@ impl<'a> Problem<'a> {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         exp: &'a Experiment,
+        ctx: Context<'a>,
         space: SearchSpace,
         scenarios: Vec<Scenario>,
         budget: usize,
@@ -134,6 +120,7 @@ impl<'a> Problem<'a> {
     ) -> Self {
         Self {
             exp,
+            ctx,
             space,
             scenarios,
             log: Mutex::new(Log {
@@ -147,7 +134,6 @@ impl<'a> Problem<'a> {
             cache,
             calibration: Calibration::of(exp),
             fit: None,
-            halt: Mutex::new(None),
             incumbent: Mutex::new(None),
             episodes: AtomicUsize::new(0),
         }
@@ -167,6 +153,11 @@ impl<'a> Problem<'a> {
     /// The experiment.
     pub fn experiment(&self) -> &Experiment {
         self.exp
+    }
+
+    /// Where the problem's episodes run.
+    pub fn dist(&self) -> crate::distribute::Dist<'a> {
+        self.ctx.dist
     }
 
     /// Whether this is a friction calibration (candidates scored by the paper table).
@@ -211,8 +202,8 @@ impl<'a> Problem<'a> {
         // rows already on disk (a resumed run) are replayed, not re-evaluated
         let cached = self.cache.len().saturating_sub(done).min(points.len());
         // every rank of an MPI run stops at the same batch: rank 0's signal decides
-        if cached < points.len() && distribute::rank0_flag(INTERRUPTED.load(Ordering::SeqCst)) {
-            return Err(StopRequested.into());
+        if cached < points.len() && self.ctx.stop_requested() {
+            return Err(Cancelled { resumable: None }.into());
         }
         let results = self.evaluate(&points[cached..], done + cached)?;
         let stage = *self.stage.lock().map_err(poisoned)?;
@@ -267,7 +258,7 @@ impl<'a> Problem<'a> {
         if let Some(fit) = &self.fit {
             let values: Vec<Vec<f64>> = points.iter().map(|u| self.space.values(u)).collect();
             let ctrls = points.iter().map(|u| self.space.decode(u)).collect();
-            return Ok(fit.evaluate(self.exp, &values, ctrls));
+            return Ok(fit.evaluate(self.ctx.dist, self.exp, &values, ctrls));
         }
         let Some(cal) = &self.calibration else {
             let ctrls: Vec<ControllerConfig> =
@@ -278,11 +269,17 @@ impl<'a> Problem<'a> {
             let Some(racing) = racing else {
                 let n = ctrls.len() * self.scenarios.len();
                 self.episodes.fetch_add(n, Ordering::SeqCst);
-                return Ok(evaluate_many(self.exp, &ctrls, &self.scenarios));
+                return Ok(evaluate_many(
+                    self.ctx.dist,
+                    self.exp,
+                    &ctrls,
+                    &self.scenarios,
+                ));
             };
             let mut inc = self.incumbent.lock().map_err(poisoned)?;
             self.refresh_incumbent(&mut inc, first_row)?;
             let (results, n) = race::evaluate(
+                self.ctx.dist,
                 self.exp,
                 racing,
                 &ctrls,
@@ -293,7 +290,7 @@ impl<'a> Problem<'a> {
             self.episodes.fetch_add(n, Ordering::SeqCst);
             return Ok(results);
         };
-        Ok(calibrate_many(cal, &self.space, points))
+        Ok(calibrate_many(self.ctx.dist, cal, &self.space, points))
     }
 
     /// Makes `inc` the incumbent of the rows before this batch (the best of them, re-scored
@@ -326,6 +323,7 @@ impl<'a> Problem<'a> {
         let (index, objective) = (best.index, best.objective);
         drop(log);
         *inc = Some(Incumbent::of(
+            self.ctx.dist,
             self.exp,
             index,
             objective,
@@ -357,30 +355,6 @@ impl<'a> Problem<'a> {
         Ok((c.objective, c.feasible))
     }
 
-    /// Some argmin solvers unwrap an error from the cost function mid-iteration (Nelder-Mead's
-    /// shrink step does), so a budget or stop error never reaches them: it is recorded, and
-    /// they get [`HALTED_COST`] until their current run returns. [`Problem::halted`] then
-    /// says why.
-    fn halting(&self, r: anyhow::Result<Vec<f64>>, n: usize) -> anyhow::Result<Vec<f64>> {
-        let halt = match &r {
-            Err(e) if e.is::<StopRequested>() => Halt::Stop,
-            Err(e) if e.is::<BudgetReached>() => Halt::Budget,
-            _ => return r,
-        };
-        if let Ok(mut h) = self.halt.lock() {
-            // a stop outranks the budget
-            if *h != Some(Halt::Stop) {
-                *h = Some(halt);
-            }
-        }
-        Ok(vec![HALTED_COST; n])
-    }
-
-    /// Why a solver's run was halted, if it was.
-    pub fn halted(&self) -> Option<Halt> {
-        self.halt.lock().ok().and_then(|h| *h)
-    }
-
     /// A Gaussian step of the annealing neighbourhood, kept inside the cube.
     fn anneal_step(&self, p: &[f64], extent: f64) -> anyhow::Result<Vec<f64>> {
         let mut rng = self.anneal_rng.lock().map_err(poisoned)?;
@@ -395,7 +369,9 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// argmin takes its problem by value; this forwards to the shared problem.
+/// argmin takes its problem by value; this forwards to the shared problem. A spent budget
+/// ([`BudgetReached`]) or a stop ([`Cancelled`]) reaches the solver as the error of `cost`,
+/// which ends its run with that error (the optimizer tells the two apart).
 pub struct ProblemRef<'p, 'a>(pub &'p Problem<'a>);
 
 impl CostFunction for ProblemRef<'_, '_> {
@@ -403,7 +379,7 @@ impl CostFunction for ProblemRef<'_, '_> {
     type Output = f64;
 
     fn cost(&self, p: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.0.halting(self.0.batch(std::slice::from_ref(p)), 1)?[0])
+        Ok(self.0.batch(std::slice::from_ref(p))?[0])
     }
 
     fn bulk_cost<P>(&self, params: &[P]) -> Result<Vec<f64>, argmin::core::Error>
@@ -411,21 +387,8 @@ impl CostFunction for ProblemRef<'_, '_> {
         P: std::borrow::Borrow<Vec<f64>> + argmin::core::SyncAlias,
     {
         let pts: Vec<Vec<f64>> = params.iter().map(|p| p.borrow().clone()).collect();
-        self.0.halting(self.0.batch(&pts), pts.len())
+        self.0.batch(&pts)
     }
-}
-
-/// The cost argmin sees once the search has halted (never logged, never compared with a real
-/// one: the solver is stopped as soon as it returns).
-pub const HALTED_COST: f64 = 1e300;
-
-/// Why the search stopped inside a solver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Halt {
-    /// `search.max_evaluations` is spent: a normal end.
-    Budget,
-    /// [`INTERRUPTED`] was set: the run ends interrupted.
-    Stop,
 }
 
 impl Anneal for ProblemRef<'_, '_> {

@@ -22,6 +22,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::distribute::Dist;
 use crate::eval::{self, rank, score_episodes, CandidateResult, RegionMargins};
 use crate::experiment::search::Racing;
 use crate::experiment::Experiment;
@@ -44,14 +45,15 @@ pub struct Incumbent {
 impl Incumbent {
     /// Scores row `index` (controller `ctrl`, objective `row_objective`) on `scenarios`.
     pub fn of(
+        dist: Dist<'_>,
         exp: &Experiment,
         index: usize,
         row_objective: f64,
         ctrl: &ControllerConfig,
         scenarios: &[Scenario],
     ) -> Self {
-        let episodes = eval::evaluate(scenarios, ctrl, &exp.config.metrics);
-        let margins = eval::constraint_margins(exp, ctrl).per_region();
+        let episodes = eval::evaluate(dist, scenarios, ctrl, &exp.config.metrics);
+        let margins = eval::constraint_margins(dist, exp, ctrl).per_region();
         Self {
             index,
             row_objective,
@@ -156,6 +158,7 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64) {
 /// A raced batch: the results in candidate order (a raced-out candidate's objective is its
 /// estimate, see the module documentation) and the episodes run.
 pub fn evaluate(
+    dist: Dist<'_>,
     exp: &Experiment,
     racing: &Racing,
     ctrls: &[ControllerConfig],
@@ -168,7 +171,7 @@ pub fn evaluate(
     // candidate after candidate, as `evaluate_many` does (the same order on every MPI rank)
     let robust: Vec<_> = ctrls
         .iter()
-        .map(|c| eval::constraint_margins(exp, c))
+        .map(|c| eval::constraint_margins(dist, exp, c))
         .collect();
     let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
     let mut episodes: Vec<Vec<EpisodeMetrics>> = vec![vec![]; n];
@@ -181,7 +184,7 @@ pub fn evaluate(
             break;
         }
         let some: Vec<ControllerConfig> = alive.iter().map(|&i| ctrls[i].clone()).collect();
-        let got = eval::episodes(&some, &scenarios[before..upto], cfg);
+        let got = eval::episodes(dist, &some, &scenarios[before..upto], cfg);
         let w = upto - before;
         for (k, &i) in alive.iter().enumerate() {
             episodes[i].extend_from_slice(&got[k * w..(k + 1) * w]);

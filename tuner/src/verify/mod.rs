@@ -12,7 +12,8 @@
 //!    at this sample size.
 //!
 //! Episodes run in parallel over rayon and are gathered in index order: the report does not
-//! depend on the thread count. Ctrl-C stops between batches ([`Stopped`], exit 130).
+//! depend on the thread count. A cancellation stops it between batches
+//! ([`Cancelled`](crate::context::Cancelled), exit 130 from the command line).
 
 pub mod sobol;
 pub mod stats;
@@ -22,24 +23,23 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
-use anyhow::Context;
+use anyhow::Context as _;
 use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
 use crate::analysis::robust::robust_margins;
-use crate::distribute;
+use crate::context::{Cancelled, Context};
+use crate::distribute::Dist;
 use crate::eval::{constraint_margins, evaluate, score_episodes, RegionMargins};
 use crate::experiment::scenarios::Distribution;
 use crate::experiment::Experiment;
 use crate::plots::{self, Line};
-use crate::run::Progress;
 use crate::runfolder::verify::{
     self as vfile, MonteCarlo, Requirement, Sensitivity, Verdict, VerifyMargins, VerifyReport,
     WorstCase,
 };
 use crate::scenarios::{self, Scenario};
-use crate::search::INTERRUPTED;
 use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
 
 /// Options of `verify`.
@@ -56,11 +56,6 @@ pub struct VerifyOptions {
     pub monte_carlo: Option<Vec<EpisodeMetrics>>,
 }
 
-/// Ctrl-C stopped the verification between two batches.
-#[derive(Debug, thiserror::Error)]
-#[error("verify interrupted: nothing written; run it again")]
-pub struct Stopped;
-
 /// The Monte Carlo seed for an experiment seed: neither the tuning seed nor the holdout's.
 pub fn verify_seed(seed: u64) -> u64 {
     seed ^ 0x7665_7269_6679_5eed
@@ -71,7 +66,7 @@ struct Ctx<'a> {
     exp: &'a Experiment,
     ctrl: &'a ControllerConfig,
     margins: Vec<RegionMargins>,
-    progress: &'a dyn Progress,
+    ctx: Context<'a>,
     done: std::sync::atomic::AtomicU64,
 }
 
@@ -79,12 +74,12 @@ impl Ctx<'_> {
     /// Episodes of the controller on `set`, in order; honours Ctrl-C.
     fn run(&self, set: &[Scenario]) -> anyhow::Result<Vec<EpisodeMetrics>> {
         // in an MPI run rank 0's signal stops every rank at the same batch
-        if distribute::rank0_flag(INTERRUPTED.load(Ordering::SeqCst)) {
-            return Err(Stopped.into());
+        if self.ctx.stop_requested() {
+            return Err(Cancelled { resumable: None }.into());
         }
-        let m = evaluate(set, self.ctrl, &self.exp.config.metrics);
+        let m = evaluate(self.ctx.dist, set, self.ctrl, &self.exp.config.metrics);
         let n = self.done.fetch_add(set.len() as u64, Ordering::SeqCst) + set.len() as u64;
-        self.progress.position(n);
+        self.ctx.progress.position(n);
         Ok(m)
     }
 
@@ -127,9 +122,10 @@ pub fn verify(
     run_dir: &Path,
     candidate: usize,
     o: &VerifyOptions,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<VerifyReport> {
-    distribute::together_or(|| verify_here(exp, ctrl, run_dir, candidate, o, progress))
+    ctx.dist
+        .section(|| verify_here(exp, ctrl, run_dir, candidate, o, ctx))
 }
 
 /// [`verify`], on every rank of an MPI run (rank 0 writes).
@@ -139,23 +135,24 @@ fn verify_here(
     run_dir: &Path,
     candidate: usize,
     o: &VerifyOptions,
-    progress: &dyn Progress,
+    ctx: Context<'_>,
 ) -> anyhow::Result<VerifyReport> {
+    let progress = ctx.progress;
     let v = &exp.config.verify;
     let n = o.scenarios.unwrap_or(v.scenarios);
     let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
     let cx = Ctx {
         exp,
         ctrl,
-        margins: constraint_margins(exp, ctrl).per_region(),
-        progress,
+        margins: constraint_margins(ctx.dist, exp, ctrl).per_region(),
+        ctx,
         done: 0.into(),
     };
     let keys: Vec<(&String, &Distribution)> = exp.config.scenarios.vary.iter().collect();
     let sens_n = v.sensitivity_samples;
     progress.start((n + sens_n * (keys.len() + 2) + 9 * 100 * v.worst_case_starts) as u64);
     // in an MPI run every rank computes, rank 0 alone writes
-    let writes = !distribute::is_worker();
+    let writes = ctx.writes();
     if writes {
         std::fs::create_dir_all(&o.out)
             .with_context(|| format!("cannot create {}", o.out.display()))?;
@@ -186,7 +183,7 @@ fn verify_here(
         write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
     }
     let model = exp.config.analysis.margin_model;
-    let m = robust_margins(exp, ctrl, model).summary();
+    let m = robust_margins(ctx.dist, exp, ctrl, model).summary();
     let margins = VerifyMargins {
         margin_model: model.key().to_owned(),
         min_gain_margin_db: m.gain_margin_db,
@@ -341,7 +338,7 @@ fn worst_case(
     let exp = cx.exp.clone().with_controller(cx.ctrl.clone())?;
     let (_, samples) = simulate_scenario(&exp, &sc);
     let trace = format!("worst-{target}.csv");
-    if !distribute::is_worker() {
+    if cx.ctx.writes() {
         write_trace(&out.join(&trace), &samples)?;
     }
     Ok(WorstCase {
@@ -557,7 +554,7 @@ pub fn monte_carlo_shard(
     let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
     let shard = crate::runfolder::Shard::of(k, count, n);
     let set = draw_range(exp, seed, shard.first, shard.end)?;
-    let episodes = evaluate(&set, ctrl, &exp.config.metrics);
+    let episodes = evaluate(Dist::LOCAL, &set, ctrl, &exp.config.metrics);
     let what = EpisodesShard {
         exp,
         mode: crate::runfolder::Mode::Verify,

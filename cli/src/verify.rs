@@ -7,12 +7,12 @@ use clap::Args as ClapArgs;
 
 use super::args::check_threads;
 use super::output::opt;
-use super::progress::{install_interrupt_handler, Bar};
-use crate::eval::with_threads;
-use crate::export::load_controller;
-use crate::runfolder::verify::{Verdict, VerifyReport, VERIFY_DIR};
-use crate::runfolder::{self, Mode};
-use crate::verify::{describe, monte_carlo_shard, verify, VerifyOptions};
+use super::progress::Bar;
+use super::session::Session;
+use ehatune_tuner::export::load_controller;
+use ehatune_tuner::runfolder::verify::{Verdict, VerifyReport, VERIFY_DIR};
+use ehatune_tuner::runfolder::{self, Mode};
+use ehatune_tuner::verify::{describe, monte_carlo_shard, verify, VerifyOptions};
 
 /// Arguments of `verify`.
 #[derive(Debug, ClapArgs)]
@@ -36,7 +36,7 @@ pub struct Args {
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
     #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// Simulate only shard K of N of the Monte Carlo scenarios (by index) into a shard
     /// folder (--out; default RUN_DIR/verify-shard-K-of-N); `ehatune merge` joins the N
     /// shards and finishes the verification (worst cases, sensitivity, requirements) into its
@@ -55,7 +55,7 @@ pub struct Args {
 pub struct NotPassed(String, String);
 
 /// Runs `verify`.
-pub fn exec(args: Args) -> anyhow::Result<()> {
+pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     check_threads(args.threads)?;
     if args.scenarios.is_some_and(|n| n < 16) {
         return Err(super::args::usage("--scenarios takes a whole number >= 16"));
@@ -67,7 +67,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             runfolder::MANIFEST
         )));
     }
-    let worker = crate::distribute::is_worker();
+    let worker = session.is_worker();
     // in an MPI run rank 0 holds the lock and writes; the other ranks compute their share
     let lock = match worker {
         false => Some(runfolder::lock_run(&args.run, "a verify")?),
@@ -96,16 +96,14 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             monte_carlo: None,
         };
         let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-        let (dir, s) = with_threads(args.threads, || {
-            monte_carlo_shard(
-                &data.exp,
-                &ctrl,
-                (&args.run, args.candidate),
-                &o,
-                (k, n),
-                threads,
-            )
-        })??;
+        let (dir, s) = monte_carlo_shard(
+            &data.exp,
+            &ctrl,
+            (&args.run, args.candidate),
+            &o,
+            (k, n),
+            threads,
+        )?;
         drop(lock);
         say!(
             "shard {k}/{n} of the Monte Carlo: scenarios {}..{} → {}",
@@ -126,12 +124,17 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         out: out.clone(),
         monte_carlo: None,
     };
-    install_interrupt_handler();
+    session.install_interrupt_handler();
     let bar = Bar::counting(args.quiet || worker, "episodes");
     let t0 = std::time::Instant::now();
-    let r = with_threads(args.threads, || {
-        verify(&data.exp, &ctrl, &args.run, candidate, &o, &bar)
-    })??;
+    let r = verify(
+        &data.exp,
+        &ctrl,
+        &args.run,
+        candidate,
+        &o,
+        session.ctx(&bar),
+    )?;
     drop(lock);
     if worker {
         return Ok(());
@@ -139,7 +142,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     print_report(&r, t0.elapsed().as_secs_f64());
     say!("verify folder: {}", out.display());
     if default_out {
-        let report = crate::report::write_report(&args.run)?;
+        let report = ehatune_tuner::report::write_report(&args.run)?;
         say!("report: {}", report.display());
     }
     verdict(&r, &out)
@@ -250,8 +253,8 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
 pub fn merge_shards(
     dirs: &[PathBuf],
     out: &std::path::Path,
-    threads: Option<usize>,
     quiet: bool,
+    session: &Session,
 ) -> anyhow::Result<()> {
     let (shards, locks) = runfolder::shards::read_set(dirs, Mode::Verify)?;
     let m = &shards[0].manifest;
@@ -281,7 +284,7 @@ pub fn merge_shards(
     let ctrl = load_controller(&run_dir, candidate)?;
     let candidate = candidate.unwrap_or(data.best.index);
     let (seed, total) = (m.seed, m.scenarios);
-    let mc = crate::run::scenario_shards::gather_episodes(&shards)?;
+    let mc = ehatune_tuner::run::scenario_shards::gather_episodes(&shards)?;
     drop(locks);
     let o = VerifyOptions {
         scenarios: Some(total),
@@ -289,12 +292,10 @@ pub fn merge_shards(
         out: out.to_owned(),
         monte_carlo: Some(mc),
     };
-    install_interrupt_handler();
+    session.install_interrupt_handler();
     let bar = Bar::counting(quiet, "episodes");
     let t0 = std::time::Instant::now();
-    let r = with_threads(threads, || {
-        verify(&data.exp, &ctrl, &run_dir, candidate, &o, &bar)
-    })??;
+    let r = verify(&data.exp, &ctrl, &run_dir, candidate, &o, session.ctx(&bar))?;
     say!("merged {} shards", shards.len());
     print_report(&r, t0.elapsed().as_secs_f64());
     say!("verify folder: {}", out.display());

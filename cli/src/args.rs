@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::error::UsageError;
-use crate::experiment::Experiment;
-use crate::export::load_controller;
+use ehatune_tuner::error::UsageError;
+use ehatune_tuner::experiment::Experiment;
+use ehatune_tuner::export::load_controller;
 
 /// Options shared by commands that read an experiment.
 #[derive(Debug, Args)]
@@ -137,14 +137,14 @@ pub fn refuse_overwrite(
     for run in runs {
         let r = resolved(run);
         let kept = [
-            crate::runfolder::MANIFEST,
-            crate::runfolder::BEST,
-            crate::runfolder::EVALUATIONS,
-            crate::runfolder::HISTORY,
-            crate::runfolder::EXPORT_CHECK,
-            crate::runfolder::FIT,
-            crate::runfolder::FITTED,
-            crate::runfolder::lock::LOCK,
+            ehatune_tuner::runfolder::MANIFEST,
+            ehatune_tuner::runfolder::BEST,
+            ehatune_tuner::runfolder::EVALUATIONS,
+            ehatune_tuner::runfolder::HISTORY,
+            ehatune_tuner::runfolder::EXPORT_CHECK,
+            ehatune_tuner::runfolder::FIT,
+            ehatune_tuner::runfolder::FITTED,
+            ehatune_tuner::runfolder::lock::LOCK,
         ];
         if o == r || kept.iter().any(|k| r.join(k) == o) {
             return Err(usage(&format!(

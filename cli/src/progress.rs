@@ -1,9 +1,8 @@
-//! The progress bar of long runs, and the SIGINT/SIGTERM handler.
+//! The progress bar of long runs.
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::run::Progress;
-use crate::search::{INTERRUPTED, WRITING};
+use ehatune_tuner::context::Progress;
 
 /// A progress bar on stderr (hidden with `--quiet` or when stderr is not a terminal).
 pub struct Bar(ProgressBar, &'static str);
@@ -73,35 +72,4 @@ impl Progress for Bar {
     fn note(&self, message: &str) {
         self.0.suspend(|| eprintln!("{message}"));
     }
-}
-
-/// Installs the SIGINT/SIGTERM handler: during setup (nothing written yet) a signal exits at
-/// once with code 130; once a run folder is being written the first signal asks the work to
-/// stop after the current batch and a second exits at once.
-pub fn install_interrupt_handler() {
-    let _ = ctrlc::set_handler(|| {
-        use std::sync::atomic::Ordering::SeqCst;
-        if !WRITING.load(SeqCst) {
-            eprintln!("\ninterrupted before anything was written");
-            std::process::exit(130);
-        }
-        if INTERRUPTED.swap(true, SeqCst) {
-            std::process::exit(130);
-        }
-        if crate::distribute::size() > 1 {
-            // under MPI a signal usually means the launcher is ending the job (a rank died,
-            // or it was cancelled): this rank may never reach the end of its batch
-            if crate::distribute::rank() == 0 {
-                let resume = match crate::run::CURRENT.lock().ok().and_then(|c| c.clone()) {
-                    Some((cmd, dir)) => format!("ehatune {cmd} --resume {}", dir.display()),
-                    None => "--resume RUN_DIR".to_owned(),
-                };
-                eprintln!(
-                    "\nthe MPI job is being stopped (a rank failed, or the job was cancelled): every finished batch is in the run folder; continue with: {resume}"
-                );
-            }
-            return;
-        }
-        eprintln!("\nstopping after the current batch (press Ctrl-C again to abort now)...");
-    });
 }

@@ -1,5 +1,5 @@
 //! The `mpi` feature: `mpirun -n P ehatune tune|fit|sweep|verify ...` with the episodes of
-//! every batch split across the P ranks ([`crate::distribute`] says how, and why the
+//! every batch split across the P ranks ([`ehatune_tuner::distribute`] says how, and why the
 //! results are byte-identical to one process's for any P).
 //!
 //! [`main`] initialises MPI (when the feature is built in), installs the collectives, runs
@@ -10,36 +10,42 @@
 //! report: it ends the job, and the run folder (written batch by batch by rank 0) resumes.
 //! Without the feature, [`main`] just runs the command.
 
+use crate::session::Session;
+
 /// Commands whose work is split across the ranks; under MPI the other commands run on rank 0
 /// alone (the other ranks exit at once).
-pub fn distributed(command: &crate::cli::Command) -> bool {
-    use crate::cli::Command as C;
+pub fn distributed(command: &crate::Command) -> bool {
+    use crate::Command as C;
     matches!(command, C::Tune(_) | C::Fit(_) | C::Sweep(_) | C::Verify(_))
 }
 
-/// Runs `run` as the process's command and exits with its code.
-pub fn main(run: impl FnOnce() -> anyhow::Result<()>) -> ! {
+/// Runs `run` as the process's command (in the session of its MPI group, when it has one)
+/// and exits with its code.
+pub fn main(run: impl FnOnce(&Session) -> anyhow::Result<()>) -> ! {
     #[cfg(feature = "mpi")]
-    let session = mpi_binding::init();
-    let result = run();
+    let (mpi, group) = mpi_binding::init();
+    #[cfg(not(feature = "mpi"))]
+    let group = None;
+    let session = Session::new(group);
+    let result = run(&session);
     let code = match &result {
         Ok(()) => 0,
-        Err(e) => crate::cli::exit_code(e),
+        Err(e) => crate::exit_code(e),
     };
-    let rank = crate::distribute::rank();
+    let rank = session.dist().rank();
     // an interrupt stops every rank at the same batch, and an error outside the split work
     // (a bad experiment file) is every rank's: rank 0 says it; a rank failing alone says so
-    let alone = crate::distribute::section_failed() && code != 130;
+    let alone = session.group().is_some_and(|g| g.section_failed()) && code != 130;
     if let Err(e) = &result {
         if rank == 0 {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", crate::describe(e));
         } else if alone {
-            eprintln!("error on MPI rank {rank}: {e:#}");
+            eprintln!("error on MPI rank {rank}: {}", crate::describe(e));
         }
     }
     #[cfg(feature = "mpi")]
-    if let Some(s) = session {
-        s.end(code);
+    if let Some(m) = mpi {
+        m.end(code, session.group());
     }
     std::process::exit(code)
 }
@@ -52,11 +58,32 @@ mod mpi_binding {
     use mpi::traits::*;
     use mpi::Count;
 
-    use crate::distribute::{self, Collective};
+    use ehatune_tuner::distribute::{Collective, Group};
 
-    /// MPI, initialised; finalised by [`Session::end`].
-    pub struct Session {
+    /// MPI, initialised; finalised by [`Mpi::end`].
+    pub struct Mpi {
         universe: Universe,
+    }
+
+    /// The world communicator's collectives.
+    struct World {
+        rank: usize,
+        size: usize,
+    }
+
+    impl Collective for World {
+        fn rank(&self) -> usize {
+            self.rank
+        }
+        fn size(&self) -> usize {
+            self.size
+        }
+        fn all_gather(&self, block: &[f64]) -> Vec<f64> {
+            all_gather(block)
+        }
+        fn broadcast(&self, v: Vec<f64>) -> Vec<f64> {
+            broadcast(v)
+        }
     }
 
     fn all_gather(block: &[f64]) -> Vec<f64> {
@@ -95,42 +122,42 @@ mod mpi_binding {
         buf
     }
 
-    /// Initialises MPI (a process started without a launcher is a group of one) and installs
-    /// the collectives.
-    pub fn init() -> Option<Session> {
+    /// Initialises MPI (a process started without a launcher is a group of one) and makes its
+    /// group (none for a group of one).
+    pub fn init() -> (Option<Mpi>, Option<Group>) {
         let Some((universe, _)) = mpi::initialize_with_threading(Threading::Serialized) else {
             eprintln!("warning: MPI could not be initialised; running as one process");
-            return None;
+            return (None, None);
         };
         let w = universe.world();
-        distribute::install(Collective {
+        let group = Group::new(Box::new(World {
             rank: w.rank() as usize,
             size: w.size() as usize,
-            all_gather,
-            broadcast,
-        });
-        Some(Session { universe })
+        }));
+        (Some(Mpi { universe }), group)
     }
 
-    impl Session {
+    impl Mpi {
         /// Ends the job with `code`: finalises after success or an interrupt (every rank gets
         /// there together), aborts every rank after any other error.
-        pub fn end(self, code: i32) {
-            let size = distribute::size();
-            if size > 1 && distribute::rank() == 0 && code == 0 {
-                let (gathers, bytes, s) = distribute::traffic();
-                eprintln!(
-                    "mpi: {size} ranks; {gathers} gathers brought {:.2} MB to each rank in {s:.3} s",
-                    bytes as f64 / 1e6
-                );
-            }
-            // an error inside the split work may leave other ranks waiting for this one
-            if size > 1 && code != 130 && distribute::section_failed() {
-                eprintln!(
-                    "ehatune: ending the MPI job (rank {} failed); the run folder resumes with `--resume`",
-                    distribute::rank()
-                );
-                self.universe.world().abort(code);
+        pub fn end(self, code: i32, group: Option<&Group>) {
+            if let Some(g) = group {
+                if g.rank() == 0 && code == 0 {
+                    let (gathers, bytes, s) = g.traffic();
+                    eprintln!(
+                        "mpi: {} ranks; {gathers} gathers brought {:.2} MB to each rank in {s:.3} s",
+                        g.size(),
+                        bytes as f64 / 1e6
+                    );
+                }
+                // an error inside the split work may leave other ranks waiting for this one
+                if code != 130 && g.section_failed() {
+                    eprintln!(
+                        "ehatune: ending the MPI job (rank {} failed); the run folder resumes with `--resume`",
+                        g.rank()
+                    );
+                    self.universe.world().abort(code);
+                }
             }
             drop(self.universe);
         }

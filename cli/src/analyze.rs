@@ -4,8 +4,8 @@ use clap::Args as ClapArgs;
 
 use super::args::ExperimentArgs;
 use super::output::opt;
-use crate::analysis::robust::{describe_at, describe_sides, RobustMargins};
-use crate::analysis::{analyze, meets, Analysis, AnalysisConfig};
+use ehatune_tuner::analysis::robust::{describe_at, describe_sides, RobustMargins};
+use ehatune_tuner::analysis::{analyze, meets, Analysis, AnalysisConfig};
 
 /// Arguments of `analyze`.
 #[derive(Debug, ClapArgs)]

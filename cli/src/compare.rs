@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::report::compare::{compare, plot};
+use ehatune_tuner::report::compare::{compare, plot};
 
 /// Arguments of `compare`.
 #[derive(Debug, ClapArgs)]
@@ -71,7 +71,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
                     .collect(),
             );
         }
-        let feasible = |r: &crate::report::compare::Compared, x: f64| {
+        let feasible = |r: &ehatune_tuner::report::compare::Compared, x: f64| {
             if r.summary.feasible {
                 format!("{x:.4}")
             } else {

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args as ClapArgs, ValueEnum};
 
-use crate::experiment::schema::schema;
-use crate::experiment::template::{files, Template};
+use ehatune_tuner::experiment::schema::schema;
+use ehatune_tuner::experiment::template::{files, Template};
 
 /// The rig a new folder starts from.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -60,7 +60,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         .collect();
     let refs: Vec<(&std::path::Path, &[u8])> =
         paths.iter().map(|(p, b)| (p.as_path(), *b)).collect();
-    crate::files::write_all_atomic(&refs)?;
+    ehatune_tuner::files::write_all_atomic(&refs)?;
     for (name, _) in &written {
         say!("wrote {}", dir.join(name).display());
     }

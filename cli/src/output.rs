@@ -7,7 +7,7 @@ macro_rules! say {
     ($($t:tt)*) => {{
         use std::io::Write as _;
         if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
-            $crate::cli::output::stdout_failed(e);
+            $crate::output::stdout_failed(e);
         }
     }};
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::experiment::schema::{keys, schema, sections, KeyDoc};
+use ehatune_tuner::experiment::schema::{keys, schema, sections, KeyDoc};
 
 /// Arguments of `keys`.
 #[derive(Debug, ClapArgs)]
@@ -124,7 +124,7 @@ pub fn schema_exec(args: SchemaArgs) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(&schema())? + "\n";
     match args.out {
         Some(p) => {
-            crate::files::write_atomic(&p, text.as_bytes())?;
+            ehatune_tuner::files::write_atomic(&p, text.as_bytes())?;
             say!("schema: {}", p.display());
         }
         None => say!("{}", text.trim_end()),

@@ -8,13 +8,13 @@ use clap::Args as ClapArgs;
 use super::args::{check_threads, usage, RunArgs};
 use super::export::print_export;
 use super::output::opt;
-use super::progress::{install_interrupt_handler, Bar};
-use crate::analysis::robust::{describe_at, describe_sides};
-use crate::eval::with_threads;
-use crate::experiment::{Experiment, InputError};
-use crate::export::{ExportOptions, Format};
-use crate::run::{Mode, Outcome, RunOptions};
-use crate::runfolder::{self, Status, Summary};
+use super::progress::Bar;
+use super::session::Session;
+use ehatune_tuner::analysis::robust::{describe_at, describe_sides};
+use ehatune_tuner::experiment::{Experiment, InputError};
+use ehatune_tuner::export::{ExportOptions, Format};
+use ehatune_tuner::run::{Mode, Outcome, RunOptions};
+use ehatune_tuner::runfolder::{self, Status, Summary};
 
 /// Arguments of `sweep`.
 #[derive(Debug, ClapArgs)]
@@ -34,7 +34,7 @@ pub struct SweepArgs {
     shard: Option<super::args::ShardArg>,
     /// Run options.
     #[command(flatten)]
-    run: RunArgs,
+    pub(crate) run: RunArgs,
 }
 
 /// Arguments of `tune`.
@@ -48,7 +48,7 @@ pub struct TuneArgs {
     sets: Vec<String>,
     /// Run options.
     #[command(flatten)]
-    run: RunArgs,
+    pub(crate) run: RunArgs,
 }
 
 /// Arguments of `fit`.
@@ -67,13 +67,13 @@ pub struct FitArgs {
 }
 
 /// Runs `fit`.
-pub fn fit(args: FitArgs) -> anyhow::Result<()> {
+pub fn fit(args: FitArgs, session: &Session) -> anyhow::Result<()> {
     let path = args.experiment.unwrap_or_default();
-    run_search(&path, &args.sets, &args.run, Mode::Fit)
+    run_search(&path, &args.sets, &args.run, Mode::Fit, session)
 }
 
 /// Runs `sweep`.
-pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
+pub fn sweep(args: SweepArgs, session: &Session) -> anyhow::Result<()> {
     if let (Some(given), Some(dir)) = (&args.experiment, &args.run.resume) {
         let (_, m) = runfolder::load_manifest(dir)?;
         let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
@@ -99,7 +99,7 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
                 .join(&e.name)
                 .join(format!("shard-{k}-of-{n}"))
         });
-        return run_shard(&e, (k, n), Some(out), false, &args.run);
+        return run_shard(&e, (k, n), Some(out), false, &args.run, session);
     }
     if let Some(dir) = &args.run.resume {
         let (e, m) = runfolder::load_manifest(dir)?;
@@ -119,10 +119,17 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
                 );
                 return Ok(());
             }
-            return run_shard(&e, (s.index, s.count), Some(dir.clone()), true, &args.run);
+            return run_shard(
+                &e,
+                (s.index, s.count),
+                Some(dir.clone()),
+                true,
+                &args.run,
+                session,
+            );
         }
     }
-    run_search(&path, &args.sets, &args.run, Mode::Sweep)
+    run_search(&path, &args.sets, &args.run, Mode::Sweep, session)
 }
 
 /// Runs (or resumes) shard `k` of `n` of a sweep into `out` and says how to merge it.
@@ -132,9 +139,10 @@ fn run_shard(
     out: Option<PathBuf>,
     resume: bool,
     args: &RunArgs,
+    session: &Session,
 ) -> anyhow::Result<()> {
     require_free(e)?;
-    install_interrupt_handler();
+    session.install_interrupt_handler();
     let opts = RunOptions {
         out,
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
@@ -142,9 +150,7 @@ fn run_shard(
         merged_shards: None,
     };
     let bar = Bar::new(args.quiet);
-    let o = with_threads(args.threads, || {
-        crate::run::run_shard(e, (k, n), &opts, &bar)
-    })??;
+    let o = ehatune_tuner::run::run_shard(e, (k, n), &opts, session.ctx(&bar))?;
     let s = o.shard;
     say!(
         "shard {k}/{n}: design rows {}..{} ({} candidates) in {:.1} s → {}",
@@ -159,8 +165,8 @@ fn run_shard(
 }
 
 /// Runs `tune`.
-pub fn tune(args: TuneArgs) -> anyhow::Result<()> {
-    run_search(&args.experiment, &args.sets, &args.run, Mode::Tune)
+pub fn tune(args: TuneArgs, session: &Session) -> anyhow::Result<()> {
+    run_search(&args.experiment, &args.sets, &args.run, Mode::Tune, session)
 }
 
 /// The experiment to run and its folder: from the file, or from the manifest of the run to
@@ -171,6 +177,7 @@ fn experiment_and_folder(
     sets: &[String],
     args: &RunArgs,
     mode: Mode,
+    session: &Session,
 ) -> anyhow::Result<Option<(Experiment, Option<PathBuf>)>> {
     let Some(dir) = &args.resume else {
         return Ok(Some((Experiment::load(path, sets)?, args.out.clone())));
@@ -189,7 +196,7 @@ fn experiment_and_folder(
         )));
     }
     if m.status == Status::Complete {
-        if crate::distribute::is_worker() {
+        if session.is_worker() {
             return Ok(None);
         }
         let missing = missing_outputs(dir, &exp, mode)?;
@@ -208,7 +215,7 @@ fn experiment_and_folder(
                 if missing.len() == 1 { "it" } else { "them" }
             );
             let feasible = runfolder::load(dir)?.best.summary.feasible;
-            finish_outputs(dir, &exp, mode, args.threads, feasible)?;
+            finish_outputs(dir, &exp, mode, feasible)?;
         }
         return Ok(None);
     }
@@ -228,39 +235,45 @@ fn require_free(e: &Experiment) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_search(path: &Path, sets: &[String], args: &RunArgs, mode: Mode) -> anyhow::Result<()> {
+fn run_search(
+    path: &Path,
+    sets: &[String],
+    args: &RunArgs,
+    mode: Mode,
+    session: &Session,
+) -> anyhow::Result<()> {
     check_threads(args.threads)?;
-    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode)? else {
+    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode, session)? else {
         return Ok(());
     };
     if mode != Mode::Fit {
         require_free(&e)?;
     }
-    install_interrupt_handler();
+    session.install_interrupt_handler();
     let opts = RunOptions {
         out: out_dir,
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
         resume: args.resume.is_some(),
         merged_shards: None,
     };
-    let worker = crate::distribute::is_worker();
+    let worker = session.is_worker();
     let bar = Bar::new(args.quiet || worker);
-    let out = with_threads(args.threads, || crate::run::run(&e, mode, &opts, &bar))??;
+    let out = ehatune_tuner::run::run(&e, mode, &opts, session.ctx(&bar))?;
     if worker {
         // an MPI rank other than 0 has computed its share; rank 0 prints and reports
         return Ok(());
     }
     if let Some(dir) = e.calibration_dir() {
-        return calibration_outcome(&out, &dir, args.threads);
+        return calibration_outcome(&out, &dir);
     }
     if mode == Mode::Fit {
         print_fit(&out)?;
-        let report = with_threads(args.threads, || crate::report::write_report(&out.dir))??;
+        let report = ehatune_tuner::report::write_report(&out.dir)?;
         say!("report: {}", report.display());
         return Ok(());
     }
     print_outcome(&out, &e);
-    finish_outputs(&out.dir, &e, mode, args.threads, out.best.feasible)
+    finish_outputs(&out.dir, &e, mode, out.best.feasible)
 }
 
 /// Whether a tune or sweep exports firmware: its best is feasible and the encoder quantises
@@ -303,7 +316,6 @@ pub(super) fn finish_outputs(
     dir: &Path,
     e: &Experiment,
     mode: Mode,
-    threads: Option<usize>,
     feasible: bool,
 ) -> anyhow::Result<()> {
     if mode != Mode::Fit && exports_firmware(e, feasible) {
@@ -316,7 +328,7 @@ pub(super) fn finish_outputs(
                 fixed_point: true,
                 force: false,
             };
-            match with_threads(threads, || crate::export::export(dir, &o))? {
+            match ehatune_tuner::export::export(dir, &o) {
                 // the check is the same for both formats: printed once
                 Ok(r) if format == Format::Json => {
                     for f in &r.files {
@@ -328,7 +340,7 @@ pub(super) fn finish_outputs(
             }
         }
     }
-    let report = with_threads(threads, || crate::report::write_report(dir))??;
+    let report = ehatune_tuner::report::write_report(dir)?;
     say!("report: {}", report.display());
     Ok(())
 }
@@ -381,7 +393,7 @@ fn print_fit(out: &Outcome) -> anyhow::Result<()> {
 }
 
 /// A calibration: the paper report of the best set, no controller report or export.
-fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> anyhow::Result<()> {
+fn calibration_outcome(out: &Outcome, paper: &Path) -> anyhow::Result<()> {
     print_head(out);
     say!(
         "best friction (row {}, {}), objective {:.4}:",
@@ -393,9 +405,7 @@ fn calibration_outcome(out: &Outcome, paper: &Path, threads: Option<usize>) -> a
         say!("  {k:<26} {v:.6e}");
     }
     let paper_dir = out.dir.join("paper");
-    let r = with_threads(threads, || {
-        crate::paper::reproduce_paper(paper, &paper_dir, &out.best.calibration_sets)
-    })??;
+    let r = ehatune_tuner::paper::reproduce_paper(paper, &paper_dir, &out.best.calibration_sets)?;
     say!(
         "{} of {} paper rows pass with it; report: {}",
         r.rows.iter().filter(|x| x.pass).count(),

@@ -7,10 +7,10 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use super::args::{check_threads, parse_threads};
-use super::progress::{install_interrupt_handler, Bar};
+use super::progress::Bar;
 use super::search::{finish_outputs, print_outcome};
-use crate::eval::with_threads;
-use crate::run::Mode;
+use super::session::Session;
+use ehatune_tuner::run::Mode;
 
 /// Arguments of `merge`.
 #[derive(Debug, ClapArgs)]
@@ -27,14 +27,14 @@ pub struct Args {
     /// Worker threads for the held-out and baseline episodes and the report (default:
     /// RAYON_NUM_THREADS if set, else all cores). Results do not depend on it.
     #[arg(long, value_name = "N", value_parser = parse_threads)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
 }
 
 /// Runs `merge`.
-pub fn exec(args: Args) -> anyhow::Result<()> {
+pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     check_threads(args.threads)?;
     for d in &args.shards {
         if d.canonicalize().ok() == args.out.canonicalize().ok() && args.out.exists() {
@@ -44,30 +44,28 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             )));
         }
     }
-    match crate::runfolder::shards::command_of(&args.shards)? {
+    match ehatune_tuner::runfolder::shards::command_of(&args.shards)? {
         Mode::Simulate => return merge_simulate(&args),
         Mode::Verify => {
-            return super::verify::merge_shards(&args.shards, &args.out, args.threads, args.quiet)
+            return super::verify::merge_shards(&args.shards, &args.out, args.quiet, session)
         }
         _ => {}
     }
-    install_interrupt_handler();
+    session.install_interrupt_handler();
     let bar = Bar::new(args.quiet);
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let out = with_threads(args.threads, || {
-        crate::run::merge(&args.shards, &args.out, threads, &bar)
-    })??;
-    let (data, _) = (crate::runfolder::load_manifest(&out.dir)?, ());
+    let out = ehatune_tuner::run::merge(&args.shards, &args.out, threads, session.ctx(&bar))?;
+    let (data, _) = (ehatune_tuner::runfolder::load_manifest(&out.dir)?, ());
     let e = data.0;
     say!("merged {} shards", args.shards.len());
     print_outcome(&out, &e);
-    finish_outputs(&out.dir, &e, Mode::Sweep, args.threads, out.best.feasible)
+    finish_outputs(&out.dir, &e, Mode::Sweep, out.best.feasible)
 }
 
 /// Merges `simulate --scenarios N --shard K/N` folders.
 fn merge_simulate(args: &Args) -> anyhow::Result<()> {
-    use crate::run::scenario_shards::{merge_simulate, PER_SCENARIO, SCENARIOS_JSON};
-    let report = with_threads(args.threads, || merge_simulate(&args.shards, &args.out))??;
+    use ehatune_tuner::run::scenario_shards::{merge_simulate, PER_SCENARIO, SCENARIOS_JSON};
+    let report = merge_simulate(&args.shards, &args.out)?;
     say!("merged {} shards", args.shards.len());
     super::simulate::print_evaluation(&report);
     say!(

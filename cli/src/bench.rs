@@ -3,7 +3,6 @@
 use clap::Args as ClapArgs;
 
 use super::args::usage;
-use crate::eval::with_threads;
 
 /// Arguments of `bench`.
 #[derive(Debug, ClapArgs)]
@@ -19,7 +18,7 @@ pub struct Args {
     duration: f64,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores).
     #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// Skip the accuracy comparison (it runs the workload again at a 10× finer step).
     #[arg(long)]
     no_accuracy: bool,
@@ -47,21 +46,19 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     }
     super::args::check_threads(threads)?;
     let work = candidates as f64 * scenarios as f64 * duration / 1e-3;
-    if work > crate::experiment::MAX_DESIGN_SAMPLES {
+    if work > ehatune_tuner::experiment::MAX_DESIGN_SAMPLES {
         return Err(usage(&format!(
             "--candidates {candidates} × --scenarios {scenarios} × {duration} s is {work:.2e} controller samples; at most {:e}",
-            crate::experiment::MAX_DESIGN_SAMPLES
+            ehatune_tuner::experiment::MAX_DESIGN_SAMPLES
         )));
     }
-    let r = with_threads(threads, || {
-        crate::bench::bench(candidates, scenarios, duration, !no_accuracy)
-    })??;
+    let r = ehatune_tuner::bench::bench(candidates, scenarios, duration, !no_accuracy)?;
     if json {
         say!("{}", serde_json::to_string_pretty(&r)?);
     } else {
         say!(
             "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {}: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
-            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, crate::words::count(r.threads, "thread"), r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
+            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, ehatune_tuner::words::count(r.threads, "thread"), r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
         );
         if let Some(a) = &r.accuracy {
             say!(

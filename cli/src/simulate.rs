@@ -7,9 +7,8 @@ use clap::Args as ClapArgs;
 
 use super::args::{usage, ExperimentArgs};
 use super::output::opt;
-use crate::eval::with_threads;
-use crate::experiment::Experiment;
-use crate::simulate::{
+use ehatune_tuner::experiment::Experiment;
+use ehatune_tuner::simulate::{
     simulate, simulate_scenario, simulate_scenarios, write_per_scenario, write_trace,
     ScenariosReport, SimulateReport,
 };
@@ -44,7 +43,7 @@ pub struct Args {
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
     #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -88,10 +87,10 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
             "--trace and --plot record one episode (the nominal one, or --scenario I); drop --scenarios to use them",
         ));
     }
-    if n == 0 || n > crate::experiment::MAX_SCENARIOS {
+    if n == 0 || n > ehatune_tuner::experiment::MAX_SCENARIOS {
         return Err(usage(&format!(
             "--scenarios takes a whole number in [1, {}]",
-            crate::experiment::MAX_SCENARIOS
+            ehatune_tuner::experiment::MAX_SCENARIOS
         )));
     }
     super::args::check_threads(args.threads)?;
@@ -100,8 +99,8 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
     if let Some(arg) = args.shard {
         return shard(args, &e, seed, n, super::args::resolve_shard(arg)?);
     }
-    let set = crate::scenarios::draw_set(&e, seed, n)?;
-    let ev = with_threads(args.threads, || simulate_scenarios(&e, &set, seed))?;
+    let set = ehatune_tuner::scenarios::draw_set(&e, seed, n)?;
+    let ev = simulate_scenarios(&e, &set, seed);
     if let Some(p) = &args.per_scenario {
         write_per_scenario(p, &set, &ev.episodes)?;
     }
@@ -124,7 +123,7 @@ fn shard(
     n: usize,
     (k, count): (usize, usize),
 ) -> anyhow::Result<()> {
-    use crate::run::scenario_shards::{simulate_shard, EpisodesShard};
+    use ehatune_tuner::run::scenario_shards::{simulate_shard, EpisodesShard};
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("results")
             .join(&e.name)
@@ -132,14 +131,14 @@ fn shard(
     });
     let what = EpisodesShard {
         exp: e,
-        mode: crate::runfolder::Mode::Simulate,
+        mode: ehatune_tuner::runfolder::Mode::Simulate,
         seed,
         total: n,
         verifies: None,
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
     };
     let t0 = std::time::Instant::now();
-    let (dir, s) = with_threads(args.threads, || simulate_shard(&what, (k, count), &out))??;
+    let (dir, s) = simulate_shard(&what, (k, count), &out)?;
     say!(
         "shard {k}/{count}: scenarios {}..{} of {n} (seed {seed}) in {:.1} s → {}",
         s.first,
@@ -159,7 +158,7 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
         None => simulate(&e, trace.is_some() || args.plot.is_some()),
         Some(i) => {
             let seed = args.seed.unwrap_or(e.config.seed);
-            let sc = crate::scenarios::draw(&e, seed, i)?;
+            let sc = ehatune_tuner::scenarios::draw(&e, seed, i)?;
             if !args.json {
                 say!("scenario {i} of seed {seed}:");
                 for (k, v) in &sc.draws {
@@ -177,7 +176,7 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
         None => "nominal episode".to_owned(),
     };
     if let Some(p) = &args.plot {
-        crate::simulate::plot_episode(p, &e, &samples, &what)?;
+        ehatune_tuner::simulate::plot_episode(p, &e, &samples, &what)?;
     }
     if args.json {
         say!("{}", serde_json::to_string_pretty(&r)?);

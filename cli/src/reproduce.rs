@@ -5,9 +5,10 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use super::args::check_threads;
-use crate::eval::with_threads;
-use crate::run::{NoProgress, RunOptions};
-use crate::runfolder;
+use super::session::Session;
+use ehatune_tuner::context::NoProgress;
+use ehatune_tuner::run::RunOptions;
+use ehatune_tuner::runfolder;
 
 /// Arguments of `reproduce`.
 #[derive(Debug, ClapArgs)]
@@ -19,7 +20,7 @@ pub struct Args {
     out: Option<PathBuf>,
     /// Worker threads (results do not depend on it).
     #[arg(long, value_name = "N", value_parser = super::args::parse_threads)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
 }
 
 /// A failure that is not the user's input (exit code 1) and needs no chain.
@@ -44,7 +45,7 @@ fn default_out(dir: &std::path::Path) -> PathBuf {
 }
 
 /// Runs `reproduce`.
-pub fn exec(args: Args) -> anyhow::Result<()> {
+pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     check_threads(args.threads)?;
     let dir = &args.run_dir;
     let data = runfolder::load(dir)?;
@@ -63,9 +64,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         resume: false,
         merged_shards: None,
     };
-    with_threads(args.threads, || {
-        crate::run::run(&data.exp, mode, &opts, &NoProgress)
-    })??;
+    ehatune_tuner::run::run(&data.exp, mode, &opts, session.ctx(&NoProgress))?;
     if let Some(d) = runfolder::first_difference(dir, &out)? {
         return Err(Mismatch(format!("NOT reproduced: {d}")).into());
     }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::export::{ExportOptions, ExportOutcome, Format};
+use ehatune_tuner::export::{ExportOptions, ExportOutcome, Format};
 
 /// Output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -67,7 +67,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         fixed_point: args.fixed_point,
         force: args.force,
     };
-    let r = crate::export::export(&args.run_dir, &o)?;
+    let r = ehatune_tuner::export::export(&args.run_dir, &o)?;
     print_export(&r);
     Ok(())
 }

@@ -1,4 +1,7 @@
-//! The `ehatune` command line: the only code that knows clap or prints.
+//! # ehatune
+//!
+//! The `ehatune` command line over the `ehatune-tuner` library: the only code that knows clap,
+//! the terminal, signals or the process's exit code.
 //!
 //! One file per command, each with its `Args` and an `exec` that validates them, calls the
 //! library and prints; shared argument groups in [`args`], output helpers in [`output`], the
@@ -17,18 +20,20 @@ mod keys;
 mod merge;
 mod paper;
 mod progress;
-pub mod ranks;
+mod ranks;
 mod report;
 mod reproduce;
 mod search;
+mod session;
 mod simulate;
 mod verify;
 
 use clap::{Parser, Subcommand};
 
-use crate::error::UsageError;
-use crate::experiment::InputError;
-use crate::run::Interrupted;
+use ehatune_tuner::context::Cancelled;
+use ehatune_tuner::error::UsageError;
+use ehatune_tuner::experiment::InputError;
+use session::Session;
 
 /// Tune the position controller of an Electro-Hydraulic Actuator.
 ///
@@ -121,12 +126,26 @@ pub struct CompletionsArgs {
     shell: clap_complete::Shell,
 }
 
+impl Command {
+    /// The command's `--threads`, if it has the flag and it was given.
+    fn threads(&self) -> Option<usize> {
+        match self {
+            Command::Simulate(a) => a.threads,
+            Command::Sweep(a) => a.run.threads,
+            Command::Merge(a) => a.threads,
+            Command::Tune(a) => a.run.threads,
+            Command::Fit(a) => a.run.threads,
+            Command::Reproduce(a) => a.threads,
+            Command::Bench(a) => a.threads,
+            Command::Verify(a) => a.threads,
+            _ => None,
+        }
+    }
+}
+
 /// The exit code for an error: 130 interrupted, 2 invalid input or usage, 1 otherwise.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
-    if e.chain().any(|c| {
-        c.downcast_ref::<Interrupted>().is_some()
-            || c.downcast_ref::<crate::verify::Stopped>().is_some()
-    }) {
+    if e.chain().any(|c| c.downcast_ref::<Cancelled>().is_some()) {
         return 130;
     }
     if e.chain().any(|c| {
@@ -138,22 +157,50 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-/// Runs a parsed command line.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// What the command line says of an error: the chain, with a stopped run's resume command.
+pub fn describe(e: &anyhow::Error) -> String {
+    match e.chain().find_map(|c| c.downcast_ref::<Cancelled>()) {
+        Some(Cancelled { resumable: Some(r) }) => format!(
+            "interrupted after {} evaluations; continue with: ehatune {} --resume {}",
+            r.evaluations,
+            r.mode.command(),
+            r.dir.display()
+        ),
+        Some(Cancelled { resumable: None }) => "interrupted: nothing written; run it again".into(),
+        None => format!("{e:#}"),
+    }
+}
+
+/// Runs a parsed command line, on a pool of its `--threads` (built once) when it has one.
+pub fn run(cli: Cli, session: &Session) -> anyhow::Result<()> {
     args::cap_rayon_threads();
-    let result = match cli.command {
+    let pool = match cli.command.threads() {
+        Some(n) => Some(rayon::ThreadPoolBuilder::new().num_threads(n).build()?),
+        None => None,
+    };
+    let go = move || dispatch(cli.command, session);
+    let result = match &pool {
+        Some(p) => p.install(go),
+        None => go(),
+    };
+    // the command's own error first; else a lost stdout is one
+    result.and_then(|()| output::check_stdout())
+}
+
+fn dispatch(command: Command, session: &Session) -> anyhow::Result<()> {
+    match command {
         Command::Analyze(a) => analyze::exec(a),
         Command::Simulate(a) => simulate::exec(a),
-        Command::Sweep(a) => search::sweep(a),
-        Command::Merge(a) => merge::exec(a),
-        Command::Tune(a) => search::tune(a),
-        Command::Fit(a) => search::fit(a),
+        Command::Sweep(a) => search::sweep(a, session),
+        Command::Merge(a) => merge::exec(a, session),
+        Command::Tune(a) => search::tune(a, session),
+        Command::Fit(a) => search::fit(a, session),
         Command::Report(a) => report::exec(a),
-        Command::Reproduce(a) => reproduce::exec(a),
+        Command::Reproduce(a) => reproduce::exec(a, session),
         Command::Export(a) => export::exec(a),
         Command::Bench(a) => bench::exec(a),
         Command::Paper(a) => paper::exec(a),
-        Command::Verify(a) => verify::exec(a),
+        Command::Verify(a) => verify::exec(a, session),
         Command::Keys(a) => keys::keys_exec(a),
         Command::Schema(a) => keys::schema_exec(a),
         Command::Init(a) => init::exec(a),
@@ -165,7 +212,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             say!("{}", String::from_utf8_lossy(&out).trim_end());
             Ok(())
         }
-    };
-    // the command's own error first; else a lost stdout is one
-    result.and_then(|()| output::check_stdout())
+    }
+}
+
+fn main() {
+    ranks::main(|session| {
+        let cli = Cli::parse();
+        // under MPI, ranks other than 0 take part in the commands that split their work
+        if session.is_worker() && !ranks::distributed(&cli.command) {
+            return Ok(());
+        }
+        run(cli, session)
+    })
 }
