@@ -49,7 +49,24 @@ echo "new:  $NEW_BIN"; outputs "$NEW_BIN" "$work/new"
 # times and the commit. Everything else must match byte for byte.
 normalise() { sed -E -e "s#$work/(old|new)#RUN#g" -e 's/in [0-9]+\.[0-9]+ ?s/in T s/g' \
   -e 's/[0-9.]+ candidates\/s/N candidates\/s/g' -e 's/commit [0-9a-f]{7,40}(-dirty)?/commit C/g' "$1"; }
-status=0 n=0
+# The two intended output changes of the seams release, undone on both sides before a second
+# comparison: evaluations.csv gained `scenarios_met` (which scenarios a row met; its chained
+# `row_checksum` changes with it) and the percentile columns are named `_percentile`, not
+# `_p90` (best.json's summaries likewise). A file equal after this is listed, not failed.
+intended() { python3 - "$1" <<'PY'
+import csv, json, sys
+p = sys.argv[1]
+if p.endswith("evaluations.csv"):
+    rows = list(csv.reader(open(p)))
+    keep = [i for i, h in enumerate(rows[0]) if h not in ("scenarios_met", "row_checksum")]
+    w = csv.writer(sys.stdout, lineterminator="\n")
+    for r in rows:
+        w.writerow([r[i].replace("_percentile", "_p90") if r is rows[0] else r[i] for i in keep])
+else:
+    sys.stdout.write(open(p).read().replace('"settling_time_s_percentile"', '"settling_time_s_p90"'))
+PY
+}
+status=0 n=0 as_intended=""
 while IFS= read -r f; do
   rel="${f#"$work/old/"}"
   case "$rel" in
@@ -65,9 +82,16 @@ while IFS= read -r f; do
         if ! diff -q <(normalise "$f") <(normalise "$work/new/$rel") >/dev/null; then
           echo "DIFFERS: $rel"; diff <(normalise "$f") <(normalise "$work/new/$rel") | head -5; status=1
         fi ;;
+      */evaluations.csv|*/best.json)
+        if cmp -s <(intended "$f") <(intended "$work/new/$rel"); then
+          as_intended="$as_intended $rel"
+        else
+          echo "DIFFERS: $rel"; status=1
+        fi ;;
       *) echo "DIFFERS: $rel"; status=1 ;;
     esac
   fi
 done < <(find "$work/old" -type f | sort)
-[ "$status" = 0 ] && echo "byte-identical: $n files (report text after normalising paths, wall times and the commit)"
+[ -n "$as_intended" ] && echo "differ only by the intended changes (scenarios_met, _p90 → _percentile):$as_intended"
+[ "$status" = 0 ] && echo "byte-identical: $n files (report text after normalising paths, wall times and the commit; the files above after undoing the intended changes)"
 exit "$status"

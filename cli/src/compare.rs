@@ -90,28 +90,36 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
                 .map(|r| feasible(r, r.summary.holdout_objective))
                 .collect(),
         );
+        let num = |x: Option<f64>, scale: f64, digits: usize, unit: &str| {
+            x.map_or("—".into(), |v| format!("{:.*}{unit}", digits, v * scale))
+        };
         row(
             "settling p50 (s)",
             runs.iter()
-                .map(|r| format!("{:.3}", r.summary.settling_time_s_median))
+                .map(|r| num(r.summary.settling_time_s_median, 1.0, 3, ""))
                 .collect(),
         );
+        let pct: BTreeSet<String> = runs.iter().map(|r| r.percentile.to_string()).collect();
+        let pct = match pct.len() {
+            1 => format!("p{}", pct.iter().next().map_or("", |p| p.as_str())),
+            _ => "percentile".into(),
+        };
         row(
-            "settling p90 (s)",
+            &format!("settling {pct} (s)"),
             runs.iter()
-                .map(|r| format!("{:.3}", r.summary.settling_time_s_p90))
+                .map(|r| num(r.summary.settling_time_s_percentile, 1.0, 3, ""))
                 .collect(),
         );
         row(
             "limit cycles",
             runs.iter()
-                .map(|r| format!("{:.1} %", 100.0 * r.summary.limit_cycle_rate))
+                .map(|r| num(r.summary.limit_cycle_rate, 100.0, 1, " %"))
                 .collect(),
         );
         row(
             "unsettled",
             runs.iter()
-                .map(|r| format!("{:.1} %", 100.0 * r.summary.unsettled_rate))
+                .map(|r| num(r.summary.unsettled_rate, 100.0, 1, " %"))
                 .collect(),
         );
         let m = |x: Option<f64>| x.map_or("∞".into(), |v| format!("{v:.1}"));

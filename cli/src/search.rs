@@ -439,7 +439,7 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
         "objective",
         "holdout",
         "settle p50",
-        "settle p90",
+        format!("settle p{}", e.config.objective.percentile),
         "cycles",
         "GM dB",
         "PM °"
@@ -452,15 +452,18 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
             format!("✗ {raw:.4}")
         }
     };
+    let num = |x: Option<f64>, scale: f64, digits: usize| {
+        x.map_or("—".into(), |v| format!("{:.*}", digits, v * scale))
+    };
     let row = |name: &str, s: &Summary| {
         say!(
-            "  {:<10} {:>11} {:>11} {:>9.3}s {:>9.3}s {:>8.1}% {:>8} {:>8}",
+            "  {:<10} {:>11} {:>11} {:>9}s {:>9}s {:>8}% {:>8} {:>8}",
             name,
             obj(s.objective, s.raw_objective, s.feasible),
             obj(s.holdout_objective, s.holdout_raw_objective, s.feasible),
-            s.settling_time_s_median,
-            s.settling_time_s_p90,
-            s.limit_cycle_rate * 100.0,
+            num(s.settling_time_s_median, 1.0, 3),
+            num(s.settling_time_s_percentile, 1.0, 3),
+            num(s.limit_cycle_rate, 100.0, 1),
             opt(s.min_gain_margin_db, 1.0, "", 1),
             opt(s.min_phase_margin_deg, 1.0, "", 1)
         );

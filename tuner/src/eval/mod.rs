@@ -15,7 +15,7 @@ mod baselines;
 
 use std::cmp::Ordering;
 
-use ehatune_objectives::aggregate::{score, violations};
+use ehatune_objectives::aggregate::{score, violations, Violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
@@ -127,46 +127,52 @@ pub fn constraint_margins(
     robust_margins(dist, exp, ctrl, exp.config.analysis.margin_model)
 }
 
-/// One candidate's result on a scenario set.
+/// One candidate's result: its objective, and what its scenarios measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidateResult {
     /// The controller.
     pub controller: ControllerConfig,
-    /// Score (objective, feasibility, violations).
-    pub score: Score,
+    /// The objective the optimizers minimise (penalties included).
+    pub objective: f64,
+    /// The objective before constraint penalties.
+    pub raw_objective: f64,
+    /// Whether the constraints hold.
+    pub feasible: bool,
+    /// What the scenarios measured; `None` for a candidate that no scenario scored (the paper
+    /// table of a calibration, the traces of a fit): it has an objective and nothing else.
+    pub measured: Option<Measured>,
+}
+
+/// What the scenarios measured of a candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measured {
+    /// The constraint shortfalls.
+    pub violations: Violations,
     /// Metrics over the scenarios.
     pub aggregate: Aggregate,
     /// Smallest gain margin over the regions and the uncertain plant, dB (None = infinite).
     pub min_gain_margin_db: Option<f64>,
     /// Smallest phase margin over the regions and the uncertain plant, degrees.
     pub min_phase_margin_deg: Option<f64>,
-    /// The margins per region over the uncertain plant, with where the worst occur (`None`
-    /// for a result scored without scenarios).
-    pub margins: Option<RobustMargins>,
+    /// The margins per region over the uncertain plant, with where the worst occur.
+    pub margins: RobustMargins,
 }
 
 impl CandidateResult {
-    /// A result scored without scenarios (a calibration or a fit): only the objective and
-    /// feasibility are set.
-    pub fn score_only(controller: ControllerConfig, objective: f64, feasible: bool) -> Self {
+    /// A candidate scored without scenarios (a calibration or a fit).
+    pub fn unmeasured(controller: ControllerConfig, objective: f64, feasible: bool) -> Self {
         Self {
             controller,
-            score: Score {
-                objective,
-                raw: objective,
-                feasible,
-                violations: ehatune_objectives::aggregate::Violations {
-                    gain_margin_db: 0.0,
-                    phase_margin_deg: 0.0,
-                    saturation_fraction: 0.0,
-                    peak_dp: 0.0,
-                },
-            },
-            aggregate: Aggregate::new(&[], 1.0, 1.0, 90.0, 0.9),
-            min_gain_margin_db: None,
-            min_phase_margin_deg: None,
-            margins: None,
+            objective,
+            raw_objective: objective,
+            feasible,
+            measured: None,
         }
+    }
+
+    /// The metrics over the scenarios, if scenarios scored it.
+    pub fn aggregate(&self) -> Option<&Aggregate> {
+        self.measured.as_ref().map(|m| &m.aggregate)
     }
 }
 
@@ -211,11 +217,16 @@ pub fn candidate_result(
         .reduce(f64::min);
     CandidateResult {
         controller: ctrl.clone(),
-        score,
-        aggregate,
-        min_gain_margin_db: gm,
-        min_phase_margin_deg: pm,
-        margins: Some(robust),
+        objective: score.objective,
+        raw_objective: score.raw,
+        feasible: score.feasible,
+        measured: Some(Measured {
+            violations: score.violations,
+            aggregate,
+            min_gain_margin_db: gm,
+            min_phase_margin_deg: pm,
+            margins: robust,
+        }),
     }
 }
 

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use ehatune_sim::prelude::SimError;
+use ehatune_sim::prelude::{ControllerConfig, SimError};
 use serde::{Deserialize, Serialize};
 
 /// Linear or logarithmic mapping of a bound.
@@ -57,17 +57,115 @@ pub enum Optimizer {
     SimulatedAnnealing,
 }
 
+/// A parameter of the gain-scheduled controller that a search can free.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Gain {
+    /// `kp`: the coarse proportional gain, V/m.
+    Kp,
+    /// `switched_gain`: the gain added inside the switching threshold, V/m.
+    SwitchedGain,
+    /// `switch_threshold`: |error| below which the switched gain acts, m.
+    SwitchThreshold,
+    /// `ki`: the gated integral gain, V/(m·s).
+    Ki,
+    /// `integral_threshold`: |error| below which the integrator runs, m.
+    IntegralThreshold,
+    /// `hysteresis`: of the switch, m.
+    Hysteresis,
+    /// `blend`: width of a smooth switch, m.
+    Blend,
+    /// `anti_windup`: the integrator's output limit, V.
+    AntiWindup,
+}
+
+impl Gain {
+    /// Every gain, in the order of the documentation.
+    pub const ALL: [Gain; 8] = [
+        Gain::Kp,
+        Gain::SwitchedGain,
+        Gain::SwitchThreshold,
+        Gain::Ki,
+        Gain::IntegralThreshold,
+        Gain::Hysteresis,
+        Gain::Blend,
+        Gain::AntiWindup,
+    ];
+
+    /// Its key in `[controller]` and `[search.free]`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Gain::Kp => "kp",
+            Gain::SwitchedGain => "switched_gain",
+            Gain::SwitchThreshold => "switch_threshold",
+            Gain::Ki => "ki",
+            Gain::IntegralThreshold => "integral_threshold",
+            Gain::Hysteresis => "hysteresis",
+            Gain::Blend => "blend",
+            Gain::AntiWindup => "anti_windup",
+        }
+    }
+
+    /// Its SI unit.
+    pub const fn unit(self) -> &'static str {
+        match self {
+            Gain::Kp | Gain::SwitchedGain => "V/m",
+            Gain::Ki => "V/(m·s)",
+            Gain::AntiWindup => "V",
+            _ => "m",
+        }
+    }
+
+    /// The gain of this key.
+    pub fn from_name(name: &str) -> Option<Gain> {
+        Gain::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// Sets it on a controller.
+    pub fn set(self, c: &mut ControllerConfig, v: f64) {
+        match self {
+            Gain::Kp => c.kp = v,
+            Gain::SwitchedGain => c.switched_gain = v,
+            Gain::SwitchThreshold => c.switch_threshold = v,
+            Gain::Ki => c.ki = v,
+            Gain::IntegralThreshold => c.integral_threshold = v,
+            Gain::Hysteresis => c.hysteresis = v,
+            Gain::Blend => c.blend = v,
+            Gain::AntiWindup => c.anti_windup = Some(v),
+        }
+    }
+}
+
+/// What a free parameter of a search is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Free {
+    /// A gain of the scheduled controller (`kp`, ...).
+    Gain(Gain),
+    /// A key of the experiment by its dotted path (`friction.static`: a calibration or a
+    /// fit), applied as an override.
+    Key(String),
+}
+
+impl Free {
+    /// The free parameter a `[search.free]` (or `[fit.free]`) name stands for: a dotted name is
+    /// an experiment key, any other a gain (`None` if it is none).
+    pub fn of(name: &str) -> Option<Free> {
+        match name.contains('.') {
+            true => Some(Free::Key(name.to_owned())),
+            false => Gain::from_name(name).map(Free::Gain),
+        }
+    }
+}
+
 /// Names of the parameters that can be free, with their units.
-pub const PARAMETERS: [(&str, &str); 8] = [
-    ("kp", "V/m"),
-    ("switched_gain", "V/m"),
-    ("switch_threshold", "m"),
-    ("ki", "V/(m·s)"),
-    ("integral_threshold", "m"),
-    ("hysteresis", "m"),
-    ("blend", "m"),
-    ("anti_windup", "V"),
-];
+pub const PARAMETERS: [(&str, &str); 8] = {
+    let mut out = [("", ""); 8];
+    let mut i = 0;
+    while i < 8 {
+        out[i] = (Gain::ALL[i].name(), Gain::ALL[i].unit());
+        i += 1;
+    }
+    out
+};
 
 fn d_candidates() -> usize {
     256
@@ -314,7 +412,7 @@ impl SearchConfig {
         for (name, b) in &self.free {
             let key = format!("search.free.{name}");
             // a dotted name is a key of the experiment (calibration); checked by the experiment
-            if !name.contains('.') && !PARAMETERS.iter().any(|(p, _)| p == name) {
+            if Free::of(name).is_none() {
                 let names: Vec<&str> = PARAMETERS.iter().map(|p| p.0).collect();
                 return Err(SimError::invalid(
                     key,

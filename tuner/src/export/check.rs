@@ -40,26 +40,20 @@ pub fn compare(name: &str, a: &CandidateResult, b: &CandidateResult, res: f64) -
         counts(p.integral_threshold),
         counts(q.integral_threshold),
     );
-    push("objective", a.score.objective, b.score.objective);
+    push("objective", a.objective, b.objective);
     push(
         "feasible",
-        f64::from(u8::from(a.score.feasible)),
-        f64::from(u8::from(b.score.feasible)),
+        f64::from(u8::from(a.feasible)),
+        f64::from(u8::from(b.feasible)),
     );
-    push(
-        "limit_cycle_rate",
-        a.aggregate.limit_cycle_rate,
-        b.aggregate.limit_cycle_rate,
-    );
-    push(
-        "unsettled_rate",
-        a.aggregate.unsettled_rate,
-        b.aggregate.unsettled_rate,
-    );
-    for (k, s) in &a.aggregate.metrics {
-        if let Some(t) = b.aggregate.metrics.get(k) {
-            push(&format!("{k} (mean)"), s.mean, t.mean);
-            push(&format!("{k} (worst)"), s.worst, t.worst);
+    if let (Some(a), Some(b)) = (a.aggregate(), b.aggregate()) {
+        push("limit_cycle_rate", a.limit_cycle_rate, b.limit_cycle_rate);
+        push("unsettled_rate", a.unsettled_rate, b.unsettled_rate);
+        for (k, s) in &a.metrics {
+            if let Some(t) = b.metrics.get(k) {
+                push(&format!("{k} (mean)"), s.mean, t.mean);
+                push(&format!("{k} (worst)"), s.worst, t.worst);
+            }
         }
     }
     Check {

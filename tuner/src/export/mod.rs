@@ -354,12 +354,14 @@ fn quantisation_checks(
         });
     }
     let results = evaluate_many(Dist::LOCAL, exp, &ctrls, &scenarios);
-    if !results[0].score.feasible && !force {
-        return Err(UsageError::new(format!(
-            "candidate {index} violates the constraints ({}); pass --force to export it anyway",
-            violation_text(exp, &results[0].score.violations)
-        ))
-        .into());
+    if let (false, Some(m)) = (results[0].feasible, &results[0].measured) {
+        if !force {
+            return Err(UsageError::new(format!(
+                "candidate {index} violates the constraints ({}); pass --force to export it anyway",
+                violation_text(exp, &m.violations)
+            ))
+            .into());
+        }
     }
     let mut checks = vec![check::compare("float32", &results[0], &results[1], res)];
     if let Some(x) = fixed {

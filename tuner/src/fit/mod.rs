@@ -192,7 +192,7 @@ impl Fit {
             .into_iter()
             .zip(controllers)
             .map(|((objective, feasible), controller)| {
-                CandidateResult::score_only(controller, objective, feasible)
+                CandidateResult::unmeasured(controller, objective, feasible)
             })
             .collect()
     }

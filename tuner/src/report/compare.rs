@@ -24,6 +24,8 @@ pub struct Compared {
     pub parameters: std::collections::BTreeMap<String, f64>,
     /// Objective, held-out objective, settling, margins of the best.
     pub summary: Summary,
+    /// The percentile its summary's settling percentile is at.
+    pub percentile: f64,
     /// The step the overlay shows, m.
     pub step_m: f64,
     /// The reference at the end of the step response, m.
@@ -66,6 +68,7 @@ pub fn compare(dirs: &[PathBuf]) -> anyhow::Result<Vec<Compared>> {
             command: data.manifest.command.command().to_owned(),
             parameters: data.best.parameters.clone(),
             summary: data.best.summary.clone(),
+            percentile: exp.config.objective.percentile,
             step_m,
             target_m: r.samples.last().map_or(0.0, |s| s.x_ref_m),
             response: r.samples.iter().map(|s| (s.t_s, s.x_m)).collect(),

@@ -7,23 +7,25 @@ use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins
 use crate::runfolder::best::{Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
 use crate::scenarios::{draw_set, Scenario};
-use crate::search::{race, Problem, Row};
+use crate::search::{race, Problem, Row, Scorer};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
-    let s = t.aggregate.stats_of(Metric::SettlingTime).copied();
-    let worst = t.margins.as_ref().map(|m| m.summary()).unwrap_or_default();
+    let a = t.aggregate();
+    let s = a.and_then(|a| a.stats_of(Metric::SettlingTime)).copied();
+    let m = t.measured.as_ref();
+    let worst = m.map(|m| m.margins.summary()).unwrap_or_default();
     Summary {
-        objective: t.score.objective,
-        holdout_objective: h.score.objective,
-        feasible: t.score.feasible,
-        raw_objective: t.score.raw,
-        holdout_raw_objective: h.score.raw,
-        settling_time_s_median: s.map(|s| s.median).unwrap_or(0.0),
-        settling_time_s_p90: s.map(|s| s.p).unwrap_or(0.0),
-        limit_cycle_rate: t.aggregate.limit_cycle_rate,
-        unsettled_rate: t.aggregate.unsettled_rate,
-        min_gain_margin_db: t.min_gain_margin_db,
-        min_phase_margin_deg: t.min_phase_margin_deg,
+        objective: t.objective,
+        holdout_objective: h.objective,
+        feasible: t.feasible,
+        raw_objective: t.raw_objective,
+        holdout_raw_objective: h.raw_objective,
+        settling_time_s_median: s.map(|s| s.median),
+        settling_time_s_percentile: s.map(|s| s.p),
+        limit_cycle_rate: a.map(|a| a.limit_cycle_rate),
+        unsettled_rate: a.map(|a| a.unsettled_rate),
+        min_gain_margin_db: m.and_then(|m| m.min_gain_margin_db),
+        min_phase_margin_deg: m.and_then(|m| m.min_phase_margin_deg),
         min_gain_margin_at: worst.gain_margin_at,
         min_phase_margin_at: worst.phase_margin_at,
         holdout_objective_ci95: None,
@@ -48,9 +50,12 @@ pub fn summarise(
 ) -> anyhow::Result<(Best, usize)> {
     let exp = problem.experiment();
     let space = &problem.space;
-    let scored = problem.fit().is_some() || problem.calibration().is_some();
+    let scenarios = match &problem.scorer {
+        Scorer::Scenarios(s) => Some(&s.set),
+        Scorer::PaperTable(_) | Scorer::Traces(_) => None,
+    };
     let (best_row, rerank, mut episodes) = match &exp.config.search.rerank {
-        Some(cfg) if !scored => {
+        Some(cfg) if scenarios.is_some() => {
             let (row, report, n) = rerank(problem, rows, cfg)?;
             (row, Some(report), n)
         }
@@ -66,7 +71,7 @@ pub fn summarise(
     let mut best = Best {
         experiment: exp.name.clone(),
         index: best_row.index,
-        stage: best_row.stage.to_owned(),
+        stage: best_row.stage.name().to_owned(),
         parameters,
         controller: best_ctrl.clone(),
         objective: best_row.objective,
@@ -78,21 +83,21 @@ pub fn summarise(
         holdout_differences: Default::default(),
         rerank,
     };
-    if scored {
+    let Some(scenarios) = scenarios else {
         // no controller to compare: the objective is the traces' loss or the paper table's
-        let r = CandidateResult::score_only(best_ctrl, best_row.objective, best_row.feasible);
+        let r = CandidateResult::unmeasured(best_ctrl, best_row.objective, best_row.feasible);
         best.summary = summary(&r, &r);
-        if let Some(cal) = problem.calibration() {
+        if let Scorer::PaperTable(cal) = &problem.scorer {
             best.calibration_sets = cal.fixed_sets.clone();
             best.calibration_sets
                 .extend(space.overrides(&best_row.values));
         }
         return Ok((best, 0));
-    }
+    };
     let mut ctrls = vec![best_ctrl];
     let bl = baselines(exp);
     ctrls.extend(bl.iter().map(|b| b.1.clone()));
-    let on_tuning = evaluate_many(problem.dist(), exp, &ctrls, &problem.scenarios);
+    let on_tuning = evaluate_many(problem.dist(), exp, &ctrls, scenarios);
     // on the held-out set with the episodes kept, for the intervals
     let n = holdout.len();
     let held = eval::episodes(problem.dist(), &ctrls, holdout, &exp.config.metrics);
@@ -119,7 +124,7 @@ pub fn summarise(
             race::resampling_seed(seed, i, 1 << 20),
         )
     };
-    best.holdout_objective = on_holdout[0].score.objective;
+    best.holdout_objective = on_holdout[0].objective;
     best.summary = summary(&on_tuning[0], &on_holdout[0]);
     best.summary.holdout_objective_ci95 = Some(ci(0));
     for (i, (name, _)) in bl.iter().enumerate() {
@@ -128,18 +133,18 @@ pub fn summarise(
         best.baselines.insert((*name).to_owned(), s);
         let seed = race::resampling_seed(seed, i + 1, 1 << 21);
         let (ci95, raw_ci95) = race::difference_ci(exp, eps(0), eps(i + 1), RESAMPLES, seed);
-        let (a, b) = (&on_holdout[0].score, &on_holdout[i + 1].score);
+        let (a, b) = (&on_holdout[0], &on_holdout[i + 1]);
         best.holdout_differences.insert(
             bl[i].0.to_owned(),
             Difference {
                 difference: a.objective - b.objective,
                 ci95,
-                raw_difference: a.raw - b.raw,
+                raw_difference: a.raw_objective - b.raw_objective,
                 raw_ci95,
             },
         );
     }
-    episodes += 2 * ctrls.len() * problem.scenarios.len();
+    episodes += 2 * ctrls.len() * scenarios.len();
     Ok((best, episodes))
 }
 
@@ -191,7 +196,7 @@ fn rerank(
         let regions = robust.per_region();
         let e = &eps[i * n..(i + 1) * n];
         let r = eval::candidate_result(exp, ctrl, e, robust);
-        let key = (r.score.feasible, r.score.objective);
+        let key = (r.feasible, r.objective);
         if winner.is_none_or(|(_, w)| eval::rank(key, w) == std::cmp::Ordering::Less) {
             winner = Some((i, key));
         }
@@ -199,9 +204,9 @@ fn rerank(
         candidates.push(Reranked {
             index: row.index,
             objective: row.objective,
-            rerank_objective: r.score.objective,
+            rerank_objective: r.objective,
             rerank_ci95: race::objective_ci(exp, e, &regions, RESAMPLES, ci_seed),
-            feasible: r.score.feasible,
+            feasible: r.feasible,
         });
     }
     let (w, _) = winner.ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;

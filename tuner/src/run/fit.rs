@@ -1,5 +1,6 @@
-//! The fit-specific parts of a run: its search space comes from `[fit] free`, its traces are
-//! loaded before the run folder is made, and it ends with `fitted.toml` and `fit.json`.
+//! The fit-specific parts of a run: its search space comes from `[fit] free` (its traces,
+//! the scorer, are loaded before the run folder is made), and it ends with `fitted.toml` and
+//! `fit.json`.
 
 use std::path::Path;
 
@@ -7,10 +8,9 @@ use crate::error::UsageError;
 use crate::experiment::search::SearchConfig;
 use crate::experiment::Experiment;
 use crate::fit::sensitivity::slices;
-use crate::fit::Fit;
 use crate::runfolder::fit::{write_fitted, FitSummary, TraceResult};
 use crate::runfolder::{self as folder, Mode};
-use crate::search::{Problem, Row};
+use crate::search::{Problem, Row, Scorer};
 
 /// The search settings of a run: a fit searches `[fit] free` with the `[search]` design and
 /// optimizer.
@@ -31,19 +31,11 @@ pub fn search_config(exp: &Experiment, mode: Mode) -> Result<SearchConfig, Usage
     })
 }
 
-/// The traces of a fit run, checked (none for the other runs).
-pub fn load(exp: &Experiment, mode: Mode) -> anyhow::Result<Option<Fit>> {
-    if mode != Mode::Fit {
-        return Ok(None);
-    }
-    Ok(Fit::load(exp)?)
-}
-
 /// For a fit: the intervals, the per-trace and held-out losses at the best row, `fit.json`
 /// and `fitted.toml` in `dir` (`None`: an MPI rank that writes nothing, but computes its
 /// share). Returns the replays it ran.
 pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyhow::Result<usize> {
-    let Some(fit) = problem.fit() else {
+    let Scorer::Traces(fit) = &problem.scorer else {
         return Ok(0);
     };
     let exp = problem.experiment();

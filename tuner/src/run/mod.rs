@@ -30,8 +30,10 @@ use crate::experiment::Experiment;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
 use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
-use crate::scenarios::draw_set;
-use crate::search::{optimize, BudgetReached, CachedRow, Observer, Problem, Row, SearchSpace};
+use crate::scenarios::{draw_set, Scenario};
+use crate::search::{
+    optimize, BudgetReached, CachedRow, Observer, Problem, Row, Scorer, Scoring, SearchSpace, Stage,
+};
 
 /// Options of a run.
 #[derive(Debug, Clone, Default)]
@@ -78,12 +80,6 @@ pub struct ShardOutcome {
     pub wall_s: f64,
 }
 
-/// What [`execute`] ended with.
-enum Done {
-    Run(Box<Outcome>),
-    Shard(ShardOutcome),
-}
-
 /// Writes each row and batch to the run folder and moves the progress.
 struct RunObserver<'p> {
     evaluations: EvaluationsWriter,
@@ -96,9 +92,9 @@ impl Observer for RunObserver<'_> {
         self.evaluations.write(row, result)
     }
 
-    fn batch_done(&mut self, evaluations: usize, stage: &str, best: f64) -> anyhow::Result<()> {
+    fn batch_done(&mut self, evaluations: usize, stage: Stage, best: f64) -> anyhow::Result<()> {
         self.evaluations.flush()?;
-        self.history.line(evaluations, stage, best)?;
+        self.history.line(evaluations, stage.name(), best)?;
         self.progress.position(evaluations as u64);
         Ok(())
     }
@@ -111,7 +107,7 @@ impl Observer for Unobserved {
     fn evaluated(&mut self, _: &Row, _: &CandidateResult) -> anyhow::Result<()> {
         Ok(())
     }
-    fn batch_done(&mut self, _: usize, _: &str, _: f64) -> anyhow::Result<()> {
+    fn batch_done(&mut self, _: usize, _: Stage, _: f64) -> anyhow::Result<()> {
         Ok(())
     }
 }
@@ -120,6 +116,7 @@ impl Observer for Unobserved {
 struct ManifestBase<'a> {
     exp: &'a Experiment,
     mode: Mode,
+    scoring: Scoring,
     threads: usize,
     toml_text: String,
     sha: String,
@@ -149,6 +146,8 @@ impl ManifestBase<'_> {
             git_commit: folder::git_commit(),
             holdout_seed: holdout_seed(c.seed),
             os: std::env::consts::OS.into(),
+            percentile: Some(c.objective.percentile),
+            scoring: Some(self.scoring),
             resumed_from_evaluations: self.resumed_from,
             shard: self.shard,
             merged_shards: self.merged_shards,
@@ -267,7 +266,11 @@ fn search(
     progress: &dyn Progress,
     planned: usize,
 ) -> anyhow::Result<()> {
-    progress.phase("design", design.len().min(problem.budget) as u64, true);
+    progress.phase(
+        Stage::Design.name(),
+        design.len().min(problem.budget) as u64,
+        true,
+    );
     for chunk in design.chunks(64) {
         match problem.batch(chunk) {
             Ok(_) => {}
@@ -276,8 +279,8 @@ fn search(
         }
     }
     if mode != Mode::Sweep && problem.space.dim() > 0 && problem.evaluated() < problem.budget {
-        let name = crate::words::spelled(&problem.experiment().config.search.optimizer);
-        progress.phase(&name, planned.min(problem.budget) as u64, false);
+        let stage = Stage::of(problem.experiment().config.search.optimizer);
+        progress.phase(stage.name(), planned.min(problem.budget) as u64, false);
         optimize(problem, seed)?;
     }
     Ok(())
@@ -290,10 +293,8 @@ pub fn run(
     opts: &RunOptions,
     ctx: Context<'_>,
 ) -> anyhow::Result<Outcome> {
-    match ctx.dist.section(|| execute(exp, mode, opts, None, ctx))? {
-        Done::Run(o) => Ok(*o),
-        Done::Shard(_) => anyhow::bail!("a whole run ended as a shard"),
-    }
+    ctx.dist
+        .section(|| execute(exp, mode, opts, None, ctx, finish_run))
 }
 
 /// Runs shard `index` of `count` of a sweep: the design rows [`Shard::of`] gives it, written
@@ -305,21 +306,69 @@ pub fn run_shard(
     opts: &RunOptions,
     ctx: Context<'_>,
 ) -> anyhow::Result<ShardOutcome> {
-    match ctx
-        .dist
-        .section(|| execute(exp, Mode::Sweep, opts, Some((index, count)), ctx))?
-    {
-        Done::Shard(o) => Ok(o),
-        Done::Run(_) => anyhow::bail!("a shard ended as a whole run"),
+    let shard = Some((index, count));
+    ctx.dist.section(|| {
+        execute(exp, Mode::Sweep, opts, shard, ctx, |end| {
+            end.write_manifest(Status::Complete, 0)?;
+            Ok(ShardOutcome {
+                dir: end.dir.clone(),
+                shard: end.base.shard.unwrap_or_else(|| Shard::of(index, count, 0)),
+                wall_s: end.base.t0.elapsed().as_secs_f64(),
+            })
+        })
+    })
+}
+
+/// A search that ran to its end (its budget, or its optimizer's), for the run or shard that
+/// finishes it.
+struct Ended<'e, 'a> {
+    problem: &'e Problem<'a>,
+    rows: Vec<Row>,
+    holdout: &'e [Scenario],
+    dir: PathBuf,
+    base: &'e ManifestBase<'a>,
+    writes: bool,
+}
+
+impl Ended<'_, '_> {
+    /// The manifest with `status`, counting the rows' episodes and `extra` ones.
+    fn write_manifest(&self, status: Status, extra: usize) -> anyhow::Result<()> {
+        let n = self.rows.len();
+        let episodes = row_episodes(self.problem, n) + extra;
+        self.base
+            .write_if(self.writes, &self.dir, status, n, episodes)
     }
 }
 
-/// The episodes behind the rows: `unraced` (rows × scenarios), or with racing those this
-/// process ran (a resumed raced run cannot know its replayed rows').
-fn row_episodes(exp: &Experiment, problem: &Problem<'_>, unraced: usize) -> usize {
-    match exp.config.search.racing {
-        Some(_) => problem.episodes_run(),
-        None => unraced,
+/// A whole run's end: best.json (with the final scoring), a fit's intervals and
+/// fitted.toml, the complete manifest.
+fn finish_run(end: &Ended<'_, '_>) -> anyhow::Result<Outcome> {
+    let rows = &end.rows;
+    let best_row = Row::best(rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
+    let (best, extra) = best::summarise(end.problem, rows, best_row, end.holdout)?;
+    if end.writes {
+        folder::write_json(&end.dir.join(folder::BEST), &best)?;
+    }
+    let dir = end.writes.then_some(end.dir.as_path());
+    let extra = extra + fit::finish(end.problem, best_row, dir)?;
+    let wall_s = end.base.t0.elapsed().as_secs_f64();
+    end.write_manifest(Status::Complete, extra)?;
+    Ok(Outcome {
+        dir: end.dir.clone(),
+        best,
+        evaluations: rows.len(),
+        rows: rows.clone(),
+        wall_s,
+    })
+}
+
+/// The episodes behind `rows` rows: a fixed number per candidate (its scenarios or traces),
+/// or with racing those this process ran (a resumed raced run cannot know its replayed
+/// rows').
+fn row_episodes(problem: &Problem<'_>, rows: usize) -> usize {
+    match problem.scorer.per_candidate() {
+        Some(k) => rows * k,
+        None => problem.episodes_run(),
     }
 }
 
@@ -358,14 +407,15 @@ fn open_folder(
     Ok((dir, lock))
 }
 
-/// The run, or one shard of a sweep.
-fn execute(
+/// The run, or one shard of a sweep, up to the end of its search; `end` finishes it.
+fn execute<T>(
     exp: &Experiment,
     mode: Mode,
     opts: &RunOptions,
     shard: Option<(usize, usize)>,
     ctx: Context<'_>,
-) -> anyhow::Result<Done> {
+    end: impl FnOnce(&Ended<'_, '_>) -> anyhow::Result<T>,
+) -> anyhow::Result<T> {
     let progress = ctx.progress;
     crate::reference::check_calibration_sets(exp)?;
     refuse_raced_shards(exp, shard)?;
@@ -379,10 +429,9 @@ fn execute(
     let search_cfg = fit::search_config(exp, mode)?;
     let space = SearchSpace::new(&search_cfg, &c.controller);
     let design = space.design(&search_cfg, seed);
-    // traces are read and checked before anything is written
-    let loaded_fit = fit::load(exp, mode)?;
-    // episodes per candidate: its scenarios, or for a fit its traces
-    let per_candidate = loaded_fit.as_ref().map_or(n_s, |f| f.traces.len());
+    // what scores a candidate, chosen once (a fit's traces are read and checked before
+    // anything is written)
+    let scorer = Scorer::of(exp, mode, scenarios)?;
     // from here on a stop must leave the run folder consistent
     ctx.cancel.arm();
     // in an MPI run rank 0 alone writes the run folder; the other ranks compute their share
@@ -402,6 +451,7 @@ fn execute(
     let base = ManifestBase {
         exp,
         mode,
+        scoring: scorer.scoring(),
         threads: opts.threads,
         toml_text,
         sha,
@@ -412,19 +462,16 @@ fn execute(
         merged_shards: opts.merged_shards,
     };
     base.write_if(writes, &dir, Status::Running, cache.len(), 0)?;
-    let mut problem = Problem::new(
+    let problem = Problem::new(
         exp,
         ctx,
         space,
-        scenarios,
+        scorer,
         budget,
         cache,
         ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1),
         observer,
     );
-    if let Some(f) = loaded_fit {
-        problem = problem.with_fit(f);
-    }
     let searched = search(&problem, &design, mode, seed, progress, planned);
     progress.finish();
     if let Err(e) = searched {
@@ -433,7 +480,7 @@ fn execute(
         }
         let n = problem.evaluated();
         let fresh = n.saturating_sub(problem.cached());
-        let episodes = row_episodes(exp, &problem, fresh * per_candidate);
+        let episodes = row_episodes(&problem, fresh);
         base.write_if(writes, &dir, Status::Interrupted, n, episodes)?;
         return Err(Cancelled {
             resumable: Some(Resumable {
@@ -444,36 +491,12 @@ fn execute(
         }
         .into());
     }
-    let rows = problem.rows()?;
-    if let Some(shard) = shard {
-        let episodes = row_episodes(exp, &problem, rows.len() * per_candidate);
-        base.write_if(writes, &dir, Status::Complete, rows.len(), episodes)?;
-        return Ok(Done::Shard(ShardOutcome {
-            dir,
-            shard,
-            wall_s: t0.elapsed().as_secs_f64(),
-        }));
-    }
-    let best_row = Row::best(&rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
-    let (best, extra_episodes) = best::summarise(&problem, &rows, best_row, &holdout)?;
-    if writes {
-        folder::write_json(&dir.join(folder::BEST), &best)?;
-    }
-    let extra_episodes = extra_episodes + fit::finish(&problem, best_row, writes.then_some(&dir))?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let episodes = row_episodes(exp, &problem, rows.len() * per_candidate);
-    base.write_if(
-        writes,
-        &dir,
-        Status::Complete,
-        rows.len(),
-        episodes + extra_episodes,
-    )?;
-    Ok(Done::Run(Box::new(Outcome {
+    end(&Ended {
+        problem: &problem,
+        rows: problem.rows()?,
+        holdout: &holdout,
         dir,
-        best,
-        evaluations: rows.len(),
-        rows,
-        wall_s,
-    })))
+        base: &base,
+        writes,
+    })
 }

@@ -83,6 +83,8 @@ pub fn write_episodes_shard(
         git_commit: folder::git_commit(),
         holdout_seed: 0,
         os: std::env::consts::OS.into(),
+        percentile: None,
+        scoring: None,
         resumed_from_evaluations: None,
         shard: Some(shard),
         merged_shards: None,

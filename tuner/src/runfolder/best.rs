@@ -20,14 +20,16 @@ pub struct Summary {
     /// The objective before any constraint penalty, on the held-out scenarios.
     #[serde(default)]
     pub holdout_raw_objective: f64,
-    /// Settling time median over the tuning scenarios, s (penalised: duration if unsettled).
-    pub settling_time_s_median: f64,
-    /// Settling time p90, s.
-    pub settling_time_s_p90: f64,
+    /// Settling time median over the tuning scenarios, s (penalised: duration if unsettled);
+    /// `None` (null) for a candidate that no scenario scored (a calibration, a fit).
+    pub settling_time_s_median: Option<f64>,
+    /// Settling time at `objective.percentile` (the manifest's `percentile`), s.
+    #[serde(alias = "settling_time_s_p90")]
+    pub settling_time_s_percentile: Option<f64>,
     /// Fraction of tuning scenarios with a limit cycle.
-    pub limit_cycle_rate: f64,
+    pub limit_cycle_rate: Option<f64>,
     /// Fraction not settled.
-    pub unsettled_rate: f64,
+    pub unsettled_rate: Option<f64>,
     /// Smallest gain margin over the controller's regions and the uncertain plant, under the
     /// experiment's margin model, dB (`None`: infinite).
     pub min_gain_margin_db: Option<f64>,

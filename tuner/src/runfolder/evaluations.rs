@@ -34,6 +34,10 @@ pub enum Column {
     RawObjective,
     /// Whether the constraints hold.
     Feasible,
+    /// How many tuning scenarios the row met (the first N, the same for every row): fewer
+    /// than the run's for a candidate raced out, whose objective is then an estimate (see
+    /// `search::race`); empty for a row that no scenario scored.
+    ScenariosMet,
     /// Smallest gain margin over the regions, dB (empty = infinite).
     MinGainMarginDb,
     /// Smallest phase margin, degrees.
@@ -49,10 +53,11 @@ pub enum Column {
 }
 
 /// The result columns, in file order.
-pub const COLUMNS: [Column; 17] = [
+pub const COLUMNS: [Column; 18] = [
     Column::Objective,
     Column::RawObjective,
     Column::Feasible,
+    Column::ScenariosMet,
     Column::MinGainMarginDb,
     Column::MinPhaseMarginDeg,
     Column::Stat(Metric::SettlingTime, Stat::Median),
@@ -76,32 +81,35 @@ impl Column {
             Column::Objective => "objective".into(),
             Column::RawObjective => "raw_objective".into(),
             Column::Feasible => "feasible".into(),
+            Column::ScenariosMet => "scenarios_met".into(),
             Column::MinGainMarginDb => "min_gain_margin_db".into(),
             Column::MinPhaseMarginDeg => "min_phase_margin_deg".into(),
             Column::LimitCycleRate => "limit_cycle_rate".into(),
             Column::UnsettledRate => "unsettled_rate".into(),
             Column::DivergedRate => "diverged_rate".into(),
-            // the percentile column has always been called p90 (the default percentile; it
-            // holds `objective.percentile`'s)
-            Column::Stat(m, Stat::P) => format!("{}_p90", m.name()),
+            // `objective.percentile`'s quantile (the manifest says which)
+            Column::Stat(m, Stat::P) => format!("{}_percentile", m.name()),
             Column::Stat(m, s) => format!("{}_{}", m.name(), s.name()),
         }
     }
 
-    /// The field of `r` in this column (empty for an undefined value).
+    /// The field of `r` in this column (empty for an undefined value, and for every
+    /// measurement of a row that no scenario scored).
     pub fn field(self, r: &CandidateResult) -> String {
-        let a = &r.aggregate;
         let opt = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
+        let m = r.measured.as_ref();
+        let a = r.aggregate();
         match self {
-            Column::Objective => r.score.objective.to_string(),
-            Column::RawObjective => r.score.raw.to_string(),
-            Column::Feasible => r.score.feasible.to_string(),
-            Column::MinGainMarginDb => opt(r.min_gain_margin_db),
-            Column::MinPhaseMarginDeg => opt(r.min_phase_margin_deg),
-            Column::LimitCycleRate => a.limit_cycle_rate.to_string(),
-            Column::UnsettledRate => a.unsettled_rate.to_string(),
-            Column::DivergedRate => a.diverged_rate.to_string(),
-            Column::Stat(m, s) => opt(a.stat(m, s)),
+            Column::Objective => r.objective.to_string(),
+            Column::RawObjective => r.raw_objective.to_string(),
+            Column::Feasible => r.feasible.to_string(),
+            Column::ScenariosMet => a.map(|a| a.scenarios.to_string()).unwrap_or_default(),
+            Column::MinGainMarginDb => opt(m.and_then(|m| m.min_gain_margin_db)),
+            Column::MinPhaseMarginDeg => opt(m.and_then(|m| m.min_phase_margin_deg)),
+            Column::LimitCycleRate => opt(a.map(|a| a.limit_cycle_rate)),
+            Column::UnsettledRate => opt(a.map(|a| a.unsettled_rate)),
+            Column::DivergedRate => opt(a.map(|a| a.diverged_rate)),
+            Column::Stat(m, s) => opt(a.and_then(|a| a.stat(m, s))),
         }
     }
 }
@@ -176,7 +184,7 @@ impl EvaluationsWriter {
 
     /// One row: the search's row and its result.
     pub fn write(&mut self, row: &Row, r: &CandidateResult) -> anyhow::Result<()> {
-        let mut f: Vec<String> = vec![row.index.to_string(), row.stage.to_owned()];
+        let mut f: Vec<String> = vec![row.index.to_string(), row.stage.name().to_owned()];
         f.extend(row.values.iter().map(|v| v.to_string()));
         f.extend(COLUMNS.iter().map(|c| c.field(r)));
         self.write_text(&f.join(","))

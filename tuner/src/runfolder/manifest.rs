@@ -49,6 +49,14 @@ pub struct Manifest {
     pub holdout_seed: u64,
     /// `std::env::consts::OS`.
     pub os: String,
+    /// `objective.percentile`: the quantile that the `settling_time_s_percentile` column of
+    /// evaluations.csv and best.json's summaries hold (absent before it was recorded: 90).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub percentile: Option<f64>,
+    /// What scored the candidates: `scenarios`, `paper-table` (a calibration) or `traces` (a
+    /// fit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scoring: Option<crate::search::Scoring>,
     /// Rows on disk when a resume started.
     pub resumed_from_evaluations: Option<usize>,
     /// For a shard of a sweep: which part of the design it evaluates.

@@ -59,7 +59,7 @@ pub fn calibrate_many(
         .iter()
         .zip(scores)
         .map(|(u, (objective, feasible))| {
-            CandidateResult::score_only(space.decode(u), objective, feasible)
+            CandidateResult::unmeasured(space.decode(u), objective, feasible)
         })
         .collect()
 }

@@ -6,6 +6,8 @@
 //!   points in, objectives out, rows reported to an [`Observer`];
 //! - [`optimizers`]: Nelder-Mead (multi-start), particle swarm, simulated annealing, through
 //!   argmin;
+//! - [`scorer`]: what scores a candidate, chosen once per run: the scenarios (raced or not),
+//!   the paper table, or measured traces;
 //! - [`calibration`]: candidates scored by the paper table instead of scenarios;
 //! - [`race`]: racing a batch over the scenarios in stages, and the bootstrap intervals of
 //!   the final choice.
@@ -26,14 +28,16 @@
 //!    [`ProblemRef`] both are the error of the solver's cost function, which ends its run;
 //!    the optimizer passes a stop up (the run is marked interrupted) and ends normally on the
 //!    budget. No solver is ever handed a made-up cost;
-//! 4. name its stage with [`Problem::set_stage`] (it is the `stage` column).
+//! 4. name its [`Stage`] with [`Problem::set_stage`] (it is the `stage` column).
 
 pub mod calibration;
 pub mod optimizers;
 pub mod problem;
 pub mod race;
+pub mod scorer;
 pub mod space;
 
 pub use optimizers::optimize;
-pub use problem::{BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row};
+pub use problem::{BudgetReached, CachedRow, Observer, Problem, ProblemRef, Row, Stage};
+pub use scorer::{Scorer, Scoring};
 pub use space::SearchSpace;

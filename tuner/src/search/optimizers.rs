@@ -14,7 +14,7 @@ use argmin::solver::simulatedannealing::SimulatedAnnealing;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::problem::{BudgetReached, Problem, ProblemRef, Row};
+use super::problem::{BudgetReached, Problem, ProblemRef, Row, Stage};
 use super::space::SearchSpace;
 use crate::eval::rank;
 use crate::experiment::search::{Halving, Optimizer};
@@ -107,7 +107,7 @@ impl<'p, 'a> Solver<ProblemRef<'p, 'a>, NmState> for Started {
 /// Multi-start Nelder-Mead from the best distinct design points, feasible first.
 fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
-    problem.set_stage("nelder-mead");
+    problem.set_stage(Stage::NelderMead);
     let mut order: Vec<(bool, f64, Vec<f64>)> = problem
         .rows()?
         .iter()
@@ -195,7 +195,7 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
 fn particle_swarm(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
     let d = problem.space.dim();
-    problem.set_stage("particle-swarm");
+    problem.set_stage(Stage::ParticleSwarm);
     let solver = ParticleSwarm::new((vec![0.0; d], vec![1.0; d]), cfg.particles)
         .with_rng_generator(ChaCha8Rng::seed_from_u64(seed));
     let r = Executor::new(ProblemRef(problem), solver)
@@ -208,7 +208,7 @@ fn particle_swarm(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
 /// Simulated annealing from the best design point.
 fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
-    problem.set_stage("annealing");
+    problem.set_stage(Stage::Annealing);
     let u0 = Row::best(&problem.rows()?)
         .map(|r| unit(&problem.space, &r.values))
         .unwrap_or_else(|| vec![0.5; problem.space.dim()]);

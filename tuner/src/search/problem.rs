@@ -6,18 +6,49 @@ use std::sync::Mutex;
 
 use argmin::core::CostFunction;
 use argmin::solver::simulatedannealing::Anneal;
-use ehatune_sim::prelude::ControllerConfig;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution as _, StandardNormal};
 
-use super::calibration::{calibrate_many, Calibration};
-use super::race::{self, Incumbent};
+use super::scorer::{Batch, Scorer};
 use super::space::SearchSpace;
 use crate::context::{Cancelled, Context};
-use crate::eval::{evaluate_many, rank, CandidateResult};
+use crate::eval::{rank, CandidateResult};
+use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
-use crate::fit::Fit;
-use crate::scenarios::Scenario;
+
+/// What proposed a row: the design, or an optimizer (the `stage` column of evaluations.csv).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// The `[search]` design.
+    Design,
+    /// Nelder-Mead.
+    NelderMead,
+    /// Particle swarm.
+    ParticleSwarm,
+    /// Simulated annealing.
+    Annealing,
+}
+
+impl Stage {
+    /// Its name, in evaluations.csv, history.csv, best.json, the report and the progress bar.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Design => "design",
+            Stage::NelderMead => "nelder-mead",
+            Stage::ParticleSwarm => "particle-swarm",
+            Stage::Annealing => "annealing",
+        }
+    }
+
+    /// The stage an optimizer's rows belong to.
+    pub const fn of(optimizer: Optimizer) -> Stage {
+        match optimizer {
+            Optimizer::NelderMead => Stage::NelderMead,
+            Optimizer::ParticleSwarm => Stage::ParticleSwarm,
+            Optimizer::SimulatedAnnealing => Stage::Annealing,
+        }
+    }
+}
 
 /// One logged evaluation (what best selection and reports need).
 #[derive(Debug, Clone, PartialEq)]
@@ -25,7 +56,7 @@ pub struct Row {
     /// Evaluation index.
     pub index: usize,
     /// Stage that proposed it.
-    pub stage: &'static str,
+    pub stage: Stage,
     /// Free-parameter values, SI.
     pub values: Vec<f64>,
     /// Objective (the scalar the optimizers minimise).
@@ -65,7 +96,7 @@ pub trait Observer: Send {
     /// A candidate evaluated now (not replayed from disk), in index order.
     fn evaluated(&mut self, row: &Row, result: &CandidateResult) -> anyhow::Result<()>;
     /// The end of a batch: evaluations so far, the stage, the best objective so far.
-    fn batch_done(&mut self, evaluations: usize, stage: &str, best: f64) -> anyhow::Result<()>;
+    fn batch_done(&mut self, evaluations: usize, stage: Stage, best: f64) -> anyhow::Result<()>;
 }
 
 /// The evaluation budget (`search.max_evaluations`) is spent.
@@ -85,18 +116,14 @@ pub struct Problem<'a> {
     ctx: Context<'a>,
     /// The free parameters.
     pub space: SearchSpace,
-    /// The tuning scenarios.
-    pub scenarios: Vec<Scenario>,
+    /// What scores its candidates.
+    pub scorer: Scorer,
     log: Mutex<Log<'a>>,
     /// Candidate evaluations allowed, design included.
     pub budget: usize,
-    stage: Mutex<&'static str>,
+    stage: Mutex<Stage>,
     anneal_rng: Mutex<ChaCha8Rng>,
     cache: Vec<CachedRow>,
-    calibration: Option<Calibration>,
-    fit: Option<Fit>,
-    /// Racing: the incumbent of the batches so far (rebuilt when the best row changes).
-    incumbent: Mutex<Option<Incumbent>>,
     /// Episodes this process ran for the rows (not for the final scoring).
     episodes: AtomicUsize,
 }
@@ -106,13 +133,13 @@ fn poisoned<T>(_: T) -> anyhow::Error {
 }
 
 impl<'a> Problem<'a> {
-    /// A problem over `space` on `scenarios`, replaying `cache` (rows on disk) first.
+    /// A problem over `space` scored by `scorer`, replaying `cache` (rows on disk) first.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         exp: &'a Experiment,
         ctx: Context<'a>,
         space: SearchSpace,
-        scenarios: Vec<Scenario>,
+        scorer: Scorer,
         budget: usize,
         cache: Vec<CachedRow>,
         anneal_rng: ChaCha8Rng,
@@ -122,32 +149,18 @@ impl<'a> Problem<'a> {
             exp,
             ctx,
             space,
-            scenarios,
+            scorer,
             log: Mutex::new(Log {
                 rows: vec![],
                 best: f64::INFINITY,
                 observer,
             }),
             budget,
-            stage: Mutex::new("design"),
+            stage: Mutex::new(Stage::Design),
             anneal_rng: Mutex::new(anneal_rng),
             cache,
-            calibration: Calibration::of(exp),
-            fit: None,
-            incumbent: Mutex::new(None),
             episodes: AtomicUsize::new(0),
         }
-    }
-
-    /// The same problem scoring candidates by their loss on measured traces.
-    pub fn with_fit(mut self, fit: Fit) -> Self {
-        self.fit = Some(fit);
-        self
-    }
-
-    /// The fit, for a fit problem.
-    pub fn fit(&self) -> Option<&Fit> {
-        self.fit.as_ref()
     }
 
     /// The experiment.
@@ -160,11 +173,6 @@ impl<'a> Problem<'a> {
         self.ctx.dist
     }
 
-    /// Whether this is a friction calibration (candidates scored by the paper table).
-    pub fn calibration(&self) -> Option<&Calibration> {
-        self.calibration.as_ref()
-    }
-
     /// Rows replayed from disk.
     pub fn cached(&self) -> usize {
         self.cache.len()
@@ -172,24 +180,26 @@ impl<'a> Problem<'a> {
 
     /// Candidates evaluated (or replayed) so far.
     pub fn evaluated(&self) -> usize {
-        self.log.lock().map(|l| l.rows.len()).unwrap_or(usize::MAX)
+        // a count stays a count if a worker panicked holding the lock
+        let log = self
+            .log
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        log.rows.len()
     }
 
-    /// Names the stage that proposes the next batches (`design`, `nelder-mead`, ...).
-    pub fn set_stage(&self, stage: &'static str) {
-        if let Ok(mut s) = self.stage.lock() {
-            *s = stage;
-        }
+    /// Names the stage that proposes the next batches.
+    pub fn set_stage(&self, stage: Stage) {
+        let mut s = self
+            .stage
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        *s = stage;
     }
 
     /// A copy of the rows so far.
     pub fn rows(&self) -> anyhow::Result<Vec<Row>> {
         Ok(self.log.lock().map_err(poisoned)?.rows.clone())
-    }
-
-    /// The rows, when the search is over.
-    pub fn into_rows(self) -> anyhow::Result<Vec<Row>> {
-        Ok(self.log.into_inner().map_err(poisoned)?.rows)
     }
 
     /// Evaluates points of the unit cube as one batch; logs and returns their objectives.
@@ -205,8 +215,11 @@ impl<'a> Problem<'a> {
         if cached < points.len() && self.ctx.stop_requested() {
             return Err(Cancelled { resumable: None }.into());
         }
-        let results = self.evaluate(&points[cached..], done + cached)?;
         let stage = *self.stage.lock().map_err(poisoned)?;
+        let results = match cached < points.len() {
+            true => self.evaluate(&points[cached..], done + cached, stage)?,
+            false => vec![],
+        };
         let mut log = self.log.lock().map_err(poisoned)?;
         let mut out = Vec::with_capacity(points.len());
         for (k, u) in points.iter().enumerate() {
@@ -227,8 +240,8 @@ impl<'a> Problem<'a> {
                     index,
                     stage,
                     values,
-                    objective: r.score.objective,
-                    feasible: r.score.feasible,
+                    objective: r.objective,
+                    feasible: r.feasible,
                 };
                 log.observer.evaluated(&row, r)?;
                 row
@@ -247,91 +260,31 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
-    /// The candidates of `points` (rows from `first_row` on) scored: on the scenarios (raced,
-    /// with `[search.racing]`), by the paper table for a calibration, or by the loss on
-    /// measured traces for a fit.
+    /// The candidates of `points` (rows from `first_row` on) scored by the problem's scorer.
     fn evaluate(
         &self,
         points: &[Vec<f64>],
         first_row: usize,
+        stage: Stage,
     ) -> anyhow::Result<Vec<CandidateResult>> {
-        if let Some(fit) = &self.fit {
-            let values: Vec<Vec<f64>> = points.iter().map(|u| self.space.values(u)).collect();
-            let ctrls = points.iter().map(|u| self.space.decode(u)).collect();
-            return Ok(fit.evaluate(self.ctx.dist, self.exp, &values, ctrls));
-        }
-        let Some(cal) = &self.calibration else {
-            let ctrls: Vec<ControllerConfig> =
-                points.iter().map(|u| self.space.decode(u)).collect();
-            let stage = *self.stage.lock().map_err(poisoned)?;
-            let racing = (self.exp.config.search.racing.as_ref())
-                .filter(|r| r.stages.len() > 1 && (!r.design_only || stage == "design"));
-            let Some(racing) = racing else {
-                let n = ctrls.len() * self.scenarios.len();
-                self.episodes.fetch_add(n, Ordering::SeqCst);
-                return Ok(evaluate_many(
-                    self.ctx.dist,
-                    self.exp,
-                    &ctrls,
-                    &self.scenarios,
-                ));
-            };
-            let mut inc = self.incumbent.lock().map_err(poisoned)?;
-            self.refresh_incumbent(&mut inc, first_row)?;
-            let (results, n) = race::evaluate(
-                self.ctx.dist,
-                self.exp,
-                racing,
-                &ctrls,
-                &self.scenarios,
-                inc.as_ref(),
-                first_row,
-            );
-            self.episodes.fetch_add(n, Ordering::SeqCst);
-            return Ok(results);
+        // the best of the rows before the batch (a resumed run's cached rows of this batch
+        // excepted), for a scorer that races against it
+        let best_before = {
+            let log = self.log.lock().map_err(poisoned)?;
+            let before = log.rows.len().min(first_row);
+            Row::best(&log.rows[..before]).cloned()
         };
-        Ok(calibrate_many(self.ctx.dist, cal, &self.space, points))
-    }
-
-    /// Makes `inc` the incumbent of the rows before this batch (the best of them, re-scored
-    /// from its row's values, so a resumed run gets the same one).
-    fn refresh_incumbent(
-        &self,
-        inc: &mut Option<Incumbent>,
-        first_row: usize,
-    ) -> anyhow::Result<()> {
-        let log = self.log.lock().map_err(poisoned)?;
-        // the rows before the batch (a resumed run's cached rows of this batch excepted)
-        let before = log.rows.len().min(first_row);
-        let Some(best) = Row::best(&log.rows[..before]) else {
-            return Ok(());
-        };
-        if inc.as_ref().is_some_and(|i| i.index == best.index) {
-            return Ok(());
-        }
-        let stages = self
-            .exp
-            .config
-            .search
-            .racing
-            .as_ref()
-            .map(|r| r.stages.clone());
-        let upto = stages
-            .and_then(|s| s.last().copied())
-            .unwrap_or(self.scenarios.len());
-        let ctrl = self.space.controller(&best.values);
-        let (index, objective) = (best.index, best.objective);
-        drop(log);
-        *inc = Some(Incumbent::of(
-            self.ctx.dist,
-            self.exp,
-            index,
-            objective,
-            &ctrl,
-            &self.scenarios[..upto],
-        ));
-        self.episodes.fetch_add(upto, Ordering::SeqCst);
-        Ok(())
+        let (results, n) = self.scorer.score(&Batch {
+            dist: self.ctx.dist,
+            exp: self.exp,
+            space: &self.space,
+            points,
+            first_row,
+            stage,
+            best_before: best_before.as_ref(),
+        })?;
+        self.episodes.fetch_add(n, Ordering::SeqCst);
+        Ok(results)
     }
 
     /// Episodes this process ran for the rows (the final scoring excepted; a resumed run's

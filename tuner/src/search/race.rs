@@ -240,7 +240,7 @@ pub fn evaluate(
         .map(|(i, (ctrl, robust))| {
             let mut r = eval::candidate_result(exp, ctrl, &episodes[i], robust);
             if let Some(e) = estimate[i] {
-                r.score.objective = e;
+                r.objective = e;
             }
             r
         })

@@ -10,13 +10,15 @@ use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub use crate::experiment::search::{Bound, Design, Optimizer, Scale, SearchConfig, PARAMETERS};
+pub use crate::experiment::search::{Bound, Design, Free, Optimizer, Scale, SearchConfig};
 
 /// The free parameters (in name order) over a fixed base controller.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SearchSpace {
     /// Names of the free parameters, sorted.
     pub names: Vec<String>,
+    /// What each is.
+    free: Vec<Free>,
     bounds: Vec<Bound>,
     base: ControllerConfig,
 }
@@ -26,6 +28,8 @@ impl SearchSpace {
     pub fn new(cfg: &SearchConfig, base: &ControllerConfig) -> Self {
         Self {
             names: cfg.free.keys().cloned().collect(),
+            // a name that is neither was refused when the experiment was checked
+            free: cfg.free.keys().filter_map(|n| Free::of(n)).collect(),
             bounds: cfg.free.values().cloned().collect(),
             base: base.as_scheduled(),
         }
@@ -75,51 +79,21 @@ impl SearchSpace {
     /// The controller with the free parameters set to `values` (SI, in name order).
     pub fn controller(&self, values: &[f64]) -> ControllerConfig {
         let mut c = self.base.clone();
-        for (name, &v) in self.names.iter().zip(values) {
-            match name.as_str() {
-                "kp" => c.kp = v,
-                "switched_gain" => c.switched_gain = v,
-                "switch_threshold" => c.switch_threshold = v,
-                "ki" => c.ki = v,
-                "integral_threshold" => c.integral_threshold = v,
-                "hysteresis" => c.hysteresis = v,
-                "blend" => c.blend = v,
-                "anti_windup" => c.anti_windup = Some(v),
-                _ => {} // experiment keys (calibration) are not controller parameters
+        for (free, &v) in self.free.iter().zip(values) {
+            if let Free::Gain(g) = free {
+                g.set(&mut c, v);
             }
         }
         c.kind = ControllerKind::Scheduled;
         c
     }
 
-    /// `KEY=VALUE` overrides for the free parameters that are experiment keys (dotted names).
+    /// `KEY=VALUE` overrides for the free parameters that are experiment keys.
     pub fn overrides(&self, values: &[f64]) -> Vec<String> {
-        self.names
-            .iter()
-            .zip(values)
-            .filter(|(n, _)| n.contains('.'))
-            .map(|(n, v)| format!("{n}={v}"))
-            .collect()
-    }
-
-    /// Whether any free parameter is an experiment key (a calibration search).
-    pub fn has_overrides(&self) -> bool {
-        self.names.iter().any(|n| n.contains('.'))
-    }
-
-    /// The values of the free parameters of a controller (for reports of baselines).
-    pub fn values_of(&self, c: &ControllerConfig) -> Vec<f64> {
-        self.names
-            .iter()
-            .map(|n| match n.as_str() {
-                "kp" => c.kp,
-                "switched_gain" => c.switched_gain,
-                "switch_threshold" => c.switch_threshold,
-                "ki" => c.ki,
-                "integral_threshold" => c.integral_threshold,
-                "hysteresis" => c.hysteresis,
-                "blend" => c.blend,
-                _ => c.anti_windup.unwrap_or(f64::INFINITY),
+        (self.free.iter().zip(values))
+            .filter_map(|(f, v)| match f {
+                Free::Key(k) => Some(format!("{k}={v}")),
+                Free::Gain(_) => None,
             })
             .collect()
     }
