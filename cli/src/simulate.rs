@@ -279,18 +279,17 @@ pub(super) fn print_evaluation(ev: &ScenariosReport) {
         "worst",
         "cvar"
     );
-    for name in ehatune_objectives::Metric::ALL.map(|m| m.name()) {
-        if let Some(s) = a.stats(name) {
-            say!(
-                "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",
-                name,
-                s.mean,
-                s.median,
-                s.p,
-                s.worst,
-                s.cvar
-            );
-        }
+    for m in ehatune_objectives::Metric::ALL {
+        let s = a.stats_of(m);
+        say!(
+            "  {:<26} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}",
+            m.name(),
+            s.mean,
+            s.median,
+            s.p,
+            s.worst,
+            s.cvar
+        );
     }
     say!(
         "  unsettled {:.1} %, limit cycle {:.1} %, diverged {:.1} %",

@@ -10,7 +10,7 @@ use super::output::opt;
 use super::progress::Bar;
 use super::session::Session;
 use ehatune_tuner::export::load_controller;
-use ehatune_tuner::runfolder::verify::{Verdict, VerifyReport, VERIFY_DIR};
+use ehatune_tuner::runfolder::verify::{Verdict, VerifyReport, WorstTarget, VERIFY_DIR};
 use ehatune_tuner::runfolder::{self, Mode};
 use ehatune_tuner::verify::{describe, monte_carlo_shard, verify, VerifyOptions};
 
@@ -206,10 +206,10 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
     );
     say!("worst cases found (compass search from the worst Monte Carlo scenarios):");
     for w in &r.worst_cases {
-        let f = |x: f64| match w.target.as_str() {
-            "settling_time_s" => format!("{x:.3} s"),
-            "limit_cycle_amplitude_m" => format!("{:.2} µm", x * 1e6),
-            _ => format!("{x:.4}"),
+        let f = |x: f64| match w.target {
+            WorstTarget::SettlingTime => format!("{x:.3} s"),
+            WorstTarget::LimitCycleAmplitude => format!("{:.2} µm", x * 1e6),
+            WorstTarget::Objective => format!("{x:.4}"),
         };
         say!(
             "  {:<24} {} (Monte Carlo worst {}, {} episodes) trace {}",

@@ -6,8 +6,7 @@
 //! error. The fractions `unsettled_rate`, `limit_cycle_rate` and `diverged_rate` say how often
 //! that happened.
 
-use std::collections::BTreeMap;
-
+use serde::ser::SerializeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::metric::Metric;
@@ -103,28 +102,126 @@ impl Stats {
     }
 }
 
-/// Names of the aggregated metrics, as used in objective terms and outputs (the names of
-/// [`Metric::ALL`]).
-pub const METRICS: [&str; 13] = {
-    let mut names = [""; 13];
-    let mut i = 0;
-    while i < 13 {
-        names[i] = Metric::ALL[i].name();
-        i += 1;
-    }
-    names
-};
+/// A fraction of the scenarios.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Rate {
+    /// `unsettled_rate`: not settled (or diverged).
+    Unsettled,
+    /// `limit_cycle_rate`: with a limit cycle (or diverged).
+    LimitCycle,
+    /// `diverged_rate`: diverged.
+    Diverged,
+}
 
-/// Names of the rates (fractions of scenarios).
-pub const RATES: [&str; 3] = ["unsettled_rate", "limit_cycle_rate", "diverged_rate"];
+impl Rate {
+    /// Every rate.
+    pub const ALL: [Rate; 3] = [Rate::Unsettled, Rate::LimitCycle, Rate::Diverged];
+
+    /// Its name in terms, columns and outputs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Rate::Unsettled => "unsettled_rate",
+            Rate::LimitCycle => "limit_cycle_rate",
+            Rate::Diverged => "diverged_rate",
+        }
+    }
+}
+
+/// What an objective term weighs: a metric's statistic over the scenarios, or a rate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum Quantity {
+    /// A statistic (the term's `stat`) of a metric.
+    Metric(Metric),
+    /// A fraction of the scenarios (the term's `stat` does not apply).
+    Rate(Rate),
+}
+
+impl Quantity {
+    /// Every quantity: the metrics, then the rates.
+    pub fn all() -> impl Iterator<Item = Quantity> {
+        (Metric::ALL.into_iter().map(Quantity::Metric)).chain(Rate::ALL.map(Quantity::Rate))
+    }
+
+    /// Its name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Quantity::Metric(m) => m.name(),
+            Quantity::Rate(r) => r.name(),
+        }
+    }
+}
+
+impl std::fmt::Display for Quantity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
+impl TryFrom<String> for Quantity {
+    type Error = String;
+    fn try_from(name: String) -> Result<Self, String> {
+        Quantity::all().find(|q| q.name() == name).ok_or_else(|| {
+            let all: Vec<&str> = Quantity::all().map(Quantity::name).collect();
+            format!("unknown metric `{name}`: one of {}", all.join(", "))
+        })
+    }
+}
+
+impl From<Quantity> for String {
+    fn from(q: Quantity) -> String {
+        q.name().to_owned()
+    }
+}
+
+impl schemars::JsonSchema for Quantity {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Quantity".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let names: Vec<&str> = Quantity::all().map(Quantity::name).collect();
+        schemars::json_schema!({
+            "type": "string",
+            "enum": names,
+            "description": "A metric (its statistic over the scenarios) or a rate (a fraction of the scenarios)."
+        })
+    }
+}
+
+/// The statistics of every metric, indexed by [`Metric`] (no names built, no map to search).
+/// It serialises as an object keyed by the metrics' names in alphabetical order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricStats([Stats; 13]);
+
+impl MetricStats {
+    /// Statistics of `metric`.
+    pub fn get(&self, metric: Metric) -> &Stats {
+        &self.0[metric.index()]
+    }
+
+    /// Every metric and its statistics, in alphabetical order of the names.
+    pub fn by_name(&self) -> impl Iterator<Item = (Metric, &Stats)> {
+        Metric::BY_NAME.into_iter().map(|m| (m, self.get(m)))
+    }
+}
+
+impl Serialize for MetricStats {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.0.len()))?;
+        for (m, st) in self.by_name() {
+            map.serialize_entry(m.name(), st)?;
+        }
+        map.end()
+    }
+}
 
 /// Metrics over a scenario set.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Aggregate {
     /// Number of scenarios.
     pub scenarios: usize,
-    /// Per metric of [`METRICS`], its statistics.
-    pub metrics: BTreeMap<String, Stats>,
+    /// Per metric, its statistics.
+    pub metrics: MetricStats,
     /// Fraction of scenarios not settled (or diverged).
     pub unsettled_rate: f64,
     /// Fraction with a limit cycle (or diverged).
@@ -143,16 +240,16 @@ impl Aggregate {
         alpha: f64,
     ) -> Self {
         let n = episodes.len().max(1) as f64;
-        let metrics = Metric::ALL
-            .iter()
-            .map(|metric| {
-                let v: Vec<f64> = episodes
+        let mut values = Vec::with_capacity(episodes.len());
+        let metrics = MetricStats(Metric::ALL.map(|metric| {
+            values.clear();
+            values.extend(
+                episodes
                     .iter()
-                    .map(|m| metric.value(m, duration_s, travel_m))
-                    .collect();
-                (metric.name().to_string(), Stats::of(&v, pct, alpha))
-            })
-            .collect();
+                    .map(|m| metric.value(m, duration_s, travel_m)),
+            );
+            Stats::of(&values, pct, alpha)
+        }));
         let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| {
             episodes.iter().filter(|m| f(m)).count() as f64 / n
         };
@@ -165,28 +262,30 @@ impl Aggregate {
         }
     }
 
-    /// Statistics of a metric by name.
-    pub fn stats(&self, name: &str) -> Option<&Stats> {
-        self.metrics.get(name)
-    }
-
     /// Statistics of a metric.
-    pub fn stats_of(&self, metric: Metric) -> Option<&Stats> {
-        self.metrics.get(metric.name())
+    pub fn stats_of(&self, metric: Metric) -> &Stats {
+        self.metrics.get(metric)
     }
 
     /// One statistic of a metric.
-    pub fn stat(&self, metric: Metric, stat: Stat) -> Option<f64> {
-        self.stats_of(metric).map(|s| s.get(stat))
+    pub fn stat(&self, metric: Metric, stat: Stat) -> f64 {
+        self.stats_of(metric).get(stat)
     }
 
-    /// A metric statistic or a rate by name.
-    pub fn value(&self, name: &str, stat: Stat) -> Option<f64> {
-        match name {
-            "unsettled_rate" => Some(self.unsettled_rate),
-            "limit_cycle_rate" => Some(self.limit_cycle_rate),
-            "diverged_rate" => Some(self.diverged_rate),
-            _ => self.stats(name).map(|s| s.get(stat)),
+    /// A rate.
+    pub fn rate(&self, rate: Rate) -> f64 {
+        match rate {
+            Rate::Unsettled => self.unsettled_rate,
+            Rate::LimitCycle => self.limit_cycle_rate,
+            Rate::Diverged => self.diverged_rate,
+        }
+    }
+
+    /// A quantity: a metric's statistic, or a rate (`stat` ignored).
+    pub fn value(&self, q: Quantity, stat: Stat) -> f64 {
+        match q {
+            Quantity::Metric(m) => self.stat(m, stat),
+            Quantity::Rate(r) => self.rate(r),
         }
     }
 }
@@ -195,8 +294,8 @@ impl Aggregate {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Term {
-    /// A metric of [`METRICS`] or a rate of [`RATES`].
-    pub metric: String,
+    /// A metric (one of [`Metric::ALL`]'s names) or a rate (of [`Rate::ALL`]).
+    pub metric: Quantity,
     /// Statistic over scenarios (ignored for rates). Default `mean`.
     #[serde(default = "default_stat")]
     pub stat: Stat,
@@ -244,12 +343,12 @@ impl Default for ObjectiveConfig {
         Self {
             terms: vec![
                 Term {
-                    metric: "settling_time_s".into(),
+                    metric: Quantity::Metric(Metric::SettlingTime),
                     stat: Stat::P,
                     weight: 1.0,
                 },
                 Term {
-                    metric: "limit_cycle_rate".into(),
+                    metric: Quantity::Rate(Rate::LimitCycle),
                     stat: Stat::Mean,
                     weight: 3.0,
                 },
@@ -275,14 +374,6 @@ impl ObjectiveConfig {
             ));
         }
         for (i, t) in self.terms.iter().enumerate() {
-            if !METRICS.contains(&t.metric.as_str()) && !RATES.contains(&t.metric.as_str()) {
-                let all: Vec<&str> = METRICS.iter().chain(RATES.iter()).copied().collect();
-                return Err((
-                    format!("objective.terms[{i}].metric"),
-                    t.metric.clone(),
-                    format!("one of {}", all.join(", ")),
-                ));
-            }
             if !t.weight.is_finite() {
                 return Err((
                     format!("objective.terms[{i}].weight"),
@@ -337,7 +428,7 @@ impl ObjectiveConfig {
     pub fn raw(&self, a: &Aggregate) -> f64 {
         self.terms
             .iter()
-            .map(|t| t.weight * a.value(&t.metric, t.stat).unwrap_or(0.0))
+            .map(|t| t.weight * a.value(t.metric, t.stat))
             .sum()
     }
 }
@@ -401,10 +492,8 @@ pub fn violations(
         // no gain crossover means no phase margin to speak of: count it as missing fully
         pm = pm.max(min_pm_deg - p.unwrap_or(-180.0));
     }
-    let sat = a
-        .stat(Metric::SaturationFraction, Stat::Worst)
-        .unwrap_or(0.0);
-    let dp = a.stat(Metric::PeakDp, Stat::Worst).unwrap_or(0.0);
+    let sat = a.stat(Metric::SaturationFraction, Stat::Worst);
+    let dp = a.stat(Metric::PeakDp, Stat::Worst);
     Violations {
         gain_margin_db: gm.clamp(0.0, 1e3),
         phase_margin_deg: pm.clamp(0.0, 1e3),
@@ -495,13 +584,13 @@ mod tests {
             90.0,
             0.9,
         );
-        let s = a.stats("settling_time_s").unwrap();
+        let s = a.stats_of(Metric::SettlingTime);
         assert_eq!(s.worst, 3.0);
         assert!((s.mean - 7.0 / 3.0).abs() < 1e-12);
         assert!((a.unsettled_rate - 2.0 / 3.0).abs() < 1e-12);
         assert!((a.limit_cycle_rate - 2.0 / 3.0).abs() < 1e-12);
         assert!((a.diverged_rate - 1.0 / 3.0).abs() < 1e-12);
-        for st in a.metrics.values() {
+        for (_, st) in a.metrics.by_name() {
             assert!(st.mean.is_finite() && st.worst.is_finite() && st.cvar.is_finite());
         }
     }
@@ -525,19 +614,30 @@ mod tests {
 
     #[test]
     fn unknown_metric_is_rejected_with_choices() {
-        let cfg = ObjectiveConfig {
-            terms: vec![Term {
-                metric: "settle".into(),
-                stat: Stat::P,
-                weight: 1.0,
-            }],
-            ..Default::default()
-        };
-        let (k, v, allowed) = cfg.validate().unwrap_err();
-        assert_eq!(
-            (k.as_str(), v.as_str()),
-            ("objective.terms[0].metric", "settle")
+        let e = Quantity::try_from("settle".to_owned()).unwrap_err();
+        assert!(
+            e.contains("`settle`") && e.contains("settling_time_s"),
+            "{e}"
         );
-        assert!(allowed.contains("settling_time_s"));
+        assert!(e.contains("limit_cycle_rate"), "{e}");
+        for q in Quantity::all() {
+            assert_eq!(Quantity::try_from(q.name().to_owned()), Ok(q));
+        }
+    }
+
+    #[test]
+    fn metric_stats_serialise_by_name_in_alphabetical_order() {
+        let a = Aggregate::new(&[ep(Some(1.0), false, false)], 3.0, 0.17, 90.0, 0.9);
+        let json = serde_json::to_string(&a.metrics).unwrap();
+        let keys: Vec<&str> = Metric::BY_NAME.iter().map(|m| m.name()).collect();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        assert_eq!(keys, sorted);
+        let at: Vec<usize> = keys
+            .iter()
+            .map(|k| json.find(&format!("\"{k}\"")).unwrap())
+            .collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{json}");
+        assert_eq!(a.stats_of(Metric::SettlingTime).worst, 1.0);
     }
 }

@@ -57,6 +57,28 @@ impl Metric {
         Metric::LimitCycleAmplitude,
     ];
 
+    /// Every metric, in alphabetical order of its name (the order of JSON outputs).
+    pub const BY_NAME: [Metric; 13] = [
+        Metric::ControlEffort,
+        Metric::Iae,
+        Metric::Itae,
+        Metric::LimitCycleAmplitude,
+        Metric::MaxAbsErrorTail,
+        Metric::MeanAbsErrorTail,
+        Metric::Overshoot,
+        Metric::PeakDp,
+        Metric::PeakU,
+        Metric::RecoveryTime,
+        Metric::RiseTime,
+        Metric::SaturationFraction,
+        Metric::SettlingTime,
+    ];
+
+    /// Its place in [`Metric::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
     /// The name (with its unit) in files, terms and outputs.
     pub const fn name(self) -> &'static str {
         match self {
@@ -152,5 +174,12 @@ mod tests {
         names.dedup();
         assert_eq!(names.len(), Metric::ALL.len());
         assert_eq!(Metric::from_name("nope"), None);
+        for (i, m) in Metric::ALL.into_iter().enumerate() {
+            assert_eq!(m.index(), i);
+        }
+        let mut by_name = Metric::BY_NAME.map(Metric::name);
+        by_name.sort_unstable();
+        assert_eq!(by_name, Metric::BY_NAME.map(Metric::name));
+        assert_eq!(by_name.len(), names.len());
     }
 }

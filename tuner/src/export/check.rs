@@ -49,11 +49,10 @@ pub fn compare(name: &str, a: &CandidateResult, b: &CandidateResult, res: f64) -
     if let (Some(a), Some(b)) = (a.aggregate(), b.aggregate()) {
         push("limit_cycle_rate", a.limit_cycle_rate, b.limit_cycle_rate);
         push("unsettled_rate", a.unsettled_rate, b.unsettled_rate);
-        for (k, s) in &a.metrics {
-            if let Some(t) = b.metrics.get(k) {
-                push(&format!("{k} (mean)"), s.mean, t.mean);
-                push(&format!("{k} (worst)"), s.worst, t.worst);
-            }
+        for (m, s) in a.metrics.by_name() {
+            let (k, t) = (m.name(), b.stats_of(m));
+            push(&format!("{k} (mean)"), s.mean, t.mean);
+            push(&format!("{k} (worst)"), s.worst, t.worst);
         }
     }
     Check {

@@ -314,11 +314,8 @@ pub fn pareto(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
                 c.objective.percentile,
                 c.objective.cvar_alpha,
             );
-            let x = st.stat(Metric::SettlingTime, Stat::Median).unwrap_or(0.0);
-            let y = st
-                .stat(Metric::LimitCycleAmplitude, Stat::Worst)
-                .unwrap_or(0.0)
-                * 1e6;
+            let x = st.stat(Metric::SettlingTime, Stat::Median);
+            let y = st.stat(Metric::LimitCycleAmplitude, Stat::Worst) * 1e6;
             (n.clone(), (x, y), i)
         })
         .collect();

@@ -11,7 +11,7 @@ use crate::search::{race, Problem, Row, Scorer};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     let a = t.aggregate();
-    let s = a.and_then(|a| a.stats_of(Metric::SettlingTime)).copied();
+    let s = a.map(|a| *a.stats_of(Metric::SettlingTime));
     let m = t.measured.as_ref();
     let worst = m.map(|m| m.margins.summary()).unwrap_or_default();
     Summary {

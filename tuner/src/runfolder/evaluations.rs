@@ -109,7 +109,7 @@ impl Column {
             Column::LimitCycleRate => opt(a.map(|a| a.limit_cycle_rate)),
             Column::UnsettledRate => opt(a.map(|a| a.unsettled_rate)),
             Column::DivergedRate => opt(a.map(|a| a.diverged_rate)),
-            Column::Stat(m, s) => opt(a.and_then(|a| a.stat(m, s))),
+            Column::Stat(m, s) => opt(a.map(|a| a.stat(m, s))),
         }
     }
 }

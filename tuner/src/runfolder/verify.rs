@@ -59,12 +59,49 @@ pub struct MonteCarlo {
     pub objective: f64,
 }
 
+/// What a worst-case search maximises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WorstTarget {
+    /// One scenario's objective (without the margin penalty).
+    #[serde(rename = "objective")]
+    Objective,
+    /// Its settling time, s (unsettled: the episode's duration).
+    #[serde(rename = "settling_time_s")]
+    SettlingTime,
+    /// Its limit-cycle amplitude, m.
+    #[serde(rename = "limit_cycle_amplitude_m")]
+    LimitCycleAmplitude,
+}
+
+impl WorstTarget {
+    /// Every target, in the order verify searches them.
+    pub const ALL: [WorstTarget; 3] = [
+        WorstTarget::Objective,
+        WorstTarget::SettlingTime,
+        WorstTarget::LimitCycleAmplitude,
+    ];
+
+    /// Its name (in verify.json and the trace's file name).
+    pub const fn name(self) -> &'static str {
+        match self {
+            WorstTarget::Objective => "objective",
+            WorstTarget::SettlingTime => "settling_time_s",
+            WorstTarget::LimitCycleAmplitude => "limit_cycle_amplitude_m",
+        }
+    }
+}
+
+impl std::fmt::Display for WorstTarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
 /// The worst scenario found for one target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorstCase {
-    /// What was maximised: `objective` (one scenario's), `settling_time_s` or
-    /// `limit_cycle_amplitude_m`.
-    pub target: String,
+    /// What was maximised.
+    pub target: WorstTarget,
     /// Its value at the worst scenario found.
     pub value: f64,
     /// The worst value among the Monte Carlo scenarios (where the search started).

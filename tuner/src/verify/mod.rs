@@ -37,7 +37,7 @@ use crate::experiment::Experiment;
 use crate::plots::{self, Line};
 use crate::runfolder::verify::{
     self as vfile, MonteCarlo, Requirement, Sensitivity, Verdict, VerifyMargins, VerifyReport,
-    WorstCase,
+    WorstCase, WorstTarget,
 };
 use crate::scenarios::{self, Scenario};
 use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
@@ -105,11 +105,11 @@ impl Ctx<'_> {
     }
 
     /// The figure a worst-case search maximises.
-    fn target(&self, name: &str, m: &EpisodeMetrics) -> f64 {
-        match name {
-            "objective" => self.objective(m),
-            "settling_time_s" => self.settling(m),
-            _ => m.limit_cycle_amplitude_m,
+    fn target(&self, target: WorstTarget, m: &EpisodeMetrics) -> f64 {
+        match target {
+            WorstTarget::Objective => self.objective(m),
+            WorstTarget::SettlingTime => self.settling(m),
+            WorstTarget::LimitCycleAmplitude => m.limit_cycle_amplitude_m,
         }
     }
 }
@@ -168,8 +168,8 @@ fn verify_here(
     };
     let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
     progress.stage("worst case");
-    let worst_cases = ["objective", "settling_time_s", "limit_cycle_amplitude_m"]
-        .iter()
+    let worst_cases = WorstTarget::ALL
+        .into_iter()
         .map(|t| worst_case(&cx, t, &set, &mc, v.worst_case_starts, &o.out))
         .collect::<anyhow::Result<Vec<_>>>()?;
     progress.stage("sensitivity");
@@ -275,7 +275,7 @@ fn fraction(d: &Distribution, v: &toml::Value) -> f64 {
 /// scenarios over the continuous keys; the worst is replayed into `worst-<target>.csv`.
 fn worst_case(
     cx: &Ctx<'_>,
-    target: &str,
+    target: WorstTarget,
     set: &[Scenario],
     mc: &[EpisodeMetrics],
     starts: usize,
@@ -342,7 +342,7 @@ fn worst_case(
         write_trace(&out.join(&trace), &samples)?;
     }
     Ok(WorstCase {
-        target: target.to_owned(),
+        target,
         value,
         monte_carlo_worst: mc_worst,
         values: sc
