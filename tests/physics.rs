@@ -186,7 +186,7 @@ fn episodes_are_bitwise_deterministic() {
 
 #[test]
 fn runaway_episode_stops_early_and_is_a_finite_flagged_penalty() {
-    use ehatune_objectives::{Aggregate, MetricsAccumulator, MetricsConfig};
+    use ehatune_objectives::{Aggregate, Metric, MetricsAccumulator, MetricsConfig};
     // 50 kN pushes the uncontrolled load through the leakage (v = ξF/A² ≈ 29 mm/s) past the
     // 0.17 m travel within the episode
     let s = EpisodeSetup {
@@ -213,9 +213,9 @@ fn runaway_episode_stops_early_and_is_a_finite_flagged_penalty() {
     assert_eq!(a.diverged_rate, 1.0);
     assert!(a
         .metrics
-        .values()
-        .all(|st| st.mean.is_finite() && st.worst.is_finite()));
-    assert_eq!(a.stats("settling_time_s").map(|s| s.worst), Some(10.0));
+        .by_name()
+        .all(|(_, st)| st.mean.is_finite() && st.worst.is_finite()));
+    assert_eq!(a.stats_of(Metric::SettlingTime).worst, 10.0);
 }
 
 #[test]
