@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// The tuner's top-level modules from the bottom up; a module may use those of lower layers
 /// only.
 const LAYERS: &[&[&str]] = &[
-    &["files", "words", "distribute"],
+    &["files", "words", "distribute", "seeds", "stats"],
     &["error", "plots", "context"],
     &["experiment"],
     &["analysis", "scenarios"],

@@ -14,6 +14,8 @@
 //! | layer | module | what it owns |
 //! |---|---|---|
 //! | 0 | [`files`] | inputs read with a size cap, outputs written atomically |
+//! | 0 | [`seeds`] | every random stream, named, and the seed each is drawn from |
+//! | 0 | [`stats`] | the normal quantile, Wilson intervals, bootstrap draws and percentile intervals |
 //! | 0 | [`words`] | how reports and the CLI say things: enum spellings, plurals, lengths |
 //! | 0 | [`distribute`] | independent work split across MPI ranks (when there are any), exactly |
 //! | 1 | [`error`], [`plots`], [`context`] | usage errors; SVG charts; the context an operation runs in (cancellation, distribution, progress) |
@@ -50,7 +52,9 @@ pub mod run;
 pub mod runfolder;
 pub mod scenarios;
 pub mod search;
+pub mod seeds;
 pub mod simulate;
+pub mod stats;
 pub mod verify;
 pub mod words;
 

@@ -8,6 +8,7 @@ use crate::runfolder::best::{Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
 use crate::scenarios::{draw_set, Scenario};
 use crate::search::{race, Problem, Row, Scorer};
+use crate::seeds::{self, Stream};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     let a = t.aggregate();
@@ -34,11 +35,6 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
 
 /// Bootstrap resamplings of the intervals in best.json.
 const RESAMPLES: usize = 1000;
-
-/// Seed of the re-ranking scenario set.
-pub fn rerank_seed(seed: u64) -> u64 {
-    seed.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(2))
-}
 
 /// `best.json`: `best_row` (or, with `[search.rerank]`, the winner of the re-ranking of
 /// `rows`), and the episodes it took to score it.
@@ -121,7 +117,7 @@ pub fn summarise(
             e,
             m,
             RESAMPLES,
-            race::resampling_seed(seed, i, 1 << 20),
+            seeds::seed(seed, Stream::HoldoutInterval(i)),
         )
     };
     best.holdout_objective = on_holdout[0].objective;
@@ -131,7 +127,7 @@ pub fn summarise(
         let mut s = summary(&on_tuning[i + 1], &on_holdout[i + 1]);
         s.holdout_objective_ci95 = Some(ci(i + 1));
         best.baselines.insert((*name).to_owned(), s);
-        let seed = race::resampling_seed(seed, i + 1, 1 << 21);
+        let seed = seeds::seed(seed, Stream::HoldoutDifference(i + 1));
         let (ci95, raw_ci95) = race::difference_ci(exp, eps(0), eps(i + 1), RESAMPLES, seed);
         let (a, b) = (&on_holdout[0], &on_holdout[i + 1]);
         best.holdout_differences.insert(
@@ -181,7 +177,7 @@ fn rerank(
         }
     }
     let top: Vec<&Row> = top.into_iter().map(|(r, _)| r).collect();
-    let seed = rerank_seed(exp.config.seed);
+    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
     let scenarios = draw_set(exp, seed, cfg.scenarios)?;
     let ctrls: Vec<_> = top
         .iter()
@@ -200,7 +196,7 @@ fn rerank(
         if winner.is_none_or(|(_, w)| eval::rank(key, w) == std::cmp::Ordering::Less) {
             winner = Some((i, key));
         }
-        let ci_seed = race::resampling_seed(exp.config.seed, row.index, 1 << 22);
+        let ci_seed = seeds::seed(exp.config.seed, Stream::RerankInterval(row.index));
         candidates.push(Reranked {
             index: row.index,
             objective: row.objective,

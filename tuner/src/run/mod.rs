@@ -31,6 +31,7 @@ use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
 use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
 use crate::scenarios::{draw_set, Scenario};
+use crate::seeds::{self, Stream};
 use crate::search::{
     optimize, BudgetReached, CachedRow, Observer, Problem, Row, Scorer, Scoring, SearchSpace, Stage,
 };
@@ -47,11 +48,6 @@ pub struct RunOptions {
     /// `out` holds the rows of this many shards, put together by `ehatune merge`: the run
     /// replays them (as a resume does) and writes best.json, history.csv and the manifest.
     pub merged_shards: Option<usize>,
-}
-
-/// Seed of the held-out scenario set.
-pub fn holdout_seed(seed: u64) -> u64 {
-    seed.wrapping_add(0x9E37_79B9_7F4A_7C15)
 }
 
 /// What a finished run reports.
@@ -144,7 +140,7 @@ impl ManifestBase<'_> {
             experiment_toml: self.toml_text.clone(),
             finished_utc: folder::utc_stamp(SystemTime::now()),
             git_commit: folder::git_commit(),
-            holdout_seed: holdout_seed(c.seed),
+            holdout_seed: seeds::seed(c.seed, Stream::Holdout),
             os: std::env::consts::OS.into(),
             percentile: Some(c.objective.percentile),
             scoring: Some(self.scoring),
@@ -425,7 +421,7 @@ fn execute<T>(
     let seed = c.seed;
     let n_s = c.scenarios.count;
     let scenarios = draw_set(exp, seed, n_s)?;
-    let holdout = draw_set(exp, holdout_seed(seed), n_s)?;
+    let holdout = draw_set(exp, seeds::seed(seed, Stream::Holdout), n_s)?;
     let search_cfg = fit::search_config(exp, mode)?;
     let space = SearchSpace::new(&search_cfg, &c.controller);
     let design = space.design(&search_cfg, seed);
@@ -469,7 +465,7 @@ fn execute<T>(
         scorer,
         budget,
         cache,
-        ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_1EA1),
+        ChaCha8Rng::seed_from_u64(seeds::seed(seed, Stream::AnnealingSteps)),
         observer,
     );
     let searched = search(&problem, &design, mode, seed, progress, planned);

@@ -18,11 +18,11 @@ use std::cmp::Ordering;
 
 use ehatune_objectives::EpisodeMetrics;
 use ehatune_sim::prelude::ControllerConfig;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::distribute::Dist;
+use crate::seeds::{self, Stream};
+use crate::stats;
 use crate::eval::{self, rank, score_episodes, CandidateResult, RegionMargins};
 use crate::experiment::search::Racing;
 use crate::experiment::Experiment;
@@ -69,21 +69,6 @@ impl Incumbent {
     }
 }
 
-/// The seed of the resamplings of row `row` at stage `stage` (or of another use `stage`
-/// names) for an experiment seeded `seed`.
-pub fn resampling_seed(seed: u64, row: usize, stage: usize) -> u64 {
-    let mut z = seed ^ (row as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((stage as u64) << 56);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// `resamples` bootstrap draws of `n` scenario indices (with replacement), from `seed`.
-fn draws(n: usize, resamples: usize, seed: u64) -> impl Iterator<Item = Vec<usize>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..resamples).map(move |_| (0..n).map(|_| rng.gen_range(0..n)).collect())
-}
-
 fn pick(episodes: &[EpisodeMetrics], idx: &[usize]) -> Vec<EpisodeMetrics> {
     idx.iter().map(|&j| episodes[j].clone()).collect()
 }
@@ -97,7 +82,7 @@ fn no_worse_fraction(
     seed: u64,
 ) -> f64 {
     let n = a.0.len().min(b.0.len());
-    let no_worse = draws(n, resamples, seed)
+    let no_worse = stats::draws(n, resamples, seed)
         .filter(|idx| {
             let (sa, _) = score_episodes(exp, &pick(a.0, idx), a.1);
             let (sb, _) = score_episodes(exp, &pick(b.0, idx), b.1);
@@ -115,14 +100,14 @@ pub fn objective_ci(
     resamples: usize,
     seed: u64,
 ) -> (f64, f64) {
-    let v = draws(episodes.len(), resamples, seed)
+    let v = stats::draws(episodes.len(), resamples, seed)
         .map(|idx| {
             score_episodes(exp, &pick(episodes, &idx), margins)
                 .0
                 .objective
         })
         .collect();
-    percentiles(v)
+    stats::percentile_interval(v, 0.95)
 }
 
 /// 95 % percentile-bootstrap intervals of objective(a) − objective(b) and of the same for
@@ -135,24 +120,17 @@ pub fn difference_ci(
     resamples: usize,
     seed: u64,
 ) -> ((f64, f64), (f64, f64)) {
-    let (d, raw): (Vec<f64>, Vec<f64>) = draws(a.0.len().min(b.0.len()), resamples, seed)
+    let (d, raw): (Vec<f64>, Vec<f64>) = stats::draws(a.0.len().min(b.0.len()), resamples, seed)
         .map(|idx| {
             let (sa, _) = score_episodes(exp, &pick(a.0, &idx), a.1);
             let (sb, _) = score_episodes(exp, &pick(b.0, &idx), b.1);
             (sa.objective - sb.objective, sa.raw - sb.raw)
         })
         .unzip();
-    (percentiles(d), percentiles(raw))
-}
-
-/// The 2.5 % and 97.5 % points of `v` (nearest rank).
-fn percentiles(mut v: Vec<f64>) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-    (at(0.025), at(0.975))
+    (
+        stats::percentile_interval(d, 0.95),
+        stats::percentile_interval(raw, 0.95),
+    )
 }
 
 /// A raced batch: the results in candidate order (a raced-out candidate's objective is its
@@ -207,7 +185,8 @@ pub fn evaluate(
                     (false, true) => true,
                     (true, false) => false,
                     _ => {
-                        let seed = resampling_seed(exp.config.seed, first_row + i, stage);
+                        let row = first_row + i;
+                        let seed = seeds::seed(exp.config.seed, Stream::Race { row, stage });
                         let f = no_worse_fraction(
                             exp,
                             (&episodes[i], &regions[i]),
@@ -246,25 +225,4 @@ pub fn evaluate(
         })
         .collect();
     (results, run)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn percentiles_take_the_nearest_ranks() {
-        let v: Vec<f64> = (0..=100).rev().map(f64::from).collect();
-        assert_eq!(percentiles(v), (3.0, 98.0));
-        assert!(percentiles(vec![]).0.is_nan());
-    }
-
-    #[test]
-    fn resampling_seeds_differ_by_row_and_stage() {
-        let a = resampling_seed(1, 0, 0);
-        assert_ne!(a, resampling_seed(1, 1, 0));
-        assert_ne!(a, resampling_seed(1, 0, 1));
-        assert_ne!(a, resampling_seed(2, 0, 0));
-        assert_eq!(a, resampling_seed(1, 0, 0));
-    }
 }

@@ -40,6 +40,7 @@ use crate::runfolder::verify::{
     WorstCase, WorstTarget,
 };
 use crate::scenarios::{self, Scenario};
+use crate::seeds::{self, Stream};
 use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
 
 /// Options of `verify`.
@@ -47,18 +48,13 @@ use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
 pub struct VerifyOptions {
     /// Monte Carlo scenarios (default `[verify] scenarios`).
     pub scenarios: Option<usize>,
-    /// Scenario seed (default [`verify_seed`] of the experiment's).
+    /// Scenario seed (default the experiment's [`Stream::Verify`]).
     pub seed: Option<u64>,
     /// Output folder.
     pub out: PathBuf,
     /// The Monte Carlo episodes, already simulated (by `verify --shard` shards, merged): used
     /// instead of simulating them again.
     pub monte_carlo: Option<Vec<EpisodeMetrics>>,
-}
-
-/// The Monte Carlo seed for an experiment seed: neither the tuning seed nor the holdout's.
-pub fn verify_seed(seed: u64) -> u64 {
-    seed ^ 0x7665_7269_6679_5eed
 }
 
 /// What every step reads.
@@ -140,7 +136,7 @@ fn verify_here(
     let progress = ctx.progress;
     let v = &exp.config.verify;
     let n = o.scenarios.unwrap_or(v.scenarios);
-    let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
+    let seed = o.seed.unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
     let cx = Ctx {
         exp,
         ctrl,
@@ -256,8 +252,8 @@ fn summarise(
             conf,
         ),
         violation: stats::wilson(count(&|m| cx.violated(m)), n, conf),
-        settling_p50_s: stats::bootstrap_quantile(&settle, 50.0, conf, resamples, seed ^ 50),
-        settling_p90_s: stats::bootstrap_quantile(&settle, 90.0, conf, resamples, seed ^ 90),
+        settling_p50_s: stats::bootstrap_quantile(&settle, 50.0, conf, resamples, seeds::seed(seed, Stream::Quantile(50))),
+        settling_p90_s: stats::bootstrap_quantile(&settle, 90.0, conf, resamples, seeds::seed(seed, Stream::Quantile(90))),
         objective: agg.0.raw,
     }
 }
@@ -551,7 +547,7 @@ pub fn monte_carlo_shard(
     use crate::run::scenario_shards::{draw_range, write_episodes_shard, EpisodesShard};
     let started = (std::time::SystemTime::now(), std::time::Instant::now());
     let n = o.scenarios.unwrap_or(exp.config.verify.scenarios);
-    let seed = o.seed.unwrap_or_else(|| verify_seed(exp.config.seed));
+    let seed = o.seed.unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
     let shard = crate::runfolder::Shard::of(k, count, n);
     let set = draw_range(exp, seed, shard.first, shard.end)?;
     let episodes = evaluate(Dist::LOCAL, &set, ctrl, &exp.config.metrics);
