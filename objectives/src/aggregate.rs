@@ -474,34 +474,53 @@ pub struct Score {
     pub violations: Violations,
 }
 
-/// Margin shortfalls from per-region (gain margin dB or None = ∞, phase margin deg or None)
-/// against the minima, and the scenario constraints from the aggregate.
-pub fn violations(
-    cfg: &ObjectiveConfig,
-    margins: &[(Option<f64>, Option<f64>)],
-    min_gm_db: f64,
-    min_pm_deg: f64,
-    a: &Aggregate,
-) -> Violations {
-    let mut gm = 0.0f64;
-    let mut pm = 0.0f64;
-    for &(g, p) in margins {
-        if let Some(g) = g {
-            gm = gm.max(min_gm_db - g);
+/// The constraints a candidate must meet, with their thresholds in one place (the file keeps
+/// the margins under `[analysis]`, the scenario limits under `[objective]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Constraints {
+    /// Smallest gain margin at every region of the schedule, dB.
+    pub min_gain_margin_db: f64,
+    /// Smallest phase margin at every region, degrees.
+    pub min_phase_margin_deg: f64,
+    /// Largest saturation fraction of any scenario.
+    pub max_saturation_fraction: f64,
+    /// Largest |ΔP| of any scenario, Pa (`None`: no limit).
+    pub max_peak_dp_pa: Option<f64>,
+}
+
+impl Constraints {
+    /// The worst shortfall of each constraint: margins per region (gain margin dB or None =
+    /// ∞, phase margin deg or None = no crossover), the scenario limits from the aggregate's
+    /// worst case.
+    pub fn violations(&self, margins: &[(Option<f64>, Option<f64>)], a: &Aggregate) -> Violations {
+        let mut gm = 0.0f64;
+        let mut pm = 0.0f64;
+        for &(g, p) in margins {
+            if let Some(g) = g {
+                gm = gm.max(self.min_gain_margin_db - g);
+            }
+            // no gain crossover means no phase margin to speak of: count it as missing fully
+            pm = pm.max(self.min_phase_margin_deg - p.unwrap_or(-180.0));
         }
-        // no gain crossover means no phase margin to speak of: count it as missing fully
-        pm = pm.max(min_pm_deg - p.unwrap_or(-180.0));
+        let sat = a.stat(Metric::SaturationFraction, Stat::Worst);
+        let dp = a.stat(Metric::PeakDp, Stat::Worst);
+        Violations {
+            gain_margin_db: gm.clamp(0.0, 1e3),
+            phase_margin_deg: pm.clamp(0.0, 1e3),
+            saturation_fraction: (sat - self.max_saturation_fraction).max(0.0),
+            peak_dp: self
+                .max_peak_dp_pa
+                .map(|lim| ((dp - lim) / lim).max(0.0))
+                .unwrap_or(0.0),
+        }
     }
-    let sat = a.stat(Metric::SaturationFraction, Stat::Worst);
-    let dp = a.stat(Metric::PeakDp, Stat::Worst);
-    Violations {
-        gain_margin_db: gm.clamp(0.0, 1e3),
-        phase_margin_deg: pm.clamp(0.0, 1e3),
-        saturation_fraction: (sat - cfg.max_saturation_fraction).max(0.0),
-        peak_dp: cfg
-            .max_peak_dp_pa
-            .map(|lim| ((dp - lim) / lim).max(0.0))
-            .unwrap_or(0.0),
+
+    /// Whether one episode breaks a scenario limit (or diverged): the per-scenario reading of
+    /// the limits [`Constraints::violations`] applies to the worst scenario.
+    pub fn episode_violated(&self, m: &EpisodeMetrics) -> bool {
+        m.diverged
+            || m.saturation_fraction > self.max_saturation_fraction
+            || self.max_peak_dp_pa.is_some_and(|p| m.peak_dp_pa > p)
     }
 }
 
@@ -599,8 +618,14 @@ mod tests {
     fn penalty_and_feasibility_first_rank_as_documented() {
         let a = Aggregate::new(&[ep(Some(1.0), false, false)], 3.0, 0.17, 90.0, 0.9);
         let mut cfg = ObjectiveConfig::default();
-        let ok = violations(&cfg, &[(Some(20.0), Some(80.0))], 10.0, 60.0, &a);
-        let bad = violations(&cfg, &[(Some(5.0), Some(80.0))], 10.0, 60.0, &a);
+        let limits = Constraints {
+            min_gain_margin_db: 10.0,
+            min_phase_margin_deg: 60.0,
+            max_saturation_fraction: cfg.max_saturation_fraction,
+            max_peak_dp_pa: None,
+        };
+        let ok = limits.violations(&[(Some(20.0), Some(80.0))], &a);
+        let bad = limits.violations(&[(Some(5.0), Some(80.0))], &a);
         assert!(ok.feasible() && !bad.feasible());
         assert_eq!(bad.gain_margin_db, 5.0);
         let s_ok = score(&cfg, &a, ok.clone());

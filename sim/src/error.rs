@@ -47,7 +47,7 @@ pub fn cut(text: String) -> String {
 }
 
 /// Checks that `value` is finite and strictly positive.
-pub(crate) fn positive(key: &str, value: f64) -> Result<(), SimError> {
+pub fn positive(key: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
@@ -56,7 +56,7 @@ pub(crate) fn positive(key: &str, value: f64) -> Result<(), SimError> {
 }
 
 /// Checks that `value` is finite and not negative.
-pub(crate) fn non_negative(key: &str, value: f64) -> Result<(), SimError> {
+pub fn non_negative(key: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
@@ -69,7 +69,7 @@ pub(crate) fn non_negative(key: &str, value: f64) -> Result<(), SimError> {
 }
 
 /// Checks that `value` is finite.
-pub(crate) fn finite(key: &str, value: f64) -> Result<(), SimError> {
+pub fn finite(key: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() {
         Ok(())
     } else {

@@ -104,7 +104,8 @@ pub struct Signal {
     steps: Vec<Step>,
     ramps: Vec<(f64, f64, f64)>,
     impulses: Vec<Impulse>,
-    table: Vec<(f64, f64)>,
+    /// Shared: the scenarios of an experiment hold one table, not a copy each.
+    table: std::sync::Arc<[(f64, f64)]>,
 }
 
 impl Signal {
@@ -126,7 +127,7 @@ impl Signal {
 
     /// Builds a signal from its configuration and an already loaded table (`t_s`, value),
     /// sorted by time.
-    pub fn new(cfg: &SignalConfig, table: Vec<(f64, f64)>) -> Self {
+    pub fn new(cfg: &SignalConfig, table: impl Into<std::sync::Arc<[(f64, f64)]>>) -> Self {
         Self {
             initial: cfg.initial,
             steps: cfg.steps.clone(),
@@ -136,7 +137,7 @@ impl Signal {
                 .map(|r| (r.start_s, r.end_s.unwrap_or(f64::INFINITY), r.rate))
                 .collect(),
             impulses: cfg.impulses.clone(),
-            table,
+            table: table.into(),
         }
     }
 

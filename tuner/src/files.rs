@@ -2,8 +2,11 @@
 //!
 //! Every output a command writes whole (reports, SVG plots, firmware, traces, JSON) goes to a
 //! temporary file beside its destination and is renamed into place, so a fault (disk full, a
-//! kill) leaves the old file or none, never a truncated one. Inputs are read up to a cap, so a
-//! file that never ends (`/dev/zero`) is an error, not an unbounded allocation.
+//! kill) leaves the old file or none, never a truncated one; the folder is synced after the
+//! rename, so a power loss does not undo it. A destination that exists and is not a regular
+//! file (`/dev/null`, `/dev/stdout`, a FIFO a reader waits on) is written directly, never
+//! replaced. Inputs are read up to a cap, so a file that never ends (`/dev/zero`) is an error,
+//! not an unbounded allocation.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -59,10 +62,33 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     write_all_atomic(&[(path, bytes)])
 }
 
+/// Whether `path` exists and is something other than a regular file (a device, a FIFO, a
+/// folder): then it is written in place, not replaced by a rename.
+fn special(path: &Path) -> bool {
+    std::fs::metadata(path).is_ok_and(|m| !m.is_file())
+}
+
+/// Syncs the folder of `path`, so the rename into it survives a power loss (where the
+/// platform can sync a folder; elsewhere the rename is as durable as the system makes it).
+fn sync_folder(path: &Path) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+}
+
 /// Writes several files as one step: every temporary file is written and synced first, and
-/// only then are they renamed into place, so a fault while writing leaves none of them
-/// changed (a firmware header never appears without its source).
+/// only then are they renamed into place, so a fault while writing them (disk full, a
+/// refused folder) leaves none of the destinations changed (a firmware header never appears
+/// next to a stale source). The renames follow one by one: a crash between two of them
+/// leaves the earlier destinations new and the later ones old, each of them whole, and the
+/// unrenamed temporary files behind (hidden, named after the process). Destinations that are
+/// not regular files ([`special`]) are written in place, after the others are renamed.
 pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> anyhow::Result<()> {
+    let (direct, files): (Vec<_>, Vec<_>) = files.iter().partition(|(p, _)| special(p));
     let mut written: Vec<(PathBuf, &Path)> = Vec::with_capacity(files.len());
     let cleanup = |w: &[(PathBuf, &Path)]| {
         for (t, _) in w {
@@ -87,6 +113,14 @@ pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> anyhow::Result<()> {
             cleanup(&written[i..]);
             return Err(e).with_context(|| format!("cannot write {}", path.display()));
         }
+        sync_folder(path);
+    }
+    for (path, bytes) in direct {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .and_then(|mut f| f.write_all(bytes))
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
@@ -126,6 +160,24 @@ mod tests {
         assert_eq!(std::fs::read(&a).expect("read"), b"old");
         let names: Vec<_> = std::fs::read_dir(&d).expect("ls").collect();
         assert_eq!(names.len(), 1, "{names:?}");
+        std::fs::remove_dir_all(&d).expect("clean");
+    }
+
+    /// A regression: as root, `--trace /dev/null` turned /dev/null into a regular file.
+    #[cfg(unix)]
+    #[test]
+    fn a_special_file_is_written_not_replaced() {
+        use std::os::unix::fs::FileTypeExt;
+        write_atomic(Path::new("/dev/null"), b"gone").expect("writes /dev/null");
+        let m = std::fs::metadata("/dev/null").expect("exists");
+        assert!(
+            m.file_type().is_char_device(),
+            "/dev/null is still a device"
+        );
+        let d = dir("special");
+        let e = write_atomic(&d, b"x").expect_err("a folder cannot be written");
+        assert!(e.to_string().contains("cannot write"), "{e}");
+        assert!(d.is_dir());
         std::fs::remove_dir_all(&d).expect("clean");
     }
 

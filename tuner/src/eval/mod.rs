@@ -15,7 +15,7 @@ mod baselines;
 
 use std::cmp::Ordering;
 
-use ehatune_objectives::aggregate::{score, violations, Violations};
+use ehatune_objectives::aggregate::{score, Violations};
 use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
@@ -107,13 +107,7 @@ pub fn score_episodes(
         o.percentile,
         o.cvar_alpha,
     );
-    let v = violations(
-        o,
-        margins,
-        c.analysis.min_gain_margin_db,
-        c.analysis.min_phase_margin_deg,
-        &agg,
-    );
+    let v = exp.constraints().violations(margins, &agg);
     (score(o, &agg, v), agg)
 }
 

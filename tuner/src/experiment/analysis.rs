@@ -1,6 +1,7 @@
 //! The `[analysis]` section: which loop the margin constraints are checked on, and their
 //! limits. [`MarginModel::select`] is the one place a margin model picks its margins.
 
+use ehatune_sim::error::finite;
 use ehatune_sim::linear::{LinearModel, Margins};
 use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
@@ -40,21 +41,8 @@ impl Default for AnalysisConfig {
 impl AnalysisConfig {
     /// Checks the values; errors name `analysis.<field>`.
     pub fn validate(&self) -> Result<(), SimError> {
-        if !self.min_gain_margin_db.is_finite() {
-            return Err(SimError::invalid(
-                "analysis.min_gain_margin_db",
-                self.min_gain_margin_db,
-                "must be finite",
-            ));
-        }
-        if !self.min_phase_margin_deg.is_finite() {
-            return Err(SimError::invalid(
-                "analysis.min_phase_margin_deg",
-                self.min_phase_margin_deg,
-                "must be finite",
-            ));
-        }
-        Ok(())
+        finite("analysis.min_gain_margin_db", self.min_gain_margin_db)?;
+        finite("analysis.min_phase_margin_deg", self.min_phase_margin_deg)
     }
 }
 

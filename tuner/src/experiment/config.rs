@@ -2,6 +2,7 @@
 //! sections are the `sim` crate's parameter structs).
 
 use ehatune_objectives::{MetricsConfig, ObjectiveConfig};
+use ehatune_sim::error::{non_negative, positive};
 use ehatune_sim::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -138,42 +139,11 @@ pub struct ExperimentConfig {
 }
 
 pub(super) fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
-    if !(m.band_m.is_finite() && m.band_m >= 0.0) {
-        return Err(SimError::invalid(
-            "metrics.band_m",
-            m.band_m,
-            "must be a finite number >= 0",
-        ));
-    }
-    if !(m.tail_s.is_finite() && m.tail_s > 0.0) {
-        return Err(SimError::invalid(
-            "metrics.tail_s",
-            m.tail_s,
-            "must be a finite number > 0",
-        ));
-    }
+    non_negative("metrics.band_m", m.band_m)?;
+    positive("metrics.tail_s", m.tail_s)?;
     if let Some(w) = m.cycle_window_s {
-        if !(w.is_finite() && w > 0.0) {
-            return Err(SimError::invalid(
-                "metrics.cycle_window_s",
-                w,
-                "must be a finite number > 0",
-            ));
-        }
+        positive("metrics.cycle_window_s", w)?;
     }
-    if !(m.cycle_min_amplitude_m.is_finite() && m.cycle_min_amplitude_m > 0.0) {
-        return Err(SimError::invalid(
-            "metrics.cycle_min_amplitude_m",
-            m.cycle_min_amplitude_m,
-            "must be > 0",
-        ));
-    }
-    if !(m.rebound_hold_s.is_finite() && m.rebound_hold_s >= 0.0) {
-        return Err(SimError::invalid(
-            "metrics.rebound_hold_s",
-            m.rebound_hold_s,
-            "must be a finite number >= 0",
-        ));
-    }
-    Ok(())
+    positive("metrics.cycle_min_amplitude_m", m.cycle_min_amplitude_m)?;
+    non_negative("metrics.rebound_hold_s", m.rebound_hold_s)
 }

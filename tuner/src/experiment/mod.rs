@@ -57,7 +57,12 @@ pub struct Experiment {
     /// The box of plant parameters the scenarios draw (see [`uncertain`]); a scenario's
     /// variant is one plant, its own nominal.
     plant_box: uncertain::PlantBox,
+    /// The CSV tables its signals read, by path: read once, shared by every scenario.
+    tables: Tables,
 }
+
+/// Signal tables by the path they were read from.
+type Tables = std::collections::BTreeMap<PathBuf, std::sync::Arc<[(f64, f64)]>>;
 
 impl Experiment {
     /// Reads, overrides (`KEY=VALUE` strings) and validates an experiment file.
@@ -87,7 +92,7 @@ impl Experiment {
             })?;
         }
         let config = deserialize(toml::Value::Table(table.clone()), path)?;
-        let mut e = Self::build(config, path)?;
+        let mut e = Self::build(config, path, &Tables::new())?;
         e.table = table;
         e.validate_scenarios(path)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
@@ -97,14 +102,15 @@ impl Experiment {
 
     /// Validates a configuration (`path` names it in errors and anchors relative CSV paths).
     pub fn from_config(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
-        let mut e = Self::build(config, path)?;
+        let mut e = Self::build(config, path, &Tables::new())?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
         limits::check_substep(&e)?;
         Ok(e)
     }
 
-    /// [`Experiment::from_config`] with the nominal plant as its only plant.
-    fn build(mut config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
+    /// [`Experiment::from_config`] with the nominal plant as its only plant; a table already
+    /// in `read` (a scenario's parent's) is not read again.
+    fn build(mut config: ExperimentConfig, path: &Path, read: &Tables) -> Result<Self, InputError> {
         let invalid = |error| InputError::Invalid {
             path: path.to_owned(),
             error,
@@ -119,22 +125,29 @@ impl Experiment {
         }
         let c = &config;
         let dir = path.parent().unwrap_or(Path::new("."));
-        let load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
-            let table = match &sig.csv {
-                None => vec![],
-                Some(f) => {
-                    let p = dir.join(f);
-                    let text =
-                        crate::files::read_text(&p, crate::files::MAX_CSV_BYTES).map_err(|e| {
-                            invalid(SimError::invalid(
-                                format!("{key}.csv"),
-                                p.display(),
-                                format!("cannot read: {e}"),
-                            ))
-                        })?;
-                    parse_table(&text, &format!("{key}.csv ({})", p.display())).map_err(invalid)?
-                }
+        let mut tables = Tables::new();
+        let mut load = |sig: &SignalConfig, key: &str| -> Result<Signal, InputError> {
+            let Some(f) = &sig.csv else {
+                return Ok(Signal::new(sig, vec![]));
             };
+            let p = dir.join(f);
+            if let Some(t) = read.get(&p).or_else(|| tables.get(&p)) {
+                let t = t.clone();
+                tables.insert(p, t.clone());
+                return Ok(Signal::new(sig, t));
+            }
+            let text = crate::files::read_text(&p, crate::files::MAX_CSV_BYTES).map_err(|e| {
+                invalid(SimError::invalid(
+                    format!("{key}.csv"),
+                    p.display(),
+                    format!("cannot read: {e}"),
+                ))
+            })?;
+            let table: std::sync::Arc<[(f64, f64)]> =
+                parse_table(&text, &format!("{key}.csv ({})", p.display()))
+                    .map_err(invalid)?
+                    .into();
+            tables.insert(p, table.clone());
             Ok(Signal::new(sig, table))
         };
         let reference = load(&c.reference, "reference")?;
@@ -168,6 +181,7 @@ impl Experiment {
             force,
             flow,
             plant_box: uncertain::PlantBox::nominal(&config),
+            tables,
             config,
         })
     }
@@ -175,6 +189,18 @@ impl Experiment {
     /// The box of plant parameters the scenarios draw, over which margins must hold.
     pub fn plant_box(&self) -> &uncertain::PlantBox {
         &self.plant_box
+    }
+
+    /// The constraints a candidate must meet: the margins of `[analysis]`, the scenario limits
+    /// of `[objective]`.
+    pub fn constraints(&self) -> ehatune_objectives::Constraints {
+        let (a, o) = (&self.config.analysis, &self.config.objective);
+        ehatune_objectives::Constraints {
+            min_gain_margin_db: a.min_gain_margin_db,
+            min_phase_margin_deg: a.min_phase_margin_deg,
+            max_saturation_fraction: o.max_saturation_fraction,
+            max_peak_dp_pa: o.max_peak_dp_pa,
+        }
     }
 
     /// The experiment with `ctrl` as its `[controller]` (checked), e.g. a tuned one loaded
@@ -266,7 +292,8 @@ impl Experiment {
         }
         let config = deserialize(toml::Value::Table(table.clone()), &self.path)
             .map_err(|e| relabel(e, index))?;
-        let mut e = Experiment::build(config, &self.path).map_err(|e| relabel(e, index))?;
+        let mut e =
+            Experiment::build(config, &self.path, &self.tables).map_err(|e| relabel(e, index))?;
         e.table = table;
         Ok(e)
     }

@@ -31,10 +31,10 @@ use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
 use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
 use crate::scenarios::{draw_set, Scenario};
-use crate::seeds::{self, Stream};
 use crate::search::{
     optimize, BudgetReached, CachedRow, Observer, Problem, Row, Scorer, Scoring, SearchSpace, Stage,
 };
+use crate::seeds::{self, Stream};
 
 /// Options of a run.
 #[derive(Debug, Clone, Default)]

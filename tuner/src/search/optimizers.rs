@@ -17,8 +17,8 @@ use rand_chacha::ChaCha8Rng;
 use super::problem::{BudgetReached, Problem, ProblemRef, Row, Stage};
 use super::space::SearchSpace;
 use crate::eval::rank;
-use crate::seeds::{self, Stream};
 use crate::experiment::search::{Halving, Optimizer};
+use crate::seeds::{self, Stream};
 
 /// Runs the experiment's optimizer on `problem` (after its design).
 pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
@@ -213,7 +213,10 @@ fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     let u0 = Row::best(&problem.rows()?)
         .map(|r| unit(&problem.space, &r.values))
         .unwrap_or_else(|| vec![0.5; problem.space.dim()]);
-    let solver = SimulatedAnnealing::new_with_rng(1.0, ChaCha8Rng::seed_from_u64(seeds::seed(seed, Stream::Annealing)))?;
+    let solver = SimulatedAnnealing::new_with_rng(
+        1.0,
+        ChaCha8Rng::seed_from_u64(seeds::seed(seed, Stream::Annealing)),
+    )?;
     let r = Executor::new(ProblemRef(problem), solver)
         .configure(|s| s.param(u0).max_iters(cfg.iterations))
         .run()

@@ -21,12 +21,12 @@ use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
 use crate::distribute::Dist;
-use crate::seeds::{self, Stream};
-use crate::stats;
 use crate::eval::{self, rank, score_episodes, CandidateResult, RegionMargins};
 use crate::experiment::search::Racing;
 use crate::experiment::Experiment;
 use crate::scenarios::Scenario;
+use crate::seeds::{self, Stream};
+use crate::stats;
 
 /// The best row of the batches so far, scored scenario by scenario on the last stage's
 /// scenarios.

@@ -94,10 +94,7 @@ impl Ctx<'_> {
     }
 
     fn violated(&self, m: &EpisodeMetrics) -> bool {
-        let o = &self.exp.config.objective;
-        m.diverged
-            || m.saturation_fraction > o.max_saturation_fraction
-            || o.max_peak_dp_pa.is_some_and(|p| m.peak_dp_pa > p)
+        self.exp.constraints().episode_violated(m)
     }
 
     /// The figure a worst-case search maximises.
@@ -136,7 +133,9 @@ fn verify_here(
     let progress = ctx.progress;
     let v = &exp.config.verify;
     let n = o.scenarios.unwrap_or(v.scenarios);
-    let seed = o.seed.unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
+    let seed = o
+        .seed
+        .unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
     let cx = Ctx {
         exp,
         ctrl,
@@ -252,8 +251,20 @@ fn summarise(
             conf,
         ),
         violation: stats::wilson(count(&|m| cx.violated(m)), n, conf),
-        settling_p50_s: stats::bootstrap_quantile(&settle, 50.0, conf, resamples, seeds::seed(seed, Stream::Quantile(50))),
-        settling_p90_s: stats::bootstrap_quantile(&settle, 90.0, conf, resamples, seeds::seed(seed, Stream::Quantile(90))),
+        settling_p50_s: stats::bootstrap_quantile(
+            &settle,
+            50.0,
+            conf,
+            resamples,
+            seeds::seed(seed, Stream::Quantile(50)),
+        ),
+        settling_p90_s: stats::bootstrap_quantile(
+            &settle,
+            90.0,
+            conf,
+            resamples,
+            seeds::seed(seed, Stream::Quantile(90)),
+        ),
         objective: agg.0.raw,
     }
 }
@@ -547,7 +558,9 @@ pub fn monte_carlo_shard(
     use crate::run::scenario_shards::{draw_range, write_episodes_shard, EpisodesShard};
     let started = (std::time::SystemTime::now(), std::time::Instant::now());
     let n = o.scenarios.unwrap_or(exp.config.verify.scenarios);
-    let seed = o.seed.unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
+    let seed = o
+        .seed
+        .unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
     let shard = crate::runfolder::Shard::of(k, count, n);
     let set = draw_range(exp, seed, shard.first, shard.end)?;
     let episodes = evaluate(Dist::LOCAL, &set, ctrl, &exp.config.metrics);
