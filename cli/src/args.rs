@@ -15,7 +15,7 @@ pub struct ExperimentArgs {
     pub experiment: PathBuf,
     /// Override a key of the experiment by its dotted path, e.g. --set controller.kp=3585,
     /// --set friction.model=none, --set encoder.resolution=0. Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::args::parse_set)]
     pub sets: Vec<String>,
     /// Use this controller instead of the experiment's [controller]: a run folder (its best,
     /// or --candidate N) or a file written by `ehatune export --format json|toml`.
@@ -67,6 +67,14 @@ pub fn check_threads(threads: Option<usize>) -> anyhow::Result<()> {
         return Err(usage("--threads takes a whole number >= 1"));
     }
     Ok(())
+}
+
+/// Checks a `--set` argument: `KEY=VALUE` (the value is parsed with the experiment).
+pub fn parse_set(s: &str) -> Result<String, String> {
+    match s.split_once('=') {
+        Some((k, _)) if !k.trim().is_empty() => Ok(s.to_owned()),
+        _ => Err("takes KEY=VALUE, e.g. --set controller.kp=3585".into()),
+    }
 }
 
 /// Parses `--threads`: a whole number >= 1; above [`MAX_THREADS`] it is capped with a warning

@@ -30,7 +30,8 @@ mod verify;
 
 use clap::{Parser, Subcommand};
 
-use ehatune_tuner::context::Cancelled;
+use ehatune_tuner::context::{Cancelled, Mode};
+use ehatune_tuner::error::Remedy;
 use ehatune_tuner::error::UsageError;
 use ehatune_tuner::experiment::InputError;
 use session::Session;
@@ -157,17 +158,81 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-/// What the command line says of an error: the chain, with a stopped run's resume command.
+/// What the command line says of an error: the chain, as `{:#}` does, with what the user
+/// can do said in flags and commands.
 pub fn describe(e: &anyhow::Error) -> String {
-    match e.chain().find_map(|c| c.downcast_ref::<Cancelled>()) {
-        Some(Cancelled { resumable: Some(r) }) => format!(
-            "interrupted after {} evaluations; continue with: ehatune {} --resume {}",
-            r.evaluations,
-            r.mode.command(),
-            r.dir.display()
+    if let Some(c) = e.chain().find_map(|c| c.downcast_ref::<Cancelled>()) {
+        return match &c.resumable {
+            Some(r) => format!(
+                "interrupted after {} evaluations; continue with: ehatune {} --resume {}",
+                r.evaluations,
+                r.mode.command(),
+                r.dir.display()
+            ),
+            None => "interrupted: nothing written; run it again".into(),
+        };
+    }
+    let parts: Vec<String> = e
+        .chain()
+        .map(|c| match c.downcast_ref::<UsageError>() {
+            Some(UsageError {
+                message,
+                remedy: Some(r),
+            }) => format!("{message}; {}", remedy(r)),
+            _ => c.to_string(),
+        })
+        .collect();
+    parts.join(": ")
+}
+
+/// A [`Remedy`] in the command line's terms.
+fn remedy(r: &Remedy) -> String {
+    match r {
+        Remedy::OtherOutput => "choose another --out".into(),
+        Remedy::Force => "pass --force to export it anyway".into(),
+        Remedy::DacScaleAtLeast { v_per_count, now } => {
+            format!("use --dac-scale ≥ {v_per_count:.3e} V per count (now {now:.3e})")
+        }
+        Remedy::DacScaleAtMost { v_per_count, now } => {
+            format!("use --dac-scale ≤ {v_per_count:.3e} V per count (now {now:.3e})")
+        }
+        Remedy::Resume { mode, dir } => format!(
+            "continue with: ehatune {} --resume {}",
+            mode.command(),
+            dir.display()
         ),
-        Some(Cancelled { resumable: None }) => "interrupted: nothing written; run it again".into(),
-        None => format!("{e:#}"),
+        Remedy::FinishShard {
+            mode: Mode::Sweep,
+            dir,
+            ..
+        } => format!(
+            "finish it with `ehatune sweep --resume {}`, then merge",
+            dir.display()
+        ),
+        Remedy::FinishShard {
+            mode, index, count, ..
+        } => format!(
+            "run `ehatune {} ... --shard {index}/{count}` again, then merge",
+            mode.command()
+        ),
+        Remedy::RunMissingShards {
+            mode,
+            count,
+            several,
+        } => format!(
+            "run `ehatune {} ... --shard K/{count}` for {}, then merge all {count}",
+            mode.command(),
+            if *several { "each" } else { "it" }
+        ),
+        Remedy::GiveShards { mode } => format!(
+            "merge takes the folders that `ehatune {} --shard K/N` wrote",
+            mode.command()
+        ),
+        Remedy::Merge { count } => format!(
+            "join the {count} shards with `ehatune merge SHARD_DIR... --out DIR` and use DIR"
+        ),
+        Remedy::NoShardsOrRaceNothing => "drop --shard, or race nothing for a sharded sweep (--set search.racing.stages=[N] with N = scenarios.count: one stage races nothing)".into(),
+        r => r.to_string(),
     }
 }
 

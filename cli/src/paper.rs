@@ -15,7 +15,7 @@ pub struct Args {
     out: PathBuf,
     /// Override a key in every paper experiment (e.g. --set friction.static=25; friction
     /// keys skip the two linear-plant experiments). Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::args::parse_set)]
     sets: Vec<String>,
     /// Print the table as JSON.
     #[arg(long)]

@@ -23,7 +23,7 @@ pub struct SweepArgs {
     #[arg(required_unless_present = "resume")]
     experiment: Option<PathBuf>,
     /// Override a key of the experiment by its dotted path. Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::args::parse_set)]
     sets: Vec<String>,
     /// Evaluate only shard K of N of the design (rows ⌊K·R/N⌋ to ⌊(K+1)·R/N⌋ of its R), in
     /// a shard folder (default results/<experiment>/shard-K-of-N) that `ehatune merge`
@@ -44,7 +44,7 @@ pub struct TuneArgs {
     #[arg(default_value = "experiments/default.toml")]
     experiment: PathBuf,
     /// Override a key of the experiment by its dotted path. Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::args::parse_set)]
     sets: Vec<String>,
     /// Run options.
     #[command(flatten)]
@@ -59,7 +59,7 @@ pub struct FitArgs {
     #[arg(required_unless_present = "resume")]
     pub experiment: Option<PathBuf>,
     /// Override a key of the experiment by its dotted path. Repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::args::parse_set)]
     pub sets: Vec<String>,
     /// Run options.
     #[command(flatten)]
@@ -336,7 +336,10 @@ pub(super) fn finish_outputs(
                     }
                 }
                 Ok(r) => print_export(&r),
-                Err(err) => eprintln!("warning: firmware export skipped: {err:#}"),
+                Err(err) => eprintln!(
+                    "warning: firmware export skipped: {}",
+                    crate::describe(&err)
+                ),
             }
         }
     }

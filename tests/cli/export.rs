@@ -344,7 +344,8 @@ fn dac_scales_that_kill_the_command_are_refused() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "--dac-scale {scale}: {err}");
         assert!(
-            err.contains("--dac-scale") && err.contains("V per count"),
+            (err.contains("--dac-scale") || err.contains("DAC scale"))
+                && err.contains("V per count"),
             "{err}"
         );
         assert!(!out_dir.exists(), "--dac-scale {scale}: nothing written");

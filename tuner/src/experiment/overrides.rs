@@ -8,7 +8,7 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), (String, Stri
     let Some((key, raw)) = set.split_once('=') else {
         return Err((
             set.to_owned(),
-            "--set takes KEY=VALUE, e.g. --set controller.kp=3585".into(),
+            "an override takes KEY=VALUE, e.g. controller.kp=3585".into(),
         ));
     };
     let key = key.trim();

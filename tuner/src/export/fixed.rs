@@ -3,7 +3,7 @@
 use ehatune_sim::prelude::ControllerConfig;
 
 use super::values::ExportValues;
-use crate::error::UsageError;
+use crate::error::{Remedy, UsageError};
 pub use crate::runfolder::Fixed;
 
 /// Fewest fractional bits the Q format may have.
@@ -25,9 +25,15 @@ impl Fixed {
         if q < MIN_Q {
             // the gain in DAC counts scales as 1/dac: it must stay below 2^(30 − MIN_Q) − 1
             let safe = dac * max_gain / ((1u64 << (30 - MIN_Q)) as f64 - 1.0);
-            return Err(UsageError::new(format!(
-                "fixed point: a gain of {max_gain:.4e} DAC counts per encoder count leaves only {q} fractional bits (need ≥ {MIN_Q}); use --dac-scale ≥ {safe:.3e} V per count (now {dac:.3e})"
-            )));
+            return Err(UsageError::with(
+                format!(
+                    "fixed point: a gain of {max_gain:.4e} DAC counts per encoder count leaves only {q} fractional bits (need ≥ {MIN_Q})"
+                ),
+                Remedy::DacScaleAtLeast {
+                    v_per_count: safe,
+                    now: dac,
+                },
+            ));
         }
         let q = q as u32;
         let one = f64::from(1u32 << q);
@@ -37,9 +43,15 @@ impl Fixed {
             let x = sc(dac_units);
             if si > 0.0 && x == 0 {
                 let safe = dac * dac_units * 2.0 * one;
-                return Err(UsageError::new(format!(
-                    "fixed point: the {name} ({dac_units:.3e} DAC counts per encoder count) rounds to 0 in Q{q}; use --dac-scale ≤ {safe:.3e} V per count (now {dac:.3e})"
-                )));
+                return Err(UsageError::with(
+                    format!(
+                        "fixed point: the {name} ({dac_units:.3e} DAC counts per encoder count) rounds to 0 in Q{q}"
+                    ),
+                    Remedy::DacScaleAtMost {
+                        v_per_count: safe,
+                        now: dac,
+                    },
+                ));
             }
             Ok(x)
         };

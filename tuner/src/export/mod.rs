@@ -26,7 +26,7 @@ pub use values::{ExportMargins, ExportValues, FirmwareValues, SiValues, SCHEMA_V
 
 use crate::analysis::robust::robust_margins;
 use crate::distribute::Dist;
-use crate::error::UsageError;
+use crate::error::{Remedy, UsageError};
 use crate::eval::evaluate_many;
 use crate::experiment::Experiment;
 use crate::runfolder::{self as folder, evaluations, Check, CommandRange, ExportCheck, RunData};
@@ -147,7 +147,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
         .dac_scale
         .unwrap_or_else(|| dac_config.dac_scale_v_per_count(data.exp.config.plant.u_max));
     let what = if o.dac_scale.is_some() {
-        "--dac-scale"
+        "the DAC scale"
     } else {
         "the DAC scale of [export] (dac_full_scale_v / (2^(dac_bits-1) - 1))"
     };
@@ -196,9 +196,10 @@ pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<
         return Ok(self::candidate(path, &data, candidate)?.1);
     }
     if candidate.is_some() {
-        return Err(UsageError::new(
-            "--candidate N picks a row of a run folder; --controller names a file",
-        )
+        return Err(UsageError::new(format!(
+            "{}: a candidate row picks a controller of a run folder, not of a controller file",
+            path.display()
+        ))
         .into());
     }
     let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES).map_err(|error| {
@@ -209,18 +210,18 @@ pub fn load_controller(path: &Path, candidate: Option<usize>) -> anyhow::Result<
         }
     })?;
     let bad = |m: String| UsageError::new(format!("{}: {m}", path.display()));
-    let v: ExportValues =
-        match path.extension().and_then(|e| e.to_str()) {
-            Some("json") => serde_json::from_str(&text)
-                .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
-            Some("toml") => toml::from_str(&text)
-                .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
-            _ => return Err(bad(
-                "--controller takes a run folder or a .json/.toml file written by `ehatune export`"
-                    .into(),
+    let v: ExportValues = match path.extension().and_then(|e| e.to_str()) {
+        Some("json") => serde_json::from_str(&text)
+            .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
+        Some("toml") => toml::from_str(&text)
+            .map_err(|e| bad(format!("not an ehatune controller export: {e}")))?,
+        _ => {
+            return Err(bad(
+                "a controller is a run folder or a .json/.toml file of an export".into(),
             )
-            .into()),
-        };
+            .into())
+        }
+    };
     if !v.verify() {
         return Err(bad(format!(
             "its checksum {} does not match its values (edited by hand?); export it again",
@@ -356,10 +357,13 @@ fn quantisation_checks(
     let results = evaluate_many(Dist::LOCAL, exp, &ctrls, &scenarios);
     if let (false, Some(m)) = (results[0].feasible, &results[0].measured) {
         if !force {
-            return Err(UsageError::new(format!(
-                "candidate {index} violates the constraints ({}); pass --force to export it anyway",
-                violation_text(exp, &m.violations)
-            ))
+            return Err(UsageError::with(
+                format!(
+                    "candidate {index} violates the constraints ({})",
+                    violation_text(exp, &m.violations)
+                ),
+                Remedy::Force,
+            )
             .into());
         }
     }
@@ -495,11 +499,12 @@ mod tests {
             ..Default::default()
         };
         let v = ExportValues::new(&c, 10.0, 1e-6, 1e-9);
-        let e = Fixed::new(&v).unwrap_err().to_string();
-        assert!(
-            e.contains("fractional bits") && e.contains("--dac-scale ≥"),
-            "{e}"
-        );
+        let e = Fixed::new(&v).unwrap_err();
+        assert!(e.message.contains("fractional bits"), "{e}");
+        let Some(Remedy::DacScaleAtLeast { v_per_count, .. }) = e.remedy else {
+            panic!("no scale named: {e}")
+        };
+        assert!(Fixed::new(&ExportValues::new(&c, 10.0, 1e-6, v_per_count * 1.01)).is_ok());
     }
 
     #[test]
@@ -512,18 +517,19 @@ mod tests {
             ..Default::default()
         };
         let v = ExportValues::new(&c, 10.0, 1e-6, 0.039);
-        let e = Fixed::new(&v).unwrap_err().to_string();
+        let e = Fixed::new(&v).unwrap_err();
         assert!(
-            e.contains("integral gain per sample") && e.contains("rounds to 0 in Q24"),
+            e.message.contains("integral gain per sample")
+                && e.message.contains("rounds to 0 in Q24"),
             "{e}"
         );
-        // the scale the message names works
-        let safe: f64 = e
-            .split("--dac-scale ≤ ")
-            .nth(1)
-            .and_then(|t| t.split(' ').next())
-            .and_then(|x| x.parse().ok())
-            .expect("a scale in the message");
+        // the scale the error names works
+        let Some(Remedy::DacScaleAtMost {
+            v_per_count: safe, ..
+        }) = e.remedy
+        else {
+            panic!("no scale named: {e}")
+        };
         let v = ExportValues::new(&c, 10.0, 1e-6, safe * 0.99);
         assert!(Fixed::new(&v).is_ok());
     }

@@ -13,14 +13,10 @@ use std::path::{Path, PathBuf};
 
 use super::{run, Outcome, RunOptions};
 use crate::context::Context;
-use crate::error::UsageError;
+use crate::error::{Remedy, UsageError};
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::shards::{read_set, ShardDir};
 use crate::runfolder::{self as folder, Mode};
-
-fn usage(m: String) -> anyhow::Error {
-    UsageError::new(m).into()
-}
 
 /// Writes the shards' rows, renumbered from 0 and re-chained, to `dir`/evaluations.csv.
 fn write_rows(shards: &[ShardDir], dir: &Path) -> anyhow::Result<usize> {
@@ -55,16 +51,24 @@ fn write_rows(shards: &[ShardDir], dir: &Path) -> anyhow::Result<usize> {
             Ok(())
         })?;
         if n != s.shard.len() {
-            return Err(usage(format!(
-                "{}: {n} whole rows, but shard {}/{} holds {} (rows {}..{} of the design): finish it with `ehatune sweep --resume {}`",
-                path.display(),
-                s.shard.index,
-                s.shard.count,
-                s.shard.len(),
-                s.shard.first,
-                s.shard.end,
-                s.dir.display()
-            )));
+            return Err(UsageError::with(
+                format!(
+                    "{}: {n} whole rows, but shard {}/{} holds {} (rows {}..{} of the design)",
+                    path.display(),
+                    s.shard.index,
+                    s.shard.count,
+                    s.shard.len(),
+                    s.shard.first,
+                    s.shard.end,
+                ),
+                Remedy::FinishShard {
+                    mode: Mode::Sweep,
+                    dir: s.dir.clone(),
+                    index: s.shard.index,
+                    count: s.shard.count,
+                },
+            )
+            .into());
         }
     }
     match writer {

@@ -24,6 +24,7 @@ use rand_chacha::ChaCha8Rng;
 pub use crate::runfolder::Mode;
 
 use crate::context::{Cancelled, Context, Progress, Resumable};
+use crate::error::{Remedy, UsageError};
 use crate::eval::CandidateResult;
 use crate::experiment::search::Optimizer;
 use crate::experiment::Experiment;
@@ -372,10 +373,13 @@ fn row_episodes(problem: &Problem<'_>, rows: usize) -> usize {
 fn refuse_raced_shards(exp: &Experiment, shard: Option<(usize, usize)>) -> anyhow::Result<()> {
     let raced = (exp.config.search.racing.as_ref()).is_some_and(|r| r.stages.len() > 1);
     if shard.is_some() && raced {
-        return Err(crate::error::UsageError::new(format!(
-            "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards; drop --shard, or race nothing for a sharded sweep (--set search.racing.stages=[N] with N = scenarios.count: one stage races nothing)",
-            exp.path.display()
-        ))
+        return Err(UsageError::with(
+            format!(
+                "{}: [search.racing] makes every batch depend on the ones before it (the incumbent), so a raced sweep cannot be cut into shards",
+                exp.path.display()
+            ),
+            Remedy::NoShardsOrRaceNothing,
+        )
         .into());
     }
     Ok(())

@@ -427,12 +427,10 @@ pub fn candidate_values(path: &Path, n: usize, names: &[String]) -> anyhow::Resu
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
     let header: Vec<String> = r.headers()?.iter().map(String::from).collect();
-    let row = r.records().nth(n).ok_or_else(|| {
-        UsageError::new(format!(
-            "--candidate {n}: {} has fewer rows",
-            path.display()
-        ))
-    })??;
+    let row = r
+        .records()
+        .nth(n)
+        .ok_or_else(|| UsageError::new(format!("row {n}: {} has fewer rows", path.display())))??;
     names
         .iter()
         .map(|name| {

@@ -35,7 +35,7 @@ pub use best::{Best, Summary};
 pub use export_check::{Change, Check, CommandRange, ExportCheck, Fixed};
 pub use manifest::{Manifest, Mode, Shard, Status};
 
-use crate::error::UsageError;
+use crate::error::{Remedy, UsageError};
 use crate::experiment::Experiment;
 
 /// The files of a run folder.
@@ -127,14 +127,16 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
 pub fn load(dir: &Path) -> anyhow::Result<RunData> {
     let (exp, manifest) = load_manifest(dir)?;
     if let Some(s) = manifest.shard {
-        return Err(UsageError::new(format!(
-            "{} is shard {}/{} of a `{}`, not a whole run: join the {} shards with `ehatune merge SHARD_DIR... --out DIR` and use DIR",
-            dir.display(),
-            s.index,
-            s.count,
-            manifest.command.command(),
-            s.count
-        ))
+        return Err(UsageError::with(
+            format!(
+                "{} is shard {}/{} of a `{}`, not a whole run",
+                dir.display(),
+                s.index,
+                s.count,
+                manifest.command.command(),
+            ),
+            Remedy::Merge { count: s.count },
+        )
         .into());
     }
     let best: Best = read_json(&dir.join(BEST))?;
@@ -232,19 +234,25 @@ pub fn create(name: &str, out: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
             .map(|mut r| r.next().is_some())
             .unwrap_or(true)
     {
-        return Err(UsageError::new(format!(
-            "run folder {} already exists and is not empty; choose another --out",
-            dir.display()
-        ))
+        return Err(UsageError::with(
+            format!(
+                "run folder {} already exists and is not empty",
+                dir.display()
+            ),
+            Remedy::OtherOutput,
+        )
         .into());
     }
     // a path through a regular file is the user's to fix (exit 2), not a failure
     if let Some(file) = dir.ancestors().find(|a| a.is_file()) {
-        return Err(UsageError::new(format!(
-            "cannot create run folder {}: {} is a file, not a folder; choose another --out",
-            dir.display(),
-            file.display()
-        ))
+        return Err(UsageError::with(
+            format!(
+                "cannot create run folder {}: {} is a file, not a folder",
+                dir.display(),
+                file.display()
+            ),
+            Remedy::OtherOutput,
+        )
         .into());
     }
     std::fs::create_dir_all(&dir)

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::lock::RunLock;
 use super::{Manifest, Mode, Shard, Status};
-use crate::error::UsageError;
+use crate::error::{Remedy, UsageError};
 use crate::experiment::Experiment;
 use crate::runfolder as folder;
 
@@ -34,11 +34,14 @@ pub struct ShardDir {
 fn read_shard(dir: &Path, mode: Mode) -> anyhow::Result<ShardDir> {
     let (exp, manifest) = folder::load_manifest(dir)?;
     let Some(shard) = manifest.shard else {
-        return Err(usage(format!(
-            "{} is not a shard (its manifest has no `shard`): merge takes the folders that `ehatune {} --shard K/N` wrote",
-            dir.display(),
-            mode.command()
-        )));
+        return Err(UsageError::with(
+            format!(
+                "{} is not a shard (its manifest has no `shard`)",
+                dir.display()
+            ),
+            Remedy::GiveShards { mode },
+        )
+        .into());
     };
     if manifest.command != mode {
         return Err(usage(format!(
@@ -53,21 +56,21 @@ fn read_shard(dir: &Path, mode: Mode) -> anyhow::Result<ShardDir> {
             Status::Interrupted => "was interrupted",
             _ => "is unfinished (still running, or killed)",
         };
-        let finish = match mode {
-            Mode::Sweep => format!("finish it with `ehatune sweep --resume {}`", dir.display()),
-            m => format!(
-                "run `ehatune {} ... --shard {}/{}` again",
-                m.command(),
+        return Err(UsageError::with(
+            format!(
+                "shard {}/{} ({}) {state}",
                 shard.index,
-                shard.count
+                shard.count,
+                dir.display()
             ),
-        };
-        return Err(usage(format!(
-            "shard {}/{} ({}) {state}: {finish}, then merge",
-            shard.index,
-            shard.count,
-            dir.display(),
-        )));
+            Remedy::FinishShard {
+                mode,
+                dir: dir.to_owned(),
+                index: shard.index,
+                count: shard.count,
+            },
+        )
+        .into());
     }
     Ok(ShardDir {
         dir: dir.to_owned(),
@@ -144,13 +147,19 @@ fn check_set(shards: Vec<ShardDir>) -> anyhow::Result<Vec<ShardDir>> {
         })
         .collect();
     if !missing.is_empty() {
-        return Err(usage(format!(
-            "missing shard{} {} of the {count}: run `ehatune {} ... --shard K/{count}` for {}, then merge all {count}",
-            if missing.len() == 1 { "" } else { "s" },
-            missing.join(", "),
-            command.command(),
-            if missing.len() == 1 { "it" } else { "each" }
-        )));
+        return Err(UsageError::with(
+            format!(
+                "missing shard{} {} of the {count}",
+                if missing.len() == 1 { "" } else { "s" },
+                missing.join(", ")
+            ),
+            Remedy::RunMissingShards {
+                mode: command,
+                count,
+                several: missing.len() > 1,
+            },
+        )
+        .into());
     }
     Ok(by_index.into_values().collect())
 }
