@@ -20,6 +20,7 @@ const LAYERS: &[&[&str]] = &[
     &["run"],
     &["paper", "export", "bench", "verify"],
     &["report"],
+    &["ops"],
 ];
 
 fn src() -> PathBuf {

@@ -5,7 +5,7 @@ use clap::Args as ClapArgs;
 use super::args::ExperimentArgs;
 use super::output::opt;
 use ehatune_tuner::analysis::robust::{describe_at, describe_sides, RobustMargins};
-use ehatune_tuner::analysis::{analyze, meets, Analysis, AnalysisConfig};
+use ehatune_tuner::analysis::{meets, Analysis, AnalysisConfig};
 
 /// Arguments of `analyze`.
 #[derive(Debug, ClapArgs)]
@@ -20,8 +20,7 @@ pub struct Args {
 
 /// Runs `analyze`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
-    let e = args.exp.load()?;
-    let a = analyze(&e);
+    let a = ehatune_tuner::ops::analyze(&args.exp.source())?;
     if args.json {
         say!("{}", serde_json::to_string_pretty(&a)?);
     } else {

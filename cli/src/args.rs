@@ -5,8 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use ehatune_tuner::error::UsageError;
-use ehatune_tuner::experiment::Experiment;
-use ehatune_tuner::export::load_controller;
+use ehatune_tuner::ops::Source;
 
 /// Options shared by commands that read an experiment.
 #[derive(Debug, Args)]
@@ -27,12 +26,13 @@ pub struct ExperimentArgs {
 }
 
 impl ExperimentArgs {
-    /// The experiment with its overrides and, with --controller, the loaded controller.
-    pub fn load(&self) -> anyhow::Result<Experiment> {
-        let e = Experiment::load(&self.experiment, &self.sets)?;
-        match &self.controller {
-            None => Ok(e),
-            Some(p) => Ok(e.with_controller(load_controller(p, self.candidate)?)?),
+    /// The experiment, its overrides and controller, as the library takes them.
+    pub fn source(&self) -> Source {
+        Source {
+            experiment: self.experiment.clone(),
+            sets: self.sets.clone(),
+            controller: self.controller.clone(),
+            candidate: self.candidate,
         }
     }
 }

@@ -52,7 +52,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             ehatune_tuner::experiment::MAX_DESIGN_SAMPLES
         )));
     }
-    let r = ehatune_tuner::bench::bench(candidates, scenarios, duration, !no_accuracy)?;
+    let r = ehatune_tuner::ops::bench(candidates, scenarios, duration, !no_accuracy)?;
     if json {
         say!("{}", serde_json::to_string_pretty(&r)?);
     } else {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use ehatune_tuner::report::compare::{compare, plot};
+use ehatune_tuner::report::compare::plot;
 
 /// Arguments of `compare`.
 #[derive(Debug, ClapArgs)]
@@ -27,7 +27,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         let runs: Vec<&std::path::Path> = args.runs.iter().map(PathBuf::as_path).collect();
         super::args::refuse_overwrite("--plot", p, &[], &runs)?;
     }
-    let runs = compare(&args.runs)?;
+    let runs = ehatune_tuner::ops::compare(&args.runs)?;
     // short labels: A, B, C ... with the folder they stand for
     let labels: Vec<String> = (0..runs.len())
         .map(|i| {

@@ -67,7 +67,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
         fixed_point: args.fixed_point,
         force: args.force,
     };
-    let r = ehatune_tuner::export::export(&args.run_dir, &o)?;
+    let r = ehatune_tuner::ops::export(&args.run_dir, &o)?;
     print_export(&r);
     Ok(())
 }

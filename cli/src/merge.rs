@@ -8,8 +8,9 @@ use clap::Args as ClapArgs;
 
 use super::args::{check_threads, parse_threads};
 use super::progress::Bar;
-use super::search::{finish_outputs, print_outcome};
+use super::search::print_finished;
 use super::session::Session;
+use ehatune_tuner::ops::Merged;
 use ehatune_tuner::run::Mode;
 
 /// Arguments of `merge`.
@@ -44,34 +45,28 @@ pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
             )));
         }
     }
-    match ehatune_tuner::runfolder::shards::command_of(&args.shards)? {
-        Mode::Simulate => return merge_simulate(&args),
-        Mode::Verify => {
-            return super::verify::merge_shards(&args.shards, &args.out, args.quiet, session)
-        }
-        _ => {}
-    }
+    let kind = ehatune_tuner::runfolder::shards::command_of(&args.shards)?;
     session.install_interrupt_handler();
-    let bar = Bar::new(args.quiet);
+    let bar = match kind {
+        Mode::Verify => Bar::counting(args.quiet, "episodes"),
+        _ => Bar::new(args.quiet),
+    };
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let out = ehatune_tuner::run::merge(&args.shards, &args.out, threads, session.ctx(&bar))?;
-    let (data, _) = (ehatune_tuner::runfolder::load_manifest(&out.dir)?, ());
-    let e = data.0;
+    let t0 = std::time::Instant::now();
+    let merged = ehatune_tuner::ops::merge(&args.shards, &args.out, threads, session.ctx(&bar))?;
     say!("merged {} shards", args.shards.len());
-    print_outcome(&out, &e);
-    finish_outputs(&out.dir, &e, Mode::Sweep, out.best.feasible)
-}
-
-/// Merges `simulate --scenarios N --shard K/N` folders.
-fn merge_simulate(args: &Args) -> anyhow::Result<()> {
-    use ehatune_tuner::run::scenario_shards::{merge_simulate, PER_SCENARIO, SCENARIOS_JSON};
-    let report = merge_simulate(&args.shards, &args.out)?;
-    say!("merged {} shards", args.shards.len());
-    super::simulate::print_evaluation(&report);
-    say!(
-        "written: {} (the --json output) and {} (the --per-scenario file)",
-        args.out.join(SCENARIOS_JSON).display(),
-        args.out.join(PER_SCENARIO).display()
-    );
-    Ok(())
+    match merged {
+        Merged::Sweep(f) => print_finished(&f),
+        Merged::Scenarios(report) => {
+            use ehatune_tuner::run::scenario_shards::{PER_SCENARIO, SCENARIOS_JSON};
+            super::simulate::print_evaluation(&report);
+            say!(
+                "written: {} (the --json output) and {} (the --per-scenario file)",
+                args.out.join(SCENARIOS_JSON).display(),
+                args.out.join(PER_SCENARIO).display()
+            );
+            Ok(())
+        }
+        Merged::Verify(v) => super::verify::print_verified(&v, t0.elapsed().as_secs_f64()),
+    }
 }

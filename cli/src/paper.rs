@@ -24,7 +24,7 @@ pub struct Args {
 
 /// Runs `paper`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
-    let r = ehatune_tuner::paper::reproduce_paper(&args.experiments, &args.out, &args.sets)?;
+    let r = ehatune_tuner::ops::paper(&args.experiments, &args.out, &args.sets)?;
     if args.json {
         say!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());

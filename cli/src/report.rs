@@ -13,7 +13,7 @@ pub struct Args {
 
 /// Runs `report`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
-    let p = ehatune_tuner::report::write_report(&args.run_dir)?;
+    let p = ehatune_tuner::ops::report(&args.run_dir)?;
     say!("report: {}", p.display());
     Ok(())
 }

@@ -7,8 +7,6 @@ use clap::Args as ClapArgs;
 use super::args::check_threads;
 use super::session::Session;
 use ehatune_tuner::context::NoProgress;
-use ehatune_tuner::run::RunOptions;
-use ehatune_tuner::runfolder;
 
 /// Arguments of `reproduce`.
 #[derive(Debug, ClapArgs)]
@@ -28,51 +26,27 @@ pub struct Args {
 #[error("{0}")]
 pub struct Mismatch(String);
 
-/// `RUN_DIR-reproduce`, or `-reproduce-2`, ... if taken.
-fn default_out(dir: &std::path::Path) -> PathBuf {
-    let base = dir
-        .as_os_str()
-        .to_string_lossy()
-        .trim_end_matches('/')
-        .to_owned();
-    let mut p = PathBuf::from(format!("{base}-reproduce"));
-    let mut k = 2;
-    while p.exists() {
-        p = PathBuf::from(format!("{base}-reproduce-{k}"));
-        k += 1;
-    }
-    p
-}
-
 /// Runs `reproduce`.
 pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     check_threads(args.threads)?;
     let dir = &args.run_dir;
-    let data = runfolder::load(dir)?;
-    let version = &data.manifest.version;
-    if version != env!("CARGO_PKG_VERSION") {
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let r = ehatune_tuner::ops::reproduce(dir, args.out, threads, session.ctx(&NoProgress))?;
+    if r.version != env!("CARGO_PKG_VERSION") {
         eprintln!(
-            "warning: the run was made by ehatune {version}, this is {}",
+            "warning: the run was made by ehatune {}, this is {}",
+            r.version,
             env!("CARGO_PKG_VERSION")
         );
     }
-    let mode = data.manifest.command;
-    let out = args.out.unwrap_or_else(|| default_out(dir));
-    let opts = RunOptions {
-        out: Some(out.clone()),
-        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
-        resume: false,
-        merged_shards: None,
-    };
-    ehatune_tuner::run::run(&data.exp, mode, &opts, session.ctx(&NoProgress))?;
-    if let Some(d) = runfolder::first_difference(dir, &out)? {
+    if let Some(d) = r.difference {
         return Err(Mismatch(format!("NOT reproduced: {d}")).into());
     }
-    let rows = runfolder::evaluation_rows(&out);
     say!(
-        "reproduced: evaluations.csv ({rows} rows) and best.json are byte-identical ({} vs {})",
+        "reproduced: evaluations.csv ({} rows) and best.json are byte-identical ({} vs {})",
+        r.rows,
         dir.display(),
-        out.display()
+        r.out.display()
     );
     Ok(())
 }

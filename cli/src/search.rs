@@ -1,7 +1,7 @@
 //! `ehatune sweep`, `ehatune tune` and `ehatune fit`: run the search, print the outcome,
 //! export the firmware (tune, sweep) and write the report.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
@@ -11,10 +11,12 @@ use super::output::opt;
 use super::progress::Bar;
 use super::session::Session;
 use ehatune_tuner::analysis::robust::{describe_at, describe_sides};
-use ehatune_tuner::experiment::{Experiment, InputError};
-use ehatune_tuner::export::{ExportOptions, Format};
-use ehatune_tuner::run::{Mode, Outcome, RunOptions};
-use ehatune_tuner::runfolder::{self, Status, Summary};
+use ehatune_tuner::experiment::Experiment;
+use ehatune_tuner::export::Format;
+use ehatune_tuner::ops::{After, Finished, SearchOptions, Searched};
+use ehatune_tuner::run::{Mode, Outcome};
+use ehatune_tuner::runfolder::fit::FitSummary;
+use ehatune_tuner::runfolder::{self, Summary};
 
 /// Arguments of `sweep`.
 #[derive(Debug, ClapArgs)]
@@ -68,284 +70,160 @@ pub struct FitArgs {
 
 /// Runs `fit`.
 pub fn fit(args: FitArgs, session: &Session) -> anyhow::Result<()> {
-    let path = args.experiment.unwrap_or_default();
-    run_search(&path, &args.sets, &args.run, Mode::Fit, session)
+    let o = options(Mode::Fit, args.experiment, args.sets, &args.run, None)?;
+    run_search(&o, &args.run, session)
 }
 
 /// Runs `sweep`.
 pub fn sweep(args: SweepArgs, session: &Session) -> anyhow::Result<()> {
-    if let (Some(given), Some(dir)) = (&args.experiment, &args.run.resume) {
-        let (_, m) = runfolder::load_manifest(dir)?;
-        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
-            (Ok(x), Ok(y)) => x == y,
-            _ => a == b,
-        };
-        if !same(given, Path::new(&m.experiment_file)) {
-            return Err(usage(&format!(
-                "{} was run from {}, not {}: --resume continues the run its manifest describes; drop the experiment argument",
-                dir.display(),
-                m.experiment_file,
-                given.display()
-            )));
-        }
-    }
-    let path = args.experiment.unwrap_or_default();
-    if let Some(arg) = args.shard {
-        let (k, n) = super::args::resolve_shard(arg)?;
-        check_threads(args.run.threads)?;
-        let e = Experiment::load(&path, &args.sets)?;
-        let out = args.run.out.clone().unwrap_or_else(|| {
-            PathBuf::from("results")
-                .join(&e.name)
-                .join(format!("shard-{k}-of-{n}"))
-        });
-        return run_shard(&e, (k, n), Some(out), false, &args.run, session);
-    }
-    if let Some(dir) = &args.run.resume {
-        let (e, m) = runfolder::load_manifest(dir)?;
-        if let Some(s) = m.shard {
-            if !args.sets.is_empty() {
-                return Err(usage(
-                    "--resume continues the run as its manifest describes it; --set cannot change it",
-                ));
-            }
-            if m.status == Status::Complete {
-                say!(
-                    "{} is already complete (shard {}/{}, {} rows); nothing to resume",
-                    dir.display(),
-                    s.index,
-                    s.count,
-                    s.len()
-                );
-                return Ok(());
-            }
-            return run_shard(
-                &e,
-                (s.index, s.count),
-                Some(dir.clone()),
-                true,
-                &args.run,
-                session,
-            );
-        }
-    }
-    run_search(&path, &args.sets, &args.run, Mode::Sweep, session)
-}
-
-/// Runs (or resumes) shard `k` of `n` of a sweep into `out` and says how to merge it.
-fn run_shard(
-    e: &Experiment,
-    (k, n): (usize, usize),
-    out: Option<PathBuf>,
-    resume: bool,
-    args: &RunArgs,
-    session: &Session,
-) -> anyhow::Result<()> {
-    require_free(e)?;
-    session.install_interrupt_handler();
-    let opts = RunOptions {
-        out,
-        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
-        resume,
-        merged_shards: None,
-    };
-    let bar = Bar::new(args.quiet);
-    let o = ehatune_tuner::run::run_shard(e, (k, n), &opts, session.ctx(&bar))?;
-    let s = o.shard;
-    say!(
-        "shard {k}/{n}: design rows {}..{} ({} candidates) in {:.1} s → {}",
-        s.first,
-        s.end,
-        s.len(),
-        o.wall_s,
-        o.dir.display()
-    );
-    say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out RUN_DIR");
-    Ok(())
+    let shard = args.shard.map(super::args::resolve_shard).transpose()?;
+    let o = options(Mode::Sweep, args.experiment, args.sets, &args.run, shard)?;
+    run_search(&o, &args.run, session)
 }
 
 /// Runs `tune`.
 pub fn tune(args: TuneArgs, session: &Session) -> anyhow::Result<()> {
-    run_search(&args.experiment, &args.sets, &args.run, Mode::Tune, session)
+    // the experiment argument has a default: with --resume the manifest's is the one
+    let experiment = args.run.resume.is_none().then_some(args.experiment);
+    let o = options(Mode::Tune, experiment, args.sets, &args.run, None)?;
+    run_search(&o, &args.run, session)
 }
 
-/// The experiment to run and its folder: from the file, or from the manifest of the run to
-/// resume (`None` when that run is already complete: then its missing report or firmware,
-/// if a kill came between the last evaluation and them, are written now).
-fn experiment_and_folder(
-    path: &Path,
-    sets: &[String],
-    args: &RunArgs,
+/// The search's options from the arguments (checked).
+fn options(
     mode: Mode,
-    session: &Session,
-) -> anyhow::Result<Option<(Experiment, Option<PathBuf>)>> {
-    let Some(dir) = &args.resume else {
-        return Ok(Some((Experiment::load(path, sets)?, args.out.clone())));
-    };
-    if !sets.is_empty() {
+    experiment: Option<PathBuf>,
+    sets: Vec<String>,
+    run: &RunArgs,
+    shard: Option<(usize, usize)>,
+) -> anyhow::Result<SearchOptions> {
+    check_threads(run.threads)?;
+    if run.resume.is_some() && !sets.is_empty() {
         return Err(usage(
             "--resume continues the run as its manifest describes it; --set cannot change it",
         ));
     }
-    let (exp, m) = runfolder::load_manifest(dir)?;
-    if m.command != mode {
-        let c = m.command.command();
-        return Err(usage(&format!(
-            "{} is a `{c}` run; resume it with `ehatune {c} --resume`",
-            dir.display(),
-        )));
-    }
-    if m.status == Status::Complete {
-        if session.is_worker() {
-            return Ok(None);
-        }
-        let missing = missing_outputs(dir, &exp, mode)?;
-        if missing.is_empty() {
-            say!(
-                "{} is already complete ({} evaluations); nothing to resume",
-                dir.display(),
-                m.evaluations
-            );
-        } else {
-            say!(
-                "{} is complete ({} evaluations) but has no {}: writing {}",
-                dir.display(),
-                m.evaluations,
-                missing.join(" or "),
-                if missing.len() == 1 { "it" } else { "them" }
-            );
-            let feasible = runfolder::load(dir)?.best.summary.feasible;
-            finish_outputs(dir, &exp, mode, feasible)?;
-        }
-        return Ok(None);
-    }
-    Ok(Some((exp, Some(dir.clone()))))
+    Ok(SearchOptions {
+        mode,
+        experiment,
+        sets,
+        out: run.out.clone(),
+        resume: run.resume.clone(),
+        shard,
+        threads: run.threads.unwrap_or_else(rayon::current_num_threads),
+    })
 }
 
-/// An input error unless the experiment has free parameters to search.
-fn require_free(e: &Experiment) -> anyhow::Result<()> {
-    if e.config.search.free.is_empty() {
-        return Err(InputError::Key {
-            path: e.path.clone(),
-            key: "search.free".into(),
-            message: "no free parameters: add e.g. kp = { low = 300.0, high = 1200.0 } under [search.free]".into(),
-        }
-        .into());
-    }
-    Ok(())
-}
-
-fn run_search(
-    path: &Path,
-    sets: &[String],
-    args: &RunArgs,
-    mode: Mode,
-    session: &Session,
-) -> anyhow::Result<()> {
-    check_threads(args.threads)?;
-    let Some((e, out_dir)) = experiment_and_folder(path, sets, args, mode, session)? else {
-        return Ok(());
-    };
-    if mode != Mode::Fit {
-        require_free(&e)?;
-    }
+/// Runs (or resumes) the search and prints what it did.
+fn run_search(o: &SearchOptions, args: &RunArgs, session: &Session) -> anyhow::Result<()> {
     session.install_interrupt_handler();
-    let opts = RunOptions {
-        out: out_dir,
-        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
-        resume: args.resume.is_some(),
-        merged_shards: None,
-    };
-    let worker = session.is_worker();
-    let bar = Bar::new(args.quiet || worker);
-    let out = ehatune_tuner::run::run(&e, mode, &opts, session.ctx(&bar))?;
-    if worker {
+    let bar = Bar::new(args.quiet || session.is_worker());
+    match ehatune_tuner::ops::search(o, session.ctx(&bar))? {
         // an MPI rank other than 0 has computed its share; rank 0 prints and reports
-        return Ok(());
-    }
-    if let Some(dir) = e.calibration_dir() {
-        return calibration_outcome(&out, &dir);
-    }
-    if mode == Mode::Fit {
-        print_fit(&out)?;
-        let report = ehatune_tuner::report::write_report(&out.dir)?;
-        say!("report: {}", report.display());
-        return Ok(());
-    }
-    print_outcome(&out, &e);
-    finish_outputs(&out.dir, &e, mode, out.best.feasible)
-}
-
-/// Whether a tune or sweep exports firmware: its best is feasible and the encoder quantises
-/// (the fixed-point export works in counts).
-fn exports_firmware(e: &Experiment, feasible: bool) -> bool {
-    feasible && e.config.encoder.resolution > 0.0
-}
-
-/// The firmware files the automatic export writes, relative to the run folder.
-const FIRMWARE: [&str; 3] = [
-    "firmware/ehatune_controller.h",
-    "firmware/ehatune_controller.c",
-    "firmware/controller.json",
-];
-
-/// What a complete run should have written after its evaluations and has not ("the report",
-/// "the firmware").
-fn missing_outputs(dir: &Path, e: &Experiment, mode: Mode) -> anyhow::Result<Vec<&'static str>> {
-    let mut missing = vec![];
-    if e.calibration_dir().is_some() {
-        return Ok(missing);
-    }
-    if mode != Mode::Fit {
-        let feasible = runfolder::load(dir)?.best.summary.feasible;
-        if exports_firmware(e, feasible) && FIRMWARE.iter().any(|f| !dir.join(f).is_file()) {
-            missing.push("firmware");
+        Searched::Worker => Ok(()),
+        Searched::Shard(s) => {
+            let (k, n, r) = (s.shard.index, s.shard.count, &s.shard);
+            say!(
+                "shard {k}/{n}: design rows {}..{} ({} candidates) in {:.1} s → {}",
+                r.first,
+                r.end,
+                r.len(),
+                s.wall_s,
+                s.dir.display()
+            );
+            say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out RUN_DIR");
+            Ok(())
         }
-    }
-    if ["report.md", "report.html"]
-        .iter()
-        .any(|f| !dir.join(f).is_file())
-    {
-        missing.push("report");
-    }
-    Ok(missing)
-}
-
-/// After the evaluations: the firmware export (tune, sweep) and the report.
-pub(super) fn finish_outputs(
-    dir: &Path,
-    e: &Experiment,
-    mode: Mode,
-    feasible: bool,
-) -> anyhow::Result<()> {
-    if mode != Mode::Fit && exports_firmware(e, feasible) {
-        for format in [Format::C, Format::Json] {
-            let o = ExportOptions {
-                format,
-                out: None,
-                candidate: None,
-                dac_scale: None,
-                fixed_point: true,
-                force: false,
-            };
-            match ehatune_tuner::export::export(dir, &o) {
-                // the check is the same for both formats: printed once
-                Ok(r) if format == Format::Json => {
-                    for f in &r.files {
-                        say!("firmware: {}", f.display());
-                    }
-                }
-                Ok(r) => print_export(&r),
-                Err(err) => eprintln!(
-                    "warning: firmware export skipped: {}",
-                    crate::describe(&err)
+        Searched::AlreadyComplete {
+            dir,
+            evaluations,
+            shard: Some(s),
+            ..
+        } => {
+            say!(
+                "{} is already complete (shard {}/{}, {evaluations} rows); nothing to resume",
+                dir.display(),
+                s.index,
+                s.count
+            );
+            Ok(())
+        }
+        Searched::AlreadyComplete {
+            dir,
+            evaluations,
+            wrote,
+            after,
+            ..
+        } => {
+            match wrote.is_empty() {
+                true => say!(
+                    "{} is already complete ({evaluations} evaluations); nothing to resume",
+                    dir.display()
+                ),
+                false => say!(
+                    "{} is complete ({evaluations} evaluations) but has no {}: writing {}",
+                    dir.display(),
+                    wrote.join(" or "),
+                    if wrote.len() == 1 { "it" } else { "them" }
                 ),
             }
+            if let Some(after) = &after {
+                print_after(after);
+            }
+            Ok(())
+        }
+        Searched::Finished(f) => print_finished(&f),
+    }
+}
+
+/// A finished run: its result, then what was written after it.
+pub(super) fn print_finished(f: &Finished) -> anyhow::Result<()> {
+    let out = &f.outcome;
+    match &f.after {
+        After::Calibration { .. } => print_calibration(out),
+        After::Fit { summary, .. } => print_fit(out, summary),
+        After::Controller { .. } => print_outcome(out, &f.experiment),
+    }
+    print_after(&f.after);
+    if let After::Calibration { .. } = &f.after {
+        say!(
+            "use it: ehatune paper --set {}",
+            out.best.calibration_sets.join(" --set ")
+        );
+    }
+    Ok(())
+}
+
+/// The firmware written, the report (or a calibration's paper report).
+fn print_after(after: &After) {
+    match after {
+        After::Controller { firmware, report } => {
+            for (format, r) in firmware {
+                match r {
+                    // the check is the same for both formats: printed once
+                    Ok(r) if *format == Format::Json => {
+                        for f in &r.files {
+                            say!("firmware: {}", f.display());
+                        }
+                    }
+                    Ok(r) => print_export(r),
+                    Err(err) => {
+                        eprintln!("warning: firmware export skipped: {}", crate::describe(err))
+                    }
+                }
+            }
+            say!("report: {}", report.display());
+        }
+        After::Fit { report, .. } => say!("report: {}", report.display()),
+        After::Calibration { paper, dir } => {
+            say!(
+                "{} of {} paper rows pass with it; report: {}",
+                paper.rows.iter().filter(|x| x.pass).count(),
+                paper.rows.len(),
+                dir.join("report.md").display()
+            );
         }
     }
-    let report = ehatune_tuner::report::write_report(dir)?;
-    say!("report: {}", report.display());
-    Ok(())
 }
 
 /// How many candidates, how long, where.
@@ -359,8 +237,7 @@ fn print_head(out: &Outcome) {
 }
 
 /// The fitted values with their intervals, and the held-out check.
-fn print_fit(out: &Outcome) -> anyhow::Result<()> {
-    let f = runfolder::fit_summary(&out.dir)?;
+fn print_fit(out: &Outcome, f: &FitSummary) {
     print_head(out);
     say!(
         "fitted (row {}, {}), loss {:.4}:",
@@ -392,11 +269,10 @@ fn print_fit(out: &Outcome) -> anyhow::Result<()> {
         "fitted.toml: {} (include it from a tune experiment)",
         out.dir.join(runfolder::FITTED).display()
     );
-    Ok(())
 }
 
-/// A calibration: the paper report of the best set, no controller report or export.
-fn calibration_outcome(out: &Outcome, paper: &Path) -> anyhow::Result<()> {
+/// A calibration's best friction and how to use it.
+fn print_calibration(out: &Outcome) {
     print_head(out);
     say!(
         "best friction (row {}, {}), objective {:.4}:",
@@ -407,19 +283,6 @@ fn calibration_outcome(out: &Outcome, paper: &Path) -> anyhow::Result<()> {
     for (k, v) in &out.best.parameters {
         say!("  {k:<26} {v:.6e}");
     }
-    let paper_dir = out.dir.join("paper");
-    let r = ehatune_tuner::paper::reproduce_paper(paper, &paper_dir, &out.best.calibration_sets)?;
-    say!(
-        "{} of {} paper rows pass with it; report: {}",
-        r.rows.iter().filter(|x| x.pass).count(),
-        r.rows.len(),
-        paper_dir.join("report.md").display()
-    );
-    say!(
-        "use it: ehatune paper --set {}",
-        out.best.calibration_sets.join(" --set ")
-    );
-    Ok(())
 }
 
 pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {

@@ -7,11 +7,8 @@ use clap::Args as ClapArgs;
 
 use super::args::{usage, ExperimentArgs};
 use super::output::opt;
-use ehatune_tuner::experiment::Experiment;
-use ehatune_tuner::simulate::{
-    simulate, simulate_scenario, simulate_scenarios, write_per_scenario, write_trace,
-    ScenariosReport, SimulateReport,
-};
+use ehatune_tuner::ops::{ScenariosOptions, SimulateOptions};
+use ehatune_tuner::simulate::{write_per_scenario, write_trace, ScenariosReport, SimulateReport};
 
 /// Arguments of `simulate`.
 #[derive(Debug, ClapArgs)]
@@ -94,13 +91,15 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
         )));
     }
     super::args::check_threads(args.threads)?;
-    let e = args.exp.load()?;
-    let seed = args.seed.unwrap_or(e.config.seed);
+    let o = ScenariosOptions {
+        source: args.exp.source(),
+        count: n,
+        seed: args.seed,
+    };
     if let Some(arg) = args.shard {
-        return shard(args, &e, seed, n, super::args::resolve_shard(arg)?);
+        return shard(args, &o, super::args::resolve_shard(arg)?);
     }
-    let set = ehatune_tuner::scenarios::draw_set(&e, seed, n)?;
-    let ev = simulate_scenarios(&e, &set, seed);
+    let (ev, set) = ehatune_tuner::ops::scenarios(&o)?;
     if let Some(p) = &args.per_scenario {
         write_per_scenario(p, &set, &ev.episodes)?;
     }
@@ -116,33 +115,16 @@ fn scenarios(args: &Args, n: usize) -> anyhow::Result<()> {
 }
 
 /// `simulate --scenarios N --shard K/N`.
-fn shard(
-    args: &Args,
-    e: &Experiment,
-    seed: u64,
-    n: usize,
-    (k, count): (usize, usize),
-) -> anyhow::Result<()> {
-    use ehatune_tuner::run::scenario_shards::{simulate_shard, EpisodesShard};
-    let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from("results")
-            .join(&e.name)
-            .join(format!("simulate-shard-{k}-of-{count}"))
-    });
-    let what = EpisodesShard {
-        exp: e,
-        mode: ehatune_tuner::runfolder::Mode::Simulate,
-        seed,
-        total: n,
-        verifies: None,
-        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
-    };
+fn shard(args: &Args, o: &ScenariosOptions, (k, count): (usize, usize)) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
-    let (dir, s) = simulate_shard(&what, (k, count), &out)?;
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let (dir, s, seed) =
+        ehatune_tuner::ops::scenarios_shard(o, (k, count), args.out.clone(), threads)?;
     say!(
-        "shard {k}/{count}: scenarios {}..{} of {n} (seed {seed}) in {:.1} s → {}",
+        "shard {k}/{count}: scenarios {}..{} of {} (seed {seed}) in {:.1} s → {}",
         s.first,
         s.end,
+        o.count,
         t0.elapsed().as_secs_f64(),
         dir.display()
     );
@@ -152,36 +134,38 @@ fn shard(
 
 /// The nominal episode (or scenario I), with an optional trace.
 fn nominal(args: &Args) -> anyhow::Result<()> {
-    let e = args.exp.load()?;
     let trace = &args.trace;
-    let (r, samples) = match args.scenario {
-        None => simulate(&e, trace.is_some() || args.plot.is_some()),
-        Some(i) => {
-            let seed = args.seed.unwrap_or(e.config.seed);
-            let sc = ehatune_tuner::scenarios::draw(&e, seed, i)?;
-            if !args.json {
-                say!("scenario {i} of seed {seed}:");
-                for (k, v) in &sc.draws {
-                    say!("  {k} = {v}");
-                }
-            }
-            simulate_scenario(&e, &sc)
+    let sim = ehatune_tuner::ops::simulate(&SimulateOptions {
+        source: args.exp.source(),
+        scenario: args.scenario,
+        seed: args.seed,
+        record: trace.is_some() || args.plot.is_some(),
+    })?;
+    let (e, r, samples) = (&sim.experiment, &sim.report, &sim.samples);
+    if let (Some(sc), false) = (&sim.scenario, args.json) {
+        say!(
+            "scenario {} of seed {}:",
+            sc.index,
+            args.seed.unwrap_or(e.config.seed)
+        );
+        for (k, v) in &sc.draws {
+            say!("  {k} = {v}");
         }
-    };
+    }
     if let Some(p) = trace {
-        write_trace(p, &samples).context("writing the trace")?;
+        write_trace(p, samples).context("writing the trace")?;
     }
     let what = match args.scenario {
         Some(i) => format!("scenario {i}"),
         None => "nominal episode".to_owned(),
     };
     if let Some(p) = &args.plot {
-        ehatune_tuner::simulate::plot_episode(p, &e, &samples, &what)?;
+        ehatune_tuner::simulate::plot_episode(p, e, samples, &what)?;
     }
     if args.json {
-        say!("{}", serde_json::to_string_pretty(&r)?);
+        say!("{}", serde_json::to_string_pretty(r)?);
     } else {
-        print_simulation(&r, &what);
+        print_simulation(r, &what);
         if let Some(p) = trace {
             say!("trace: {} ({} samples)", p.display(), samples.len());
         }

@@ -9,10 +9,10 @@ use super::args::check_threads;
 use super::output::opt;
 use super::progress::Bar;
 use super::session::Session;
-use ehatune_tuner::export::load_controller;
-use ehatune_tuner::runfolder::verify::{Verdict, VerifyReport, WorstTarget, VERIFY_DIR};
-use ehatune_tuner::runfolder::{self, Mode};
-use ehatune_tuner::verify::{describe, monte_carlo_shard, verify, VerifyOptions};
+use ehatune_tuner::ops::{Verified, VerifyRequest};
+use ehatune_tuner::runfolder;
+use ehatune_tuner::runfolder::verify::{Verdict, VerifyReport, WorstTarget};
+use ehatune_tuner::verify::describe;
 
 /// Arguments of `verify`.
 #[derive(Debug, ClapArgs)]
@@ -60,92 +60,51 @@ pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     if args.scenarios.is_some_and(|n| n < 16) {
         return Err(super::args::usage("--scenarios takes a whole number >= 16"));
     }
-    if !args.run.join(runfolder::MANIFEST).is_file() {
-        return Err(super::args::usage(&format!(
-            "{} is not a run folder (no {}): pass the folder `ehatune tune` wrote",
-            args.run.display(),
-            runfolder::MANIFEST
-        )));
-    }
-    let worker = session.is_worker();
-    // in an MPI run rank 0 holds the lock and writes; the other ranks compute their share
-    let lock = match worker {
-        false => Some(runfolder::lock_run(&args.run, "a verify")?),
-        true => None,
-    };
-    let data = runfolder::load(&args.run)?;
-    if data.manifest.command != Mode::Tune && data.manifest.command != Mode::Sweep {
-        return Err(super::args::usage(&format!(
-            "{} is not a tune or sweep run: verify signs off a tuned controller",
-            args.run.display()
-        )));
-    }
-    let ctrl = load_controller(&args.run, args.candidate)?;
-    let candidate = args.candidate.unwrap_or(data.best.index);
-    let default_out = args.out.is_none();
-    if let Some(arg) = args.shard {
-        let (k, n) = super::args::resolve_shard(arg)?;
-        let out = args
-            .out
-            .clone()
-            .unwrap_or_else(|| args.run.join(format!("verify-shard-{k}-of-{n}")));
-        let o = VerifyOptions {
-            scenarios: args.scenarios,
-            seed: args.seed,
-            out,
-            monte_carlo: None,
-        };
-        let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-        let (dir, s) = monte_carlo_shard(
-            &data.exp,
-            &ctrl,
-            (&args.run, args.candidate),
-            &o,
-            (k, n),
-            threads,
-        )?;
-        drop(lock);
-        say!(
-            "shard {k}/{n} of the Monte Carlo: scenarios {}..{} → {}",
-            s.first,
-            s.end,
-            dir.display()
-        );
-        say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out VERIFY_DIR");
-        return Ok(());
-    }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.run.join(VERIFY_DIR));
-    let o = VerifyOptions {
+    let shard = args.shard.map(super::args::resolve_shard).transpose()?;
+    let r = VerifyRequest {
+        run: args.run,
+        candidate: args.candidate,
         scenarios: args.scenarios,
         seed: args.seed,
-        out: out.clone(),
-        monte_carlo: None,
+        out: args.out,
+        shard,
+        threads: args.threads.unwrap_or_else(rayon::current_num_threads),
     };
     session.install_interrupt_handler();
-    let bar = Bar::counting(args.quiet || worker, "episodes");
+    let bar = Bar::counting(args.quiet || session.is_worker(), "episodes");
     let t0 = std::time::Instant::now();
-    let r = verify(
-        &data.exp,
-        &ctrl,
-        &args.run,
-        candidate,
-        &o,
-        session.ctx(&bar),
-    )?;
-    drop(lock);
-    if worker {
-        return Ok(());
+    let v = ehatune_tuner::ops::verify(&r, session.ctx(&bar))?;
+    print_verified(&v, t0.elapsed().as_secs_f64())
+}
+
+/// What a verify (or a merge of its shards) found; an error unless it passed.
+pub fn print_verified(v: &Verified, wall_s: f64) -> anyhow::Result<()> {
+    match v {
+        Verified::Worker => Ok(()),
+        Verified::Shard { dir, shard } => {
+            let (k, n) = (shard.index, shard.count);
+            say!(
+                "shard {k}/{n} of the Monte Carlo: scenarios {}..{} → {}",
+                shard.first,
+                shard.end,
+                dir.display()
+            );
+            say!("when all {n} shards are done: ehatune merge SHARD_DIR... --out VERIFY_DIR");
+            Ok(())
+        }
+        Verified::Report {
+            report,
+            dir,
+            run_report,
+        } => {
+            print_report(report, wall_s);
+            say!("verify folder: {}", dir.display());
+            if let Some(p) = run_report {
+                say!("report: {}", p.display());
+            }
+            verdict(report, dir)
+        }
     }
-    print_report(&r, t0.elapsed().as_secs_f64());
-    say!("verify folder: {}", out.display());
-    if default_out {
-        let report = ehatune_tuner::report::write_report(&args.run)?;
-        say!("report: {}", report.display());
-    }
-    verdict(&r, &out)
 }
 
 /// Exit 0 when the verification passed; else the error naming the verdict.
@@ -246,58 +205,4 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
         );
     }
     say!("verdict: {}", format!("{:?}", r.verdict).to_uppercase());
-}
-
-/// `ehatune merge` of `verify --shard K/N` folders: the Monte Carlo episodes joined, then the
-/// verification finished into `out` as `verify RUN_DIR --out out` would.
-pub fn merge_shards(
-    dirs: &[PathBuf],
-    out: &std::path::Path,
-    quiet: bool,
-    session: &Session,
-) -> anyhow::Result<()> {
-    let (shards, locks) = runfolder::shards::read_set(dirs, Mode::Verify)?;
-    let m = &shards[0].manifest;
-    let Some((run, candidate)) = m.verifies.clone() else {
-        return Err(super::args::usage(&format!(
-            "{}: its manifest does not name the run it verifies",
-            shards[0].dir.display()
-        )));
-    };
-    for s in &shards[1..] {
-        if s.manifest.verifies.as_ref() != Some(&(run.clone(), candidate)) {
-            return Err(super::args::usage(&format!(
-                "{} verifies another run or candidate than {} ({run}): merge the shards of one verify",
-                s.dir.display(),
-                shards[0].dir.display()
-            )));
-        }
-    }
-    let run_dir = PathBuf::from(&run);
-    let _run_lock = runfolder::lock_run(&run_dir, "a verify")?;
-    let data = runfolder::load(&run_dir)?;
-    if data.manifest.experiment_sha256 != m.experiment_sha256 {
-        return Err(super::args::usage(&format!(
-            "{run} has changed since its verify shards were run (its experiment hash differs): run the shards again"
-        )));
-    }
-    let ctrl = load_controller(&run_dir, candidate)?;
-    let candidate = candidate.unwrap_or(data.best.index);
-    let (seed, total) = (m.seed, m.scenarios);
-    let mc = ehatune_tuner::run::scenario_shards::gather_episodes(&shards)?;
-    drop(locks);
-    let o = VerifyOptions {
-        scenarios: Some(total),
-        seed: Some(seed),
-        out: out.to_owned(),
-        monte_carlo: Some(mc),
-    };
-    session.install_interrupt_handler();
-    let bar = Bar::counting(quiet, "episodes");
-    let t0 = std::time::Instant::now();
-    let r = verify(&data.exp, &ctrl, &run_dir, candidate, &o, session.ctx(&bar))?;
-    say!("merged {} shards", shards.len());
-    print_report(&r, t0.elapsed().as_secs_f64());
-    say!("verify folder: {}", out.display());
-    verdict(&r, out)
 }

@@ -2,14 +2,16 @@
 //!
 //! Everything between an experiment file and a tuned, verified, exported controller: reading
 //! experiments, drawing scenarios, evaluating candidates on them, searching, the run folder,
-//! the outputs (report, paper reproduction, firmware export, benchmark) and the `ehatune`
-//! command line. It builds on `ehatune-sim` (the plant and controllers) and
-//! `ehatune-objectives` (what an episode is worth).
+//! the outputs (report, paper reproduction, firmware export, benchmark), and [`ops`], the one
+//! function per command that every face calls: the `ehatune` command line (the `ehatune-cli`
+//! package) and the bindings. It builds on `ehatune-sim` (the plant and controllers) and
+//! `ehatune-objectives` (what an episode is worth). It knows no command line, prints nothing
+//! and keeps no process-wide state: an operation is handed its [`context::Context`].
 //!
 //! # Layers
 //!
 //! Each module uses only the modules of the layers above it in this list (a test,
-//! `tests/layers.rs`, keeps it so), and only [`cli`] knows clap or prints:
+//! `tests/layers.rs`, keeps it so):
 //!
 //! | layer | module | what it owns |
 //! |---|---|---|
@@ -29,7 +31,7 @@
 //! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume, shards and their merge |
 //! | 10 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
 //! | 11 | [`report`] | a run's report |
-//! | 12 | [`cli`] | one file per command; the process's start and end (and, with `--features mpi`, the MPI binding) |
+//! | 12 | [`ops`] | one function per command with typed options: what the command line and the bindings call |
 //!
 //! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
 //! CONTRIBUTING.md at the repository root.
@@ -44,6 +46,7 @@ pub mod experiment;
 pub mod export;
 pub mod files;
 pub mod fit;
+pub mod ops;
 pub mod paper;
 pub mod plots;
 pub mod reference;
