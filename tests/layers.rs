@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 /// only.
 const LAYERS: &[&[&str]] = &[
     &["files", "words", "distribute", "seeds", "stats"],
-    &["error", "plots", "context"],
+    &["context"],
+    &["error", "plots"],
     &["experiment"],
     &["analysis", "scenarios"],
     &["eval"],

@@ -20,18 +20,19 @@
 //! | 0 | [`stats`] | the normal quantile, Wilson intervals, bootstrap draws and percentile intervals |
 //! | 0 | [`words`] | how reports and the CLI say things: enum spellings, plurals, lengths |
 //! | 0 | [`distribute`] | independent work split across MPI ranks (when there are any), exactly |
-//! | 1 | [`error`], [`plots`], [`context`] | usage errors; SVG charts; the context an operation runs in (cancellation, distribution, progress) |
-//! | 2 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
-//! | 3 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
-//! | 4 | [`eval`] | the one candidates × scenarios evaluator, baselines |
-//! | 5 | [`simulate`] | one nominal episode, or one controller on N scenarios |
-//! | 6 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
-//! | 7 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
-//! | 8 | [`runfolder`] | the on-disk format of a run, typed |
-//! | 9 | [`run`] | `sweep`/`tune` orchestration, interruption, resume, shards and their merge |
-//! | 10 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
-//! | 11 | [`report`] | a run's report |
-//! | 12 | [`ops`] | one function per command with typed options: what the command line and the bindings call |
+//! | 1 | [`context`] | the context an operation runs in: cancellation, distribution, progress |
+//! | 2 | [`error`], [`plots`] | usage errors and what to do about them; SVG charts |
+//! | 3 | [`experiment`] | experiment files, sections, `--set` overrides, input errors |
+//! | 4 | [`analysis`], [`scenarios`] | the linearised loop and its margins; scenario draws |
+//! | 5 | [`eval`] | the one candidates × scenarios evaluator, baselines |
+//! | 6 | [`simulate`] | one nominal episode, or one controller on N scenarios |
+//! | 7 | [`reference`], [`fit`] | the paper's table and the calibration objective; measured traces and the fit's loss |
+//! | 8 | [`search`] | search space, designs, the problem, optimizers (and their contract) |
+//! | 9 | [`runfolder`] | the on-disk format of a run, typed |
+//! | 10 | [`run`] | `sweep`/`tune` orchestration, interruption, resume, shards and their merge |
+//! | 11 | [`paper`], [`export`], [`bench`], [`verify`] | the paper report, firmware export, benchmark, the sign-off before flashing |
+//! | 12 | [`report`] | a run's report |
+//! | 13 | [`ops`] | one function per command with typed options: what the command line and the bindings call |
 //!
 //! Where a change goes (a metric, a friction model, an optimizer, a command) is listed in
 //! CONTRIBUTING.md at the repository root.
