@@ -83,7 +83,7 @@ fn hammer_blows_are_rejected_to_within_a_micrometre() {
 fn hammer_blows_peak_near_40_n_of_hydraulic_force() {
     let e = ehatune_tests::load("paper/hammer.toml", &[]);
     let (r, s) = ehatune_tuner::simulate::simulate(&e, true);
-    let blows = ehatune_tuner::reference::measure_blows(
+    let blows = ehatune_tuner::measure_blows(
         &s,
         &e.event_times(),
         &r.metrics.recovery_times_s,
@@ -108,7 +108,7 @@ fn hammer_blows_peak_near_40_n_of_hydraulic_force() {
         &["disturbance.force.impulses=[{ time_s = 0.5, peak = 40.0, duration_s = 0.01 }]"],
     );
     let (r, s) = ehatune_tuner::simulate::simulate(&e, true);
-    let weak = ehatune_tuner::reference::measure_blows(
+    let weak = ehatune_tuner::measure_blows(
         &s,
         &e.event_times(),
         &r.metrics.recovery_times_s,

@@ -199,3 +199,78 @@ fn the_files_contributing_names_exist() {
     }
     assert!(named >= 12, "only {named} files named");
 }
+
+/// The library knows no command line: none of the command line's crates is a dependency of
+/// `ehatune-tuner` (they belong to the `ehatune-cli` package).
+#[test]
+fn the_library_depends_on_no_command_line_crate() {
+    let manifest = std::fs::read_to_string(src().join("../Cargo.toml")).expect("tuner/Cargo.toml");
+    let deps = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .and_then(|s| s.split("\n[").next())
+        .expect("a [dependencies] table");
+    for banned in ["clap", "clap_complete", "indicatif", "ctrlc", "mpi"] {
+        assert!(
+            !deps
+                .lines()
+                .any(|l| l.trim_start().starts_with(&format!("{banned} "))
+                    || l.trim_start().starts_with(&format!("{banned}."))
+                    || l.trim_start().starts_with(&format!("{banned}="))),
+            "ehatune-tuner depends on `{banned}`: that belongs to the command line (cli/)"
+        );
+    }
+    assert!(deps.contains("rayon"), "the parser found the table: {deps}");
+}
+
+/// No process-wide state: no `static` flag, lock or cell in the library. An operation is
+/// handed its cancellation, distribution and progress (`context::Context`).
+#[test]
+fn the_library_keeps_no_process_wide_state() {
+    for (path, code) in all_sources() {
+        for line in code.lines() {
+            let l = line.trim_start();
+            let is_static = l.starts_with("static ") || l.starts_with("pub static ");
+            let stateful = [
+                "Atomic", "Mutex", "RwLock", "OnceLock", "OnceCell", "Cell<", "LazyLock",
+            ]
+            .iter()
+            .any(|t| l.contains(t));
+            assert!(
+                !(is_static && stateful),
+                "{}: `{}` is process-wide state; pass it in the context",
+                path.display(),
+                l
+            );
+        }
+    }
+}
+
+/// The library's messages name no flag of any face (`--out`, `--set`, ...): what the user can
+/// do travels as an `error::Remedy`, which each face says in its own terms.
+#[test]
+fn no_library_message_names_a_flag() {
+    let mut found = vec![];
+    for (path, code) in all_sources() {
+        // string literals only: a flag in a message reads `--word`
+        for (i, part) in code.split('"').enumerate() {
+            if i % 2 == 0 {
+                continue;
+            }
+            let bytes = part.as_bytes();
+            let flag = (0..bytes.len().saturating_sub(2)).any(|k| {
+                bytes[k] == b'-'
+                    && bytes[k + 1] == b'-'
+                    && bytes[k + 2].is_ascii_lowercase()
+                    && (k == 0 || !bytes[k - 1].is_ascii_alphanumeric())
+            });
+            if flag {
+                found.push(format!("{}: \"{part}\"", path.display()));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "library messages that name a flag: {found:#?}"
+    );
+}

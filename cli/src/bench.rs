@@ -58,7 +58,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     } else {
         say!(
             "{} episodes ({} candidates × {} scenarios, {} s each) in {:.3} s on {}: {:.0} episodes/s, {:.0} per thread ({:.2e} samples/s per thread)",
-            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, ehatune_tuner::words::count(r.threads, "thread"), r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
+            r.episodes, r.candidates, r.scenarios, r.duration_s, r.wall_s, ehatune_tuner::count(r.threads, "thread"), r.episodes_per_s, r.episodes_per_s_per_thread, r.samples_per_s_per_thread
         );
         if let Some(a) = &r.accuracy {
             say!(

@@ -124,7 +124,7 @@ pub fn schema_exec(args: SchemaArgs) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(&schema())? + "\n";
     match args.out {
         Some(p) => {
-            ehatune_tuner::files::write_atomic(&p, text.as_bytes())?;
+            ehatune_tuner::write_atomic(&p, text.as_bytes())?;
             say!("schema: {}", p.display());
         }
         None => say!("{}", text.trim_end()),

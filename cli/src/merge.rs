@@ -10,8 +10,8 @@ use super::args::{check_threads, parse_threads};
 use super::progress::Bar;
 use super::search::print_finished;
 use super::session::Session;
+use ehatune_tuner::context::Mode;
 use ehatune_tuner::ops::Merged;
-use ehatune_tuner::run::Mode;
 
 /// Arguments of `merge`.
 #[derive(Debug, ClapArgs)]
@@ -58,7 +58,7 @@ pub fn exec(args: Args, session: &Session) -> anyhow::Result<()> {
     match merged {
         Merged::Sweep(f) => print_finished(&f),
         Merged::Scenarios(report) => {
-            use ehatune_tuner::run::scenario_shards::{PER_SCENARIO, SCENARIOS_JSON};
+            use ehatune_tuner::{PER_SCENARIO, SCENARIOS_JSON};
             super::simulate::print_evaluation(&report);
             say!(
                 "written: {} (the --json output) and {} (the --per-scenario file)",

@@ -11,12 +11,13 @@ use super::output::opt;
 use super::progress::Bar;
 use super::session::Session;
 use ehatune_tuner::analysis::robust::{describe_at, describe_sides};
+use ehatune_tuner::context::Mode;
 use ehatune_tuner::experiment::Experiment;
 use ehatune_tuner::export::Format;
 use ehatune_tuner::ops::{After, Finished, SearchOptions, Searched};
-use ehatune_tuner::run::{Mode, Outcome};
 use ehatune_tuner::runfolder::fit::FitSummary;
 use ehatune_tuner::runfolder::{self, Summary};
+use ehatune_tuner::Outcome;
 
 /// Arguments of `sweep`.
 #[derive(Debug, ClapArgs)]

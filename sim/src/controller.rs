@@ -477,20 +477,6 @@ impl Controller {
             Controller::Scheduled(s) => s.step(e),
         }
     }
-
-    /// Clears the controller's memory (integrator, switching state).
-    pub fn reset(&mut self) {
-        match self {
-            Controller::Pi { integral, .. } | Controller::NlIntegral { integral, .. } => {
-                *integral = 0.0
-            }
-            Controller::Scheduled(s) => {
-                s.integral = 0.0;
-                s.fine = false;
-            }
-            _ => {}
-        }
-    }
 }
 
 /// [`Controller::step`] for a run of samples that all see the same error (a stuck load read

@@ -200,12 +200,6 @@ impl LinearModel {
             / (C64::from(1.0) / (self.g_load(s) / s) + (dg + s * a) * a * self.g_pressure(s))
     }
 
-    /// X/X_d (Eq. 17).
-    pub fn x_per_reference(&self, s: C64, kp: f64, ki: f64) -> C64 {
-        let l = self.loop_continuous(s, kp, ki);
-        l / (C64::from(1.0) + l)
-    }
-
     /// Sampled-data open loop at frequency ω (rad/s): C(z)·P_zoh(z) (· z⁻¹ with a delay).
     pub fn loop_sampled(&self, w: f64, kp: f64, ki: f64) -> C64 {
         self.loop_sampled_of(kp, ki, self.sampled_factors(w))

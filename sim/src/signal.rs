@@ -146,15 +146,6 @@ impl Signal {
         self.initial
     }
 
-    /// True when the signal is zero everywhere.
-    pub fn is_zero(&self) -> bool {
-        self.initial == 0.0
-            && self.steps.iter().all(|s| s.size == 0.0)
-            && self.ramps.iter().all(|r| r.2 == 0.0)
-            && self.impulses.iter().all(|p| p.peak == 0.0)
-            && self.table.iter().all(|p| p.1 == 0.0)
-    }
-
     /// The value at time `t`.
     #[inline]
     pub fn value(&self, t: f64) -> f64 {

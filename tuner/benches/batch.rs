@@ -6,8 +6,8 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ehatune_tuner::bench::{all, candidates, workload};
+use ehatune_tuner::constraint_margins;
 use ehatune_tuner::distribute::Dist;
-use ehatune_tuner::eval::constraint_margins;
 use ehatune_tuner::experiment::Experiment;
 
 fn batch(c: &mut Criterion) {

@@ -42,24 +42,34 @@ pub mod bench;
 pub mod context;
 pub mod distribute;
 pub mod error;
-pub mod eval;
+mod eval;
 pub mod experiment;
 pub mod export;
-pub mod files;
-pub mod fit;
+mod files;
+mod fit;
 pub mod ops;
-pub mod paper;
-pub mod plots;
-pub mod reference;
+mod paper;
+mod plots;
+mod reference;
 pub mod report;
-pub mod run;
+mod run;
 pub mod runfolder;
-pub mod scenarios;
-pub mod search;
-pub mod seeds;
+mod scenarios;
+mod search;
+mod seeds;
 pub mod simulate;
-pub mod stats;
+mod stats;
 pub mod verify;
-pub mod words;
+mod words;
 
 pub use experiment::{Experiment, ExperimentConfig, InputError};
+
+// What the faces (the command line, the bindings, benches and tests) need of the internal
+// modules, and nothing more: the rest is the library's own.
+pub use eval::constraint_margins;
+pub use files::write_atomic;
+pub use reference::measure_blows;
+pub use run::scenario_shards::{PER_SCENARIO, SCENARIOS_JSON};
+pub use run::{Outcome, ShardOutcome};
+pub use search::{Scoring, Stage};
+pub use words::count;

@@ -20,7 +20,6 @@
 
 use ehatune_sim::episode::EpisodeSetup;
 
-pub use crate::experiment::scenarios::{Distribution, ScenarioConfig};
 use crate::experiment::{Experiment, InputError};
 
 /// One drawn scenario, ready to simulate with any controller.

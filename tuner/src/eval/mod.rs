@@ -74,21 +74,6 @@ pub fn evaluate(
     episodes(dist, std::slice::from_ref(ctrl), scenarios, cfg)
 }
 
-/// Runs `f` on a pool of `threads` threads, or on rayon's global pool (which honours
-/// `RAYON_NUM_THREADS`, else uses all cores) when `threads` is `None`.
-pub fn with_threads<R: Send>(
-    threads: Option<usize>,
-    f: impl FnOnce() -> R + Send,
-) -> Result<R, rayon::ThreadPoolBuildError> {
-    match threads {
-        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()?
-            .install(f)),
-        None => Ok(f()),
-    }
-}
-
 /// (GM dB, PM deg) of one region, under the experiment's margin model.
 pub type RegionMargins = (Option<f64>, Option<f64>);
 

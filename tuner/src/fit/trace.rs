@@ -51,11 +51,6 @@ impl Trace {
         self.t_s.len()
     }
 
-    /// Whether it has no samples (never, once read).
-    pub fn is_empty(&self) -> bool {
-        self.t_s.is_empty()
-    }
-
     /// Its length, s.
     pub fn duration_s(&self) -> f64 {
         self.t_s.last().copied().unwrap_or(0.0)

@@ -424,7 +424,7 @@ fn execute<T>(
     let c = &exp.config;
     let seed = c.seed;
     let n_s = c.scenarios.count;
-    let scenarios = draw_set(exp, seed, n_s)?;
+    let scenarios = draw_set(exp, seeds::seed(seed, Stream::Tuning), n_s)?;
     let holdout = draw_set(exp, seeds::seed(seed, Stream::Holdout), n_s)?;
     let search_cfg = fit::search_config(exp, mode)?;
     let space = SearchSpace::new(&search_cfg, &c.controller);

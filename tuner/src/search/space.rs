@@ -10,7 +10,7 @@ use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub use crate::experiment::search::{Bound, Design, Free, Optimizer, Scale, SearchConfig};
+pub use crate::experiment::search::{Bound, Design, Free, Scale, SearchConfig};
 
 /// The free parameters (in name order) over a fixed base controller.
 #[derive(Debug, Clone, PartialEq)]
