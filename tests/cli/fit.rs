@@ -87,6 +87,25 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
     let out = d.join("run");
     let o = fit(&d, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // no scenario scored a fit's rows: their measurement columns are empty, not zeros
+    let evals = std::fs::read_to_string(out.join("evaluations.csv")).expect("evaluations");
+    let header: Vec<&str> = evals.lines().next().expect("header").split(',').collect();
+    for row in evals.lines().skip(1).take(5) {
+        let f: Vec<&str> = row.split(',').collect();
+        for col in [
+            "scenarios_met",
+            "settling_time_s_median",
+            "limit_cycle_rate",
+        ] {
+            let i = header.iter().position(|h| *h == col).expect(col);
+            assert_eq!(f[i], "", "{col} of a fit row: {row}");
+        }
+        let i = header
+            .iter()
+            .position(|h| *h == "objective")
+            .expect("objective");
+        assert!(f[i].parse::<f64>().is_ok(), "{row}");
+    }
     let f = json(&out.join("fit.json"));
     // the hidden values of truth.toml, and the tolerance each is recovered to
     for (key, truth, tol) in [

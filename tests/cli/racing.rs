@@ -140,6 +140,30 @@ fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full()
     // racing every batch takes fewer
     assert!(episodes(&raced) < episodes(&whole));
     assert!(read(&whole, "report.md").contains("the design raced over the scenarios"));
+    // evaluations.csv says which scenarios each row met: a raced-out design row fewer than
+    // the 16 (a stage of the race), a Nelder-Mead row all of them
+    let evals = read(&whole, "evaluations.csv");
+    let header: Vec<&str> = evals.lines().next().expect("header").split(',').collect();
+    let at = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (met, stage) = (at("scenarios_met"), at("stage"));
+    let rows: Vec<Vec<&str>> = evals
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let met_of = |r: &Vec<&str>| r[met].parse::<usize>().expect("a count");
+    assert!(
+        rows.iter().all(|r| [8, 16].contains(&met_of(r))),
+        "stages 8 and 16"
+    );
+    assert!(
+        rows.iter().any(|r| r[stage] == "design" && met_of(r) < 16),
+        "some raced out"
+    );
+    assert!(rows
+        .iter()
+        .filter(|r| r[stage] == "nelder-mead")
+        .all(|r| met_of(r) == 16));
 }
 
 #[test]

@@ -21,6 +21,7 @@ pub mod overrides;
 pub mod scenarios;
 pub mod schema;
 pub mod search;
+mod tables;
 pub mod template;
 pub mod uncertain;
 pub mod verify;
@@ -28,7 +29,6 @@ pub mod verify;
 use std::path::{Path, PathBuf};
 
 use ehatune_sim::prelude::*;
-use ehatune_sim::signal::parse_table;
 
 pub use config::{CalibrationConfig, Disturbances, ExperimentConfig, PerturbationStat};
 pub use error::{deserialize, InputError};
@@ -39,6 +39,7 @@ pub use limits::{
 pub use overrides::{apply_set, apply_value};
 
 use config::validate_metrics;
+use tables::parse_table;
 
 /// A validated experiment with its CSV tables loaded.
 #[derive(Debug, Clone)]
