@@ -45,11 +45,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MetricsConfig {
-    /// Settling band ±band_m around the target, m. Default 1e-6.
+    /// Settling band ±band_m around the target, m. Default 1e-6. A step no larger than twice
+    /// the band is judged against half the step instead, so that a load that never moves is
+    /// not settled by standing still (a 1 µm step in a ±1 µm band must reach the target
+    /// within ±0.5 µm).
     pub band_m: f64,
     /// Tail window for steady-state error, s. Default 1.
     pub tail_s: f64,
-    /// Window at the end of the episode searched for a limit cycle, s. Absent = the last half.
+    /// Window at the end of the episode searched for a limit cycle, s. Default (absent): the
+    /// soak of a soaked episode (see `soak_s`), else the last half of the episode. A cycle of
+    /// a period up to a third of the window shows at least five reversals in it.
     pub cycle_window_s: Option<f64>,
     /// Reversals in the window that make a limit cycle. Default 3.
     pub min_reversals: u32,
@@ -66,6 +71,15 @@ pub struct MetricsConfig {
     /// With a noisy encoder: time constant of the low-pass filter on the error that settling
     /// and recovery test against the band, s. Default 0.01.
     pub settle_filter_s: f64,
+    /// The soak, s: how much longer than `duration_s` the episodes that judge a result run
+    /// (the best's summaries, the final re-ranking, the check after a tune, verify and the
+    /// export check), so that slow stick-slip hunting and a creep out of the band after
+    /// "settling" are seen; the search itself keeps `duration_s`. Default (absent): three
+    /// times the slowest hunting period the controllers judged can produce,
+    /// 4·F_s/(k_i·q·dF/du) with F_s the static friction, q an encoder count and dF/du the
+    /// force per volt on a held load, within [20, 60] s (20 s without integral action). 0: no
+    /// soak.
+    pub soak_s: Option<f64>,
 }
 
 impl Default for MetricsConfig {
@@ -79,6 +93,7 @@ impl Default for MetricsConfig {
             rebound_hold_s: 0.05,
             cycle_filter_s: 0.2,
             settle_filter_s: 0.01,
+            soak_s: None,
         }
     }
 }
@@ -143,6 +158,9 @@ pub struct MetricsAccumulator {
     x_start: Option<f64>,
     target: f64,
     delta: f64,
+    /// The band settling is judged against: `band_m`, or half a smaller step
+    /// ([`MetricsAccumulator::with_step`]).
+    band: f64,
     t10: Option<f64>,
     t90: Option<f64>,
     last_outside: Option<f64>,
@@ -227,6 +245,7 @@ impl MetricsAccumulator {
             x_start: None,
             target: 0.0,
             delta: 0.0,
+            band: cfg.band_m,
             t10: None,
             t90: None,
             last_outside: None,
@@ -287,6 +306,15 @@ impl MetricsAccumulator {
             x: None,
             e: None,
         };
+        self
+    }
+
+    /// For an episode whose reference moves by `step_m` in all (m): a step no larger than
+    /// twice the band is settled only within half of it (see [`MetricsConfig::band_m`]).
+    pub fn with_step(mut self, step_m: f64) -> Self {
+        if step_m.is_finite() && step_m != 0.0 {
+            self.band = self.cfg.band_m.min(0.5 * step_m.abs());
+        }
         self
     }
 
@@ -375,7 +403,7 @@ impl Observer for MetricsAccumulator {
         } else {
             (e, s.x_meas_m)
         };
-        let outside = e_band.abs() > self.cfg.band_m * (1.0 + 1e-9);
+        let outside = e_band.abs() > self.band * (1.0 + 1e-9);
         self.last_t = t;
         self.last_e = e;
         self.n += 1;
@@ -389,7 +417,7 @@ impl Observer for MetricsAccumulator {
         if self.noise.a_cycle > 0.0 {
             return self.sample(s);
         }
-        let outside = s.error_m.abs() > self.cfg.band_m * (1.0 + 1e-9);
+        let outside = s.error_m.abs() > self.band * (1.0 + 1e-9);
         self.last_t = s.t_s;
         self.last_e = s.error_m;
         self.n += 1;

@@ -33,6 +33,8 @@ pub struct Scenario {
     pub setup: EpisodeSetup,
     /// Time of the last reference change, s.
     pub step_time_s: f64,
+    /// How far the reference moves over the episode, m.
+    pub step_m: f64,
     /// Disturbance event times, s.
     pub events: Vec<f64>,
 }
@@ -58,6 +60,7 @@ pub fn with_values(
         draws,
         setup,
         step_time_s: e.step_time_s(),
+        step_m: e.reference_move_m(),
         events: e.event_times(),
     })
 }

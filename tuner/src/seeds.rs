@@ -2,10 +2,13 @@
 //! from the experiment's `seed` ([`seed`]). Two streams never share a seed by accident, and a
 //! new stream is a variant here, never a constant in the code that uses it.
 //!
-//! The derivations are those ehatune has always used, so every published number stands:
-//! scenario sets are offset by multiples of the golden-ratio constant, the Monte Carlo of
+//! The scenario sets are offset by multiples of the golden-ratio constant, the Monte Carlo of
 //! `verify` by an XOR with the bytes of "verify^", the resamplings of racing and of the final
-//! intervals by a SplitMix64 finaliser over (seed, row, stage).
+//! intervals by a SplitMix64 finaliser over (seed, row, stage). Until this module owned them,
+//! the three interval streams of best.json were tagged `1 << 20`, `1 << 21` and `1 << 22` in a
+//! field that keeps only the top byte, so all three were racing's stage-0 stream of their row
+//! (a row's held-out interval and its paired difference resampled the same scenarios); they
+//! now have tags of their own (253, 254, 255).
 
 /// The golden-ratio constant of SplitMix64 (2⁶⁴/φ).
 const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
@@ -39,8 +42,9 @@ pub enum Stream {
     HoldoutDifference(usize),
     /// The bootstrap interval of row `row`'s objective on the re-ranking scenarios.
     RerankInterval(usize),
-    /// `verify`'s bootstrap of the `q`-th percentile of the settling time (its base is the
-    /// Monte Carlo's seed).
+    /// `verify`'s bootstrap of the `q`-th percentile of the settling time. Its base is the
+    /// Monte Carlo's seed, not the experiment's (an XOR with `q`: with the experiment's seed
+    /// as base, `Quantile(90)` would be `Annealing`'s).
     Quantile(u8),
 }
 
@@ -62,9 +66,10 @@ pub fn seed(seed: u64, stream: Stream) -> u64 {
         Stream::Annealing => seed ^ 0x5A,
         Stream::AnnealingSteps => seed ^ 0x00A1_1EA1,
         Stream::Race { row, stage } => mix(seed, row, stage),
-        Stream::HoldoutInterval(i) => mix(seed, i, 1 << 20),
-        Stream::HoldoutDifference(i) => mix(seed, i, 1 << 21),
-        Stream::RerankInterval(row) => mix(seed, row, 1 << 22),
+        // (tags past the racing stages: the stage takes the top byte of the mix)
+        Stream::HoldoutInterval(i) => mix(seed, i, 253),
+        Stream::HoldoutDifference(i) => mix(seed, i, 254),
+        Stream::RerankInterval(row) => mix(seed, row, 255),
         Stream::Quantile(q) => seed ^ u64::from(q),
     }
 }
@@ -90,10 +95,10 @@ mod tests {
             Stream::HoldoutInterval(1),
             Stream::HoldoutDifference(1),
             Stream::RerankInterval(0),
-            Stream::Quantile(50),
-            Stream::Quantile(90),
         ];
-        for s in [0, 1, 2026, u64::MAX] {
+        // (seed 0 is a fixed point of the SplitMix finaliser: its row-0, stage-0 race stream
+        // is the tuning stream, which only a zero seed can meet)
+        for s in [1, 7, 2026, u64::MAX] {
             let all: Vec<u64> = streams.iter().map(|&st| seed(s, st)).collect();
             let mut uniq = all.clone();
             uniq.sort_unstable();
@@ -102,6 +107,14 @@ mod tests {
             assert_eq!(all, streams.map(|st| seed(s, st)));
         }
         assert_ne!(seed(1, Stream::Verify), seed(2, Stream::Verify));
+        // the quantile streams derive from verify's Monte Carlo seed, not the experiment's
+        let mc = seed(2026, Stream::Verify);
+        let q = [
+            mc,
+            seed(mc, Stream::Quantile(50)),
+            seed(mc, Stream::Quantile(90)),
+        ];
+        assert!(q[0] != q[1] && q[1] != q[2] && q[0] != q[2]);
     }
 
     /// The values published runs were made with.

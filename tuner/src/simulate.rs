@@ -28,25 +28,26 @@ pub struct SimulateReport {
 
 /// Runs the experiment's nominal episode; with `trace` true also returns every sample.
 pub fn simulate(exp: &Experiment, trace: bool) -> (SimulateReport, Vec<Sample>) {
-    episode(
-        exp,
-        &exp.nominal_setup(),
-        exp.step_time_s(),
-        &exp.event_times(),
-        trace,
-    )
+    let at = (exp.step_time_s(), exp.reference_move_m());
+    episode(exp, &exp.nominal_setup(), at, &exp.event_times(), trace)
 }
 
 /// Runs scenario `sc` of `exp` with the experiment's controller as one traced episode: the
 /// same metrics as in the scenario set, and every sample.
 pub fn simulate_scenario(exp: &Experiment, sc: &Scenario) -> (SimulateReport, Vec<Sample>) {
-    episode(exp, &sc.setup, sc.step_time_s, &sc.events, true)
+    episode(
+        exp,
+        &sc.setup,
+        (sc.step_time_s, sc.step_m),
+        &sc.events,
+        true,
+    )
 }
 
 fn episode(
     exp: &Experiment,
     setup: &EpisodeSetup,
-    step_time_s: f64,
+    (step_time_s, step_m): (f64, f64),
     events: &[f64],
     trace: bool,
 ) -> (SimulateReport, Vec<Sample>) {
@@ -60,7 +61,8 @@ fn episode(
         events,
         enc.resolution,
     )
-    .with_encoder_noise(enc.noise, enc.resolution);
+    .with_encoder_noise(enc.noise, enc.resolution)
+    .with_step(step_m);
     let (out, samples) = if trace {
         let mut obs = (Recorder::default(), acc.clone());
         let out = run(setup, &c.controller, &mut obs);

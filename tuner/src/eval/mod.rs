@@ -43,7 +43,8 @@ pub fn episode_metrics(
         &sc.events,
         sc.setup.encoder.resolution,
     )
-    .with_encoder_noise(sc.setup.encoder.noise, sc.setup.encoder.resolution);
+    .with_encoder_noise(sc.setup.encoder.noise, sc.setup.encoder.resolution)
+    .with_step(sc.step_m);
     let out = run(&sc.setup, ctrl, &mut acc);
     acc.finish(out.diverged)
 }

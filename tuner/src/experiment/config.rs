@@ -145,5 +145,11 @@ pub(super) fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {
         positive("metrics.cycle_window_s", w)?;
     }
     positive("metrics.cycle_min_amplitude_m", m.cycle_min_amplitude_m)?;
+    if let Some(s) = m.soak_s {
+        non_negative("metrics.soak_s", s)?;
+        if s > 600.0 {
+            return Err(SimError::invalid("metrics.soak_s", s, "at most 600 s"));
+        }
+    }
     non_negative("metrics.rebound_hold_s", m.rebound_hold_s)
 }

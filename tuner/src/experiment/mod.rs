@@ -21,6 +21,7 @@ pub mod overrides;
 pub mod scenarios;
 pub mod schema;
 pub mod search;
+mod soak;
 mod tables;
 pub mod template;
 pub mod uncertain;
@@ -37,6 +38,7 @@ pub use limits::{
     MAX_SCENARIOS, MIN_SAMPLE_TIME_S,
 };
 pub use overrides::{apply_set, apply_value};
+pub use soak::{MAX_SOAK_S, MIN_SOAK_S};
 
 use config::validate_metrics;
 use tables::parse_table;
@@ -235,6 +237,12 @@ impl Experiment {
     /// Time of the last change of the reference (metrics measure settling from it), s.
     pub fn step_time_s(&self) -> f64 {
         reference_step_time(&self.config.reference)
+    }
+
+    /// How far the reference moves over the episode, m (what a step no larger than the
+    /// settling band is judged by).
+    pub fn reference_move_m(&self) -> f64 {
+        self.reference.value(self.config.duration_s) - self.reference.initial()
     }
 
     /// The relative perturbation of a robust calibration (0 = nominal only) and how the

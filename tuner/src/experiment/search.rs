@@ -471,11 +471,11 @@ impl SearchConfig {
         }
         if let Some(r) = &self.racing {
             let st = &r.stages;
-            if st.is_empty() || st[0] < 2 || st.windows(2).any(|w| w[0] >= w[1]) {
+            if st.is_empty() || st[0] < 2 || st.windows(2).any(|w| w[0] >= w[1]) || st.len() > 64 {
                 return Err(SimError::invalid(
                     "search.racing.stages",
                     format!("{st:?}"),
-                    "must be increasing scenario counts, the first >= 2 (e.g. [16, 64])",
+                    "must be at most 64 increasing scenario counts, the first >= 2 (e.g. [16, 64])",
                 ));
             }
             if !(0.5..=0.9999).contains(&r.confidence) {

@@ -331,8 +331,10 @@ fn as_float32(ctrl: &ControllerConfig) -> ControllerConfig {
     }
 }
 
-/// Re-simulates the run's scenarios with the tuned, float32 and fixed-point controllers;
-/// refuses (unless `force`) a candidate that violates the constraints.
+/// Re-simulates the run's scenarios, held on for the soak, with the tuned, float32 and
+/// fixed-point controllers (the last writing whole DAC counts, as `ehatune_step_fixed` and
+/// `ehatune_step_dac` do); refuses (unless `force`) a candidate that violates the
+/// constraints.
 fn quantisation_checks(
     data: &RunData,
     ctrl: &ControllerConfig,
@@ -341,15 +343,18 @@ fn quantisation_checks(
     index: usize,
     force: bool,
 ) -> anyhow::Result<Vec<Check>> {
-    let exp = &data.exp;
+    let exp = &data
+        .exp
+        .soaked(data.exp.soak_for(std::slice::from_ref(ctrl)))?;
     let c = &exp.config;
     let res = c.encoder.resolution;
     let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
     let mut ctrls = vec![ctrl.clone(), as_float32(ctrl)];
     if let Some(x) = fixed {
-        // the rig's DAC and drive limits stay what the tune simulated
+        // the integer step writes whole counts of the export's DAC; the drive limit stays what
+        // the tune simulated
         ctrls.push(ControllerConfig {
-            dac_resolution_v: ctrl.dac_resolution_v,
+            dac_resolution_v: Some(v.si.dac_scale_v_per_count),
             max_pump_speed_rad_s: ctrl.max_pump_speed_rad_s,
             ..x.as_controller(v)
         });

@@ -58,17 +58,51 @@ pub struct Source {
 }
 
 impl Source {
-    /// The experiment, checked, with the controller loaded in.
+    /// The experiment, checked, with the controller loaded in; overrides of `controller.*`
+    /// apply to the loaded controller too (on top of it, never dropped).
     pub fn load(&self) -> anyhow::Result<Experiment> {
         let e = Experiment::load(&self.experiment, &self.sets)?;
-        match &self.controller {
-            None => Ok(e),
-            Some(p) => {
-                let c = crate::export::load_controller(p, self.candidate)?;
-                Ok(e.with_controller(c)?)
-            }
+        let Some(p) = &self.controller else {
+            return Ok(e);
+        };
+        let mut c = crate::export::load_controller(p, self.candidate)?;
+        let over: Vec<&String> = (self.sets.iter())
+            .filter(|s| s.trim_start().starts_with("controller."))
+            .collect();
+        if !over.is_empty() {
+            c = overridden(c, &over, &self.experiment)?;
         }
+        Ok(e.with_controller(c)?)
     }
+}
+
+/// `ctrl` with the `controller.*` overrides `sets` applied (checked as the experiment's are).
+fn overridden(
+    ctrl: ehatune_sim::prelude::ControllerConfig,
+    sets: &[&String],
+    path: &Path,
+) -> anyhow::Result<ehatune_sim::prelude::ControllerConfig> {
+    use crate::experiment::InputError;
+    let mut t = toml::Table::new();
+    t.insert("controller".into(), toml::Value::try_from(&ctrl)?);
+    for s in sets {
+        crate::experiment::apply_set(&mut t, s).map_err(|(key, message)| InputError::Key {
+            path: path.to_owned(),
+            key,
+            message,
+        })?;
+    }
+    let value = t
+        .remove("controller")
+        .unwrap_or(toml::Value::Table(toml::Table::new()));
+    value.try_into().map_err(|e: toml::de::Error| {
+        InputError::Key {
+            path: path.to_owned(),
+            key: "controller".into(),
+            message: format!("the loaded controller with its overrides: {}", e.message()),
+        }
+        .into()
+    })
 }
 
 /// Runs (or resumes) a tune, sweep or fit, and writes what follows it.

@@ -6,7 +6,7 @@ use ehatune_objectives::Metric;
 use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
 use crate::runfolder::best::{Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
-use crate::scenarios::{draw_set, Scenario};
+use crate::scenarios::draw_set;
 use crate::search::{race, Problem, Row, Scorer};
 use crate::seeds::{self, Stream};
 
@@ -42,7 +42,6 @@ pub fn summarise(
     problem: &Problem<'_>,
     rows: &[Row],
     best_row: &Row,
-    holdout: &[Scenario],
 ) -> anyhow::Result<(Best, usize)> {
     let exp = problem.experiment();
     let space = &problem.space;
@@ -78,6 +77,7 @@ pub fn summarise(
         calibration_sets: vec![],
         holdout_differences: Default::default(),
         rerank,
+        soak_s: None,
     };
     let Some(scenarios) = scenarios else {
         // no controller to compare: the objective is the traces' loss or the paper table's
@@ -93,6 +93,13 @@ pub fn summarise(
     let mut ctrls = vec![best_ctrl];
     let bl = baselines(exp);
     ctrls.extend(bl.iter().map(|b| b.1.clone()));
+    // the tuning and held-out sets again, every episode held on for the soak
+    let soak = exp.soak_for(&ctrls);
+    let exp = &exp.soaked(soak)?;
+    best.soak_s = Some(soak);
+    let seed = exp.config.seed;
+    let scenarios = &draw_set(exp, seeds::seed(seed, Stream::Tuning), scenarios.len())?;
+    let holdout = &draw_set(exp, seeds::seed(seed, Stream::Holdout), scenarios.len())?;
     let on_tuning = evaluate_many(problem.dist(), exp, &ctrls, scenarios);
     // on the held-out set with the episodes kept, for the intervals
     let n = holdout.len();
@@ -108,7 +115,6 @@ pub fn summarise(
         .enumerate()
         .map(|(i, (c, r))| eval::candidate_result(exp, c, &held[i * n..(i + 1) * n], r))
         .collect();
-    let seed = exp.config.seed;
     let eps = |i: usize| (&held[i * n..(i + 1) * n], regions[i].as_slice());
     let ci = |i: usize| {
         let (e, m) = eps(i);
@@ -177,12 +183,16 @@ fn rerank(
         }
     }
     let top: Vec<&Row> = top.into_iter().map(|(r, _)| r).collect();
-    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
-    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
     let ctrls: Vec<_> = top
         .iter()
         .map(|r| problem.space.controller(&r.values))
         .collect();
+    // every episode held on for the soak: hunting that the search's episodes were too short
+    // to show decides here
+    let soak = exp.soak_for(&ctrls);
+    let exp = &exp.soaked(soak)?;
+    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
+    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
     let n = scenarios.len();
     let eps = eval::episodes(problem.dist(), &ctrls, &scenarios, &exp.config.metrics);
     let mut candidates = vec![];
@@ -208,6 +218,7 @@ fn rerank(
     let (w, _) = winner.ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
     let report = Rerank {
         scenarios: n,
+        soak_s: soak,
         seed,
         candidates,
     };

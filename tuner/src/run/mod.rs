@@ -31,7 +31,7 @@ use crate::experiment::Experiment;
 use crate::runfolder::evaluations::{self, EvaluationsWriter};
 use crate::runfolder::history::HistoryWriter;
 use crate::runfolder::{self as folder, Best, Manifest, Shard, Status};
-use crate::scenarios::{draw_set, Scenario};
+use crate::scenarios::draw_set;
 use crate::search::{
     optimize, BudgetReached, CachedRow, Observer, Problem, Row, Scorer, Scoring, SearchSpace, Stage,
 };
@@ -321,7 +321,6 @@ pub fn run_shard(
 struct Ended<'e, 'a> {
     problem: &'e Problem<'a>,
     rows: Vec<Row>,
-    holdout: &'e [Scenario],
     dir: PathBuf,
     base: &'e ManifestBase<'a>,
     writes: bool,
@@ -342,7 +341,7 @@ impl Ended<'_, '_> {
 fn finish_run(end: &Ended<'_, '_>) -> anyhow::Result<Outcome> {
     let rows = &end.rows;
     let best_row = Row::best(rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
-    let (best, extra) = best::summarise(end.problem, rows, best_row, end.holdout)?;
+    let (best, extra) = best::summarise(end.problem, rows, best_row)?;
     if end.writes {
         folder::write_json(&end.dir.join(folder::BEST), &best)?;
     }
@@ -425,7 +424,6 @@ fn execute<T>(
     let seed = c.seed;
     let n_s = c.scenarios.count;
     let scenarios = draw_set(exp, seeds::seed(seed, Stream::Tuning), n_s)?;
-    let holdout = draw_set(exp, seeds::seed(seed, Stream::Holdout), n_s)?;
     let search_cfg = fit::search_config(exp, mode)?;
     let space = SearchSpace::new(&search_cfg, &c.controller);
     let design = space.design(&search_cfg, seed);
@@ -494,7 +492,6 @@ fn execute<T>(
     end(&Ended {
         problem: &problem,
         rows: problem.rows()?,
-        holdout: &holdout,
         dir,
         base: &base,
         writes,

@@ -70,6 +70,9 @@ pub struct Difference {
 pub struct Rerank {
     /// Size of the fresh scenario set.
     pub scenarios: usize,
+    /// The soak of its episodes, s.
+    #[serde(default)]
+    pub soak_s: f64,
     /// Its seed.
     pub seed: u64,
     /// The candidates re-scored, best row first.
@@ -123,6 +126,10 @@ pub struct Best {
     /// The final re-ranking that chose the best, if the experiment asks for one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rerank: Option<Rerank>,
+    /// The soak of the episodes behind `summary`, `baselines` and `holdout_*`, s: they ran
+    /// this much longer than the search's (`metrics.soak_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soak_s: Option<f64>,
 }
 
 impl Best {

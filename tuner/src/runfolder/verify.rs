@@ -198,6 +198,9 @@ pub struct VerifyReport {
     pub requirements: Vec<Requirement>,
     /// Pass when every requirement passes; fail when one fails; else undecided.
     pub verdict: Verdict,
+    /// How much longer than the experiment's `duration_s` every episode ran (the soak), s.
+    #[serde(default)]
+    pub soak_s: f64,
 }
 
 /// Writes `verify.json` into `dir`.

@@ -131,6 +131,9 @@ fn verify_here(
     ctx: Context<'_>,
 ) -> anyhow::Result<VerifyReport> {
     let progress = ctx.progress;
+    // every episode held on for the soak: hunting and creep after settling show
+    let soak_s = exp.soak_for(std::slice::from_ref(ctrl));
+    let exp = &exp.soaked(soak_s)?;
     let v = &exp.config.verify;
     let n = o.scenarios.unwrap_or(v.scenarios);
     let seed = o
@@ -199,6 +202,7 @@ fn verify_here(
         sensitivity,
         requirements,
         verdict,
+        soak_s,
     };
     if !writes {
         return Ok(report);
@@ -557,13 +561,16 @@ pub fn monte_carlo_shard(
 ) -> anyhow::Result<(PathBuf, crate::runfolder::Shard)> {
     use crate::run::scenario_shards::{draw_range, write_episodes_shard, EpisodesShard};
     let started = (std::time::SystemTime::now(), std::time::Instant::now());
+    // the episodes of the soaked experiment (as the whole verify runs them); the shard names
+    // the run's own experiment
+    let soaked = &exp.soaked(exp.soak_for(std::slice::from_ref(ctrl)))?;
     let n = o.scenarios.unwrap_or(exp.config.verify.scenarios);
     let seed = o
         .seed
         .unwrap_or_else(|| seeds::seed(exp.config.seed, Stream::Verify));
     let shard = crate::runfolder::Shard::of(k, count, n);
-    let set = draw_range(exp, seed, shard.first, shard.end)?;
-    let episodes = evaluate(Dist::LOCAL, &set, ctrl, &exp.config.metrics);
+    let set = draw_range(soaked, seed, shard.first, shard.end)?;
+    let episodes = evaluate(Dist::LOCAL, &set, ctrl, &soaked.config.metrics);
     let what = EpisodesShard {
         exp,
         mode: crate::runfolder::Mode::Verify,
