@@ -42,7 +42,9 @@ fn report(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn verify_reports_intervals_worst_cases_and_sensitivity_and_passes() {
-    let run = tuned("pass", &[]);
+    // a small tune's controller, held on for the soak, settles late after a leak: the settling
+    // limit is the main job's scaled to the soaked episodes' length
+    let run = tuned("pass", &["verify.settling_p90_s=20"]);
     // 1024 scenarios: enough for a Wilson upper bound under the 1 % rate limits
     let o = verify(&run, &["--threads", "2", "--scenarios", "1024"]);
     let stdout = String::from_utf8_lossy(&o.stdout);

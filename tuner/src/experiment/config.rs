@@ -1,6 +1,8 @@
 //! The experiment file as written: [`ExperimentConfig`] and its own sections (the physics
 //! sections are the `sim` crate's parameter structs).
 
+use std::collections::BTreeMap;
+
 use ehatune_objectives::{MetricsConfig, ObjectiveConfig};
 use ehatune_sim::error::{non_negative, positive};
 use ehatune_sim::prelude::*;
@@ -136,6 +138,20 @@ pub struct ExperimentConfig {
     /// Present for a fit of plant and friction keys to measured traces (`ehatune fit`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fit: Option<FitConfig>,
+    /// The intervals of a fit, by dotted key (written into fitted.toml by `ehatune fit`; what
+    /// `widen` ranges of `[scenarios.vary]` are built from).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub fitted: BTreeMap<String, FittedInterval>,
+}
+
+/// The interval a fit gives one key.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FittedInterval {
+    /// Lower end, SI.
+    pub low: f64,
+    /// Upper end, SI.
+    pub high: f64,
 }
 
 pub(super) fn validate_metrics(m: &MetricsConfig) -> Result<(), SimError> {

@@ -13,12 +13,23 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "dist", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Distribution {
-    /// Uniform on [low, high].
+    /// Uniform on [low, high]; or around the value the experiment's files give the key (a
+    /// rig.toml's nameplate, a fitted.toml's fit): `rel = 0.2` for ±20 % of it, `widen = 3.0`
+    /// for three times the fit's interval on each side (`[fitted]`, written by `ehatune fit`),
+    /// both for the wider of the two.
     Uniform {
-        /// Lower bound.
+        /// Lower bound (absent: from `rel` or `widen`).
+        #[serde(default = "unset", skip_serializing_if = "is_unset")]
         low: f64,
-        /// Upper bound.
+        /// Upper bound (absent: from `rel` or `widen`).
+        #[serde(default = "unset", skip_serializing_if = "is_unset")]
         high: f64,
+        /// Half-width relative to the key's value, e.g. 0.2 for ±20 %.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rel: Option<f64>,
+        /// Multiple of the fit's interval (`[fitted]`) on each side of the key's value.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        widen: Option<f64>,
     },
     /// Normal, optionally truncated to [low, high] (by rejection).
     Normal {
@@ -52,6 +63,14 @@ fn default_count() -> usize {
     16
 }
 
+fn unset() -> f64 {
+    f64::NAN
+}
+
+fn is_unset(x: &f64) -> bool {
+    x.is_nan()
+}
+
 /// The experiment's `[scenarios]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -78,7 +97,10 @@ impl Distribution {
     pub fn check(&self) -> Result<(), String> {
         let fin = |x: f64| x.is_finite();
         match self {
-            Distribution::Uniform { low, high } if !(fin(*low) && fin(*high) && low <= high) => {
+            Distribution::Uniform { low, high, .. } if low.is_nan() || high.is_nan() => Err(
+                "uniform needs low and high, or rel (relative to the key's value), or widen (of the fit's interval)".into(),
+            ),
+            Distribution::Uniform { low, high, .. } if !(fin(*low) && fin(*high) && low <= high) => {
                 Err(format!(
                     "uniform needs finite low <= high (got {low}, {high})"
                 ))
@@ -120,12 +142,60 @@ impl Distribution {
         }
     }
 
+    /// Fills a relative (`rel`) or fit-widened (`widen`) uniform range from the key's
+    /// `value` and, for `widen`, the fit's interval `fitted` of it; the error says what is
+    /// missing or wrong.
+    pub fn resolve(
+        &mut self,
+        value: Option<f64>,
+        fitted: Option<(f64, f64)>,
+    ) -> Result<(), String> {
+        let Distribution::Uniform {
+            low,
+            high,
+            rel,
+            widen,
+        } = self
+        else {
+            return Ok(());
+        };
+        if rel.is_none() && widen.is_none() {
+            return Ok(());
+        }
+        let v = value.ok_or("rel and widen need a numeric value of the key in the experiment")?;
+        let (mut lo, mut hi) = (v, v);
+        if let Some(r) = *rel {
+            if !(r.is_finite() && r > 0.0 && r < 1.0) {
+                return Err(format!("rel must be in (0, 1) (got {r})"));
+            }
+            lo = lo.min(v - r * v.abs());
+            hi = hi.max(v + r * v.abs());
+        }
+        if let Some(w) = *widen {
+            if !(w.is_finite() && w > 0.0) {
+                return Err(format!("widen must be a number > 0 (got {w})"));
+            }
+            let (a, b) = fitted.ok_or(
+                "widen needs the fit's interval of the key: include the fitted.toml `ehatune fit` wrote (its [fitted] table)",
+            )?;
+            lo = lo.min(v - w * (v - a).max(0.0));
+            hi = hi.max(v + w * (b - v).max(0.0));
+        }
+        if !(low.is_nan() && high.is_nan()) && (*low != lo || *high != hi) {
+            return Err(format!(
+                "give low and high, or rel / widen, not both (low {low}, high {high}; rel / widen give {lo} .. {hi})"
+            ));
+        }
+        (*low, *high) = (lo, hi);
+        Ok(())
+    }
+
     /// The numeric range this distribution draws from: `uniform` its bounds, `normal` its
     /// truncation bounds or else mean ± 3σ, `lognormal` median·e^(±3σ), a `choice` of numbers
     /// its smallest and largest; `None` for a choice of non-numbers.
     pub fn range(&self) -> Option<(f64, f64)> {
         match self {
-            Distribution::Uniform { low, high } => Some((*low, *high)),
+            Distribution::Uniform { low, high, .. } => Some((*low, *high)),
             Distribution::Normal {
                 mean,
                 std,
@@ -172,7 +242,7 @@ impl Distribution {
     /// One draw of this distribution.
     pub fn draw(&self, rng: &mut ChaCha8Rng) -> toml::Value {
         let f = match self {
-            Distribution::Uniform { low, high } => low + (high - low) * rng.gen::<f64>(),
+            Distribution::Uniform { low, high, .. } => low + (high - low) * rng.gen::<f64>(),
             Distribution::Normal {
                 mean,
                 std,

@@ -35,10 +35,17 @@ pub struct FitSummary {
 /// where they come from.
 pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::Result<()> {
     let mut table = toml::Table::new();
+    let mut intervals = toml::Table::new();
     for p in &summary.parameters {
         apply_value(&mut table, &p.name, toml::Value::Float(p.value))
             .map_err(|(k, m)| anyhow::anyhow!("fitted key {k}: {m}"))?;
+        let mut i = toml::Table::new();
+        i.insert("low".into(), toml::Value::Float(p.interval_low));
+        i.insert("high".into(), toml::Value::Float(p.interval_high));
+        intervals.insert(p.name.clone(), toml::Value::Table(i));
     }
+    // the intervals, for ranges that widen them (`{ dist = "uniform", widen = 3.0 }`)
+    table.insert("fitted".into(), toml::Value::Table(intervals));
     let mut text = format!(
         "# Fitted by `ehatune fit {source}` (loss {:.4}).\n# Use it from an experiment file: include = [\"<path to this file>\"]\n",
         summary.loss
