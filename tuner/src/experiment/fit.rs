@@ -122,6 +122,11 @@ pub struct FitConfig {
     /// Relative sample-time tolerance of the traces' time column. Default 1e-3.
     #[serde(default = "default_tolerance")]
     pub time_tolerance: f64,
+    /// Also write fitted.toml here (relative to this file), e.g. `fitted.toml` beside a
+    /// tune.toml that includes it, so the next tune runs on the fit with no copying. Absent:
+    /// only the run folder's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub write_fitted: Option<String>,
 }
 
 fn default_tolerance() -> f64 {

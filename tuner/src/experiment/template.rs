@@ -2,9 +2,6 @@
 //! at its default and unit (generated from [`super::schema::keys`], so it lists what the parser
 //! reads), a tune and a fit experiment that include it, and a README.
 
-use ehatune_sim::friction::FrictionParams;
-use ehatune_sim::params::PlantParams;
-
 use super::schema::{keys, KeyDoc};
 
 /// Which rig `init` starts from.
@@ -25,6 +22,7 @@ pub const SCHEMA_FILE: &str = "experiment.schema.json";
 pub fn files(template: Template, schema_json: &str) -> Vec<(&'static str, String)> {
     vec![
         ("rig.toml", rig(template)),
+        ("fitted.toml", fitted()),
         ("tune.toml", tune(template)),
         ("fit.toml", fit(template)),
         ("README.md", readme(template)),
@@ -151,52 +149,83 @@ fn rig(template: Template) -> String {
     out
 }
 
-/// ±`frac` around `v`, rounded to 4 significant figures, as TOML `low = …, high = …`.
-fn around(v: f64, frac: f64) -> String {
-    let r = |x: f64| {
-        let s = format!("{x:.3e}");
-        s.parse::<f64>().map_or(s, |y| format!("{y:?}"))
-    };
-    format!(
-        "low = {}, high = {}",
-        r(v * (1.0 - frac)),
-        r(v * (1.0 + frac))
+/// The placeholder of what `ehatune fit fit.toml` writes (fit.toml's `write_fitted`): until
+/// the first fit the tune runs on the nameplate's values.
+fn fitted() -> String {
+    comment(
+        "What the fit identified: empty until `ehatune fit fit.toml` writes it here (fit.toml's \
+         `write_fitted`). tune.toml includes it after rig.toml, so the fitted friction and bulk \
+         modulus replace the nameplate's defaults and the ranges of its [scenarios.vary] \
+         centre on them; a fit also records its intervals here ([fitted]).",
+        96,
     )
 }
 
+/// The reference steps a tune of a rig asks for, from its travel, band and encoder: a long
+/// move (10 mm, or a quarter of the travel if that is less), a tenth of it, a short move of
+/// 50 µm (or 50 counts) and a small one of 5 counts (or 3 bands), each larger than twice the
+/// band so that standing still never counts as settled; one each way for the long move, the
+/// small one after 0.5 s (a step from rest on a settled load).
+fn steps(travel_m: f64, band_m: f64, count_m: f64) -> Vec<(f64, f64)> {
+    let long = (0.01f64).min(travel_m / 4.0);
+    let short = (50e-6f64).max(50.0 * count_m);
+    let small = (5.0 * count_m).max(3.0 * band_m);
+    vec![
+        (0.0, long),
+        (0.0, -long),
+        (0.0, long / 10.0),
+        (0.0, short),
+        (0.5, small),
+    ]
+}
+
 fn tune(template: Template) -> String {
-    let f = FrictionParams::default();
-    let p = PlantParams::default();
+    let n = ehatune_sim::plant::Numerics::default();
+    let m = ehatune_objectives::MetricsConfig::default();
+    let enc = ehatune_sim::controller::EncoderParams::default();
     let (count, candidates, starts, iterations, duration) = match template {
-        Template::Rig => (16, 128, 2, 40, 2.0),
+        Template::Rig => (32, 256, 4, 60, 4.0),
         Template::Paper => (64, 512, 4, 120, 5.0),
     };
+    let steps = steps(n.travel_limit, m.band_m, enc.resolution);
+    let step_list: Vec<String> = steps
+        .iter()
+        .map(|(t, x)| format!("  [{{ time_s = {t:?}, size = {x:e} }}],"))
+        .collect();
     let mut out = format!("#:schema {SCHEMA_FILE}\n");
     out.push_str(&comment(
-        "Tune the gain-scheduled position controller of the rig in rig.toml. After \
-         `ehatune fit fit.toml`, copy the run's fitted.toml here and add it to `include` (after \
-         rig.toml) so the tune runs on the identified plant; then re-centre the ±20 % ranges \
-         under [scenarios.vary] on the fitted values. Run: `ehatune tune tune.toml`.",
+        "Tune the gain-scheduled position controller of the rig in rig.toml, on the plant that \
+         fit.toml identifies (fitted.toml, written by `ehatune fit fit.toml`; until then the \
+         nameplate's values). The scenario ranges are relative to those values, so a fit needs no \
+         hand edit here. Run: `ehatune tune tune.toml`; then `ehatune verify` its run folder.",
         96,
     ));
     out.push_str(&format!(
-        "include = [\"rig.toml\"]\n\
-         description = \"Gain-scheduled controller for the rig: 10 mm, 3 mm and 1 µm steps, ±20 % friction and bulk modulus, ±10 % load; GM ≥ 10 dB and PM ≥ 60° at every gain over that plant.\"\n\
-         duration_s = {duration:?}   # s, each episode\n\
+        "include = [\"rig.toml\", \"fitted.toml\"]\n\
+         description = \"Gain-scheduled controller for the rig: long, medium, short and small steps, ±20 % friction and bulk modulus, ±10 % load around the fitted (or nameplate) values; GM ≥ 10 dB and PM ≥ 60° at every gain over that plant.\"\n\
+         duration_s = {duration:?}   # s, each episode of the search\n\
          seed = 1\n\n\
+         # the episodes that judge the result (the best's summaries, the re-ranking, the check \
+         after the tune,\n\
+         # verify) run on for a soak after them; its default comes from the slowest stick-slip \
+         hunting the\n\
+         # gains can produce (20-60 s): `ehatune keys metrics` says how\n\
+         [metrics]\n\
+         # soak_s = 30.0\n\n\
          [search]\n\
          design = \"sobol\"\n\
          candidates = {candidates}   # design points\n\
          optimizer = \"nelder-mead\"\n\
          starts = {starts}\n\
-         iterations = {iterations}\n\n\
+         iterations = {iterations}\n\
+         rerank = {{ top = 8, scenarios = 128 }}   # the best 8, again on 128 fresh scenarios with the soak\n\n\
          # the free parameters of the scheduled controller and their ranges (SI)\n\
          [search.free]\n\
-         kp = {{ low = 300.0, high = 3000.0 }}                                # V/m, coarse gain\n\
+         kp = {{ low = 100.0, high = 5000.0, scale = \"log\" }}              # V/m, coarse gain\n\
          switched_gain = {{ low = 0.0, high = 5000.0 }}                       # V/m, added near the target\n\
-         switch_threshold = {{ low = 2e-6, high = 1e-4, scale = \"log\" }}     # m\n\
-         ki = {{ low = 0.0, high = 2000.0 }}                                  # V/(m·s), gated integral\n\
-         integral_threshold = {{ low = 1e-6, high = 5e-6 }}                   # m\n\n\
+         switch_threshold = {{ low = 2e-6, high = 2e-4, scale = \"log\" }}     # m\n\
+         ki = {{ low = 0.0, high = 3000.0 }}                                  # V/(m·s), gated integral\n\
+         integral_threshold = {{ low = 1e-6, high = 1e-5 }}                   # m\n\n\
          [objective]\n\
          constraints = \"feasibility-first\"\n\
          terms = [\n  \
@@ -209,28 +238,25 @@ fn tune(template: Template) -> String {
          min_phase_margin_deg = 60.0   # degrees\n\n\
          [scenarios]\n\
          count = {count}\n\n\
-         # every scenario draws these; the margins must hold over the whole box\n\
+         # every scenario draws these; the margins must hold over the whole box. Steps: from the\n\
+         # travel (numerics.travel_limit), the band (metrics.band_m) and an encoder count, each\n\
+         # larger than twice the band. Ranges: `rel` around the value rig.toml / fitted.toml give;\n\
+         # `{{ dist = \"uniform\", widen = 3.0, rel = 0.05 }}` would use the fit's intervals instead.\n\
          [scenarios.vary]\n\
-         \"reference.steps\" = {{ dist = \"choice\", values = [\n  \
-           [{{ time_s = 0.0, size = 0.01 }}],\n  \
-           [{{ time_s = 0.0, size = -0.01 }}],\n  \
-           [{{ time_s = 0.0, size = 0.003 }}],\n  \
-           [{{ time_s = 0.5, size = 1e-6 }}],\n\
-         ] }}\n\
-         \"friction.coulomb\" = {{ dist = \"uniform\", {} }}   # N\n\
-         \"friction.static\" = {{ dist = \"uniform\", {} }}    # N\n\
-         \"plant.bulk_modulus\" = {{ dist = \"uniform\", {} }}   # Pa\n\
-         \"plant.mass\" = {{ dist = \"uniform\", {} }}   # kg\n\n\
-         # `ehatune verify RUN_DIR`: the sign-off before flashing\n\
+         \"reference.steps\" = {{ dist = \"choice\", values = [\n{}\n] }}\n\
+         \"friction.coulomb\" = {{ dist = \"uniform\", rel = 0.2 }}     # N\n\
+         \"friction.static\" = {{ dist = \"uniform\", rel = 0.2 }}      # N\n\
+         \"friction.viscous\" = {{ dist = \"uniform\", rel = 0.2 }}     # N·s/m\n\
+         \"plant.bulk_modulus\" = {{ dist = \"uniform\", rel = 0.2 }}   # Pa\n\
+         \"plant.mass\" = {{ dist = \"uniform\", rel = 0.1 }}           # kg\n\n\
+         # `ehatune verify RUN_DIR`, and the check that ends every tune: the sign-off before\n\
+         # flashing, on fresh scenarios held on for the soak\n\
          [verify]\n\
          settling_p90_s = {:?}   # s\n\
          limit_cycle_rate = 0.01\n\
          unsettled_rate = 0.01\n",
-        around(f.coulomb, 0.2),
-        around(f.static_level, 0.2),
-        around(p.bulk_modulus, 0.2),
-        around(p.mass, 0.1),
-        duration * 0.75,
+        step_list.join("\n"),
+        duration,
     ));
     out
 }
@@ -257,7 +283,9 @@ fn fit(template: Template) -> String {
            { csv = \"data/step-20um.csv\" },\n\
          ]\n\
          # a trace kept out of the fit to check it on\n\
-         holdout = [{ csv = \"data/step-5mm.csv\" }]\n\n\
+         holdout = [{ csv = \"data/step-5mm.csv\" }]\n\
+         # where the fit also writes fitted.toml: beside tune.toml, which includes it\n\
+         write_fitted = \"fitted.toml\"\n\n\
          # what the fit may change, with its range (SI)\n\
          [fit.free]\n\
          \"friction.coulomb\" = { low = 2.0, high = 60.0 }                     # N\n\
@@ -336,7 +364,12 @@ mod tests {
     }
 
     #[test]
-    fn around_rounds_to_four_figures() {
-        assert_eq!(around(11.3, 0.2), "low = 9.04, high = 13.56");
+    fn steps_are_sized_from_travel_band_and_encoder_and_exceed_twice_the_band() {
+        let s = steps(0.17, 1e-6, 1e-6);
+        assert_eq!(s[0], (0.0, 0.01));
+        assert!(s.iter().all(|(_, x)| x.abs() > 2e-6), "{s:?}");
+        let short_rig = steps(0.02, 1e-6, 5e-6);
+        assert_eq!(short_rig[0].1, 0.005, "a quarter of a 20 mm travel");
+        assert_eq!(short_rig[4].1, 2.5e-5, "5 counts of a 5 µm encoder");
     }
 }

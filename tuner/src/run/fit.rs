@@ -65,11 +65,12 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     };
     if let Some(dir) = dir {
         folder::write_json(&dir.join(folder::FIT), &summary)?;
-        write_fitted(
-            &dir.join(folder::FITTED),
-            &summary,
-            &exp.path.display().to_string(),
-        )?;
+        let source = exp.path.display().to_string();
+        write_fitted(&dir.join(folder::FITTED), &summary, &source)?;
+        if let Some(to) = &cfg.write_fitted {
+            let beside = exp.path.parent().unwrap_or(Path::new(".")).join(to);
+            write_fitted(&beside, &summary, &source)?;
+        }
     }
     let n = fit.traces.len() + fit.holdout.len();
     Ok(n * (1 + 2 * crate::fit::sensitivity::STEPS.len() * fit.names.len()))
