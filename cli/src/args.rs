@@ -50,6 +50,10 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Write the firmware even when a set-up check says the search found nothing to flash (a
+    /// flat objective, a result no better than the rig's own controller).
+    #[arg(long)]
+    pub force: bool,
     /// Continue an interrupted or killed run in this folder (its manifest gives the
     /// experiment); ends with the same evaluations.csv and best.json as an uninterrupted run.
     #[arg(long, value_name = "RUN_DIR", conflicts_with = "out")]

@@ -16,6 +16,7 @@ use ehatune_tuner::experiment::Experiment;
 use ehatune_tuner::export::Format;
 use ehatune_tuner::ops::{After, Finished, SearchOptions, Searched};
 use ehatune_tuner::runfolder::fit::FitSummary;
+use ehatune_tuner::runfolder::verify::Verdict;
 use ehatune_tuner::runfolder::{self, Summary};
 use ehatune_tuner::Outcome;
 
@@ -112,6 +113,7 @@ fn options(
         resume: run.resume.clone(),
         shard,
         threads: run.threads.unwrap_or_else(rayon::current_num_threads),
+        force: run.force,
     })
 }
 
@@ -198,7 +200,30 @@ pub(super) fn print_finished(f: &Finished) -> anyhow::Result<()> {
 /// The firmware written, the report (or a calibration's paper report).
 fn print_after(after: &After) {
     match after {
-        After::Controller { firmware, report } => {
+        After::Controller {
+            verified,
+            refused,
+            firmware,
+            report,
+        } => {
+            if let Some(v) = verified {
+                say!(
+                    "check: {} on {} fresh scenarios held {} s past the episode (the soak): limit cycles {:.2} %, unsettled {:.2} %, settling p90 {:.3} s{}",
+                    format!("{:?}", v.verdict).to_uppercase(),
+                    v.monte_carlo.scenarios,
+                    v.soak_s,
+                    100.0 * v.monte_carlo.limit_cycle.rate,
+                    100.0 * v.monte_carlo.unsettled.rate,
+                    v.monte_carlo.settling_p90_s.value,
+                    match v.requirements.iter().find(|q| q.verdict != Verdict::Pass) {
+                        Some(q) => format!(" ({} {:?})", q.key, q.verdict).to_lowercase(),
+                        None => String::new(),
+                    }
+                );
+            }
+            if let Some(why) = refused {
+                eprintln!("warning: no firmware written: {why}; pass --force to export it anyway");
+            }
             for (format, r) in firmware {
                 match r {
                     // the check is the same for both formats: printed once
@@ -299,6 +324,9 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
     for hit in e.config.search.at_bounds(&b.parameters) {
         eprintln!("warning: {}", hit.message());
     }
+    for w in &b.warnings {
+        eprintln!("warning: {}", w.message);
+    }
     say!();
     say!(
         "  {:<10} {:>11} {:>11} {:>10} {:>10} {:>9} {:>8} {:>8}",
@@ -343,6 +371,12 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
         say!("  ✗ violates the constraints (objective shown without the penalty)");
     }
     say!("  {}", margins_note(e, &b.summary));
+    if let Some(soak) = b.soak_s {
+        say!(
+            "  the summaries above ran every scenario {soak} s past its {} s episode (the soak); the search's rows did not",
+            e.config.duration_s
+        );
+    }
 }
 
 /// What the GM and PM columns are: the loop, and the worst over which plants (and where).

@@ -423,6 +423,42 @@ impl Observer for MetricsAccumulator {
         self.n += 1;
         self.band_and_cycles(s, outside, s.x_meas_m, false);
     }
+
+    /// Without a noisy encoder (whose filters move every sample) a hold needs nothing per
+    /// sample but the sums.
+    fn takes_holds(&self) -> bool {
+        self.noise.a_cycle == 0.0
+    }
+
+    /// The samples `from..to` of a hold, `s` repeated (its ΔP the hold's largest): taken in
+    /// stretches where nothing but the sums moves, each sum added to sample by sample in order (so bit for bit what the
+    /// samples one by one give), the rest (a crossing of the tail or cycle window, a recovery
+    /// in progress) one by one.
+    fn hold(&mut self, s: &Sample, from: usize, to: usize, ts: f64) {
+        let at = |k: usize| Sample {
+            k,
+            t_s: k as f64 * ts,
+            ..*s
+        };
+        if self.noise.a_cycle > 0.0 || ts != self.ts {
+            for k in from..to {
+                self.sample_same_reading(&at(k));
+            }
+            return;
+        }
+        let outside = s.error_m.abs() > self.band * (1.0 + 1e-9);
+        let mut k = from;
+        while k < to {
+            let n = self.steady_run(k, to, ts, outside);
+            if n == 0 {
+                self.sample_same_reading(&at(k));
+                k += 1;
+            } else {
+                self.held_run(s, k, k + n, ts, outside);
+                k += n;
+            }
+        }
+    }
 }
 
 impl MetricsAccumulator {
@@ -495,6 +531,114 @@ impl MetricsAccumulator {
                 self.follow_cycle(t, x_cycle);
             }
         }
+    }
+
+    /// How many samples from `k` (up to `to`) a hold can take at once: none while anything
+    /// but the sums would change on the way (the step not yet on, an event due, a recovery
+    /// that may end, the tail or the cycle window starting); else up to the next such point.
+    fn steady_run(&self, k: usize, to: usize, ts: f64, outside: bool) -> usize {
+        let t = |i: usize| i as f64 * ts;
+        let t0 = t(k);
+        if self.x_start.is_none() || t0 < self.step_time_s - 1e-12 {
+            return 0;
+        }
+        if self.next_event < self.n_events || (self.recovering && !outside) {
+            // an event still ahead, or a recovery whose hold may end: one by one
+            if self.next_event < self.n_events && self.events[self.next_event] <= t(to - 1) {
+                return 0;
+            }
+            if self.recovering && !outside {
+                return 0;
+            }
+        }
+        if self.armed && outside {
+            return 0;
+        }
+        let cycle = self.cycle_start() - 1e-12;
+        let searching = !(self.recovering && outside);
+        if searching && t0 >= cycle && !self.cycled {
+            return 0;
+        }
+        // the stretch ends where the tail or the cycle window starts
+        let tail = self.duration_s - self.cfg.tail_s - 1e-12;
+        let mut end = to;
+        for i in k..to {
+            let ti = t(i);
+            let crosses_tail = t0 < tail && ti >= tail;
+            let crosses_cycle = searching && t0 < cycle && ti >= cycle;
+            if crosses_tail || crosses_cycle {
+                end = i;
+                break;
+            }
+        }
+        // every sample of the run in the same event window
+        for j in 0..self.n_events {
+            let inside = |ti: f64| {
+                let end_j = if j + 1 < self.n_events {
+                    self.events[j + 1]
+                } else {
+                    f64::INFINITY
+                };
+                ti >= self.events[j] && ti < end_j
+            };
+            if end > k && inside(t0) != inside(t(end - 1)) {
+                return 0;
+            }
+        }
+        end - k
+    }
+
+    /// Samples `a..b` of a hold in a steady run ([`MetricsAccumulator::steady_run`]): what
+    /// `band_and_cycles` would do to each, the sums in sample order.
+    fn held_run(&mut self, s: &Sample, a: usize, b: usize, ts: f64, outside: bool) {
+        let t = |i: usize| i as f64 * ts;
+        let last = t(b - 1);
+        let ae = s.error_m.abs();
+        self.last_t = last;
+        self.last_e = s.error_m;
+        self.n += (b - a) as u64;
+        if outside {
+            self.last_outside = Some(last);
+        }
+        if t(a) >= self.duration_s - self.cfg.tail_s - 1e-12 {
+            for _ in a..b {
+                self.tail_sum += ae;
+            }
+            self.tail_n += (b - a) as u64;
+            self.tail_max = self.tail_max.max(ae);
+        }
+        let d = ae * self.ts;
+        for i in a..b {
+            self.iae += d;
+            self.itae += t(i) * ae * self.ts;
+        }
+        let e = s.u_v * s.u_v * self.ts;
+        for _ in a..b {
+            self.effort += e;
+        }
+        self.peak_u = self.peak_u.max(s.u_v.abs());
+        self.sat += (b - a) as u64 * s.saturated as u64;
+        self.peak_dp = self.peak_dp.max(s.dp_pa.abs());
+        for j in 0..self.n_events {
+            let end = if j + 1 < self.n_events {
+                self.events[j + 1]
+            } else {
+                f64::INFINITY
+            };
+            if t(a) >= self.events[j] && t(a) < end {
+                if outside {
+                    self.ev_last_outside[j] = Some(last);
+                }
+                self.ev_end_outside[j] = outside;
+            }
+        }
+        if self.recovering {
+            // (outside: a steady run of a recovery has the reading out of the band)
+            self.back_since = None;
+            self.cycled = false;
+            return;
+        }
+        self.cycled = t(a) >= self.cycle_start() - 1e-12;
     }
 
     /// Settling and rise against the step, once the step is on.
@@ -624,6 +768,108 @@ mod tests {
             }
         }
         assert_eq!(n, 12);
+    }
+
+    /// Soak-long episodes, where a stuck load sits at a fixed point of the loop for most of
+    /// the samples and the episode takes them as holds: every metric bit for bit what the
+    /// samples one by one give (a plain observer), and most samples held.
+    #[test]
+    fn holds_change_no_metric() {
+        use ehatune_sim::prelude::*;
+        struct Plain(MetricsAccumulator);
+        impl Observer for Plain {
+            fn sample(&mut self, s: &Sample) {
+                self.0.sample(s);
+            }
+        }
+        /// The accumulator, counting the samples it is handed as holds.
+        struct Counted(MetricsAccumulator, usize);
+        impl Observer for Counted {
+            fn sample(&mut self, s: &Sample) {
+                self.0.sample(s);
+            }
+            fn sample_same_reading(&mut self, s: &Sample) {
+                self.0.sample_same_reading(s);
+            }
+            fn takes_holds(&self) -> bool {
+                self.0.takes_holds()
+            }
+            fn hold(&mut self, s: &Sample, from: usize, to: usize, ts: f64) {
+                self.1 += to - from;
+                self.0.hold(s, from, to, ts);
+            }
+        }
+        let (mut held, mut total, mut n) = (0, 0, 0);
+        for duration in [3.0, 25.0] {
+            for (step_t, step) in [(0.0, 0.01), (0.5, 3e-6), (0.0, -2e-3)] {
+                for force in [
+                    Signal::constant(0.0),
+                    Signal::step(1.5, 35.0),
+                    Signal::new(
+                        &SignalConfig {
+                            impulses: vec![Impulse {
+                                time_s: 1.0,
+                                peak: 200.0,
+                                duration_s: 0.002,
+                            }],
+                            ..Default::default()
+                        },
+                        vec![],
+                    ),
+                ] {
+                    let sc = EpisodeSetup {
+                        plant: ehatune_sim::plant::Plant::new(
+                            &ehatune_sim::params::PlantParams::default(),
+                            &FrictionParams::default(),
+                            &ehatune_sim::plant::Numerics::default(),
+                            TS,
+                        ),
+                        encoder: EncoderParams::default(),
+                        reference: Signal::step(step_t, step),
+                        force,
+                        flow: Signal::constant(0.0),
+                        duration_s: duration,
+                        noise_seed: 1,
+                    };
+                    for (kp, ks, ki, gate) in [
+                        (585.0, 0.0, 0.0, 5e-6),
+                        (585.0, 3000.0, 0.0, 5e-6),
+                        (700.0, 4000.0, 1500.0, 3e-6),
+                        (1200.0, 800.0, 500.0, 2e-6),
+                    ] {
+                        let c = ControllerConfig {
+                            kind: ControllerKind::Scheduled,
+                            kp,
+                            switched_gain: ks,
+                            switch_threshold: 10e-6,
+                            ki,
+                            integral_threshold: gate,
+                            ..Default::default()
+                        };
+                        let events = sc.force.event_times();
+                        let cfg = MetricsConfig {
+                            cycle_window_s: Some(duration / 2.0),
+                            ..Default::default()
+                        };
+                        let make = || {
+                            MetricsAccumulator::new(&cfg, TS, duration, step_t, &events, RES)
+                                .with_step(step)
+                        };
+                        let (mut lean, mut plain) = (Counted(make(), 0), Plain(make()));
+                        let a = run(&sc, &c, &mut lean);
+                        let b = run(&sc, &c, &mut plain);
+                        let (x, y) = (lean.0.finish(a.diverged), plain.0.finish(b.diverged));
+                        assert_eq!(format!("{x:?}"), format!("{y:?}"), "{c:?} {duration}");
+                        assert_eq!(a.state.s, b.state.s);
+                        held += lean.1;
+                        total += a.samples;
+                        n += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(n, 72);
+        assert!(held * 2 > total, "{held} of {total} samples held");
     }
 
     /// Readings that stand still for a while, step by a count or two, and stand again (a

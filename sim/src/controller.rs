@@ -502,6 +502,12 @@ pub struct SameError {
 }
 
 impl SameError {
+    /// The bits of the integral (what a step may change).
+    #[inline(always)]
+    pub fn integral_bits(&self) -> u64 {
+        self.integral.to_bits()
+    }
+
     /// The next sample's command, V (before saturation).
     #[inline(always)]
     pub fn step(&mut self) -> f64 {

@@ -78,6 +78,30 @@ pub trait Observer {
     fn sample_same_reading(&mut self, s: &Sample) {
         self.sample(s);
     }
+
+    /// Whether this observer takes a stuck run's samples as a hold ([`Observer::hold`]):
+    /// it needs of them no more than what repeats and the largest |ΔP|. An observer that
+    /// keeps every sample (a trace) does not.
+    #[inline(always)]
+    fn takes_holds(&self) -> bool {
+        false
+    }
+
+    /// The samples `from..to` of a hold (only for an observer that [takes
+    /// holds](Observer::takes_holds)): a stuck load whose command, reading and error repeat,
+    /// each sample `s` but for its index `k`, its time `k as f64 * ts` and its plant readings
+    /// (pressure, pump speed, friction force), whose largest |ΔP| is `s.dp_pa`. It must give
+    /// what the samples one by one would (the default takes them one by one).
+    #[inline(always)]
+    fn hold(&mut self, s: &Sample, from: usize, to: usize, ts: f64) {
+        for k in from..to {
+            self.sample_same_reading(&Sample {
+                k,
+                t_s: k as f64 * ts,
+                ..*s
+            });
+        }
+    }
 }
 
 /// Ignores every sample.
@@ -110,6 +134,17 @@ impl<A: Observer, B: Observer> Observer for (A, B) {
     fn sample_same_reading(&mut self, s: &Sample) {
         self.0.sample_same_reading(s);
         self.1.sample_same_reading(s);
+    }
+
+    #[inline(always)]
+    fn takes_holds(&self) -> bool {
+        self.0.takes_holds() && self.1.takes_holds()
+    }
+
+    #[inline(always)]
+    fn hold(&mut self, s: &Sample, from: usize, to: usize, ts: f64) {
+        self.0.hold(s, from, to, ts);
+        self.1.hold(s, from, to, ts);
     }
 }
 
@@ -393,18 +428,21 @@ impl StuckRun<'_> {
             *outer = *st;
             how
         };
-        for k in k0..self.n {
+        let holds = obs.takes_holds();
+        let mut k = k0;
+        while k < self.n {
             let t = k as f64 * ts;
             if t + ts + QUIET_GUARD_S >= self.end_s {
                 return end(st, lean, &law, StuckEnd::Take(k));
             }
+            let integral = law.integral_bits();
             let cmd = law.step();
             let mut u = cmd.clamp(-u_max, u_max);
             if let Some(q) = self.dac {
                 u = ((u / q).round() * q).clamp(-u_max, u_max);
             }
             // (the run starts where the sample before read the same: `run` checks)
-            obs.sample_same_reading(&Sample {
+            let sample = Sample {
                 k,
                 t_s: t,
                 x_ref_m: self.x_ref,
@@ -421,7 +459,8 @@ impl StuckRun<'_> {
                 f_dis_n: self.f,
                 q_dis_m3_s: self.q,
                 stuck: true,
-            });
+            };
+            obs.sample_same_reading(&sample);
             if k + 1 == self.n {
                 return end(st, lean, &law, StuckEnd::Done);
             }
@@ -430,9 +469,86 @@ impl StuckRun<'_> {
                 return end(st, lean, &law, StuckEnd::Advance(k, u));
             }
             lean = true;
+            k += 1;
+            // a frozen law (its integral gated out, or no error to integrate) repeats this
+            // command: an observer that takes holds is handed the samples to the end of the
+            // stretch at once, the plant still stepped sample by sample
+            if holds && integral == law.integral_bits() && integral == law_after_step(&law) {
+                match self.hold_from(k, st, u, &sample, &mut floor_n, obs) {
+                    HoldEnd::Until(next) => k = next,
+                    HoldEnd::Done => return end(st, lean, &law, StuckEnd::Done),
+                    HoldEnd::Breaks(at) => return end(st, lean, &law, StuckEnd::Advance(at, u)),
+                }
+            }
         }
         end(st, lean, &law, StuckEnd::Done)
     }
+}
+
+/// Where a hold ended.
+enum HoldEnd {
+    /// Before sample `k` (the stretch ends there): the general loop of the run goes on.
+    Until(usize),
+    /// After the episode's last sample.
+    Done,
+    /// Sample `k` was held, and the load breaks away in it.
+    Breaks(usize),
+}
+
+impl StuckRun<'_> {
+    /// Samples from `k` with the command `u` of `sample` (a frozen law): the plant stepped
+    /// as [`StuckRun::go`] steps it, the samples handed to `obs` as one hold, to the end of
+    /// the quiet stretch, the episode, or a breakaway.
+    #[inline(never)]
+    fn hold_from<O: Observer>(
+        &self,
+        k: usize,
+        st: &mut PlantState,
+        u: f64,
+        sample: &Sample,
+        floor_n: &mut f64,
+        obs: &mut O,
+    ) -> HoldEnd {
+        let plant = &self.setup.plant;
+        let mut peak_dp = 0.0f64;
+        let mut j = k;
+        let held = loop {
+            if j >= self.n {
+                break HoldEnd::Done;
+            }
+            if (j as f64 * self.ts) + self.ts + QUIET_GUARD_S >= self.end_s {
+                break HoldEnd::Until(j);
+            }
+            // sample j reports this state
+            peak_dp = peak_dp.max(st.s[idx::DP].abs());
+            if j + 1 == self.n {
+                j += 1;
+                break HoldEnd::Done;
+            }
+            if !plant.stay_stuck_lean(st, u, self.f, self.q, floor_n) {
+                j += 1;
+                break HoldEnd::Breaks(j - 1);
+            }
+            j += 1;
+        };
+        if j > k {
+            let s = Sample {
+                dp_pa: peak_dp,
+                ..*sample
+            };
+            obs.hold(&s, k, j, self.ts);
+        }
+        held
+    }
+}
+
+/// The integral a frozen law keeps after one more step (bits): a law whose integral moves is
+/// no fixed point.
+#[inline(always)]
+fn law_after_step(law: &SameError) -> u64 {
+    let mut next = *law;
+    next.step();
+    next.integral_bits()
 }
 
 /// Where a [`StuckRun`] ended.

@@ -11,6 +11,7 @@
 //! - [`error`]: the input errors ([`InputError`]).
 
 pub mod analysis;
+pub mod checks;
 pub mod config;
 pub mod error;
 pub mod export;

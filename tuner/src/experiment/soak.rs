@@ -98,9 +98,12 @@ mod tests {
         assert!((t2 / t - 2.0).abs() < 1e-9, "{t} {t2}");
         let p = exp("[controller]\nkind = \"p\"\n");
         assert_eq!(p.hunting_period_s(&p.config.controller), 0.0);
-        assert_eq!(p.soak_for(&[p.config.controller.clone()]), MIN_SOAK_S);
         assert_eq!(
-            slow.soak_for(&[slow.config.controller.clone()]),
+            p.soak_for(std::slice::from_ref(&p.config.controller)),
+            MIN_SOAK_S
+        );
+        assert_eq!(
+            slow.soak_for(std::slice::from_ref(&slow.config.controller)),
             (3.0 * t2).clamp(20.0, 60.0)
         );
         let set = exp("[metrics]\nsoak_s = 7.5\n");

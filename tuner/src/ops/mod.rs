@@ -259,7 +259,7 @@ pub fn merge(
             ctx.cancel.arm();
             let outcome = crate::run::merge(dirs, out, threads, ctx)?;
             let (e, _) = runfolder::load_manifest(&outcome.dir)?;
-            let after = search::following(&outcome, &e, Mode::Sweep)?;
+            let after = search::following(&outcome, &e, Mode::Sweep, false, ctx.alone())?;
             Ok(Merged::Sweep(Box::new(Finished {
                 experiment: e,
                 outcome,

@@ -31,6 +31,8 @@ pub struct SearchOptions {
     pub shard: Option<(usize, usize)>,
     /// Worker threads (for the manifest; the caller's pool runs the work).
     pub threads: usize,
+    /// Write the firmware even where a set-up warning says the search found nothing to flash.
+    pub force: bool,
 }
 
 /// How a search ended.
@@ -72,10 +74,14 @@ pub struct Finished {
 /// What a finished run wrote after its evaluations.
 #[derive(Debug)]
 pub enum After {
-    /// A controller (tune, sweep): the firmware export, one result per format (C, JSON;
-    /// none when the best violates the constraints or the encoder does not quantise), and the
-    /// report.
+    /// A controller (tune, sweep): the check of the result on fresh scenarios held on for the
+    /// soak, the firmware export, one result per format (C, JSON; none when the best violates
+    /// the constraints, the encoder does not quantise, or a warning refuses it), and the report.
     Controller {
+        /// The verification the run ended with (a tune's).
+        verified: Option<Box<crate::runfolder::verify::VerifyReport>>,
+        /// Why no firmware was written, when a set-up warning refused it (`force` overrides).
+        refused: Option<String>,
         /// Each format's export, or why it was skipped.
         firmware: Vec<(Format, anyhow::Result<ExportOutcome>)>,
         /// report.md.
@@ -115,7 +121,7 @@ pub fn search(o: &SearchOptions, ctx: Context<'_>) -> anyhow::Result<Searched> {
         });
         return run_shard(&e, shard, out, false, o.threads, ctx);
     }
-    finish(e, o.mode, o.out.clone(), false, o.threads, ctx)
+    finish(e, o, o.out.clone(), false, ctx)
 }
 
 /// Continues the run in `dir` as its manifest describes it.
@@ -164,7 +170,7 @@ fn resume(o: &SearchOptions, dir: &Path, ctx: Context<'_>) -> anyhow::Result<Sea
         return run_shard(&e, (s.index, s.count), dir.to_owned(), true, o.threads, ctx);
     }
     if m.status != Status::Complete {
-        return finish(e, o.mode, Some(dir.to_owned()), true, o.threads, ctx);
+        return finish(e, o, Some(dir.to_owned()), true, ctx);
     }
     if !ctx.writes() {
         return Ok(Searched::Worker);
@@ -172,10 +178,7 @@ fn resume(o: &SearchOptions, dir: &Path, ctx: Context<'_>) -> anyhow::Result<Sea
     let wrote = missing_outputs(dir, &e, o.mode)?;
     let after = match wrote.is_empty() {
         true => None,
-        false => {
-            let feasible = runfolder::load(dir)?.best.summary.feasible;
-            Some(after_controller(dir, &e, o.mode, feasible)?)
-        }
+        false => Some(after_controller(dir, &e, o.mode, o.force, ctx.alone())?),
     };
     Ok(Searched::AlreadyComplete {
         dir: dir.to_owned(),
@@ -222,23 +225,23 @@ fn run_shard(
 /// Runs `e` to its end, then what follows the run.
 fn finish(
     e: Experiment,
-    mode: Mode,
+    o: &SearchOptions,
     out: Option<PathBuf>,
     resume: bool,
-    threads: usize,
     ctx: Context<'_>,
 ) -> anyhow::Result<Searched> {
     let opts = RunOptions {
         out,
-        threads,
+        threads: o.threads,
         resume,
         merged_shards: None,
     };
-    let outcome = crate::run::run(&e, mode, &opts, ctx)?;
+    let outcome = crate::run::run(&e, o.mode, &opts, ctx)?;
     if !ctx.writes() {
         return Ok(Searched::Worker);
     }
-    let after = following(&outcome, &e, mode)?;
+    // what follows runs on this process alone
+    let after = following(&outcome, &e, o.mode, o.force, ctx.alone())?;
     Ok(Searched::Finished(Box::new(Finished {
         experiment: e,
         outcome,
@@ -247,7 +250,13 @@ fn finish(
 }
 
 /// What follows a finished run, by what it scored.
-pub(crate) fn following(outcome: &Outcome, e: &Experiment, mode: Mode) -> anyhow::Result<After> {
+pub(crate) fn following(
+    outcome: &Outcome,
+    e: &Experiment,
+    mode: Mode,
+    force: bool,
+    ctx: Context<'_>,
+) -> anyhow::Result<After> {
     let dir = &outcome.dir;
     if let Some(paper) = e.calibration_dir() {
         let out = dir.join("paper");
@@ -259,7 +268,7 @@ pub(crate) fn following(outcome: &Outcome, e: &Experiment, mode: Mode) -> anyhow
         let report = crate::report::write_report(dir)?;
         return Ok(After::Fit { summary, report });
     }
-    after_controller(dir, e, mode, outcome.best.feasible)
+    after_controller(dir, e, mode, force, ctx)
 }
 
 /// Whether a tune or sweep exports firmware: its best is feasible and the encoder quantises
@@ -297,15 +306,43 @@ fn missing_outputs(dir: &Path, e: &Experiment, mode: Mode) -> anyhow::Result<Vec
     Ok(missing)
 }
 
-/// After a tune's or sweep's evaluations: the firmware export and the report.
+/// Fresh scenarios for the check a tune ends with (at most; `[verify] scenarios` if fewer).
+const CHECK_SCENARIOS: usize = 1024;
+
+/// After a tune's or sweep's evaluations: the check of the result on fresh scenarios held on
+/// for the soak (a tune's), the firmware export (unless a warning refuses it) and the report.
 pub(crate) fn after_controller(
     dir: &Path,
     e: &Experiment,
     mode: Mode,
-    feasible: bool,
+    force: bool,
+    ctx: Context<'_>,
 ) -> anyhow::Result<After> {
+    let best = runfolder::load(dir)?.best;
+    let verified = match mode {
+        Mode::Tune if e.calibration_dir().is_none() => {
+            let r = crate::ops::VerifyRequest {
+                run: dir.to_owned(),
+                candidate: None,
+                scenarios: Some(e.config.verify.scenarios.min(CHECK_SCENARIOS)),
+                seed: None,
+                out: None,
+                shard: None,
+                threads: rayon::current_num_threads(),
+            };
+            match super::verify::run(&r, ctx)? {
+                crate::ops::Verified::Report { report, .. } => Some(report),
+                _ => None,
+            }
+        }
+        _ => None,
+    };
+    let refused = match (best.refuses_firmware(), force) {
+        (Some(w), false) => Some(w.message.clone()),
+        _ => None,
+    };
     let mut firmware = vec![];
-    if mode != Mode::Fit && exports_firmware(e, feasible) {
+    if mode != Mode::Fit && refused.is_none() && exports_firmware(e, best.feasible) {
         for format in [Format::C, Format::Json] {
             let o = ExportOptions {
                 format,
@@ -317,7 +354,52 @@ pub(crate) fn after_controller(
             };
             firmware.push((format, crate::export::export(dir, &o)));
         }
+        if let Some(v) = &verified {
+            write_verdict(dir, v, e.config.duration_s)?;
+        }
     }
     let report = crate::report::write_report(dir)?;
-    Ok(After::Controller { firmware, report })
+    Ok(After::Controller {
+        verified,
+        refused,
+        firmware,
+        report,
+    })
+}
+
+/// `firmware/verification.txt`: whether the exported gains passed the check the tune ended
+/// with, beside the files a firmware build takes.
+fn write_verdict(
+    dir: &Path,
+    v: &crate::runfolder::verify::VerifyReport,
+    duration_s: f64,
+) -> anyhow::Result<()> {
+    let fw = dir.join("firmware");
+    if !fw.is_dir() {
+        return Ok(());
+    }
+    let mut text = format!(
+        "{}: candidate {} checked on {} fresh scenarios, each held {} s past its {} s episode (the soak), against [verify]\n",
+        format!("{:?}", v.verdict).to_uppercase(),
+        v.candidate,
+        v.monte_carlo.scenarios,
+        v.soak_s,
+        duration_s,
+    );
+    for q in &v.requirements {
+        text.push_str(&format!(
+            "  {} {} {}: estimate {:.4} [{:.4} .. {:.4}] {}\n",
+            q.key,
+            q.relation,
+            q.limit,
+            q.estimate,
+            q.low,
+            q.high,
+            format!("{:?}", q.verdict).to_uppercase()
+        ));
+    }
+    text.push_str(
+        "details: ../verify/verify.json; sign off again with `verify` on more scenarios\n",
+    );
+    crate::files::write_atomic(&fw.join("verification.txt"), text.as_bytes())
 }

@@ -4,10 +4,11 @@
 use ehatune_objectives::Metric;
 
 use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
+use crate::experiment::checks::{flat_share, Warning, WarningKind};
 use crate::runfolder::best::{Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
 use crate::scenarios::draw_set;
-use crate::search::{race, Problem, Row, Scorer};
+use crate::search::{race, Problem, Row, Scorer, Stage};
 use crate::seeds::{self, Stream};
 
 fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
@@ -78,7 +79,22 @@ pub fn summarise(
         holdout_differences: Default::default(),
         rerank,
         soak_s: None,
+        warnings: exp.setup_warnings(),
     };
+    let design: Vec<f64> = (rows.iter())
+        .filter(|r| r.stage == Stage::Design)
+        .map(|r| r.objective)
+        .collect();
+    if let Some(share) = flat_share(&design) {
+        best.warnings.push(Warning {
+            kind: WarningKind::FlatObjective,
+            message: format!(
+                "{:.0} % of the {} design points score the same objective: the episodes cannot tell the candidates apart (too short for the rig, or steps it never settles); lengthen duration_s or change the steps",
+                share * 100.0,
+                design.len()
+            ),
+        });
+    }
     let Some(scenarios) = scenarios else {
         // no controller to compare: the objective is the traces' loss or the paper table's
         let r = CandidateResult::unmeasured(best_ctrl, best_row.objective, best_row.feasible);
@@ -146,8 +162,37 @@ pub fn summarise(
             },
         );
     }
+    if let Some(w) = not_better_than_own(&best, exp) {
+        best.warnings.push(w);
+    }
     episodes += 2 * ctrls.len() * scenarios.len();
     Ok((best, episodes))
+}
+
+/// The warning that the result is no better than the experiment's own controller (on the
+/// soaked held-out set, feasibility first), if it is not.
+fn not_better_than_own(best: &Best, exp: &crate::experiment::Experiment) -> Option<Warning> {
+    let own = &exp.config.controller;
+    let name = baselines(exp)
+        .into_iter()
+        .find(|(_, c)| c == own)
+        .map(|(n, _)| n)?;
+    let o = best.baselines.get(name)?;
+    let t = &best.summary;
+    let key = |s: &Summary| (s.feasible, s.holdout_objective);
+    let tol = 1e-9 * o.holdout_objective.abs().max(1.0);
+    let better = match (t.feasible, o.feasible) {
+        (true, false) => true,
+        (false, true) => false,
+        _ => key(t).1 < key(o).1 - tol,
+    };
+    (!better).then(|| Warning {
+        kind: WarningKind::NotBetterThanOwn,
+        message: format!(
+            "the tuned controller ({:.4} on the held-out set) is no better than the rig's own `{name}` ({:.4}): the search found nothing to flash",
+            t.holdout_objective, o.holdout_objective
+        ),
+    })
 }
 
 /// The re-ranking: the `top` best distinct rows scored on a fresh scenario set; the best

@@ -130,6 +130,17 @@ pub struct Best {
     /// this much longer than the search's (`metrics.soak_s`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soak_s: Option<f64>,
+    /// What in the set-up or the search is suspect (a value outside its range, a flat
+    /// objective, a result no better than the rig's own controller).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<crate::experiment::checks::Warning>,
+}
+
+impl Best {
+    /// Why no firmware should be written from this result, if a warning says so.
+    pub fn refuses_firmware(&self) -> Option<&crate::experiment::checks::Warning> {
+        self.warnings.iter().find(|w| w.kind.refuses_firmware())
+    }
 }
 
 impl Best {

@@ -1,0 +1,151 @@
+//! Set-up checks of a tuning experiment: what makes its scenarios ask the wrong questions.
+//! Each is a [`Warning`]; the run puts them in the console, best.json and the report.
+
+use serde::{Deserialize, Serialize};
+
+use super::scenarios::Distribution;
+use super::Experiment;
+
+/// What a warning is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WarningKind {
+    /// The value the experiment's files give a key lies outside the range its scenarios draw.
+    OutOfRange,
+    /// A reference step no larger than the settling band.
+    StepWithinBand,
+    /// Most of the design scored the same: the episodes cannot tell the candidates apart.
+    FlatObjective,
+    /// The result is no better than the experiment's own controller.
+    NotBetterThanOwn,
+}
+
+impl WarningKind {
+    /// Whether a run with this warning writes no firmware unless forced: the search found
+    /// nothing to flash.
+    pub fn refuses_firmware(self) -> bool {
+        matches!(
+            self,
+            WarningKind::FlatObjective | WarningKind::NotBetterThanOwn
+        )
+    }
+}
+
+/// One set-up warning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Warning {
+    /// What it is about.
+    pub kind: WarningKind,
+    /// What it says.
+    pub message: String,
+}
+
+impl Experiment {
+    /// What in the experiment's set-up is suspect before anything runs: a nameplate or fitted
+    /// value outside its scenario range; a step no larger than the band.
+    pub fn setup_warnings(&self) -> Vec<Warning> {
+        let mut out = vec![];
+        let values = match toml::Value::try_from(&self.config) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => toml::Table::new(),
+        };
+        for (key, d) in &self.config.scenarios.vary {
+            let (Some((lo, hi)), Some(v)) = (d.range(), super::number_at(&values, key)) else {
+                continue;
+            };
+            if !(lo..=hi).contains(&v) {
+                out.push(Warning {
+                    kind: WarningKind::OutOfRange,
+                    message: format!(
+                        "{key} = {v:e} (the value the experiment's files give it) lies outside the range its scenarios draw, {lo:e} .. {hi:e}: the tune runs on another plant than the rig; centre the range on it (e.g. {{ dist = \"uniform\", rel = 0.2 }})"
+                    ),
+                });
+            }
+        }
+        let band = self.config.metrics.band_m;
+        let mut sizes: Vec<f64> = self.config.reference.steps.iter().map(|s| s.size).collect();
+        if let Some(Distribution::Choice { values }) =
+            self.config.scenarios.vary.get("reference.steps")
+        {
+            for v in values {
+                for s in v.as_array().into_iter().flatten() {
+                    if let Some(x) = s.get("size").and_then(|x| x.as_float()) {
+                        sizes.push(x);
+                    }
+                }
+            }
+        }
+        if let Some(x) = sizes.iter().find(|x| **x != 0.0 && x.abs() <= band) {
+            out.push(Warning {
+                kind: WarningKind::StepWithinBand,
+                message: format!(
+                    "a reference step of {x:e} m is no larger than the settling band ±{band:e} m: it is judged within half its size (standing still does not settle it), but it says little about the controller; make the small steps a few bands long"
+                ),
+            });
+        }
+        out
+    }
+}
+
+/// Whether most of `objectives` (a design's) are one value: the share of the most common one
+/// (to 1e-9 relative) when it is above half, else `None`.
+pub fn flat_share(objectives: &[f64]) -> Option<f64> {
+    if objectives.len() < 8 {
+        return None;
+    }
+    let mut v: Vec<f64> = objectives.to_vec();
+    v.sort_by(f64::total_cmp);
+    let (mut best, mut run) = (1usize, 1usize);
+    for w in v.windows(2) {
+        if (w[1] - w[0]).abs() <= 1e-9 * w[0].abs().max(1e-12) {
+            run += 1;
+            best = best.max(run);
+        } else {
+            run = 1;
+        }
+    }
+    let share = best as f64 / v.len() as f64;
+    (share > 0.5).then_some(share)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    #[test]
+    fn a_value_outside_its_range_and_a_step_in_the_band_are_named() {
+        let e = Experiment::from_str(
+            "[plant]\nmass = 45.0\n[reference]\nsteps = [{ time_s = 0.0, size = 1e-6 }]\n[scenarios.vary]\n\"plant.mass\" = { dist = \"uniform\", low = 18.0, high = 22.0 }\n",
+            Path::new("x.toml"),
+            &[],
+        )
+        .expect("valid");
+        let w = e.setup_warnings();
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(
+            w[0].message.contains("plant.mass") && w[0].message.contains("4.5e1"),
+            "{w:?}"
+        );
+        assert_eq!(w[1].kind, WarningKind::StepWithinBand);
+        let fine = Experiment::from_str(
+            "[plant]\nmass = 45.0\n[scenarios.vary]\n\"plant.mass\" = { dist = \"uniform\", rel = 0.1 }\n",
+            Path::new("x.toml"),
+            &[],
+        )
+        .expect("valid");
+        assert!(fine.setup_warnings().is_empty());
+    }
+
+    #[test]
+    fn a_flat_design_is_one_mostly_repeated_value() {
+        let mut v = vec![5.0; 60];
+        v.extend((0..40).map(f64::from));
+        assert_eq!(flat_share(&v), Some(0.61));
+        assert_eq!(
+            flat_share(&(0..100).map(f64::from).collect::<Vec<_>>()),
+            None
+        );
+    }
+}
