@@ -96,6 +96,13 @@ impl Experiment {
             })?;
         }
         let config = deserialize(toml::Value::Table(table.clone()), path)?;
+        if let Some((key, _)) = (config.scenarios.vary.iter()).find(|(_, d)| d.overdetermined()) {
+            return Err(InputError::Key {
+                path: path.to_owned(),
+                key: format!("scenarios.vary.\"{key}\""),
+                message: "give low and high, or rel / widen, not both".into(),
+            });
+        }
         let mut e = Self::build(config, path, &Tables::new())?;
         e.table = table;
         e.validate_scenarios(path)?;

@@ -142,6 +142,12 @@ impl Distribution {
         }
     }
 
+    /// Whether a uniform range is given twice (bounds and `rel` or `widen`).
+    pub fn overdetermined(&self) -> bool {
+        matches!(self, Distribution::Uniform { low, high, rel, widen }
+            if (rel.is_some() || widen.is_some()) && !(low.is_nan() && high.is_nan()))
+    }
+
     /// Fills a relative (`rel`) or fit-widened (`widen`) uniform range from the key's
     /// `value` and, for `widen`, the fit's interval `fitted` of it; the error says what is
     /// missing or wrong.
@@ -159,7 +165,8 @@ impl Distribution {
         else {
             return Ok(());
         };
-        if rel.is_none() && widen.is_none() {
+        if rel.is_none() && widen.is_none() || !(low.is_nan() || high.is_nan()) {
+            // an absolute range, or one resolved already (a scenario's variant of it)
             return Ok(());
         }
         let v = value.ok_or("rel and widen need a numeric value of the key in the experiment")?;
@@ -181,12 +188,9 @@ impl Distribution {
             lo = lo.min(v - w * (v - a).max(0.0));
             hi = hi.max(v + w * (b - v).max(0.0));
         }
-        if !(low.is_nan() && high.is_nan()) && (*low != lo || *high != hi) {
-            return Err(format!(
-                "give low and high, or rel / widen, not both (low {low}, high {high}; rel / widen give {lo} .. {hi})"
-            ));
-        }
-        (*low, *high) = (lo, hi);
+        // resolved: an absolute range from here on (what the manifest records and a resume
+        // or a reproduction reads back)
+        (*low, *high, *rel, *widen) = (lo, hi, None, None);
         Ok(())
     }
 

@@ -50,7 +50,8 @@ impl Experiment {
             .iter()
             .map(|c| self.hunting_period_s(c))
             .fold(0.0, f64::max);
-        (3.0 * slowest).clamp(MIN_SOAK_S, MAX_SOAK_S)
+        // (in whole seconds: a soak is a length, not a measurement)
+        (3.0 * slowest).ceil().clamp(MIN_SOAK_S, MAX_SOAK_S)
     }
 
     /// The experiment with its episodes `soak_s` longer, the limit-cycle search watching the
@@ -104,7 +105,7 @@ mod tests {
         );
         assert_eq!(
             slow.soak_for(std::slice::from_ref(&slow.config.controller)),
-            (3.0 * t2).clamp(20.0, 60.0)
+            (3.0 * t2).ceil().clamp(20.0, 60.0)
         );
         let set = exp("[metrics]\nsoak_s = 7.5\n");
         assert_eq!(set.soak_for(&[]), 7.5);

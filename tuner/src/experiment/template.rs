@@ -184,8 +184,12 @@ fn tune(template: Template) -> String {
     let m = ehatune_objectives::MetricsConfig::default();
     let enc = ehatune_sim::controller::EncoderParams::default();
     let (count, candidates, starts, iterations, duration) = match template {
-        Template::Rig => (32, 256, 4, 60, 4.0),
+        Template::Rig => (32, 256, 4, 60, 6.0),
         Template::Paper => (64, 512, 4, 120, 5.0),
+    };
+    let (gm, pm) = match template {
+        Template::Rig => (6.0, 45.0),
+        Template::Paper => (10.0, 60.0),
     };
     let steps = steps(n.travel_limit, m.band_m, enc.resolution);
     let step_list: Vec<String> = steps
@@ -202,7 +206,7 @@ fn tune(template: Template) -> String {
     ));
     out.push_str(&format!(
         "include = [\"rig.toml\", \"fitted.toml\"]\n\
-         description = \"Gain-scheduled controller for the rig: long, medium, short and small steps, ±20 % friction and bulk modulus, ±10 % load around the fitted (or nameplate) values; GM ≥ 10 dB and PM ≥ 60° at every gain over that plant.\"\n\
+         description = \"Gain-scheduled controller for the rig: long, medium, short and small steps, ±20 % friction and bulk modulus, ±10 % load around the fitted (or nameplate) values; GM ≥ {gm} dB and PM ≥ {pm}° at every gain over that plant.\"\n\
          duration_s = {duration:?}   # s, each episode of the search\n\
          seed = 1\n\n\
          # the episodes that judge the result (the best's summaries, the re-ranking, the check \
@@ -233,9 +237,12 @@ fn tune(template: Template) -> String {
            {{ metric = \"limit_cycle_rate\", weight = 3.0 }},\n  \
            {{ metric = \"unsettled_rate\", weight = 3.0 }},\n\
          ]\n\n\
+         # at every gain the schedule can apply and every plant the scenarios draw; the paper asks\n\
+         # 10 dB of its 20 kg rig, where a heavy load on soft oil leaves room only for gains too low\n\
+         # to settle a sticky load without hunting: 6 dB and 45° are the common industrial floor\n\
          [analysis]\n\
-         min_gain_margin_db = 10.0     # dB, at every gain the schedule can apply\n\
-         min_phase_margin_deg = 60.0   # degrees\n\n\
+         min_gain_margin_db = {gm:?}     # dB\n\
+         min_phase_margin_deg = {pm:?}   # degrees\n\n\
          [scenarios]\n\
          count = {count}\n\n\
          # every scenario draws these; the margins must hold over the whole box. Steps: from the\n\

@@ -89,6 +89,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     sections::title(&run, &mut doc);
     sections::experiment(&run, &mut doc);
     sections::best_controller(&run, &mut doc);
+    sections::checks(&run, &mut doc);
     sections::against_baselines(&run, &mut doc);
     doc.push(Block::H(2, "Plots".into()));
     figures::step_response(&run, &mut doc)?;

@@ -199,6 +199,37 @@ pub fn best_controller(run: &Run<'_>, doc: &mut Vec<Block>) {
     ));
 }
 
+/// The set-up checks and which episodes saw the soak.
+pub fn checks(run: &Run<'_>, doc: &mut Vec<Block>) {
+    let b = &run.best;
+    if b.soak_s.is_none() && b.warnings.is_empty() {
+        return;
+    }
+    doc.push(Block::H(2, "Set-up checks".into()));
+    if let Some(soak) = b.soak_s {
+        let rerank = b
+            .rerank
+            .as_ref()
+            .map(|r| format!(", the final re-ranking ({} s)", r.soak_s))
+            .unwrap_or_default();
+        doc.push(Block::P(format!(
+            "The search's rows ran episodes of {} s. The summaries below (tuning and held-out sets, every controller){rerank}, the check the tune ended with and the export's check ran every scenario {soak} s longer (the soak, `metrics.soak_s`), so that slow stick-slip hunting and a creep out of the band after settling count: a scenario that leaves the band in the soak is unsettled, one that hunts there is a limit cycle.",
+            run.exp.config.duration_s
+        )));
+    }
+    if b.warnings.is_empty() {
+        doc.push(Block::P("No set-up warning.".into()));
+    }
+    for w in &b.warnings {
+        let refused = if w.kind.refuses_firmware() {
+            " **No firmware was written from this run** (unless forced)."
+        } else {
+            ""
+        };
+        doc.push(Block::P(format!("⚠ {}.{refused}", w.message)));
+    }
+}
+
 /// The tuned controller against the paper's on the same scenarios.
 pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
     let c = &run.exp.config;
