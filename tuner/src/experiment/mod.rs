@@ -19,6 +19,7 @@ pub mod fit;
 mod includes;
 pub mod limits;
 pub mod overrides;
+mod ranges;
 pub mod scenarios;
 pub mod schema;
 pub mod search;
@@ -42,6 +43,7 @@ pub use overrides::{apply_set, apply_value};
 pub use soak::{MAX_SOAK_S, MIN_SOAK_S};
 
 use config::validate_metrics;
+use ranges::{number_at, resolve_ranges};
 use tables::parse_table;
 
 /// A validated experiment with its CSV tables loaded.
@@ -365,49 +367,6 @@ fn parse_toml(text: &str, path: &Path) -> Result<toml::Table, InputError> {
 }
 
 /// Whether the dotted `key` of `table` holds a number.
-/// Fills the relative and fit-widened ranges of `[scenarios.vary]` from the values the
-/// experiment (its files, their includes, the overrides, else the defaults) gives their keys.
-fn resolve_ranges(c: &mut ExperimentConfig, path: &Path) -> Result<(), InputError> {
-    use scenarios::Distribution;
-    let relative = |d: &Distribution| match d {
-        Distribution::Uniform { rel, widen, .. } => rel.is_some() || widen.is_some(),
-        _ => false,
-    };
-    if !c.scenarios.vary.values().any(relative) {
-        return Ok(());
-    }
-    let values = match toml::Value::try_from(&*c) {
-        Ok(toml::Value::Table(t)) => t,
-        _ => toml::Table::new(),
-    };
-    let fitted = c.fitted.clone();
-    for (key, d) in c.scenarios.vary.iter_mut() {
-        let v = number_at(&values, key);
-        let f = fitted.get(key).map(|i| (i.low, i.high));
-        d.resolve(v, f).map_err(|message| InputError::Key {
-            path: path.to_owned(),
-            key: format!("scenarios.vary.\"{key}\""),
-            message,
-        })?;
-    }
-    Ok(())
-}
-
-/// The number at dotted `key` of `table`, if there is one.
-fn number_at(table: &toml::Table, key: &str) -> Option<f64> {
-    let mut cur = table;
-    let parts: Vec<&str> = key.split('.').collect();
-    for (i, p) in parts.iter().enumerate() {
-        match cur.get(*p) {
-            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
-            Some(toml::Value::Float(x)) if i + 1 == parts.len() => return Some(*x),
-            Some(toml::Value::Integer(x)) if i + 1 == parts.len() => return Some(*x as f64),
-            _ => return None,
-        }
-    }
-    None
-}
-
 fn is_number_at(table: &toml::Table, key: &str) -> bool {
     let mut cur = table;
     let parts: Vec<&str> = key.split('.').collect();
