@@ -81,3 +81,77 @@ fn init_refuses_a_non_empty_folder() {
         before
     );
 }
+
+/// The template on a heavy, sticky rig whose episodes are far too short: the design scores
+/// one value, the tune says so, writes no firmware unless `--force`, and its ranges follow
+/// the rig's values (no out-of-range warning for a 45 kg rig); a `rel` range and its
+/// fitted.toml placeholder make the tune run with no edit.
+#[test]
+fn a_flat_search_writes_no_firmware_unless_forced() {
+    let tmp = TempDir::new("init-flat");
+    let dir = tmp.join("heavy");
+    let d = dir.to_str().expect("UTF-8 path");
+    ok(&["init", d]);
+    let tune = dir.join("tune.toml");
+    let tune = tune.to_str().expect("UTF-8");
+    let sets = [
+        "plant.mass=45",
+        "plant.bulk_modulus=1.2e8",
+        "friction.coulomb=25",
+        "friction.static=45",
+        "friction.viscous=2000",
+        "duration_s=1.0",
+        "search.candidates=64",
+        "search.iterations=5",
+        "search.starts=1",
+        "verify.scenarios=64",
+    ];
+    let run = |out: &str, force: bool| {
+        let out = dir.join(out);
+        let mut args = vec![
+            "tune",
+            tune,
+            "--quiet",
+            "--out",
+            out.to_str().expect("UTF-8"),
+        ];
+        for s in &sets {
+            args.extend(["--set", s]);
+        }
+        if force {
+            args.push("--force");
+        }
+        let o = ehatune(&args);
+        assert!(o.status.success(), "{o:?}");
+        (out, String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let (out, err) = run("flat", false);
+    assert!(
+        err.contains("score the same objective") && err.contains("no firmware written"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("outside the range"),
+        "ranges follow the rig: {err}"
+    );
+    assert!(!out.join("firmware").exists(), "no firmware");
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).expect("best.json"))
+            .expect("JSON");
+    assert_eq!(best["warnings"][0]["kind"], "flat-objective", "{best}");
+    assert!(best["soak_s"].as_f64().expect("a soak") >= 20.0);
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    assert!(
+        report.contains("No firmware was written"),
+        "the report says so"
+    );
+    let (forced, _) = run("forced", true);
+    for f in ["firmware/ehatune_controller.h", "firmware/verification.txt"] {
+        assert!(forced.join(f).is_file(), "{f} with --force");
+    }
+    let v = std::fs::read_to_string(forced.join("firmware/verification.txt")).expect("verdict");
+    assert!(
+        v.starts_with("FAIL") || v.starts_with("PASS") || v.starts_with("UNDECIDED"),
+        "{v}"
+    );
+}

@@ -87,10 +87,11 @@ impl Experiment {
     }
 }
 
-/// Whether most of `objectives` (a design's) are one value: the share of the most common one
-/// (to 1e-9 relative) when it is above half, else `None`.
+/// Whether most of `objectives` (a design's feasible rows', where it has at least three) are
+/// one value: the share of the most common one (to 1e-9 relative) when it is above half, else
+/// `None`.
 pub fn flat_share(objectives: &[f64]) -> Option<f64> {
-    if objectives.len() < 8 {
+    if objectives.len() < 3 {
         return None;
     }
     let mut v: Vec<f64> = objectives.to_vec();

@@ -81,15 +81,22 @@ pub fn summarise(
         soak_s: None,
         warnings: exp.setup_warnings(),
     };
-    let design: Vec<f64> = (rows.iter())
-        .filter(|r| r.stage == Stage::Design)
-        .map(|r| r.objective)
-        .collect();
+    // the design's feasible rows (a penalty makes every infeasible one differ), else all
+    let of = |feasible_only: bool| -> Vec<f64> {
+        (rows.iter())
+            .filter(|r| r.stage == Stage::Design && (r.feasible || !feasible_only))
+            .map(|r| r.objective)
+            .collect()
+    };
+    let design = match of(true) {
+        f if f.len() >= 3 => f,
+        _ => of(false),
+    };
     if let Some(share) = flat_share(&design) {
         best.warnings.push(Warning {
             kind: WarningKind::FlatObjective,
             message: format!(
-                "{:.0} % of the {} design points score the same objective: the episodes cannot tell the candidates apart (too short for the rig, or steps it never settles); lengthen duration_s or change the steps",
+                "{:.0} % of the {} (feasible) design points score the same objective: the episodes cannot tell the candidates apart (too short for the rig, or steps it never settles); lengthen duration_s or change the steps",
                 share * 100.0,
                 design.len()
             ),
