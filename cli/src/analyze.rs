@@ -67,19 +67,73 @@ fn print_analysis(a: &Analysis) {
             if r.meets_constraints { "yes" } else { "NO" }
         );
     }
+    say!();
+    say!(
+        "  {:>10} {:>12} | {:>9} {:>9} {:>10} | {:>9} {:>9} {:>10} | stable",
+        "disk (σ=0)",
+        "",
+        "DGM dB",
+        "DPM °",
+        "α",
+        "DGM(z) dB",
+        "DPM(z) °",
+        "α(z)"
+    );
+    for r in &a.regions {
+        let (c, s) = (&r.continuous, &r.sampled);
+        let yes = |m: &ehatune_sim::linear::Margins| match m.stable {
+            Some(true) => "yes",
+            Some(false) => "NO",
+            None => "?",
+        };
+        say!(
+            "  {:>10.1} {:>12.1} | {:>9} {:>9.2} {:>10.4} | {:>9} {:>9.2} {:>10.4} | {} / {}(z)",
+            r.gain_v_per_m,
+            r.integral_gain_v_per_m_s,
+            opt(c.disk_gain_margin_db, 1.0, "", 2),
+            c.disk_phase_margin_deg,
+            c.disk_margin,
+            opt(s.disk_gain_margin_db, 1.0, "", 2),
+            s.disk_phase_margin_deg,
+            s.disk_margin,
+            yes(c),
+            yes(s)
+        );
+    }
+    for r in &a.regions {
+        for (m, loop_) in [(&r.continuous, "continuous"), (&r.sampled, "sampled")] {
+            if m.gain_crossovers > 1 {
+                say!(
+                    "  K_p {:.1}: |L| crosses 1 {} times in the {loop_} loop (a resonance lifts it \
+                     again); the PM shown is the smallest, at {}",
+                    r.gain_v_per_m,
+                    m.gain_crossovers,
+                    opt(m.gain_crossover_rad_s, 1.0, "rad/s", 1)
+                );
+            }
+        }
+    }
     if let Some(r) = &a.robust {
         print_robust(r, &a.constraints);
     }
+    let cfg = &a.constraints;
+    let disk = [
+        cfg.min_disk_gain_margin_db
+            .map(|v| format!(", disk GM ≥ {v} dB")),
+        cfg.min_disk_phase_margin_deg
+            .map(|v| format!(", disk PM ≥ {v}°")),
+    ];
     say!(
-        "  constraints ({} loop{}): GM ≥ {} dB, PM ≥ {}° — {}",
-        a.constraints.margin_model.label(),
+        "  constraints ({} loop{}): stable, GM ≥ {} dB, PM ≥ {}°{} — {}",
+        cfg.margin_model.label(),
         if a.robust.is_some() {
             ", every plant of the box"
         } else {
             ""
         },
-        a.constraints.min_gain_margin_db,
-        a.constraints.min_phase_margin_deg,
+        cfg.min_gain_margin_db,
+        cfg.min_phase_margin_deg,
+        disk.into_iter().flatten().collect::<String>(),
         if a.margins_ok { "met" } else { "NOT met" }
     );
     say!();
@@ -106,8 +160,8 @@ fn print_robust(r: &RobustMargins, cfg: &AnalysisConfig) {
         r.margin_model.label(),
         r.plants_evaluated
     );
-    for g in &r.regions {
-        let ok = meets(cfg, g.worst_gain_margin.value, g.worst_phase_margin.value);
+    for (g, m) in r.regions.iter().zip(r.per_region()) {
+        let ok = meets(cfg, &m);
         say!(
             "  {:>10.1} {:>12.1} | worst GM {:>9} at {}",
             g.gain_v_per_m,
@@ -123,5 +177,32 @@ fn print_robust(r: &RobustMargins, cfg: &AnalysisConfig) {
             describe_at(&g.worst_phase_margin.at),
             if ok { "yes" } else { "NO" }
         );
+        say!(
+            "  {:>10} {:>12} | worst disk GM {} at {}, disk PM {} at {}",
+            "",
+            "",
+            opt(g.worst_disk_gain_margin.value, 1.0, "dB", 2),
+            describe_at(&g.worst_disk_gain_margin.at),
+            opt(g.worst_disk_phase_margin.value, 1.0, "°", 2),
+            describe_at(&g.worst_disk_phase_margin.at),
+        );
+        if g.max_gain_crossovers > 1 {
+            say!(
+                "  {:>10} {:>12} | |L| crosses 1 up to {} times (a resonance lifts it through 1 \
+                 again): the worst PM is the smallest over those crossings",
+                "",
+                "",
+                g.max_gain_crossovers
+            );
+        }
+        match &g.unstable_at {
+            None => say!("  {:>10} {:>12} | stable at every plant evaluated", "", ""),
+            Some(at) => say!(
+                "  {:>10} {:>12} | UNSTABLE closed loop at {}",
+                "",
+                "",
+                describe_at(at)
+            ),
+        }
     }
 }

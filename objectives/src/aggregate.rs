@@ -444,15 +444,26 @@ pub struct Violations {
     pub saturation_fraction: f64,
     /// Peak pressure above the limit, as a fraction of the limit (0 if met).
     pub peak_dp: f64,
+    /// Disk gain margin shortfall, dB (0 if met or not required).
+    pub disk_gain_margin_db: f64,
+    /// Disk phase margin shortfall, degrees (0 if met or not required).
+    pub disk_phase_margin_deg: f64,
+    /// Regions whose closed loop is unstable at some plant of the box (infeasible whatever
+    /// their margins read).
+    pub unstable_regions: f64,
 }
 
 impl Violations {
-    /// One normalised number: GM/10 dB + PM/60° + saturation + pressure fraction.
+    /// One normalised number: GM/10 dB + PM/60° + saturation + pressure fraction + disk
+    /// GM/10 dB + disk PM/60° + unstable regions.
     pub fn total(&self) -> f64 {
         self.gain_margin_db / 10.0
             + self.phase_margin_deg / 60.0
             + self.saturation_fraction
             + self.peak_dp
+            + self.disk_gain_margin_db / 10.0
+            + self.disk_phase_margin_deg / 60.0
+            + self.unstable_regions
     }
 
     /// True when every constraint holds.
@@ -474,6 +485,36 @@ pub struct Score {
     pub violations: Violations,
 }
 
+/// What the constraints read of one region of the schedule: its margins, the worst over the
+/// uncertain plant, and whether its closed loop is stable at every plant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RegionMargins {
+    /// Gain margin, dB (`None`: infinite).
+    pub gain_margin_db: Option<f64>,
+    /// Phase margin, degrees (`None`: |L| never crosses 1).
+    pub phase_margin_deg: Option<f64>,
+    /// Symmetric disk gain margin, dB (`None`: infinite).
+    pub disk_gain_margin_db: Option<f64>,
+    /// Symmetric disk phase margin, degrees.
+    pub disk_phase_margin_deg: f64,
+    /// Whether the closed loop is stable.
+    pub stable: bool,
+}
+
+impl RegionMargins {
+    /// A stable region with classical margins `gm` dB and `pm` degrees and disk margins no
+    /// constraint asks for (tests, and loops known only by GM/PM).
+    pub fn classical(gm: Option<f64>, pm: Option<f64>) -> Self {
+        RegionMargins {
+            gain_margin_db: gm,
+            phase_margin_deg: pm,
+            disk_gain_margin_db: None,
+            disk_phase_margin_deg: 90.0,
+            stable: true,
+        }
+    }
+}
+
 /// The constraints a candidate must meet, with their thresholds in one place (the file keeps
 /// the margins under `[analysis]`, the scenario limits under `[objective]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -482,6 +523,10 @@ pub struct Constraints {
     pub min_gain_margin_db: f64,
     /// Smallest phase margin at every region, degrees.
     pub min_phase_margin_deg: f64,
+    /// Smallest symmetric disk gain margin at every region, dB (`None`: not required).
+    pub min_disk_gain_margin_db: Option<f64>,
+    /// Smallest symmetric disk phase margin at every region, degrees (`None`: not required).
+    pub min_disk_phase_margin_deg: Option<f64>,
     /// Largest saturation fraction of any scenario.
     pub max_saturation_fraction: f64,
     /// Largest |ΔP| of any scenario, Pa (`None`: no limit).
@@ -492,15 +537,25 @@ impl Constraints {
     /// The worst shortfall of each constraint: margins per region (gain margin dB or None =
     /// ∞, phase margin deg or None = no crossover), the scenario limits from the aggregate's
     /// worst case.
-    pub fn violations(&self, margins: &[(Option<f64>, Option<f64>)], a: &Aggregate) -> Violations {
+    pub fn violations(&self, margins: &[RegionMargins], a: &Aggregate) -> Violations {
         let mut gm = 0.0f64;
         let mut pm = 0.0f64;
-        for &(g, p) in margins {
-            if let Some(g) = g {
+        let (mut dgm, mut dpm, mut unstable) = (0.0f64, 0.0f64, 0.0f64);
+        for m in margins {
+            if let Some(g) = m.gain_margin_db {
                 gm = gm.max(self.min_gain_margin_db - g);
             }
             // no gain crossover means no phase margin to speak of: count it as missing fully
-            pm = pm.max(self.min_phase_margin_deg - p.unwrap_or(-180.0));
+            pm = pm.max(self.min_phase_margin_deg - m.phase_margin_deg.unwrap_or(-180.0));
+            if let (Some(min), Some(g)) = (self.min_disk_gain_margin_db, m.disk_gain_margin_db) {
+                dgm = dgm.max(min - g);
+            }
+            if let Some(min) = self.min_disk_phase_margin_deg {
+                dpm = dpm.max(min - m.disk_phase_margin_deg);
+            }
+            if !m.stable {
+                unstable += 1.0;
+            }
         }
         let sat = a.stat(Metric::SaturationFraction, Stat::Worst);
         let dp = a.stat(Metric::PeakDp, Stat::Worst);
@@ -512,6 +567,9 @@ impl Constraints {
                 .max_peak_dp_pa
                 .map(|lim| ((dp - lim) / lim).max(0.0))
                 .unwrap_or(0.0),
+            disk_gain_margin_db: dgm.clamp(0.0, 1e3),
+            disk_phase_margin_deg: dpm.clamp(0.0, 1e3),
+            unstable_regions: unstable,
         }
     }
 
@@ -621,13 +679,37 @@ mod tests {
         let limits = Constraints {
             min_gain_margin_db: 10.0,
             min_phase_margin_deg: 60.0,
+            min_disk_gain_margin_db: None,
+            min_disk_phase_margin_deg: None,
             max_saturation_fraction: cfg.max_saturation_fraction,
             max_peak_dp_pa: None,
         };
-        let ok = limits.violations(&[(Some(20.0), Some(80.0))], &a);
-        let bad = limits.violations(&[(Some(5.0), Some(80.0))], &a);
+        let ok = limits.violations(&[RegionMargins::classical(Some(20.0), Some(80.0))], &a);
+        let bad = limits.violations(&[RegionMargins::classical(Some(5.0), Some(80.0))], &a);
         assert!(ok.feasible() && !bad.feasible());
         assert_eq!(bad.gain_margin_db, 5.0);
+        // an unstable loop is infeasible whatever its margins read
+        let unstable = RegionMargins {
+            stable: false,
+            ..RegionMargins::classical(Some(20.0), Some(80.0))
+        };
+        let v = limits.violations(&[unstable], &a);
+        assert!(!v.feasible() && v.unstable_regions == 1.0 && v.gain_margin_db == 0.0);
+        // disk margins bind only when required
+        let thin = RegionMargins {
+            disk_gain_margin_db: Some(4.0),
+            disk_phase_margin_deg: 30.0,
+            ..RegionMargins::classical(Some(20.0), Some(80.0))
+        };
+        assert!(limits.violations(&[thin], &a).feasible());
+        let disk = Constraints {
+            min_disk_gain_margin_db: Some(6.0),
+            min_disk_phase_margin_deg: Some(35.0),
+            ..limits
+        };
+        let v = disk.violations(&[thin], &a);
+        assert_eq!((v.disk_gain_margin_db, v.disk_phase_margin_deg), (2.0, 5.0));
+        assert!(!v.feasible());
         let s_ok = score(&cfg, &a, ok.clone());
         let s_bad = score(&cfg, &a, bad.clone());
         assert_eq!(s_ok.objective, 1.0);

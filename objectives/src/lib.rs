@@ -16,6 +16,8 @@ pub mod aggregate;
 pub mod metric;
 pub mod metrics;
 
-pub use aggregate::{Aggregate, Constraints, ObjectiveConfig, Quantity, Rate, Score, Stat, Stats};
+pub use aggregate::{
+    Aggregate, Constraints, ObjectiveConfig, Quantity, Rate, RegionMargins, Score, Stat, Stats,
+};
 pub use metric::Metric;
 pub use metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConfig};

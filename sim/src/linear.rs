@@ -42,6 +42,59 @@ pub struct Margins {
     pub gain_crossover_rad_s: Option<f64>,
     /// Frequency where the phase is −180°, rad/s.
     pub phase_crossover_rad_s: Option<f64>,
+    /// How many times |L| crosses 1 on the grid: more than one means a resonance lifts |L|
+    /// through 1 again, and the phase margin is the smallest over those crossings (at
+    /// `gain_crossover_rad_s`).
+    pub gain_crossovers: usize,
+    /// The symmetric (skew 0) disk margin α = 1/max_ω |(S − T)/2| = min_ω 2|1 + L|/|1 − L|:
+    /// the loop tolerates every simultaneous gain and phase change f with |(f − 1)/(f + 1)| <
+    /// α/2 (Seiler, Packard & Gahinet, "An introduction to disk margins", 2020).
+    pub disk_margin: f64,
+    /// The gain change that disk allows, 20·log10((2 + α)/(2 − α)) dB; `None`: α ≥ 2 (any
+    /// gain increase).
+    pub disk_gain_margin_db: Option<f64>,
+    /// The phase change it allows at unchanged gain, 2·atan(α/2), degrees.
+    pub disk_phase_margin_deg: f64,
+    /// Where |(S − T)/2| peaks, rad/s.
+    pub disk_frequency_rad_s: Option<f64>,
+    /// Whether the closed loop is stable (its poles: [`LinearModel::stable_continuous`],
+    /// [`LinearModel::stable_sampled`]); `None` for a loop given only by its frequency
+    /// response ([`margins`]), whose poles are not known.
+    pub stable: Option<bool>,
+}
+
+impl Margins {
+    /// The margins of a disk margin α found at `w` (rad/s), the classical ones unset.
+    fn with_disk(alpha: f64, w: Option<f64>) -> Self {
+        Margins {
+            gain_margin_db: None,
+            phase_margin_deg: None,
+            gain_crossover_rad_s: None,
+            phase_crossover_rad_s: None,
+            gain_crossovers: 0,
+            disk_margin: alpha,
+            disk_gain_margin_db: (alpha < 2.0)
+                .then(|| 20.0 * ((2.0 + alpha) / (2.0 - alpha)).log10()),
+            disk_phase_margin_deg: (2.0 * (alpha / 2.0).atan()).to_degrees(),
+            disk_frequency_rad_s: w,
+            stable: None,
+        }
+    }
+}
+
+/// The balanced disk margin at one frequency: 2|1 + L|/|1 − L| (+∞ where L = 1, NaN where L
+/// is not finite).
+fn disk_alpha(l: C64) -> f64 {
+    let d = (C64::from(1.0) - l).norm();
+    if !l.re.is_finite() || !l.im.is_finite() {
+        // |L| → ∞ (an integrator at ω → 0): (1 + L)/(1 − L) → −1
+        return 2.0;
+    }
+    if d == 0.0 {
+        f64::INFINITY
+    } else {
+        2.0 * (C64::from(1.0) + l).norm() / d
+    }
 }
 
 /// Metrics of a linear step response.
@@ -97,6 +150,11 @@ fn log_grid(w0: f64, w1: f64) -> Vec<f64> {
         .map(|i| w0 * (w1 / w0).powf(i as f64 / (MARGIN_GRID - 1) as f64))
         .collect()
 }
+
+/// How far inside the stability boundary a pole must lie to count as stable: relative to 1
+/// for the sampled loop (|z| < 1 − 1e-9), to the largest pole for the continuous one. An
+/// exact integrator left open (zero gain) computes as a pole within rounding of the boundary.
+const MARGINAL: f64 = 1e-9;
 
 /// Frequencies of the margin search grid.
 const MARGIN_GRID: usize = 1500;
@@ -248,11 +306,14 @@ impl LinearModel {
                 .collect();
             Arc::new(Response { ws, at })
         });
-        margins_on(
-            &r.ws,
-            |i| self.loop_continuous_of(C64::new(0.0, r.ws[i]), kp, ki, r.at[i]),
-            |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
-        )
+        Margins {
+            stable: Some(self.stable_continuous(kp, ki)),
+            ..margins_on(
+                &r.ws,
+                |i| self.loop_continuous_of(C64::new(0.0, r.ws[i]), kp, ki, r.at[i]),
+                |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
+            )
+        }
     }
 
     /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency.
@@ -263,11 +324,104 @@ impl LinearModel {
             let at = ws.iter().map(|&w| self.sampled_factors(w)).collect();
             Arc::new(Response { ws, at })
         });
-        margins_on(
-            &r.ws,
-            |i| self.loop_sampled_of(kp, ki, r.at[i]),
-            |w| self.loop_sampled(w, kp, ki),
-        )
+        Margins {
+            stable: Some(self.stable_sampled(kp, ki)),
+            ..margins_on(
+                &r.ws,
+                |i| self.loop_sampled_of(kp, ki, r.at[i]),
+                |w| self.loop_sampled(w, kp, ki),
+            )
+        }
+    }
+
+    /// The closed-loop poles of the sampled-data loop with gains (kp, ki): the ZOH plant at
+    /// T_s, the backward-Euler integrator (when ki > 0) and the delay's samples, fed back from
+    /// the position. Stable when every pole lies inside the unit circle.
+    pub fn poles_sampled(&self, kp: f64, ki: f64) -> Vec<C64> {
+        let integ = ki > 0.0;
+        let nd = self.delay_samples as usize;
+        let n = 5 + usize::from(integ) + nd;
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let phi = &self.disc.phi;
+        let g: Vec<f64> = (0..5).map(|i| self.disc.gamma[i][0]).collect();
+        // u_k = −(kp + ki·T_s)·x_k + ki·I_(k−1); I_k = I_(k−1) − T_s·x_k
+        let mut u = vec![0.0; n];
+        u[4] = -(kp + ki * self.ts);
+        if integ {
+            u[5] = ki;
+        }
+        for i in 0..5 {
+            for j in 0..5 {
+                a[(i, j)] = phi[i][j];
+            }
+        }
+        if nd == 0 {
+            for i in 0..5 {
+                for j in 0..n {
+                    a[(i, j)] += g[i] * u[j];
+                }
+            }
+        } else {
+            let first = 5 + usize::from(integ);
+            for i in 0..5 {
+                a[(i, first + nd - 1)] += g[i];
+            }
+            for j in 0..n {
+                a[(first, j)] = u[j];
+            }
+            for k in 1..nd {
+                a[(first + k, first + k - 1)] = 1.0;
+            }
+        }
+        if integ {
+            a[(5, 4)] = -self.ts;
+            a[(5, 5)] = 1.0;
+        }
+        a.complex_eigenvalues().iter().copied().collect()
+    }
+
+    /// Whether the sampled-data closed loop is stable (every pole inside the unit circle by
+    /// more than [`MARGINAL`]; a pole on it, e.g. zero gain leaving the position's
+    /// integrator, is not).
+    pub fn stable_sampled(&self, kp: f64, ki: f64) -> bool {
+        self.poles_sampled(kp, ki)
+            .iter()
+            .all(|p| p.norm() < 1.0 - MARGINAL)
+    }
+
+    /// The closed-loop poles of the continuous loop with gains (kp, ki), rad/s; `None` with a
+    /// computation delay (e^(−s·n·T_s) has no finite set of poles: the sampled loop, where the
+    /// delay is exact, decides).
+    pub fn poles_continuous(&self, kp: f64, ki: f64) -> Option<Vec<C64>> {
+        if self.delay_samples > 0 {
+            return None;
+        }
+        let integ = ki > 0.0;
+        let n = 5 + usize::from(integ);
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        a.view_mut((0, 0), (5, 5)).copy_from(&self.a);
+        for i in 0..5 {
+            a[(i, 4)] -= self.b[(i, 0)] * kp;
+            if integ {
+                a[(i, 5)] += self.b[(i, 0)] * ki;
+            }
+        }
+        if integ {
+            a[(5, 4)] = -1.0;
+        }
+        Some(a.complex_eigenvalues().iter().copied().collect())
+    }
+
+    /// Whether the continuous closed loop is stable (every pole in the open left half-plane);
+    /// with a delay, the sampled loop's verdict.
+    pub fn stable_continuous(&self, kp: f64, ki: f64) -> bool {
+        match self.poles_continuous(kp, ki) {
+            Some(p) => {
+                let scale = p.iter().map(|p| p.norm()).fold(1.0, f64::max);
+                p.iter().all(|p| p.re < -MARGINAL * scale)
+            }
+            None => self.stable_sampled(kp, ki),
+        }
     }
 
     /// Static position error per unit step of flow disturbance, m per m³/s (Eq. 10); 0 with
@@ -399,15 +553,11 @@ fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> 
         side.push(above_one(v.norm()));
     }
     let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-    let mut out = Margins {
-        gain_margin_db: None,
-        phase_margin_deg: None,
-        gain_crossover_rad_s: None,
-        phase_crossover_rad_s: None,
-    };
+    let mut out = disk_margin_on(ws, &at, &l);
     for i in 1..n {
         // gain crossover: |L| through 1
         if side[i - 1] != side[i] && side[i - 1].is_finite() && side[i].is_finite() {
+            out.gain_crossovers += 1;
             let w = bisect(|w| l(w).norm() - 1.0, ws[i - 1], ws[i]);
             let phi = phase_at(w, ph[i - 1]);
             let pm = (phi + pi).rem_euclid(2.0 * pi);
@@ -431,6 +581,36 @@ fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> 
         }
     }
     out
+}
+
+/// The disk margin on the grid `ws` (loop values `at(i)`), refined at the vertex of the
+/// parabola in log ω through the lowest grid point and its neighbours (one more evaluation of
+/// `l`; the lower of the two is kept).
+fn disk_margin_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> Margins {
+    let alpha: Vec<f64> = (0..ws.len()).map(|i| disk_alpha(at(i))).collect();
+    let Some(i) = (0..ws.len())
+        .filter(|&i| !alpha[i].is_nan())
+        .min_by(|&a, &b| alpha[a].total_cmp(&alpha[b]))
+    else {
+        return Margins::with_disk(f64::NAN, None);
+    };
+    let (mut a, mut w) = (alpha[i], ws[i]);
+    if i > 0 && i + 1 < ws.len() {
+        let (y0, y1, y2) = (alpha[i - 1], alpha[i], alpha[i + 1]);
+        let (x0, x1, x2) = (ws[i - 1].ln(), ws[i].ln(), ws[i + 1].ln());
+        let den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0);
+        if den != 0.0 && y0.is_finite() && y2.is_finite() {
+            let num = (x1 - x0).powi(2) * (y1 - y2) - (x1 - x2).powi(2) * (y1 - y0);
+            let x = x1 - 0.5 * num / den;
+            if x > x0 && x < x2 {
+                let v = disk_alpha(l(x.exp()));
+                if v < a {
+                    (a, w) = (v, x.exp());
+                }
+            }
+        }
+    }
+    Margins::with_disk(a, Some(w))
 }
 
 /// The sign of ln|L| from |L| without the logarithm: 1 for |L| ≥ 1, −1 below, NaN where
@@ -505,18 +685,14 @@ mod tests {
             mag.push(v.norm().ln());
         }
         let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-        let mut out = Margins {
-            gain_margin_db: None,
-            phase_margin_deg: None,
-            gain_crossover_rad_s: None,
-            phase_crossover_rad_s: None,
-        };
+        let mut out = disk_margin_on(&ws, |i| l(ws[i]), &l);
         let pi = std::f64::consts::PI;
         for i in 1..N {
             if mag[i - 1].signum() != mag[i].signum()
                 && mag[i - 1].is_finite()
                 && mag[i].is_finite()
             {
+                out.gain_crossovers += 1;
                 let w = bisect80(&|w| l(w).norm().ln(), ws[i - 1], ws[i]);
                 let pm = (phase_at(w, ph[i - 1]) + pi).rem_euclid(2.0 * pi);
                 let pm = if pm > pi { pm - 2.0 * pi } else { pm }.to_degrees();
@@ -600,6 +776,84 @@ mod tests {
         let b = m.margins_continuous(3585.0, 0.0);
         assert!((b.gain_margin_db.unwrap() - 10.06).abs() < 0.2, "{b:?}");
         assert!((b.phase_margin_deg.unwrap() - 75.5).abs() < 0.5, "{b:?}");
+    }
+
+    /// The symmetric disk margins of the paper's loop against python-control 0.10.2's
+    /// `disk_margins` on a state-space model built from the paper's equations (printed by
+    /// scripts/disk-margins.py): α, DGM (dB), DPM (degrees), continuous and sampled.
+    #[test]
+    fn disk_margins_match_python_control() {
+        let m = model();
+        let cases = [
+            (585.0, false, 1.752100, 23.6000, 82.4400),
+            (585.0, true, 1.761736, 23.9666, 82.7516),
+            (3585.0, false, 0.889022, 8.3009, 47.9313),
+            (3585.0, true, 0.948910, 8.9604, 50.7645),
+        ];
+        for (kp, sampled, alpha, dgm, dpm) in cases {
+            let d = if sampled {
+                m.margins_sampled(kp, 0.0)
+            } else {
+                m.margins_continuous(kp, 0.0)
+            };
+            let what = format!("P {kp} sampled {sampled}: {d:?}");
+            assert!((d.disk_margin - alpha).abs() < 1e-3, "{what}");
+            assert!(
+                (d.disk_gain_margin_db.unwrap() - dgm).abs() < 0.02,
+                "{what}"
+            );
+            assert!((d.disk_phase_margin_deg - dpm).abs() < 0.05, "{what}");
+            // a disk varies gain and phase together: never more than the classical margins
+            assert!(
+                d.disk_gain_margin_db.unwrap() < d.gain_margin_db.unwrap(),
+                "{what}"
+            );
+            assert!(
+                d.disk_phase_margin_deg < d.phase_margin_deg.unwrap(),
+                "{what}"
+            );
+            assert_eq!(d.gain_crossovers, 1, "{what}");
+        }
+    }
+
+    /// The stability verdict agrees with the gain margin on a loop with one crossing: a
+    /// proportional gain below the margin is stable, above it unstable, in both loops; a
+    /// zero gain leaves the position's integrator (not asymptotically stable).
+    #[test]
+    fn stable_exactly_while_the_gain_margin_is_positive() {
+        let m = model();
+        for sampled in [false, true] {
+            let at = |kp: f64| {
+                if sampled {
+                    m.margins_sampled(kp, 0.0)
+                } else {
+                    m.margins_continuous(kp, 0.0)
+                }
+            };
+            let limit = 585.0 * 10f64.powf(at(585.0).gain_margin_db.unwrap() / 20.0);
+            for f in [0.1, 0.5, 0.9, 0.99, 1.01, 1.1, 2.0, 5.0] {
+                let g = at(limit * f);
+                assert_eq!(g.stable, Some(f < 1.0), "sampled {sampled} × {f}: {g:?}");
+                assert_eq!(g.gain_margin_db.unwrap() > 0.0, f < 1.0, "× {f}");
+            }
+            assert_eq!(at(0.0).stable, Some(false));
+            // PI with a modest integral gain stays stable; a huge one is not
+            assert!(if sampled {
+                m.stable_sampled(585.0, 500.0)
+            } else {
+                m.stable_continuous(585.0, 500.0)
+            });
+            assert!(!m.stable_sampled(585.0, 5e6) && !m.stable_continuous(585.0, 5e6));
+        }
+        // a one-sample delay: the sampled loop (exact) judges both
+        let d = LinearModel::new(&PlantParams::default(), 760.0, 1e-3, 1);
+        assert!(d.poles_continuous(585.0, 0.0).is_none());
+        assert_eq!(
+            d.stable_continuous(585.0, 0.0),
+            d.stable_sampled(585.0, 0.0)
+        );
+        assert!(d.stable_sampled(585.0, 0.0));
+        assert_eq!(d.poles_sampled(585.0, 0.0).len(), 6);
     }
 
     #[test]

@@ -256,6 +256,15 @@ impl Wire for u32 {
     }
 }
 
+impl Wire for usize {
+    fn put(&self, out: &mut Vec<f64>) {
+        out.push(*self as f64);
+    }
+    fn take(it: &mut impl Iterator<Item = f64>) -> Option<Self> {
+        it.next().map(|x| x as usize)
+    }
+}
+
 impl<A: Wire, B: Wire> Wire for (A, B) {
     fn put(&self, out: &mut Vec<f64>) {
         self.0.put(out);

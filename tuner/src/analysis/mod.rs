@@ -8,6 +8,8 @@ use serde::Serialize;
 
 use ehatune_sim::prelude::ControllerConfig;
 
+pub use ehatune_objectives::RegionMargins;
+
 pub use crate::experiment::analysis::{AnalysisConfig, MarginModel};
 use crate::experiment::{Experiment, ExperimentConfig};
 
@@ -59,15 +61,35 @@ pub struct Analysis {
 
 /// Margins of one region under the constraint model.
 pub fn check(cfg: &AnalysisConfig, c: &Margins, s: &Margins) -> bool {
-    let m = cfg.margin_model.select(c, s);
-    meets(cfg, m.gain_margin_db, m.phase_margin_deg)
+    meets(cfg, &of_margins(cfg.margin_model.select(c, s)))
 }
 
-/// Whether a gain margin (dB, `None` = infinite) and a phase margin (degrees, `None` = no
-/// crossover) meet the constraints.
-pub fn meets(cfg: &AnalysisConfig, gm: Option<f64>, pm: Option<f64>) -> bool {
-    gm.is_none_or(|g| g >= cfg.min_gain_margin_db)
-        && pm.is_some_and(|p| p >= cfg.min_phase_margin_deg)
+/// What the constraints read of one loop's margins (a loop whose poles are not known counts
+/// as stable: its margins decide).
+pub fn of_margins(m: &Margins) -> RegionMargins {
+    RegionMargins {
+        gain_margin_db: m.gain_margin_db,
+        phase_margin_deg: m.phase_margin_deg,
+        disk_gain_margin_db: m.disk_gain_margin_db,
+        disk_phase_margin_deg: m.disk_phase_margin_deg,
+        stable: m.stable != Some(false),
+    }
+}
+
+/// Whether one region's margins meet the constraints: a gain margin (`None` = infinite) and a
+/// phase margin (`None` = no crossover) at least the minimum, the disk margins where
+/// required, and a stable loop. A NaN margin never meets a requirement.
+pub fn meets(cfg: &AnalysisConfig, m: &RegionMargins) -> bool {
+    m.stable
+        && m.gain_margin_db.is_none_or(|g| g >= cfg.min_gain_margin_db)
+        && m.phase_margin_deg
+            .is_some_and(|p| p >= cfg.min_phase_margin_deg)
+        && cfg
+            .min_disk_gain_margin_db
+            .is_none_or(|min| m.disk_gain_margin_db.is_none_or(|g| g >= min))
+        && cfg
+            .min_disk_phase_margin_deg
+            .is_none_or(|min| m.disk_phase_margin_deg >= min)
 }
 
 /// The linearised EHA of an experiment's nominal plant for controller `ctrl` (its sample time
@@ -131,7 +153,7 @@ pub fn analyze(exp: &Experiment) -> Analysis {
         )
     });
     let margins_ok = match &robust {
-        Some(r) => r.per_region().iter().all(|m| meets(&c.analysis, m.0, m.1)),
+        Some(r) => r.per_region().iter().all(|m| meets(&c.analysis, m)),
         None => regions.iter().all(|r| r.meets_constraints),
     };
     let dt = 1e-4;
@@ -160,10 +182,16 @@ mod tests {
     #[test]
     fn nan_margins_are_never_ok() {
         let cfg = AnalysisConfig::default();
-        assert!(!meets(&cfg, Some(f64::NAN), Some(80.0)));
-        assert!(!meets(&cfg, Some(20.0), Some(f64::NAN)));
-        assert!(!meets(&cfg, None, None));
-        assert!(meets(&cfg, None, Some(80.0)));
-        assert!(meets(&cfg, Some(20.0), Some(80.0)));
+        let m = RegionMargins::classical;
+        assert!(!meets(&cfg, &m(Some(f64::NAN), Some(80.0))));
+        assert!(!meets(&cfg, &m(Some(20.0), Some(f64::NAN))));
+        assert!(!meets(&cfg, &m(None, None)));
+        assert!(meets(&cfg, &m(None, Some(80.0))));
+        assert!(meets(&cfg, &m(Some(20.0), Some(80.0))));
+        let unstable = RegionMargins {
+            stable: false,
+            ..m(Some(20.0), Some(80.0))
+        };
+        assert!(!meets(&cfg, &unstable));
     }
 }

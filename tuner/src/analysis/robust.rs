@@ -24,7 +24,7 @@ use ehatune_sim::linear::{LinearModel, Margins};
 use ehatune_sim::prelude::ControllerConfig;
 use serde::Serialize;
 
-use super::MarginModel;
+use super::{MarginModel, RegionMargins};
 use crate::distribute::Dist;
 use crate::experiment::uncertain::{PlantBox, PlantPoint, UncertainParameter};
 use crate::experiment::Experiment;
@@ -52,10 +52,23 @@ pub struct RegionRobust {
     pub worst_gain_margin: Worst,
     /// Smallest phase margin over the box, degrees.
     pub worst_phase_margin: Worst,
+    /// Smallest symmetric disk gain margin over the plants evaluated (nominal, corners, edge
+    /// points; not refined), dB.
+    pub worst_disk_gain_margin: Worst,
+    /// Smallest symmetric disk phase margin over the plants evaluated, degrees.
+    pub worst_disk_phase_margin: Worst,
+    /// The most times |L| crosses 1 at any plant evaluated: above 1, a resonance lifts |L|
+    /// through 1 again and the worst phase margin may be read at that crossing.
+    pub max_gain_crossovers: usize,
+    /// Whether the closed loop is stable at every plant evaluated.
+    pub stable: bool,
+    /// The first plant evaluated where it is not (absent when stable everywhere).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unstable_at: Option<BTreeMap<String, f64>>,
 }
 
 /// The smallest margins of a controller over its regions and the uncertain plant.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct MarginSummary {
     /// Smallest gain margin, dB (`None`: infinite).
     pub gain_margin_db: Option<f64>,
@@ -65,6 +78,12 @@ pub struct MarginSummary {
     pub phase_margin_deg: Option<f64>,
     /// Where it occurs.
     pub phase_margin_at: BTreeMap<String, f64>,
+    /// Smallest symmetric disk gain margin, dB (`None`: infinite).
+    pub disk_gain_margin_db: Option<f64>,
+    /// Smallest symmetric disk phase margin, degrees.
+    pub disk_phase_margin_deg: Option<f64>,
+    /// Whether every region's closed loop is stable at every plant evaluated.
+    pub stable: bool,
 }
 
 /// Margins of a controller over the uncertain plant, for one margin model.
@@ -161,12 +180,45 @@ pub fn robust_margins(
         };
         let gm = worst(true);
         let pm = worst(false);
+        let lowest = |get: &dyn Fn(&Margins) -> f64| {
+            let (m, p) = ms
+                .iter()
+                .zip(&bx.points)
+                .fold((&ms[0], &bx.points[0]), |b, c| {
+                    if get(c.0) < get(b.0) {
+                        c
+                    } else {
+                        b
+                    }
+                });
+            (m, coordinates(bx, p))
+        };
+        let (m, at) = lowest(&|m| key(m.disk_gain_margin_db, true));
+        let dgm = Worst {
+            value: m.disk_gain_margin_db,
+            at,
+        };
+        let (m, at) = lowest(&|m| m.disk_phase_margin_deg);
+        let dpm = Worst {
+            value: Some(m.disk_phase_margin_deg),
+            at,
+        };
+        let unstable_at = ms
+            .iter()
+            .zip(&bx.points)
+            .find(|(m, _)| m.stable == Some(false))
+            .map(|(_, p)| coordinates(bx, p));
         regions.push(RegionRobust {
             gain_v_per_m: kp,
             integral_gain_v_per_m_s: ki,
             nominal: ms[0],
             worst_gain_margin: gm,
             worst_phase_margin: pm,
+            worst_disk_gain_margin: dgm,
+            worst_disk_phase_margin: dpm,
+            max_gain_crossovers: ms.iter().map(|m| m.gain_crossovers).max().unwrap_or(0),
+            stable: unstable_at.is_none(),
+            unstable_at,
         });
     }
     RobustMargins {
@@ -220,11 +272,18 @@ fn golden<T>(
 }
 
 impl RobustMargins {
-    /// (worst GM dB, worst PM deg) per region: what the constraints check.
-    pub fn per_region(&self) -> Vec<(Option<f64>, Option<f64>)> {
+    /// The worst margins per region and whether each is stable everywhere: what the
+    /// constraints check.
+    pub fn per_region(&self) -> Vec<RegionMargins> {
         self.regions
             .iter()
-            .map(|r| (r.worst_gain_margin.value, r.worst_phase_margin.value))
+            .map(|r| RegionMargins {
+                gain_margin_db: r.worst_gain_margin.value,
+                phase_margin_deg: r.worst_phase_margin.value,
+                disk_gain_margin_db: r.worst_disk_gain_margin.value,
+                disk_phase_margin_deg: r.worst_disk_phase_margin.value.unwrap_or(f64::NEG_INFINITY),
+                stable: r.stable,
+            })
             .collect()
     }
 
@@ -251,6 +310,17 @@ impl RobustMargins {
             gain_margin_at: gm.map(|w| w.1.at.clone()).unwrap_or_default(),
             phase_margin_deg: pm.and_then(|w| w.1.value),
             phase_margin_at: pm.map(|w| w.1.at.clone()).unwrap_or_default(),
+            disk_gain_margin_db: self
+                .regions
+                .iter()
+                .filter_map(|r| r.worst_disk_gain_margin.value)
+                .reduce(f64::min),
+            disk_phase_margin_deg: self
+                .regions
+                .iter()
+                .filter_map(|r| r.worst_disk_phase_margin.value)
+                .reduce(f64::min),
+            stable: self.regions.iter().all(|r| r.stable),
         }
     }
 
@@ -497,4 +567,10 @@ crate::wire_struct!(Margins {
     phase_margin_deg,
     gain_crossover_rad_s,
     phase_crossover_rad_s,
+    gain_crossovers,
+    disk_margin,
+    disk_gain_margin_db,
+    disk_phase_margin_deg,
+    disk_frequency_rad_s,
+    stable,
 });

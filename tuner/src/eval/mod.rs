@@ -75,8 +75,7 @@ pub fn evaluate(
     episodes(dist, std::slice::from_ref(ctrl), scenarios, cfg)
 }
 
-/// (GM dB, PM deg) of one region, under the experiment's margin model.
-pub type RegionMargins = (Option<f64>, Option<f64>);
+pub use ehatune_objectives::RegionMargins;
 
 /// Aggregates and scores episodes of one controller given its margins per region.
 pub fn score_episodes(
@@ -190,10 +189,13 @@ pub fn candidate_result(
 ) -> CandidateResult {
     let margins = robust.per_region();
     let (score, aggregate) = score_episodes(exp, episodes, &margins);
-    let gm = margins.iter().filter_map(|m| m.0).reduce(f64::min);
+    let gm = margins
+        .iter()
+        .filter_map(|m| m.gain_margin_db)
+        .reduce(f64::min);
     let pm = margins
         .iter()
-        .map(|m| m.1.unwrap_or(-180.0))
+        .map(|m| m.phase_margin_deg.unwrap_or(-180.0))
         .reduce(f64::min);
     CandidateResult {
         controller: ctrl.clone(),

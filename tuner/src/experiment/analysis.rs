@@ -26,6 +26,15 @@ pub struct AnalysisConfig {
     pub min_gain_margin_db: f64,
     /// Minimum phase margin at every region, degrees. Default 60.
     pub min_phase_margin_deg: f64,
+    /// Minimum symmetric (skew 0) disk gain margin at every region, worst over the uncertain
+    /// plant, dB: the gain change the loop survives while its phase changes too. Unset: not
+    /// required. A disk margin never exceeds the classical one (6 dB of disk gain margin
+    /// allows ±37° of disk phase at once).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_disk_gain_margin_db: Option<f64>,
+    /// Minimum symmetric disk phase margin at every region, degrees. Unset: not required.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_disk_phase_margin_deg: Option<f64>,
 }
 
 impl Default for AnalysisConfig {
@@ -34,6 +43,8 @@ impl Default for AnalysisConfig {
             margin_model: MarginModel::Continuous,
             min_gain_margin_db: 10.0,
             min_phase_margin_deg: 60.0,
+            min_disk_gain_margin_db: None,
+            min_disk_phase_margin_deg: None,
         }
     }
 }
@@ -42,6 +53,12 @@ impl AnalysisConfig {
     /// Checks the values; errors name `analysis.<field>`.
     pub fn validate(&self) -> Result<(), SimError> {
         finite("analysis.min_gain_margin_db", self.min_gain_margin_db)?;
+        if let Some(v) = self.min_disk_gain_margin_db {
+            finite("analysis.min_disk_gain_margin_db", v)?;
+        }
+        if let Some(v) = self.min_disk_phase_margin_deg {
+            finite("analysis.min_disk_phase_margin_deg", v)?;
+        }
         finite("analysis.min_phase_margin_deg", self.min_phase_margin_deg)
     }
 }

@@ -87,25 +87,20 @@ impl Experiment {
     }
 }
 
-/// Whether most of `objectives` (a design's feasible rows', where it has at least three) are
-/// one value: the share of the most common one (to 1e-9 relative) when it is above half, else
-/// `None`.
+/// Whether most of `objectives` (a design's feasible rows', where it has at least three) tie
+/// with the best of them: the share of those equal to the lowest (to 1e-9 relative) when it is
+/// above half, else `None`. A plateau of equally bad points (every one unsettled) beside a
+/// few that settle is no flat objective: the search can tell the good ones apart.
 pub fn flat_share(objectives: &[f64]) -> Option<f64> {
     if objectives.len() < 3 {
         return None;
     }
-    let mut v: Vec<f64> = objectives.to_vec();
-    v.sort_by(f64::total_cmp);
-    let (mut best, mut run) = (1usize, 1usize);
-    for w in v.windows(2) {
-        if (w[1] - w[0]).abs() <= 1e-9 * w[0].abs().max(1e-12) {
-            run += 1;
-            best = best.max(run);
-        } else {
-            run = 1;
-        }
-    }
-    let share = best as f64 / v.len() as f64;
+    let low = objectives.iter().copied().fold(f64::INFINITY, f64::min);
+    let tied = objectives
+        .iter()
+        .filter(|&&x| (x - low).abs() <= 1e-9 * low.abs().max(1e-12))
+        .count();
+    let share = tied as f64 / objectives.len() as f64;
     (share > 0.5).then_some(share)
 }
 
@@ -140,10 +135,16 @@ mod tests {
     }
 
     #[test]
-    fn a_flat_design_is_one_mostly_repeated_value() {
+    fn a_flat_design_is_one_mostly_repeated_best_value() {
+        // 60 points tied at the best value 5, 40 worse ones
         let mut v = vec![5.0; 60];
+        v.extend((6..46).map(f64::from));
+        assert_eq!(flat_share(&v), Some(0.6));
+        // 60 points tied at a bad value (every scenario unsettled) and 40 that do better: the
+        // search can tell the good ones apart
+        let mut v = vec![41.0; 60];
         v.extend((0..40).map(f64::from));
-        assert_eq!(flat_share(&v), Some(0.61));
+        assert_eq!(flat_share(&v), None);
         assert_eq!(
             flat_share(&(0..100).map(f64::from).collect::<Vec<_>>()),
             None

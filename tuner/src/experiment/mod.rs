@@ -212,6 +212,8 @@ impl Experiment {
         ehatune_objectives::Constraints {
             min_gain_margin_db: a.min_gain_margin_db,
             min_phase_margin_deg: a.min_phase_margin_deg,
+            min_disk_gain_margin_db: a.min_disk_gain_margin_db,
+            min_disk_phase_margin_deg: a.min_disk_phase_margin_deg,
             max_saturation_fraction: o.max_saturation_fraction,
             max_peak_dp_pa: o.max_peak_dp_pa,
         }

@@ -310,6 +310,9 @@ fn values(
         min_phase_margin_at: m.phase_margin_at,
         required_gain_margin_db: c.analysis.min_gain_margin_db,
         required_phase_margin_deg: c.analysis.min_phase_margin_deg,
+        min_disk_gain_margin_db: m.disk_gain_margin_db,
+        min_disk_phase_margin_deg: m.disk_phase_margin_deg,
+        stable: Some(m.stable),
     });
     v.checksum = v.compute_checksum();
     v

@@ -105,6 +105,15 @@ pub struct ExportMargins {
     pub required_gain_margin_db: f64,
     /// The constraint on the phase margin, degrees.
     pub required_phase_margin_deg: f64,
+    /// Smallest symmetric disk gain margin, dB (`None`: infinite).
+    #[serde(default)]
+    pub min_disk_gain_margin_db: Option<f64>,
+    /// Smallest symmetric disk phase margin, degrees.
+    #[serde(default)]
+    pub min_disk_phase_margin_deg: Option<f64>,
+    /// Whether the closed loop is stable at every region and plant evaluated.
+    #[serde(default)]
+    pub stable: Option<bool>,
 }
 
 fn fnv1a64(bytes: &[u8]) -> u64 {

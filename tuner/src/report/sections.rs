@@ -265,6 +265,16 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
             format!("{:.1}", worst * 1e6),
             opt(s.min_gain_margin_db, 1, ""),
             opt(s.min_phase_margin_deg, 1, ""),
+            format!(
+                "{} / {}",
+                s.min_disk_gain_margin_db.map_or("∞".into(), |x| f(x, 1)),
+                opt(s.min_disk_phase_margin_deg, 1, "")
+            ),
+            match s.stable {
+                Some(true) => "yes".into(),
+                Some(false) => "**no**".into(),
+                None => "–".into(),
+            },
         ]);
     }
     doc.push(Block::H(2, "Against the baselines".into()));
@@ -293,6 +303,8 @@ pub fn against_baselines(run: &Run<'_>, doc: &mut Vec<Block>) {
             "worst tail error (µm)",
             "min GM (dB)",
             "min PM (°)",
+            "disk GM (dB) / PM (°)",
+            "stable",
         ]
         .map(String::from)
         .to_vec(),
@@ -433,11 +445,39 @@ pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
                 describe_at(&g.worst_gain_margin.at),
                 opt(g.worst_phase_margin.value, 2, ""),
                 describe_at(&g.worst_phase_margin.at),
+                g.worst_disk_gain_margin
+                    .value
+                    .map_or("∞".into(), |x| f(x, 2)),
+                opt(g.worst_disk_phase_margin.value, 2, ""),
+                match &g.unstable_at {
+                    None => "yes".into(),
+                    Some(at) => format!("**no**, at {}", describe_at(at)),
+                },
             ]
         })
         .collect();
+    let resonant: Vec<String> = r
+        .regions
+        .iter()
+        .filter(|g| g.max_gain_crossovers > 1)
+        .map(|g| {
+            format!(
+                "K_p {} V/m ({} crossings)",
+                f(g.gain_v_per_m, 1),
+                g.max_gain_crossovers
+            )
+        })
+        .collect();
+    let resonant = if resonant.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " |L| crosses 1 more than once somewhere in the box for {} (the oil-column resonance lifts it through 1 again): the worst PM is the smallest over those crossings.",
+            resonant.join(", ")
+        )
+    };
     doc.push(Block::P(format!(
-        "Margins of every region of the tuned schedule, {} loop, at the nominal plant and the worst over {} plants of the uncertain-plant box per region (corners, edge points, refinements); constraints GM ≥ {} dB, PM ≥ {}°.",
+        "Margins of every region of the tuned schedule, {} loop, at the nominal plant and the worst over {} plants of the uncertain-plant box per region (corners, edge points, refinements); constraints GM ≥ {} dB, PM ≥ {}°, and a stable closed loop. The disk margins (symmetric, skew 0: gain and phase varied together) are the worst over the nominal plant, the corners and the edge points; \"stable\" is the verdict of the closed-loop poles at every plant evaluated.{resonant}",
         c.analysis.margin_model.label(),
         r.plants_evaluated,
         c.analysis.min_gain_margin_db,
@@ -453,6 +493,9 @@ pub fn margins(run: &Run<'_>, doc: &mut Vec<Block>) {
             "at",
             "worst PM (°)",
             "at",
+            "worst disk GM (dB)",
+            "worst disk PM (°)",
+            "stable",
         ]
         .map(String::from)
         .to_vec(),

@@ -15,7 +15,7 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     let a = t.aggregate();
     let s = a.map(|a| *a.stats_of(Metric::SettlingTime));
     let m = t.measured.as_ref();
-    let worst = m.map(|m| m.margins.summary()).unwrap_or_default();
+    let worst = m.map(|m| m.margins.summary());
     Summary {
         objective: t.objective,
         holdout_objective: h.objective,
@@ -28,8 +28,14 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
         unsettled_rate: a.map(|a| a.unsettled_rate),
         min_gain_margin_db: m.and_then(|m| m.min_gain_margin_db),
         min_phase_margin_deg: m.and_then(|m| m.min_phase_margin_deg),
-        min_gain_margin_at: worst.gain_margin_at,
-        min_phase_margin_at: worst.phase_margin_at,
+        min_disk_gain_margin_db: worst.as_ref().and_then(|w| w.disk_gain_margin_db),
+        min_disk_phase_margin_deg: worst.as_ref().and_then(|w| w.disk_phase_margin_deg),
+        stable: worst.as_ref().map(|w| w.stable),
+        min_gain_margin_at: worst
+            .as_ref()
+            .map(|w| w.gain_margin_at.clone())
+            .unwrap_or_default(),
+        min_phase_margin_at: worst.map(|w| w.phase_margin_at).unwrap_or_default(),
         holdout_objective_ci95: None,
     }
 }

@@ -42,6 +42,16 @@ pub struct Summary {
     /// Where the smallest phase margin occurs.
     #[serde(default)]
     pub min_phase_margin_at: BTreeMap<String, f64>,
+    /// Smallest symmetric disk gain margin over the regions and the plants evaluated, dB.
+    #[serde(default)]
+    pub min_disk_gain_margin_db: Option<f64>,
+    /// Smallest symmetric disk phase margin, degrees.
+    #[serde(default)]
+    pub min_disk_phase_margin_deg: Option<f64>,
+    /// Whether every region's closed loop is stable at every plant evaluated (`None`: not
+    /// measured, e.g. a calibration).
+    #[serde(default)]
+    pub stable: Option<bool>,
     /// A 95 % bootstrap interval of the held-out objective (resampling the held-out
     /// scenarios).
     #[serde(default, skip_serializing_if = "Option::is_none")]

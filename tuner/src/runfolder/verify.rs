@@ -173,6 +173,15 @@ pub struct VerifyMargins {
     pub min_phase_margin_deg: Option<f64>,
     /// Where.
     pub min_phase_margin_at: BTreeMap<String, f64>,
+    /// Smallest symmetric disk gain margin, dB (`None`: infinite).
+    #[serde(default)]
+    pub min_disk_gain_margin_db: Option<f64>,
+    /// Smallest symmetric disk phase margin, degrees.
+    #[serde(default)]
+    pub min_disk_phase_margin_deg: Option<f64>,
+    /// Whether the closed loop is stable at every region and plant evaluated.
+    #[serde(default)]
+    pub stable: Option<bool>,
 }
 
 /// `verify.json`.

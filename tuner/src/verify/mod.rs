@@ -188,6 +188,9 @@ fn verify_here(
         min_gain_margin_at: m.gain_margin_at,
         min_phase_margin_deg: m.phase_margin_deg,
         min_phase_margin_at: m.phase_margin_at,
+        min_disk_gain_margin_db: m.disk_gain_margin_db,
+        min_disk_phase_margin_deg: m.disk_phase_margin_deg,
+        stable: Some(m.stable),
     };
     let requirements = requirements(exp, &mc_summary, &margins);
     let verdict = overall(&requirements);
@@ -439,6 +442,22 @@ fn requirements(exp: &Experiment, mc: &MonteCarlo, m: &VerifyMargins) -> Vec<Req
         at_most(key, limit, e, lo, hi);
     }
     let a = &exp.config.analysis;
+    let disk = [
+        a.min_disk_gain_margin_db.map(|l| {
+            let v = m.min_disk_gain_margin_db.unwrap_or(f64::INFINITY);
+            ("disk_gain_margin_db", l, v)
+        }),
+        a.min_disk_phase_margin_deg.map(|l| {
+            let v = m.min_disk_phase_margin_deg.unwrap_or(f64::NEG_INFINITY);
+            ("disk_phase_margin_deg", l, v)
+        }),
+    ];
+    // stable: 1 when every region's closed loop is, at every plant evaluated
+    let stable = (
+        "stable",
+        1.0,
+        if m.stable == Some(false) { 0.0 } else { 1.0 },
+    );
     for (key, limit, value) in [
         (
             "gain_margin_db",
@@ -450,7 +469,11 @@ fn requirements(exp: &Experiment, mc: &MonteCarlo, m: &VerifyMargins) -> Vec<Req
             v.phase_margin_deg.unwrap_or(a.min_phase_margin_deg),
             m.min_phase_margin_deg.unwrap_or(f64::NEG_INFINITY),
         ),
-    ] {
+    ]
+    .into_iter()
+    .chain(disk.into_iter().flatten())
+    .chain([stable])
+    {
         out.push(Requirement {
             key: key.into(),
             relation: ">=".into(),
