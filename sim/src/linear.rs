@@ -58,8 +58,8 @@ pub struct Margins {
     /// Where |(S − T)/2| peaks, rad/s.
     pub disk_frequency_rad_s: Option<f64>,
     /// Whether the closed loop is stable (its poles: [`LinearModel::stable_continuous`],
-    /// [`LinearModel::stable_sampled`]); `None` for a loop given only by its frequency
-    /// response ([`margins`]), whose poles are not known.
+    /// [`LinearModel::stable_sampled`], set by [`Margins::judged`]); `None` where not judged
+    /// (a loop known only by its frequency response, a probe of a margin search).
     pub stable: Option<bool>,
 }
 
@@ -82,18 +82,28 @@ impl Margins {
     }
 }
 
-/// The balanced disk margin at one frequency: 2|1 + L|/|1 − L| (+∞ where L = 1, NaN where L
-/// is not finite).
-fn disk_alpha(l: C64) -> f64 {
-    let d = (C64::from(1.0) - l).norm();
-    if !l.re.is_finite() || !l.im.is_finite() {
-        // |L| → ∞ (an integrator at ω → 0): (1 + L)/(1 − L) → −1
-        return 2.0;
+impl Margins {
+    /// These margins with the stability verdict of their loop.
+    pub fn judged(self, stable: bool) -> Self {
+        Margins {
+            stable: Some(stable),
+            ..self
+        }
     }
+}
+
+/// The square of the balanced disk margin at one frequency: 4|1 + L|²/|1 − L|² (+∞ where
+/// L = 1; 4 where L is not finite: |L| → ∞, an integrator at ω → 0, gives (1 + L)/(1 − L) →
+/// −1). Squares, so that the grid needs no square root.
+fn disk_alpha_sq(l: C64) -> f64 {
+    if !l.re.is_finite() || !l.im.is_finite() {
+        return 4.0;
+    }
+    let d = (C64::from(1.0) - l).norm_sqr();
     if d == 0.0 {
         f64::INFINITY
     } else {
-        2.0 * (C64::from(1.0) + l).norm() / d
+        4.0 * (C64::from(1.0) + l).norm_sqr() / d
     }
 }
 
@@ -296,8 +306,25 @@ impl LinearModel {
         c * x * d
     }
 
-    /// Margins of the continuous loop with gains (kp, ki).
+    /// Margins of the continuous loop with gains (kp, ki), the disk margin included.
     pub fn margins_continuous(&self, kp: f64, ki: f64) -> Margins {
+        self.continuous_margins(kp, ki, true)
+    }
+
+    /// The classical margins alone (GM, PM, crossovers) of the continuous loop: the disk
+    /// fields are NaN (`disk_margin`, `disk_phase_margin_deg`) and `None`. For a search that
+    /// reads only GM or PM.
+    pub fn classical_margins_continuous(&self, kp: f64, ki: f64) -> Margins {
+        self.continuous_margins(kp, ki, false)
+    }
+
+    /// The classical margins alone of the sampled-data loop (see
+    /// [`LinearModel::classical_margins_continuous`]).
+    pub fn classical_margins_sampled(&self, kp: f64, ki: f64) -> Margins {
+        self.sampled_margins(kp, ki, false)
+    }
+
+    fn continuous_margins(&self, kp: f64, ki: f64, disk: bool) -> Margins {
         let r = self.continuous.get_or_init(|| {
             let ws = log_grid(CONTINUOUS_GRID.0, CONTINUOUS_GRID.1);
             let at = ws
@@ -306,32 +333,33 @@ impl LinearModel {
                 .collect();
             Arc::new(Response { ws, at })
         });
-        Margins {
-            stable: Some(self.stable_continuous(kp, ki)),
-            ..margins_on(
-                &r.ws,
-                |i| self.loop_continuous_of(C64::new(0.0, r.ws[i]), kp, ki, r.at[i]),
-                |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
-            )
-        }
+        margins_on(
+            &r.ws,
+            |i| self.loop_continuous_of(C64::new(0.0, r.ws[i]), kp, ki, r.at[i]),
+            |w| self.loop_continuous(C64::new(0.0, w), kp, ki),
+            disk,
+        )
     }
 
-    /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency.
+    /// Margins of the sampled-data loop with gains (kp, ki), up to the Nyquist frequency, the
+    /// disk margin included.
     pub fn margins_sampled(&self, kp: f64, ki: f64) -> Margins {
+        self.sampled_margins(kp, ki, true)
+    }
+
+    fn sampled_margins(&self, kp: f64, ki: f64, disk: bool) -> Margins {
         let r = self.sampled.get_or_init(|| {
             let nyq = std::f64::consts::PI / self.ts;
             let ws = log_grid(1e-3, nyq * (1.0 - 1e-9));
             let at = ws.iter().map(|&w| self.sampled_factors(w)).collect();
             Arc::new(Response { ws, at })
         });
-        Margins {
-            stable: Some(self.stable_sampled(kp, ki)),
-            ..margins_on(
-                &r.ws,
-                |i| self.loop_sampled_of(kp, ki, r.at[i]),
-                |w| self.loop_sampled(w, kp, ki),
-            )
-        }
+        margins_on(
+            &r.ws,
+            |i| self.loop_sampled_of(kp, ki, r.at[i]),
+            |w| self.loop_sampled(w, kp, ki),
+            disk,
+        )
     }
 
     /// The closed-loop poles of the sampled-data loop with gains (kp, ki): the ZOH plant at
@@ -530,12 +558,17 @@ pub fn step_metrics(y: &[f64], dt: f64, target: f64) -> StepMetrics {
 /// by bisection. Where several crossings exist the smallest margin is reported.
 pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
     let ws = log_grid(w0, w1);
-    margins_on(&ws, |i| l(ws[i]), &l)
+    margins_on(&ws, |i| l(ws[i]), &l, true)
 }
 
 /// [`margins`] on the grid `ws`, with the loop at grid point i given by `at(i)` (the same
 /// value as `l(ws[i])`, from factors computed once) and anywhere else by `l`.
-fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> Margins {
+fn margins_on(
+    ws: &[f64],
+    at: impl Fn(usize) -> C64,
+    l: impl Fn(f64) -> C64,
+    disk: bool,
+) -> Margins {
     let n = ws.len();
     let pi = std::f64::consts::PI;
     // per grid point: the unwrapped phase, its turn count ⌊(φ + π)/2π⌋, and which side of
@@ -553,7 +586,11 @@ fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> 
         side.push(above_one(v.norm()));
     }
     let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-    let mut out = disk_margin_on(ws, &at, &l);
+    let mut out = if disk {
+        disk_margin_on(ws, &at, &l)
+    } else {
+        Margins::with_disk(f64::NAN, None)
+    };
     for i in 1..n {
         // gain crossover: |L| through 1
         if side[i - 1] != side[i] && side[i - 1].is_finite() && side[i].is_finite() {
@@ -584,26 +621,26 @@ fn margins_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> 
 }
 
 /// The disk margin on the grid `ws` (loop values `at(i)`), refined at the vertex of the
-/// parabola in log ω through the lowest grid point and its neighbours (one more evaluation of
+/// parabola (of α, in log ω) through the lowest grid point and its neighbours (one more evaluation of
 /// `l`; the lower of the two is kept).
 fn disk_margin_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> Margins {
-    let alpha: Vec<f64> = (0..ws.len()).map(|i| disk_alpha(at(i))).collect();
+    let alpha: Vec<f64> = (0..ws.len()).map(|i| disk_alpha_sq(at(i))).collect();
     let Some(i) = (0..ws.len())
         .filter(|&i| !alpha[i].is_nan())
         .min_by(|&a, &b| alpha[a].total_cmp(&alpha[b]))
     else {
         return Margins::with_disk(f64::NAN, None);
     };
-    let (mut a, mut w) = (alpha[i], ws[i]);
+    let (mut a, mut w) = (alpha[i].sqrt(), ws[i]);
     if i > 0 && i + 1 < ws.len() {
-        let (y0, y1, y2) = (alpha[i - 1], alpha[i], alpha[i + 1]);
+        let (y0, y1, y2) = (alpha[i - 1].sqrt(), a, alpha[i + 1].sqrt());
         let (x0, x1, x2) = (ws[i - 1].ln(), ws[i].ln(), ws[i + 1].ln());
         let den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0);
         if den != 0.0 && y0.is_finite() && y2.is_finite() {
             let num = (x1 - x0).powi(2) * (y1 - y2) - (x1 - x2).powi(2) * (y1 - y0);
             let x = x1 - 0.5 * num / den;
             if x > x0 && x < x2 {
-                let v = disk_alpha(l(x.exp()));
+                let v = disk_alpha_sq(l(x.exp())).sqrt();
                 if v < a {
                     (a, w) = (v, x.exp());
                 }
@@ -825,9 +862,10 @@ mod tests {
         for sampled in [false, true] {
             let at = |kp: f64| {
                 if sampled {
-                    m.margins_sampled(kp, 0.0)
+                    m.margins_sampled(kp, 0.0).judged(m.stable_sampled(kp, 0.0))
                 } else {
                     m.margins_continuous(kp, 0.0)
+                        .judged(m.stable_continuous(kp, 0.0))
                 }
             };
             let limit = 585.0 * 10f64.powf(at(585.0).gain_margin_db.unwrap() / 20.0);

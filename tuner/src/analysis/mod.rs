@@ -109,8 +109,8 @@ pub fn regions(c: &ExperimentConfig, ctrl: &ControllerConfig) -> Vec<Region> {
     ctrl.regions()
         .into_iter()
         .map(|(kp, ki)| {
-            let cm = lin.margins_continuous(kp, ki);
-            let sm = lin.margins_sampled(kp, ki);
+            let cm = MarginModel::Continuous.judged(&lin, kp, ki);
+            let sm = MarginModel::Sampled.judged(&lin, kp, ki);
             Region {
                 gain_v_per_m: kp,
                 integral_gain_v_per_m_s: ki,

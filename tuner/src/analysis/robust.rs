@@ -125,7 +125,7 @@ pub fn robust_margins(
     // would leave cores idle) and gathered in order
     // (and, in an MPI run, across the ranks: a Nelder-Mead step is one candidate)
     let all: Vec<Margins> = dist.map(gains.len() * np, |k| {
-        model.margins(&models[k % np], gains[k / np].0, gains[k / np].1)
+        model.judged(&models[k % np], gains[k / np].0, gains[k / np].1)
     });
     let mut evaluated = np;
     let mut regions = Vec::new();
@@ -157,7 +157,7 @@ pub fn robust_margins(
                     let mut vals = base.clone();
                     vals[e.axis] = bx.lerp(e.axis, t);
                     let p = PlantBox::plant_at(exp, &bx.parameters, &vals).ok()?;
-                    let m = get(&model.margins(&lin(&p), kp, ki));
+                    let m = get(&model.classical(&lin(&p), kp, ki));
                     Some((key(m, gain), (m, p)))
                 };
                 let (found, n) = golden(probe, (k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);

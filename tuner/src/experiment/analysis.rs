@@ -88,6 +88,25 @@ impl MarginModel {
         }
     }
 
+    /// [`MarginModel::margins`] with the stability verdict of this model's closed loop (its
+    /// poles).
+    pub fn judged(self, lin: &LinearModel, kp: f64, ki: f64) -> Margins {
+        let stable = match self {
+            MarginModel::Continuous => lin.stable_continuous(kp, ki),
+            MarginModel::Sampled => lin.stable_sampled(kp, ki),
+        };
+        self.margins(lin, kp, ki).judged(stable)
+    }
+
+    /// The classical margins alone (GM, PM; disk fields NaN) of this model's loop: what a
+    /// search along the box's edges reads.
+    pub fn classical(self, lin: &LinearModel, kp: f64, ki: f64) -> Margins {
+        match self {
+            MarginModel::Continuous => lin.classical_margins_continuous(kp, ki),
+            MarginModel::Sampled => lin.classical_margins_sampled(kp, ki),
+        }
+    }
+
     /// The margins this model constrains at gains (`kp` V/m, `ki` V/(m·s)), computing only
     /// those.
     pub fn margins(self, lin: &LinearModel, kp: f64, ki: f64) -> Margins {
