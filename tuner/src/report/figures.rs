@@ -350,6 +350,116 @@ pub fn pareto(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The front of the objective against a margin (`[search] pareto`, from pareto.json): the
+/// sweep's rows, the front, its knee, the run's result and the baselines, and what the
+/// constraint costs.
+pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
+    let path = run.dir.join(runfolder::PARETO_JSON);
+    if !path.exists() {
+        return Ok(());
+    }
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let front: crate::search::front::Front =
+        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let q = front.quantities[1];
+    let axis = format!(
+        "worst {} ({})",
+        q.name()
+            .trim_end_matches("_db")
+            .trim_end_matches("_deg")
+            .replace('_', " "),
+        q.unit()
+    );
+    let cloud: Vec<(f64, f64)> = front.cloud.iter().map(|c| (c.2, c.1)).collect();
+    let line: Vec<(f64, f64)> = front
+        .points
+        .iter()
+        .map(|p| (p.quantities[1], p.quantities[0]))
+        .collect();
+    let mut marks: Vec<(String, (f64, f64), usize)> = front
+        .baselines
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.quantities[1].abs() < 1e299)
+        .map(|(i, b)| (b.name.clone(), (b.quantities[1], b.quantities[0]), i + 1))
+        .collect();
+    if let Some(k) = front
+        .knee
+        .and_then(|k| front.points.iter().find(|p| p.row == k))
+    {
+        marks.push((
+            format!("knee (row {})", k.row),
+            (k.quantities[1], k.quantities[0]),
+            0,
+        ));
+    }
+    crate::plots::scatter(
+        &run.dir.join("front.svg"),
+        &format!(
+            "objective against {axis}: {} rows of the sweep",
+            front.evaluated
+        ),
+        &axis,
+        "objective (weighted terms, no penalty)",
+        &cloud,
+        &[],
+        &line,
+        &marks,
+    )?;
+    doc.push(Block::H(2, "The price of the margin".into()));
+    let levels: Vec<String> = front.levels.iter().map(|l| format!("{l}")).collect();
+    let at = front.constraint.and_then(|l| {
+        front
+            .points
+            .iter()
+            .filter(|p| p.quantities[1] >= l)
+            .min_by(|a, b| a.quantities[0].total_cmp(&b.quantities[0]))
+            .map(|p| (l, p))
+    });
+    let price = match at {
+        Some((l, p)) => {
+            let buys: Vec<String> = front
+                .relaxed
+                .iter()
+                .map(|r| match (r.objective, r.row) {
+                    (Some(o), Some(row)) => format!(
+                        "to {} {}: {o:.4} (row {row}, {:+.1} %)",
+                        r.level,
+                        q.unit(),
+                        (o / p.quantities[0] - 1.0) * 100.0
+                    ),
+                    _ => format!("to {} {}: no front point", r.level, q.unit()),
+                })
+                .collect();
+            format!(
+                " The experiment asks {} ≥ {l} {}: the best front point meeting it scores {:.4} (row {}). {} Relaxing it {}.",
+                q.name(),
+                q.unit(),
+                p.quantities[0],
+                p.row,
+                if front.binding {
+                    "The constraint binds: front points below it score lower."
+                } else {
+                    "The constraint does not bind: no front point below it scores lower."
+                },
+                buys.join("; ")
+            )
+        }
+        None => String::new(),
+    };
+    doc.push(Block::P(format!(
+        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with the margin at least {} {} in turn (each level from the previous one's optimum), on the search's scenarios. Grey: every row of that sweep that meets the other constraints; the line: the non-dominated rows (pareto.csv); marked: the knee and the baselines on the same scenarios.{price} `ehatune export RUN --candidate ROW` and `ehatune verify RUN --candidate ROW` take any row.",
+        levels.join(", "),
+        q.unit()
+    )));
+    doc.push(Block::Img(
+        "front.svg".into(),
+        format!("The objective against {axis}: the sweep's rows and their front."),
+    ));
+    Ok(())
+}
+
 /// Bode magnitude and phase of the loop in each region of the tuned schedule, under the margin
 /// model in use, at the nominal plant (solid) and at the plant of its worst gain margin
 /// (dashed).

@@ -279,6 +279,22 @@ fn search(
         let stage = Stage::of(problem.experiment().config.search.optimizer);
         progress.phase(stage.name(), planned.min(problem.budget) as u64, false);
         optimize(problem, seed)?;
+        let s = &problem.experiment().config.search;
+        if let (Mode::Tune, Some(_)) = (mode, &s.pareto) {
+            let rows = problem.rows()?;
+            if let Some(best) = Row::best(&rows) {
+                let levels = s.pareto_levels.as_ref().map_or(6, Vec::len);
+                let per = s
+                    .pareto_iterations
+                    .unwrap_or(crate::search::front::DEFAULT_ITERATIONS);
+                progress.phase(
+                    Stage::Front.name(),
+                    (levels * (per as usize * 2 + problem.space.dim() + 1)) as u64,
+                    false,
+                );
+                crate::search::front::sweep(problem, best)?;
+            }
+        }
     }
     Ok(())
 }
@@ -344,6 +360,11 @@ fn finish_run(end: &Ended<'_, '_>) -> anyhow::Result<Outcome> {
     let (best, extra) = best::summarise(end.problem, rows, best_row)?;
     if end.writes {
         folder::write_json(&end.dir.join(folder::BEST), &best)?;
+        if let Some(front) = crate::search::front::summarise(end.problem)? {
+            folder::write_json(&end.dir.join(folder::PARETO_JSON), &front)?;
+            let csv = crate::search::front::csv(&front, &end.problem.space, &rows[..]);
+            crate::files::write_atomic(&end.dir.join(folder::PARETO_CSV), csv.as_bytes())?;
+        }
     }
     let dir = end.writes.then_some(end.dir.as_path());
     let extra = extra + fit::finish(end.problem, best_row, dir)?;

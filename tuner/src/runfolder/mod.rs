@@ -50,6 +50,10 @@ pub const HISTORY: &str = "history.csv";
 pub const EXPORT_CHECK: &str = "export_check.json";
 /// A fit's intervals and per-trace losses.
 pub const FIT: &str = "fit.json";
+/// The front of the objective against a margin (`[search] pareto`), with what it says.
+pub const PARETO_JSON: &str = "pareto.json";
+/// The front, one line per non-dominated row.
+pub const PARETO_CSV: &str = "pareto.csv";
 /// A fit's result as an experiment fragment.
 pub const FITTED: &str = "fitted.toml";
 

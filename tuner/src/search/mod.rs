@@ -6,6 +6,8 @@
 //!   points in, objectives out, rows reported to an [`Observer`];
 //! - [`optimizers`]: Nelder-Mead (multi-start), particle swarm, simulated annealing, through
 //!   argmin;
+//! - [`front`]: the front of the objective against a margin (`[search] pareto`), a
+//!   constraint sweep after the search;
 //! - [`scorer`]: what scores a candidate, chosen once per run: the scenarios (raced or not),
 //!   the paper table, or measured traces;
 //! - [`calibration`]: candidates scored by the paper table instead of scenarios;
@@ -31,6 +33,7 @@
 //! 4. name its [`Stage`] with [`Problem::set_stage`] (it is the `stage` column).
 
 pub mod calibration;
+pub mod front;
 pub mod optimizers;
 pub mod problem;
 pub mod race;

@@ -49,13 +49,13 @@ type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
 /// (which cannot pass on an error of its cost function): vertex by vertex, one batch each as
 /// argmin would, so a stop or a spent budget there ends the run with its error; `init` then
 /// reads the costs back.
-struct Started {
+pub(super) struct Started {
     nm: Simplex,
     vertices: Vec<Vec<f64>>,
 }
 
 impl Started {
-    fn new(u0: &[f64]) -> Result<Self, Error> {
+    pub(super) fn new(u0: &[f64]) -> Result<Self, Error> {
         let vertices = simplex(u0, 0.1);
         Ok(Self {
             nm: NelderMead::new(vertices.clone()).with_sd_tolerance(1e-6)?,
@@ -225,7 +225,7 @@ fn annealing(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
 }
 
 /// The unit-cube point of SI values (inverse of the decode mapping).
-fn unit(space: &SearchSpace, values: &[f64]) -> Vec<f64> {
+pub(super) fn unit(space: &SearchSpace, values: &[f64]) -> Vec<f64> {
     // bisection on each coordinate keeps this exact for linear and log scales alike
     (0..values.len())
         .map(|j| {

@@ -27,6 +27,8 @@ pub enum Stage {
     ParticleSwarm,
     /// Simulated annealing.
     Annealing,
+    /// The front's constraint sweep (`[search] pareto`).
+    Front,
 }
 
 impl Stage {
@@ -37,6 +39,7 @@ impl Stage {
             Stage::NelderMead => "nelder-mead",
             Stage::ParticleSwarm => "particle-swarm",
             Stage::Annealing => "annealing",
+            Stage::Front => "front",
         }
     }
 
@@ -126,6 +129,11 @@ pub struct Problem<'a> {
     cache: Vec<CachedRow>,
     /// Episodes this process ran for the rows (not for the final scoring).
     episodes: AtomicUsize,
+    /// While set (the front's sweep), the constraints `batch` scores its objectives under
+    /// (the rows keep the experiment's own), and every row's full result is kept.
+    level: Mutex<Option<ehatune_objectives::Constraints>>,
+    /// The rows evaluated under a level, with their results.
+    front: Mutex<Vec<(usize, CandidateResult)>>,
 }
 
 fn poisoned<T>(_: T) -> anyhow::Error {
@@ -160,7 +168,23 @@ impl<'a> Problem<'a> {
             anneal_rng: Mutex::new(anneal_rng),
             cache,
             episodes: AtomicUsize::new(0),
+            level: Mutex::new(None),
+            front: Mutex::new(vec![]),
         }
+    }
+
+    /// Scores the objectives `batch` returns under `level` instead of the experiment's
+    /// constraints (the front's sweep), or again under the experiment's (`None`).
+    pub fn set_level(&self, level: Option<ehatune_objectives::Constraints>) {
+        *self
+            .level
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = level;
+    }
+
+    /// The rows evaluated under a level and their results, in row order.
+    pub fn front_rows(&self) -> anyhow::Result<Vec<(usize, CandidateResult)>> {
+        Ok(self.front.lock().map_err(poisoned)?.clone())
     }
 
     /// The experiment.
@@ -216,6 +240,13 @@ impl<'a> Problem<'a> {
             return Err(Cancelled { resumable: None }.into());
         }
         let stage = *self.stage.lock().map_err(poisoned)?;
+        let level = *self.level.lock().map_err(poisoned)?;
+        // under a level every candidate's result is needed (a replayed row's too: the file
+        // keeps its objective, not its margins), so replayed rows are scored again
+        let cached_results = match level {
+            Some(_) if cached > 0 => self.evaluate(&points[..cached], done, stage)?,
+            _ => vec![],
+        };
         let results = match cached < points.len() {
             true => self.evaluate(&points[cached..], done + cached, stage)?,
             false => vec![],
@@ -246,7 +277,23 @@ impl<'a> Problem<'a> {
                 log.observer.evaluated(&row, r)?;
                 row
             };
-            out.push(row.objective);
+            match (
+                &level,
+                if k < cached {
+                    cached_results.get(k)
+                } else {
+                    results.get(k - cached)
+                },
+            ) {
+                (Some(l), Some(r)) => {
+                    out.push(self.rescored(r, l));
+                    self.front
+                        .lock()
+                        .map_err(poisoned)?
+                        .push((index, r.clone()));
+                }
+                _ => out.push(row.objective),
+            }
             if row.objective < log.best {
                 log.best = row.objective;
             }
@@ -285,6 +332,16 @@ impl<'a> Problem<'a> {
         })?;
         self.episodes.fetch_add(n, Ordering::SeqCst);
         Ok(results)
+    }
+
+    /// A result's objective under constraints `level` (its raw objective and measurements
+    /// are those of the experiment; only the thresholds differ).
+    fn rescored(&self, r: &CandidateResult, level: &ehatune_objectives::Constraints) -> f64 {
+        let Some(m) = &r.measured else {
+            return r.objective;
+        };
+        let v = level.violations(&m.margins.per_region(), &m.aggregate);
+        ehatune_objectives::aggregate::score(&self.exp.config.objective, &m.aggregate, v).objective
     }
 
     /// Episodes this process ran for the rows (the final scoring excepted; a resumed run's

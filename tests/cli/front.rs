@@ -1,0 +1,155 @@
+//! The front of the objective against a margin (`[search] pareto`): a constraint sweep after
+//! the search, pareto.csv / pareto.json, the report's section, and any front row exported.
+
+use super::{ehatune, TempDir, SMALL};
+
+const FRONT: &str = "experiments/front.toml";
+
+fn tune(out: &std::path::Path, threads: &str) -> std::process::Output {
+    let mut args = vec![
+        "tune",
+        FRONT,
+        "--quiet",
+        "--threads",
+        threads,
+        "--out",
+        out.to_str().expect("UTF-8"),
+        "--set",
+        "search.pareto_iterations=4",
+        "--set",
+        "search.pareto_levels=[6.0, 10.0, 14.0]",
+        "--set",
+        "search.rerank.scenarios=8",
+    ];
+    args.extend(SMALL);
+    let o = ehatune(&args);
+    assert!(o.status.success(), "{o:?}");
+    o
+}
+
+#[test]
+fn a_front_is_searched_written_reported_and_any_point_exported() {
+    let tmp = TempDir::new("front");
+    let (a, b) = (tmp.join("a"), tmp.join("b"));
+    tune(&a, "1");
+    tune(&b, "2");
+    // the thread count changes no byte of the front or of the rows behind it
+    for f in ["pareto.csv", "pareto.json", "evaluations.csv"] {
+        let x = std::fs::read(a.join(f)).expect(f);
+        assert_eq!(
+            x,
+            std::fs::read(b.join(f)).expect(f),
+            "{f} differs between 1 and 2 threads"
+        );
+    }
+    let csv = std::fs::read_to_string(a.join("pareto.csv")).expect("pareto.csv");
+    let mut lines = csv.lines();
+    let head = lines.next().expect("header");
+    assert!(
+        head.starts_with("row,") && head.ends_with(",objective,gain_margin_db,disk_gain_margin_db"),
+        "{head}"
+    );
+    let points: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert!(
+        points.len() >= 2,
+        "a front of {} points:\n{csv}",
+        points.len()
+    );
+    // non-dominated: by the margin ascending, no point is better in both objective and margins
+    let n = points[0].len();
+    for (i, p) in points.iter().enumerate() {
+        for (j, q) in points.iter().enumerate() {
+            let dominates = q[n - 3] <= p[n - 3]
+                && q[n - 2] >= p[n - 2]
+                && q[n - 1] >= p[n - 1]
+                && (q[n - 3] < p[n - 3] || q[n - 2] > p[n - 2] || q[n - 1] > p[n - 1]);
+            assert!(
+                i == j || !dominates,
+                "row {} dominates row {}:\n{csv}",
+                q[0],
+                p[0]
+            );
+        }
+        // the disk gain margin never exceeds the classical one
+        assert!(p[n - 1] <= p[n - 2] + 1e-9, "{p:?}");
+    }
+    // every front row is a row of evaluations.csv, of the sweep's stage
+    let evals = std::fs::read_to_string(a.join("evaluations.csv")).expect("evaluations.csv");
+    let stage_of = |row: usize| {
+        evals
+            .lines()
+            .find(|l| l.split(',').next() == Some(&row.to_string()))
+            .and_then(|l| l.split(',').nth(1).map(str::to_owned))
+    };
+    for p in &points {
+        assert_eq!(
+            stage_of(p[0] as usize).as_deref(),
+            Some("front"),
+            "row {}",
+            p[0]
+        );
+    }
+    let json = std::fs::read_to_string(a.join("pareto.json")).expect("pareto.json");
+    let v: serde_json::Value = serde_json::from_str(&json).expect("JSON");
+    assert_eq!(v["constraint"], 10.0);
+    assert_eq!(v["levels"], serde_json::json!([10.0, 6.0, 14.0]));
+    assert_eq!(v["relaxed"].as_array().map(Vec::len), Some(3));
+    let names: Vec<&str> = v["baselines"]
+        .as_array()
+        .expect("baselines")
+        .iter()
+        .filter_map(|b| b["name"].as_str())
+        .collect();
+    assert!(names.contains(&"nl_p"), "{names:?}");
+    let md = std::fs::read_to_string(a.join("report.md")).expect("report.md");
+    assert!(md.contains("## The price of the margin"), "{md}");
+    assert!(
+        md.contains("The experiment asks gain_margin_db ≥ 10 dB"),
+        "{md}"
+    );
+    assert!(a.join("front.svg").exists());
+    // the front point with the lowest margin exported by its row (forced: it may be below the
+    // experiment's 10 dB)
+    let row = (points[0][0] as usize).to_string();
+    let out = tmp.join("fw.json");
+    let o = ehatune(&[
+        "export",
+        a.to_str().expect("UTF-8"),
+        "--format",
+        "json",
+        "--candidate",
+        &row,
+        "--force",
+        "--out",
+        out.to_str().expect("UTF-8"),
+    ]);
+    assert!(o.status.success(), "{o:?}");
+    let fw = std::fs::read_to_string(&out).expect("fw.json");
+    assert!(fw.contains(&format!("\"candidate\": {row}")), "{fw}");
+}
+
+#[test]
+fn a_front_that_is_not_the_objective_against_a_margin_is_refused() {
+    for (set, why) in [
+        (
+            "search.pareto=[\"gain_margin_db\", \"objective\"]",
+            "the objective against a margin",
+        ),
+        ("search.pareto=[\"objective\", \"effort\"]", "MARGIN one of"),
+        (
+            "search.pareto=[\"objective\", \"margin\"]",
+            "unknown variant",
+        ),
+        ("search.pareto_levels=[]", "non-empty"),
+    ] {
+        let o = ehatune(&["tune", FRONT, "--set", set, "--out", "/nonexistent/never"]);
+        assert_eq!(o.status.code(), Some(2), "{set}: {o:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("search.pareto") && err.contains(why),
+            "{set}: {err}"
+        );
+    }
+}

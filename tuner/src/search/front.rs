@@ -1,0 +1,466 @@
+//! The front of the objective against a margin (`[search] pareto`): what each decibel (or
+//! degree) of robustness costs.
+//!
+//! **The search** is a constraint sweep (the ε-constraint method): after the search, the
+//! problem's objective is scored under the experiment's constraints with the front's margin
+//! replaced by each level in turn (`pareto_levels`), and Nelder-Mead minimises it for
+//! `pareto_iterations` iterations per level. The levels at or below the experiment's own
+//! constraint run first, downwards, the first from the search's best row and each from the
+//! previous level's optimum; then the levels above it, upwards, again from the best row. The
+//! rows are ordinary rows of evaluations.csv (stage `front`), scored there under the
+//! experiment's own constraints, on the search's scenarios, unraced, so `export`, `verify`
+//! and `compare` take any of them by `--candidate ROW`; a resumed run replays them and scores
+//! them again for their margins. Deterministic on any thread count, as every stage.
+//!
+//! **The front** is the non-dominated set of the sweep's rows over the listed quantities
+//! (the objective minimised, margins maximised, effort and peak ΔP minimised), among the rows
+//! that meet every constraint but the front's margin; its knee is the point farthest from the
+//! chord between its ends (both axes scaled to their range).
+
+use argmin::core::{Executor, State};
+use serde::{Deserialize, Serialize};
+
+use super::optimizers::{unit, Started};
+use super::problem::{BudgetReached, Problem, ProblemRef, Row, Stage};
+use crate::eval::{baselines, evaluate_many, CandidateResult};
+use crate::experiment::search::FrontQuantity;
+use crate::experiment::Experiment;
+use ehatune_objectives::{Constraints, Metric, Stat};
+
+/// One row of the front.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrontPoint {
+    /// Its row in evaluations.csv.
+    pub row: usize,
+    /// The front's quantities, in `[search] pareto`'s order (a margin with no limit, e.g.
+    /// no phase crossover, is +∞ and written as 1e300).
+    pub quantities: Vec<f64>,
+}
+
+/// What one relaxation of the experiment's constraint on the front's margin buys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Relaxed {
+    /// By how much the constraint is relaxed, in the margin's unit.
+    pub by: f64,
+    /// The level it is relaxed to.
+    pub level: f64,
+    /// The best objective on the front at that level (`None`: no front point reaches it).
+    pub objective: Option<f64>,
+    /// Its row.
+    pub row: Option<usize>,
+}
+
+/// A baseline controller's place beside the front (same scenarios).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Marked {
+    /// Its name (as in the report's baselines).
+    pub name: String,
+    /// Its quantities, in the front's order.
+    pub quantities: Vec<f64>,
+    /// Whether it meets every constraint but the front's margin.
+    pub feasible: bool,
+}
+
+/// `pareto.json`: the front and what it says.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Front {
+    /// The quantities, in order.
+    pub quantities: Vec<FrontQuantity>,
+    /// The levels the sweep constrained the margin to, in the order they ran.
+    pub levels: Vec<f64>,
+    /// The experiment's own constraint on that margin (`None`: it sets none).
+    pub constraint: Option<f64>,
+    /// Rows the sweep evaluated.
+    pub evaluated: usize,
+    /// Every row the sweep evaluated that meets every constraint but the front's margin:
+    /// (row, objective, margin), for the plot's cloud.
+    pub cloud: Vec<(usize, f64, f64)>,
+    /// The non-dominated rows, by the margin, ascending.
+    pub points: Vec<FrontPoint>,
+    /// The knee's row.
+    pub knee: Option<usize>,
+    /// Whether the constraint binds: a front point below it has a lower objective than the
+    /// best at it.
+    pub binding: bool,
+    /// What relaxing the constraint by 1, 2 and 4 units buys.
+    pub relaxed: Vec<Relaxed>,
+    /// The experiment's own controller and the paper's, on the same scenarios.
+    pub baselines: Vec<Marked>,
+}
+
+/// The experiment's constraint on margin `q` (`None`: it sets none).
+pub fn constraint_of(exp: &Experiment, q: FrontQuantity) -> Option<f64> {
+    let a = &exp.config.analysis;
+    match q {
+        FrontQuantity::GainMarginDb => Some(a.min_gain_margin_db),
+        FrontQuantity::PhaseMarginDeg => Some(a.min_phase_margin_deg),
+        FrontQuantity::DiskGainMarginDb => a.min_disk_gain_margin_db,
+        FrontQuantity::DiskPhaseMarginDeg => a.min_disk_phase_margin_deg,
+        _ => None,
+    }
+}
+
+/// The experiment's constraints with margin `q` required to be at least `level` (`None`:
+/// not required at all).
+fn at_level(exp: &Experiment, q: FrontQuantity, level: Option<f64>) -> Constraints {
+    let mut c = exp.constraints();
+    let off = f64::NEG_INFINITY;
+    match q {
+        FrontQuantity::GainMarginDb => c.min_gain_margin_db = level.unwrap_or(off),
+        FrontQuantity::PhaseMarginDeg => c.min_phase_margin_deg = level.unwrap_or(off),
+        FrontQuantity::DiskGainMarginDb => c.min_disk_gain_margin_db = level,
+        FrontQuantity::DiskPhaseMarginDeg => c.min_disk_phase_margin_deg = level,
+        _ => {}
+    }
+    c
+}
+
+/// The levels in the order the sweep runs them: at or below `own`, downwards; then above it,
+/// upwards (all upwards from the lowest when the experiment sets no constraint).
+fn order(levels: &[f64], own: Option<f64>) -> (Vec<f64>, Vec<f64>) {
+    let mut l: Vec<f64> = levels.to_vec();
+    l.sort_by(f64::total_cmp);
+    l.dedup();
+    let split = own.unwrap_or(f64::NEG_INFINITY);
+    let down: Vec<f64> = l.iter().rev().copied().filter(|&x| x <= split).collect();
+    let up: Vec<f64> = l.iter().copied().filter(|&x| x > split).collect();
+    (down, up)
+}
+
+/// Runs the sweep on `problem` from `best` (the search's best row). Ends normally on the
+/// budget; passes a stop up.
+pub fn sweep(problem: &Problem<'_>, best: &Row) -> anyhow::Result<()> {
+    let exp = problem.experiment();
+    let s = &exp.config.search;
+    let Some(qs) = &s.pareto else {
+        return Ok(());
+    };
+    let q = qs[1];
+    let levels = s
+        .pareto_levels
+        .clone()
+        .unwrap_or_else(|| q.default_levels());
+    let iterations = s.pareto_iterations.unwrap_or(DEFAULT_ITERATIONS);
+    let (down, up) = order(&levels, constraint_of(exp, q));
+    problem.set_stage(Stage::Front);
+    let u_best = unit(&problem.space, &best.values);
+    let result = (|| {
+        for run in [down, up] {
+            let mut u = u_best.clone();
+            for level in run {
+                problem.set_level(Some(at_level(exp, q, Some(level))));
+                let r = Executor::new(ProblemRef(problem), Started::new(&u)?)
+                    .configure(|st| st.max_iters(iterations))
+                    .run();
+                match r {
+                    Ok(res) => {
+                        if let Some(p) = res.state().get_best_param() {
+                            u.clone_from(p);
+                        }
+                    }
+                    Err(e) if e.is::<BudgetReached>() => return Ok(()),
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+        Ok(())
+    })();
+    problem.set_level(None);
+    result
+}
+
+/// Nelder-Mead iterations per level by default.
+pub const DEFAULT_ITERATIONS: u64 = 30;
+
+/// A candidate's value of `q` (margins: +∞ where infinite; `None`: not measured).
+pub fn quantity(r: &CandidateResult, q: FrontQuantity) -> Option<f64> {
+    let m = r.measured.as_ref()?;
+    let inf = |v: Option<f64>| v.unwrap_or(f64::INFINITY);
+    Some(match q {
+        FrontQuantity::Objective => r.raw_objective,
+        FrontQuantity::GainMarginDb => inf(m.min_gain_margin_db),
+        FrontQuantity::PhaseMarginDeg => m.min_phase_margin_deg.unwrap_or(-180.0),
+        FrontQuantity::DiskGainMarginDb => inf(m.margins.summary().disk_gain_margin_db),
+        FrontQuantity::DiskPhaseMarginDeg => m
+            .margins
+            .summary()
+            .disk_phase_margin_deg
+            .unwrap_or(f64::NEG_INFINITY),
+        FrontQuantity::Effort => m.aggregate.stat(Metric::ControlEffort, Stat::Mean),
+        FrontQuantity::PeakDp => m.aggregate.stat(Metric::PeakDp, Stat::Worst),
+    })
+}
+
+/// Whether `a` dominates `b` (at least as good in every quantity, better in one).
+fn dominates(a: &[f64], b: &[f64], qs: &[FrontQuantity]) -> bool {
+    let better = |x: f64, y: f64, q: FrontQuantity| if q.maximised() { x > y } else { x < y };
+    let mut strictly = false;
+    for ((&x, &y), &q) in a.iter().zip(b).zip(qs) {
+        if better(y, x, q) {
+            return false;
+        }
+        strictly |= better(x, y, q);
+    }
+    strictly
+}
+
+/// The indices of the non-dominated points of `pts` (each its quantities), in input order; of
+/// equal points the first.
+pub fn non_dominated(pts: &[Vec<f64>], qs: &[FrontQuantity]) -> Vec<usize> {
+    (0..pts.len())
+        .filter(|&i| {
+            !pts.iter()
+                .enumerate()
+                .any(|(j, p)| dominates(p, &pts[i], qs) || (j < i && p == &pts[i]))
+        })
+        .collect()
+}
+
+/// The knee of a 2-D front (x = margin, y = objective, sorted by x): the point farthest from
+/// the chord between the ends, both axes scaled to their range.
+pub fn knee(xy: &[(f64, f64)]) -> Option<usize> {
+    if xy.len() < 3 {
+        return None;
+    }
+    let (x0, y0) = xy[0];
+    let (x1, y1) = xy[xy.len() - 1];
+    let (sx, sy) = ((x1 - x0).abs().max(1e-12), (y1 - y0).abs().max(1e-12));
+    let (dx, dy) = ((x1 - x0) / sx, (y1 - y0) / sy);
+    let len = (dx * dx + dy * dy).sqrt();
+    (1..xy.len() - 1)
+        .map(|i| {
+            let (px, py) = ((xy[i].0 - x0) / sx, (xy[i].1 - y0) / sy);
+            // below the chord (a lower objective than the chord at that margin) is positive
+            (
+                i,
+                (px * dy - py * dx) / len * if dx >= 0.0 { 1.0 } else { -1.0 },
+            )
+        })
+        .filter(|p| p.1 > 0.0)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// What relaxations of a constraint are worth asking about, in the margin's unit.
+fn steps(q: FrontQuantity) -> [f64; 3] {
+    match q {
+        FrontQuantity::PhaseMarginDeg | FrontQuantity::DiskPhaseMarginDeg => [5.0, 10.0, 20.0],
+        _ => [1.0, 2.0, 4.0],
+    }
+}
+
+/// The front of `problem`'s sweep (`None` without `[search] pareto`), with the baselines
+/// scored on the search's scenarios.
+pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
+    let exp = problem.experiment();
+    let s = &exp.config.search;
+    let Some(qs) = &s.pareto else {
+        return Ok(None);
+    };
+    let q = qs[1];
+    let others = at_level(exp, q, None);
+    let ok = |r: &CandidateResult| {
+        r.measured.as_ref().is_some_and(|m| {
+            others
+                .violations(&m.margins.per_region(), &m.aggregate)
+                .feasible()
+        })
+    };
+    let rows = problem.front_rows()?;
+    let mut cloud = vec![];
+    let mut cand: Vec<(usize, Vec<f64>)> = vec![];
+    for (row, r) in &rows {
+        if !ok(r) {
+            continue;
+        }
+        let Some(v) = qs
+            .iter()
+            .map(|&k| quantity(r, k))
+            .collect::<Option<Vec<f64>>>()
+        else {
+            continue;
+        };
+        let v: Vec<f64> = v.into_iter().map(finite).collect();
+        cloud.push((*row, v[0], v[1]));
+        cand.push((*row, v));
+    }
+    let vals: Vec<Vec<f64>> = cand.iter().map(|c| c.1.clone()).collect();
+    let mut points: Vec<FrontPoint> = non_dominated(&vals, qs)
+        .into_iter()
+        .map(|i| FrontPoint {
+            row: cand[i].0,
+            quantities: cand[i].1.clone(),
+        })
+        .collect();
+    points.sort_by(|a, b| {
+        a.quantities[1]
+            .total_cmp(&b.quantities[1])
+            .then(a.row.cmp(&b.row))
+    });
+    let xy: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.quantities[1].is_finite())
+        .map(|p| (p.quantities[1], p.quantities[0]))
+        .collect();
+    let knee = knee(&xy).map(|i| points[i].row);
+    let own = constraint_of(exp, q);
+    let best_at = |level: f64| {
+        points
+            .iter()
+            .filter(|p| p.quantities[1] >= level)
+            .min_by(|a, b| a.quantities[0].total_cmp(&b.quantities[0]))
+    };
+    let relaxed: Vec<Relaxed> = match own {
+        Some(l) => steps(q)
+            .into_iter()
+            .map(|by| {
+                let p = best_at(l - by);
+                Relaxed {
+                    by,
+                    level: l - by,
+                    objective: p.map(|p| p.quantities[0]),
+                    row: p.map(|p| p.row),
+                }
+            })
+            .collect(),
+        None => vec![],
+    };
+    let binding = own.is_some_and(|l| {
+        let at = best_at(l).map_or(f64::INFINITY, |p| p.quantities[0]);
+        points
+            .iter()
+            .any(|p| p.quantities[1] < l && p.quantities[0] < at)
+    });
+    let marked = mark_baselines(problem, qs, &ok)?;
+    let (down, up) = order(
+        &s.pareto_levels
+            .clone()
+            .unwrap_or_else(|| q.default_levels()),
+        own,
+    );
+    Ok(Some(Front {
+        quantities: qs.clone(),
+        levels: down.into_iter().chain(up).collect(),
+        constraint: own,
+        evaluated: rows.len(),
+        cloud,
+        points,
+        knee,
+        binding,
+        relaxed,
+        baselines: marked,
+    }))
+}
+
+/// `pareto.csv`: `row`, the free parameters (SI), then each quantity; one line per front
+/// point, by the margin ascending.
+pub fn csv(front: &Front, space: &super::SearchSpace, rows: &[Row]) -> String {
+    let mut out = String::from("row");
+    for n in &space.names {
+        out.push(',');
+        out.push_str(n);
+    }
+    for q in &front.quantities {
+        out.push(',');
+        out.push_str(q.name());
+    }
+    out.push('\n');
+    for p in &front.points {
+        out.push_str(&p.row.to_string());
+        if let Some(r) = rows.get(p.row) {
+            for v in &r.values {
+                out.push(',');
+                out.push_str(&v.to_string());
+            }
+        }
+        for v in &p.quantities {
+            out.push(',');
+            out.push_str(&v.to_string());
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// +∞ and −∞ as ±1e300 (JSON has no infinity).
+fn finite(v: f64) -> f64 {
+    v.clamp(-1e300, 1e300)
+}
+
+/// The experiment's own controller and the paper's on the search's scenarios.
+fn mark_baselines(
+    problem: &Problem<'_>,
+    qs: &[FrontQuantity],
+    ok: &dyn Fn(&CandidateResult) -> bool,
+) -> anyhow::Result<Vec<Marked>> {
+    let exp = problem.experiment();
+    let super::Scorer::Scenarios(s) = &problem.scorer else {
+        return Ok(vec![]);
+    };
+    let base = baselines(exp);
+    let ctrls: Vec<_> = base.iter().map(|b| b.1.clone()).collect();
+    let results = evaluate_many(problem.dist(), exp, &ctrls, &s.set);
+    Ok(base
+        .iter()
+        .zip(&results)
+        .filter_map(|((name, _), r)| {
+            let v: Option<Vec<f64>> = qs.iter().map(|&k| quantity(r, k).map(finite)).collect();
+            Some(Marked {
+                name: (*name).to_owned(),
+                quantities: v?,
+                feasible: ok(r),
+            })
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const QS: [FrontQuantity; 2] = [FrontQuantity::Objective, FrontQuantity::GainMarginDb];
+
+    #[test]
+    fn non_dominated_keeps_the_trade_off_and_drops_the_rest() {
+        // (objective, GM): lower objective and higher GM are better
+        let pts = vec![
+            vec![1.0, 4.0],  // front
+            vec![1.5, 8.0],  // front
+            vec![1.6, 7.0],  // dominated by [1.5, 8]
+            vec![3.0, 12.0], // front
+            vec![1.5, 8.0],  // a copy of 1: dropped
+            vec![3.0, 11.0], // dominated
+        ];
+        assert_eq!(non_dominated(&pts, &QS), vec![0, 1, 3]);
+        // a quantity minimised the other way round
+        let effort = [FrontQuantity::Objective, FrontQuantity::Effort];
+        assert_eq!(
+            non_dominated(&[vec![1.0, 2.0], vec![2.0, 1.0], vec![2.0, 3.0]], &effort),
+            vec![0, 1]
+        );
+    }
+
+    #[test]
+    fn the_knee_is_the_corner_of_the_front() {
+        let xy = [
+            (4.0, 0.4),
+            (6.0, 0.45),
+            (8.0, 0.5),
+            (10.0, 2.0),
+            (12.0, 6.0),
+        ];
+        // the chord runs from (4, 0.4) to (12, 6): the flat part ends at 8 dB
+        assert_eq!(knee(&xy), Some(2));
+        assert_eq!(knee(&xy[..2]), None);
+    }
+
+    #[test]
+    fn levels_run_down_from_the_constraint_then_up() {
+        let (down, up) = order(&[4.0, 14.0, 6.0, 10.0, 8.0, 12.0, 10.0], Some(10.0));
+        assert_eq!(down, vec![10.0, 8.0, 6.0, 4.0]);
+        assert_eq!(up, vec![12.0, 14.0]);
+        let (down, up) = order(&[6.0, 4.0], None);
+        assert!(down.is_empty());
+        assert_eq!(up, vec![4.0, 6.0]);
+    }
+}
