@@ -83,10 +83,21 @@ impl Margins {
 }
 
 impl Margins {
-    /// These margins with the stability verdict of their loop.
+    /// These margins with the stability verdict of their loop. An unstable loop has no disk
+    /// margin (the disk theorem presumes a stable loop): α, its gain and its phase margin are
+    /// 0 (read at face value, |S − T| of an unstable loop can suggest a positive one).
     pub fn judged(self, stable: bool) -> Self {
+        if stable {
+            return Margins {
+                stable: Some(true),
+                ..self
+            };
+        }
         Margins {
-            stable: Some(stable),
+            stable: Some(false),
+            disk_margin: 0.0,
+            disk_gain_margin_db: Some(0.0),
+            disk_phase_margin_deg: 0.0,
             ..self
         }
     }
@@ -872,6 +883,8 @@ mod tests {
             for f in [0.1, 0.5, 0.9, 0.99, 1.01, 1.1, 2.0, 5.0] {
                 let g = at(limit * f);
                 assert_eq!(g.stable, Some(f < 1.0), "sampled {sampled} × {f}: {g:?}");
+                // an unstable loop has no disk margin
+                assert_eq!(g.disk_margin > 0.0, f < 1.0, "× {f}: {g:?}");
                 assert_eq!(g.gain_margin_db.unwrap() > 0.0, f < 1.0, "× {f}");
             }
             assert_eq!(at(0.0).stable, Some(false));

@@ -372,11 +372,7 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         q.unit()
     );
     let cloud: Vec<(f64, f64)> = front.cloud.iter().map(|c| (c.2, c.1)).collect();
-    let line: Vec<(f64, f64)> = front
-        .points
-        .iter()
-        .map(|p| (p.quantities[1], p.quantities[0]))
-        .collect();
+    let line: Vec<(f64, f64)> = front.curve.iter().map(|c| (c.2, c.1)).collect();
     let mut marks: Vec<(String, (f64, f64), usize)> = front
         .baselines
         .iter()
@@ -386,13 +382,9 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         .collect();
     if let Some(k) = front
         .knee
-        .and_then(|k| front.points.iter().find(|p| p.row == k))
+        .and_then(|k| front.curve.iter().find(|c| c.0 == k))
     {
-        marks.push((
-            format!("knee (row {})", k.row),
-            (k.quantities[1], k.quantities[0]),
-            0,
-        ));
+        marks.push((format!("knee (row {})", k.0), (k.2, k.1), 0));
     }
     crate::plots::scatter(
         &run.dir.join("front.svg"),
@@ -449,7 +441,7 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         None => String::new(),
     };
     doc.push(Block::P(format!(
-        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with the margin at least {} {} in turn (each level from the previous one's optimum), on the search's scenarios. Grey: every row of that sweep that meets the other constraints; the line: the non-dominated rows (pareto.csv); marked: the knee and the baselines on the same scenarios.{price} `ehatune export RUN --candidate ROW` and `ehatune verify RUN --candidate ROW` take any row.",
+        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with the margin at least {} {} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the line: the front of the objective against this margin (pareto.csv holds the rows non-dominated over all of the front's quantities); marked: the knee and the baselines on the same scenarios.{price} `ehatune export RUN --candidate ROW` and `ehatune verify RUN --candidate ROW` take any row.",
         levels.join(", "),
         q.unit()
     )));

@@ -14,8 +14,9 @@
 //!
 //! **The front** is the non-dominated set of the sweep's rows over the listed quantities
 //! (the objective minimised, margins maximised, effort and peak ΔP minimised), among the rows
-//! that meet every constraint but the front's margin; its knee is the point farthest from the
-//! chord between its ends (both axes scaled to their range).
+//! that meet every constraint but the front's margin; its knee is the point of the front of
+//! the objective against the margin, within the levels swept, farthest below the chord
+//! between its ends (both axes scaled to their range).
 
 use argmin::core::{Executor, State};
 use serde::{Deserialize, Serialize};
@@ -75,8 +76,12 @@ pub struct Front {
     /// Every row the sweep evaluated that meets every constraint but the front's margin:
     /// (row, objective, margin), for the plot's cloud.
     pub cloud: Vec<(usize, f64, f64)>,
-    /// The non-dominated rows, by the margin, ascending.
+    /// The non-dominated rows over all the quantities, by the margin, ascending.
     pub points: Vec<FrontPoint>,
+    /// The front of the objective against the margin alone (what the plot draws and the knee
+    /// is found on): (row, objective, margin), by the margin ascending.
+    #[serde(default)]
+    pub curve: Vec<(usize, f64, f64)>,
     /// The knee's row.
     pub knee: Option<usize>,
     /// Whether the constraint binds: a front point below it has a lower objective than the
@@ -241,6 +246,21 @@ pub fn knee(xy: &[(f64, f64)]) -> Option<usize> {
         .map(|(i, _)| i)
 }
 
+/// The 2-D front of `points` (sorted by the margin): a point stays when no point with at
+/// least its margin has a lower objective. (row, objective, margin), by the margin ascending.
+fn curve(points: &[FrontPoint]) -> Vec<(usize, f64, f64)> {
+    let mut out = vec![];
+    let mut low = f64::INFINITY;
+    for p in points.iter().rev() {
+        if p.quantities[0] < low {
+            low = p.quantities[0];
+            out.push((p.row, p.quantities[0], p.quantities[1]));
+        }
+    }
+    out.reverse();
+    out
+}
+
 /// What relaxations of a constraint are worth asking about, in the margin's unit.
 fn steps(q: FrontQuantity) -> [f64; 3] {
     match q {
@@ -297,12 +317,21 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
             .total_cmp(&b.quantities[1])
             .then(a.row.cmp(&b.row))
     });
-    let xy: Vec<(f64, f64)> = points
+    let curve = curve(&points);
+    // the knee within the levels swept: beyond them the front's ends are whatever the sweep
+    // passed on its way (a cliff there would pull the chord, and the knee, to the end)
+    let swept = s
+        .pareto_levels
+        .clone()
+        .unwrap_or_else(|| q.default_levels());
+    let (lo, hi) = swept
         .iter()
-        .filter(|p| p.quantities[1].is_finite())
-        .map(|p| (p.quantities[1], p.quantities[0]))
-        .collect();
-    let knee = knee(&xy).map(|i| points[i].row);
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+    let inside: Vec<&(usize, f64, f64)> = curve.iter().filter(|c| c.2 >= lo && c.2 <= hi).collect();
+    let xy: Vec<(f64, f64)> = inside.iter().map(|c| (c.2, c.1)).collect();
+    let knee = knee(&xy).map(|i| inside[i].0);
     let own = constraint_of(exp, q);
     let best_at = |level: f64| {
         points
@@ -345,6 +374,7 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
         evaluated: rows.len(),
         cloud,
         points,
+        curve,
         knee,
         binding,
         relaxed,
