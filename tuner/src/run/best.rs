@@ -40,6 +40,31 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     }
 }
 
+/// The set-up check for a flat objective, judged on the design's feasible rows (a penalty
+/// makes every infeasible one differ) where it has at least three, else on all of them: most
+/// of them tied with the best.
+fn flat_warning(rows: &[Row]) -> Option<Warning> {
+    let of = |feasible_only: bool| -> Vec<f64> {
+        (rows.iter())
+            .filter(|r| r.stage == Stage::Design && (r.feasible || !feasible_only))
+            .map(|r| r.objective)
+            .collect()
+    };
+    let design = match of(true) {
+        f if f.len() >= 3 => f,
+        _ => of(false),
+    };
+    let share = flat_share(&design)?;
+    Some(Warning {
+        kind: WarningKind::FlatObjective,
+        message: format!(
+            "{:.0} % of the {} (feasible) design points score the same objective as the best: the episodes cannot tell the candidates apart (too short for the rig, or steps it never settles); lengthen duration_s or change the steps",
+            share * 100.0,
+            design.len()
+        ),
+    })
+}
+
 /// Bootstrap resamplings of the intervals in best.json.
 const RESAMPLES: usize = 1000;
 
@@ -87,27 +112,7 @@ pub fn summarise(
         soak_s: None,
         warnings: exp.setup_warnings(),
     };
-    // the design's feasible rows (a penalty makes every infeasible one differ), else all
-    let of = |feasible_only: bool| -> Vec<f64> {
-        (rows.iter())
-            .filter(|r| r.stage == Stage::Design && (r.feasible || !feasible_only))
-            .map(|r| r.objective)
-            .collect()
-    };
-    let design = match of(true) {
-        f if f.len() >= 3 => f,
-        _ => of(false),
-    };
-    if let Some(share) = flat_share(&design) {
-        best.warnings.push(Warning {
-            kind: WarningKind::FlatObjective,
-            message: format!(
-                "{:.0} % of the {} (feasible) design points score the same objective: the episodes cannot tell the candidates apart (too short for the rig, or steps it never settles); lengthen duration_s or change the steps",
-                share * 100.0,
-                design.len()
-            ),
-        });
-    }
+    best.warnings.extend(flat_warning(rows));
     let Some(scenarios) = scenarios else {
         // no controller to compare: the objective is the traces' loss or the paper table's
         let r = CandidateResult::unmeasured(best_ctrl, best_row.objective, best_row.feasible);
