@@ -23,7 +23,7 @@ use sha2::{Digest, Sha256};
 
 use crate::error::UsageError;
 use crate::eval::CandidateResult;
-use crate::search::{CachedRow, Row};
+use crate::search::{CachedRow, Row, Sketch};
 
 /// What a result column holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -285,6 +285,8 @@ pub fn recover_rows(
     let param_names: Vec<&str> = names.iter().map(String::as_str).collect();
     let at = |n: &str| positions(path, &header, &[n]).map(|p| p[0]);
     let (i_index, i_objective, i_feasible) = (at("index")?, at("objective")?, at("feasible")?);
+    let (i_raw, i_met) = (at("raw_objective")?, at("scenarios_met")?);
+    let (i_gm, i_pm) = (at("min_gain_margin_db")?, at("min_phase_margin_deg")?);
     let i_values = positions(path, &header, &param_names)?;
     let mut before = link(experiment_sha256, header_line);
     let mut rows = vec![];
@@ -303,10 +305,22 @@ pub fn recover_rows(
                 "has an objective that is not a number",
             ));
         };
+        let num = |i: usize| f[i].parse::<f64>().ok();
+        // a row no scenario scored has empty measurement fields
+        let sketch = match (num(i_raw), f[i_met].parse::<usize>().ok()) {
+            (Some(raw_objective), Some(scenarios)) => Some(Sketch {
+                raw_objective,
+                gain_margin_db: num(i_gm),
+                phase_margin_deg: num(i_pm),
+                scenarios,
+            }),
+            _ => None,
+        };
         rows.push(CachedRow {
             values_text: i_values.iter().map(|&i| f[i].to_string()).collect(),
             objective,
             feasible: f[i_feasible] == "true",
+            sketch,
         });
         before = sum;
         keep += line.len();

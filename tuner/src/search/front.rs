@@ -153,7 +153,11 @@ pub fn sweep(problem: &Problem<'_>, best: &Row) -> anyhow::Result<()> {
         for run in [down, up] {
             let mut u = u_best.clone();
             for level in run {
-                problem.set_level(Some(at_level(exp, q, Some(level))));
+                let constraints = at_level(exp, q, Some(level));
+                problem.set_level(Some(constraints));
+                if let Some(d) = design_start(problem, q, level, &u, &constraints)? {
+                    u = d;
+                }
                 let r = Executor::new(ProblemRef(problem), Started::new(&u)?)
                     .configure(|st| st.max_iters(iterations))
                     .run();
@@ -172,6 +176,54 @@ pub fn sweep(problem: &Problem<'_>, best: &Row) -> anyhow::Result<()> {
     })();
     problem.set_level(None);
     result
+}
+
+/// Where the sweep starts at `level`: the best row of the search so far (by the sketch its
+/// evaluations.csv line keeps: met every scenario, its raw objective, worst GM and PM) that
+/// meets the level and the experiment's other margin, when it scores lower there than `from`
+/// (the previous level's optimum, scored under this level from its result); `None`: stay at
+/// `from`. A sweep walking only from one optimum misses a region of the space it does not
+/// lead to. Only for GM and PM (the sketch holds no disk margin).
+fn design_start(
+    problem: &Problem<'_>,
+    q: FrontQuantity,
+    level: f64,
+    from: &[f64],
+    constraints: &Constraints,
+) -> anyhow::Result<Option<Vec<f64>>> {
+    let exp = problem.experiment();
+    let super::Scorer::Scenarios(s) = &problem.scorer else {
+        return Ok(None);
+    };
+    let full = s.set.len();
+    let a = &exp.config.analysis;
+    let meets = |k: &super::Sketch| {
+        let gm = |min: f64| k.gain_margin_db.is_none_or(|g| g >= min);
+        let pm = |min: f64| k.phase_margin_deg.is_some_and(|p| p >= min);
+        match q {
+            FrontQuantity::GainMarginDb => gm(level) && pm(a.min_phase_margin_deg),
+            FrontQuantity::PhaseMarginDeg => pm(level) && gm(a.min_gain_margin_db),
+            _ => false,
+        }
+    };
+    let rows = problem.rows()?;
+    let sketches = problem.sketches()?;
+    let Some((i, k)) = sketches
+        .iter()
+        .enumerate()
+        .filter_map(|(i, k)| k.map(|k| (i, k)))
+        .filter(|(_, k)| k.scenarios == full && meets(k))
+        .min_by(|a, b| a.1.raw_objective.total_cmp(&b.1.raw_objective))
+    else {
+        return Ok(None);
+    };
+    let here = problem.space.values(from);
+    let front = problem.front_rows()?;
+    let from_cost = front
+        .iter()
+        .find(|(r, _)| rows.get(*r).is_some_and(|row| row.values == here))
+        .map_or(f64::INFINITY, |(_, r)| problem.rescored(r, constraints));
+    Ok((k.raw_objective < from_cost).then(|| unit(&problem.space, &rows[i].values)))
 }
 
 /// Nelder-Mead iterations per level by default.

@@ -41,6 +41,6 @@ pub mod scorer;
 pub mod space;
 
 pub use optimizers::optimize;
-pub use problem::{BudgetReached, CachedRow, Observer, Problem, Row, Stage};
+pub use problem::{BudgetReached, CachedRow, Observer, Problem, Row, Sketch, Stage};
 pub use scorer::{Scorer, Scoring};
 pub use space::SearchSpace;

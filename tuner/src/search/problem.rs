@@ -85,13 +85,51 @@ pub struct CachedRow {
     pub objective: f64,
     /// Feasibility.
     pub feasible: bool,
+    /// What the row measured, as written (`None`: no scenario scored it).
+    pub sketch: Option<Sketch>,
 }
 
 crate::wire_struct!(CachedRow {
     values_text,
     objective,
     feasible,
+    sketch,
 });
+
+/// The few measurements of a row that choosing where a later stage starts needs (the front's
+/// sweep): the same numbers whether the row was evaluated now or replayed from
+/// evaluations.csv (whose text round-trips every f64).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sketch {
+    /// The objective without penalties.
+    pub raw_objective: f64,
+    /// Worst gain margin, dB (`None`: infinite).
+    pub gain_margin_db: Option<f64>,
+    /// Worst phase margin, degrees (`None`: no crossover).
+    pub phase_margin_deg: Option<f64>,
+    /// Scenarios it met (fewer than the set: raced out).
+    pub scenarios: usize,
+}
+
+crate::wire_struct!(Sketch {
+    raw_objective,
+    gain_margin_db,
+    phase_margin_deg,
+    scenarios,
+});
+
+impl Sketch {
+    /// The sketch of a scored candidate (`None`: no scenario scored it).
+    pub fn of(r: &CandidateResult) -> Option<Self> {
+        let m = r.measured.as_ref()?;
+        Some(Sketch {
+            raw_objective: r.raw_objective,
+            gain_margin_db: m.min_gain_margin_db,
+            phase_margin_deg: m.min_phase_margin_deg,
+            scenarios: m.aggregate.scenarios,
+        })
+    }
+}
 
 /// What the problem tells its owner as it goes (the run writes the run folder and moves the
 /// progress bar from these).
@@ -134,6 +172,8 @@ pub struct Problem<'a> {
     level: Mutex<Option<ehatune_objectives::Constraints>>,
     /// The rows evaluated under a level, with their results.
     front: Mutex<Vec<(usize, CandidateResult)>>,
+    /// Every row's sketch, in row order (evaluated or replayed).
+    sketches: Mutex<Vec<Option<Sketch>>>,
 }
 
 fn poisoned<T>(_: T) -> anyhow::Error {
@@ -170,6 +210,7 @@ impl<'a> Problem<'a> {
             episodes: AtomicUsize::new(0),
             level: Mutex::new(None),
             front: Mutex::new(vec![]),
+            sketches: Mutex::new(vec![]),
         }
     }
 
@@ -180,6 +221,11 @@ impl<'a> Problem<'a> {
             .level
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = level;
+    }
+
+    /// Every row's sketch so far, in row order.
+    pub fn sketches(&self) -> anyhow::Result<Vec<Option<Sketch>>> {
+        Ok(self.sketches.lock().map_err(poisoned)?.clone())
     }
 
     /// The rows evaluated under a level and their results, in row order.
@@ -277,6 +323,12 @@ impl<'a> Problem<'a> {
                 log.observer.evaluated(&row, r)?;
                 row
             };
+            let sketch = if k < cached {
+                self.cache[index].sketch
+            } else {
+                results.get(k - cached).and_then(Sketch::of)
+            };
+            self.sketches.lock().map_err(poisoned)?.push(sketch);
             match (
                 &level,
                 if k < cached {
@@ -336,7 +388,11 @@ impl<'a> Problem<'a> {
 
     /// A result's objective under constraints `level` (its raw objective and measurements
     /// are those of the experiment; only the thresholds differ).
-    fn rescored(&self, r: &CandidateResult, level: &ehatune_objectives::Constraints) -> f64 {
+    pub(crate) fn rescored(
+        &self,
+        r: &CandidateResult,
+        level: &ehatune_objectives::Constraints,
+    ) -> f64 {
         let Some(m) = &r.measured else {
             return r.objective;
         };
