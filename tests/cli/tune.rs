@@ -293,8 +293,17 @@ fn console_best_json_report_and_export_agree_on_the_margins() {
         .find(|l| l.starts_with("| tuned |"))
         .expect("report row");
     let cells: Vec<&str> = trow.split('|').map(str::trim).collect();
-    assert_eq!(cells[cells.len() - 3], format!("{gm:.1}"), "{trow}");
-    assert_eq!(cells[cells.len() - 2], format!("{pm:.1}"), "{trow}");
+    // … GM, PM, disk GM / PM, stable, then the empty cell after the last `|`
+    let n = cells.len();
+    assert_eq!(cells[n - 5], format!("{gm:.1}"), "{trow}");
+    assert_eq!(cells[n - 4], format!("{pm:.1}"), "{trow}");
+    assert_eq!(cells[n - 2], "yes", "stable: {trow}");
+    let disk: Vec<f64> = cells[n - 3]
+        .split(" / ")
+        .map(|v| v.parse().expect("disk margins"))
+        .collect();
+    // a disk margin varies gain and phase together: never above the classical margins
+    assert!(disk[0] < gm && disk[1] < pm, "{trow}");
     assert!(
         report.contains(&format!("| {gm:.2} |")),
         "margins table has {gm:.2}"
