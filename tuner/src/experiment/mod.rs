@@ -16,6 +16,8 @@ pub mod config;
 pub mod error;
 pub mod export;
 pub mod fit;
+pub mod front;
+pub mod gain;
 mod includes;
 pub mod limits;
 pub mod overrides;

@@ -2,8 +2,11 @@
 
 use std::collections::BTreeMap;
 
-use ehatune_sim::prelude::{ControllerConfig, SimError};
+use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
+
+pub use super::front::FrontQuantity;
+pub use super::gain::Gain;
 
 /// Linear or logarithmic mapping of a bound.
 #[derive(
@@ -55,84 +58,6 @@ pub enum Optimizer {
     ParticleSwarm,
     /// Simulated annealing from the best design point.
     SimulatedAnnealing,
-}
-
-/// A parameter of the gain-scheduled controller that a search can free.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Gain {
-    /// `kp`: the coarse proportional gain, V/m.
-    Kp,
-    /// `switched_gain`: the gain added inside the switching threshold, V/m.
-    SwitchedGain,
-    /// `switch_threshold`: |error| below which the switched gain acts, m.
-    SwitchThreshold,
-    /// `ki`: the gated integral gain, V/(m·s).
-    Ki,
-    /// `integral_threshold`: |error| below which the integrator runs, m.
-    IntegralThreshold,
-    /// `hysteresis`: of the switch, m.
-    Hysteresis,
-    /// `blend`: width of a smooth switch, m.
-    Blend,
-    /// `anti_windup`: the integrator's output limit, V.
-    AntiWindup,
-}
-
-impl Gain {
-    /// Every gain, in the order of the documentation.
-    pub const ALL: [Gain; 8] = [
-        Gain::Kp,
-        Gain::SwitchedGain,
-        Gain::SwitchThreshold,
-        Gain::Ki,
-        Gain::IntegralThreshold,
-        Gain::Hysteresis,
-        Gain::Blend,
-        Gain::AntiWindup,
-    ];
-
-    /// Its key in `[controller]` and `[search.free]`.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Gain::Kp => "kp",
-            Gain::SwitchedGain => "switched_gain",
-            Gain::SwitchThreshold => "switch_threshold",
-            Gain::Ki => "ki",
-            Gain::IntegralThreshold => "integral_threshold",
-            Gain::Hysteresis => "hysteresis",
-            Gain::Blend => "blend",
-            Gain::AntiWindup => "anti_windup",
-        }
-    }
-
-    /// Its SI unit.
-    pub const fn unit(self) -> &'static str {
-        match self {
-            Gain::Kp | Gain::SwitchedGain => "V/m",
-            Gain::Ki => "V/(m·s)",
-            Gain::AntiWindup => "V",
-            _ => "m",
-        }
-    }
-
-    /// The gain of this key.
-    pub fn from_name(name: &str) -> Option<Gain> {
-        Gain::ALL.into_iter().find(|g| g.name() == name)
-    }
-
-    /// Sets it on a controller.
-    pub fn set(self, c: &mut ControllerConfig, v: f64) {
-        match self {
-            Gain::Kp => c.kp = v,
-            Gain::SwitchedGain => c.switched_gain = v,
-            Gain::SwitchThreshold => c.switch_threshold = v,
-            Gain::Ki => c.ki = v,
-            Gain::IntegralThreshold => c.integral_threshold = v,
-            Gain::Hysteresis => c.hysteresis = v,
-            Gain::Blend => c.blend = v,
-            Gain::AntiWindup => c.anti_windup = Some(v),
-        }
-    }
 }
 
 /// What a free parameter of a search is.
@@ -245,74 +170,6 @@ pub struct SearchConfig {
     /// Nelder-Mead iterations per level of the front's sweep. Default 30.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pareto_iterations: Option<u64>,
-}
-
-/// A quantity of the front (`[search] pareto`): each is minimised (the objective, effort,
-/// peak ΔP) or maximised (the margins).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum FrontQuantity {
-    /// The objective without penalties (the weighted terms).
-    Objective,
-    /// Worst gain margin, dB.
-    GainMarginDb,
-    /// Worst phase margin, degrees.
-    PhaseMarginDeg,
-    /// Worst symmetric disk gain margin, dB.
-    DiskGainMarginDb,
-    /// Worst symmetric disk phase margin, degrees.
-    DiskPhaseMarginDeg,
-    /// Mean control effort ∫u² dt, V²·s.
-    Effort,
-    /// Worst peak |ΔP| over the scenarios, Pa.
-    PeakDp,
-}
-
-impl FrontQuantity {
-    /// Its name in files.
-    pub const fn name(self) -> &'static str {
-        match self {
-            FrontQuantity::Objective => "objective",
-            FrontQuantity::GainMarginDb => "gain_margin_db",
-            FrontQuantity::PhaseMarginDeg => "phase_margin_deg",
-            FrontQuantity::DiskGainMarginDb => "disk_gain_margin_db",
-            FrontQuantity::DiskPhaseMarginDeg => "disk_phase_margin_deg",
-            FrontQuantity::Effort => "effort",
-            FrontQuantity::PeakDp => "peak_dp",
-        }
-    }
-
-    /// Whether more is better.
-    pub const fn maximised(self) -> bool {
-        matches!(
-            self,
-            FrontQuantity::GainMarginDb
-                | FrontQuantity::PhaseMarginDeg
-                | FrontQuantity::DiskGainMarginDb
-                | FrontQuantity::DiskPhaseMarginDeg
-        )
-    }
-
-    /// Its unit, for prose and axes.
-    pub const fn unit(self) -> &'static str {
-        match self {
-            FrontQuantity::Objective => "",
-            FrontQuantity::GainMarginDb | FrontQuantity::DiskGainMarginDb => "dB",
-            FrontQuantity::PhaseMarginDeg | FrontQuantity::DiskPhaseMarginDeg => "°",
-            FrontQuantity::Effort => "V²·s",
-            FrontQuantity::PeakDp => "Pa",
-        }
-    }
-
-    /// The default levels of a sweep over this margin.
-    pub fn default_levels(self) -> Vec<f64> {
-        match self {
-            FrontQuantity::PhaseMarginDeg | FrontQuantity::DiskPhaseMarginDeg => {
-                vec![30.0, 40.0, 50.0, 60.0, 70.0]
-            }
-            _ => vec![4.0, 6.0, 8.0, 10.0, 12.0, 14.0],
-        }
-    }
 }
 
 /// `[search.halving]`: Nelder-Mead's starts raced against each other. Every start runs
@@ -486,43 +343,9 @@ impl SearchConfig {
         out
     }
 
-    /// `[search] pareto`: the objective first, then the margin the sweep constrains.
-    fn validate_pareto(&self) -> Result<(), SimError> {
-        let Some(q) = &self.pareto else {
-            return Ok(());
-        };
-        let names = |q: &[FrontQuantity]| -> String {
-            q.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
-        };
-        if q.first() != Some(&FrontQuantity::Objective) || q.len() < 2 || !q[1].maximised() {
-            return Err(SimError::invalid(
-                "search.pareto",
-                format!("[{}]", names(q)),
-                "the front is searched as the objective against a margin: [\"objective\", MARGIN, ...] with MARGIN one of gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg",
-            ));
-        }
-        if let Some(levels) = &self.pareto_levels {
-            if levels.is_empty() || levels.iter().any(|l| !l.is_finite()) {
-                return Err(SimError::invalid(
-                    "search.pareto_levels",
-                    format!("{levels:?}"),
-                    "a non-empty list of finite levels of the front's margin",
-                ));
-            }
-        }
-        if self.pareto_iterations == Some(0) {
-            return Err(SimError::invalid(
-                "search.pareto_iterations",
-                0,
-                "at least 1 (Nelder-Mead iterations per level)",
-            ));
-        }
-        Ok(())
-    }
-
     /// Checks names and bounds; errors name `search.<key>`.
     pub fn validate(&self) -> Result<(), SimError> {
-        self.validate_pareto()?;
+        super::front::validate(self)?;
         if self.design == Design::Sobol && self.candidates > MAX_SOBOL_POINTS {
             return Err(SimError::invalid(
                 "search.candidates",

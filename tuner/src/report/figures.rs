@@ -354,14 +354,9 @@ pub fn pareto(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
 /// sweep's rows, the front, its knee, the run's result and the baselines, and what the
 /// constraint costs.
 pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
-    let path = run.dir.join(runfolder::PARETO_JSON);
-    if !path.exists() {
+    let Some(front) = runfolder::read_front(run.dir)? else {
         return Ok(());
-    }
-    let text =
-        std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let front: crate::search::front::Front =
-        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    };
     let q = front.quantities[1];
     let axis = format!(
         "worst {} ({})",
@@ -441,7 +436,7 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         None => String::new(),
     };
     doc.push(Block::P(format!(
-        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with the margin at least {} {} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the line: the front of the objective against this margin (pareto.csv holds the rows non-dominated over all of the front's quantities); marked: the knee and the baselines on the same scenarios.{price} `ehatune export RUN --candidate ROW` and `ehatune verify RUN --candidate ROW` take any row.",
+        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with the margin at least {} {} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the line: the front of the objective against this margin (pareto.csv holds the rows non-dominated over all of the front's quantities); marked: the knee and the baselines on the same scenarios.{price} `export` and `verify` take any of these rows by its number (their candidate option).",
         levels.join(", "),
         q.unit()
     )));

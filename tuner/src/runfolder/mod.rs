@@ -75,6 +75,15 @@ impl RunData {
     }
 }
 
+/// A run's pareto.json (`None`: the run searched no front).
+pub fn read_front(dir: &Path) -> anyhow::Result<Option<crate::search::front::Front>> {
+    let path = dir.join(PARETO_JSON);
+    if !path.exists() {
+        return Ok(None);
+    }
+    read_json(&path).map(Some)
+}
+
 fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
     let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES)
         .with_context(|| format!("cannot read {}", path.display()))?;
