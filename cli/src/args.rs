@@ -178,8 +178,7 @@ pub enum ShardArg {
     Auto(Option<usize>),
 }
 
-/// Shards of one sweep at most (a job array of more tasks than that is a mistake).
-pub const MAX_SHARDS: usize = 1_000_000;
+pub use ehatune_tuner::runfolder::MAX_SHARDS;
 
 /// Parses `--shard`: `K/N` (0 ≤ K < N), `auto/N` or `auto`.
 pub fn parse_shard(s: &str) -> Result<ShardArg, String> {
@@ -258,6 +257,16 @@ pub fn resolve_shard_with(
             "--shard auto: {from} gives the shard but nothing gives the count: use --shard auto/N with N the job's completions"
         ))
     })?;
+    if n == 0 || n > MAX_SHARDS {
+        return Err(usage(&format!(
+            "--shard auto: a count of {n} shards (from {}) must be in [1, {MAX_SHARDS}]",
+            if n_given.is_some() {
+                "auto/N"
+            } else {
+                "SLURM_ARRAY_TASK_COUNT"
+            }
+        )));
+    }
     if k >= n {
         return Err(usage(&format!(
             "--shard auto: shard {k} from {from} is not below the count {n}"

@@ -58,8 +58,17 @@ pub struct Args {
 
 /// Runs `simulate`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
+    // every file the experiment reads (its includes, tables, traces) is an input too
+    let read = match [&args.trace, &args.plot, &args.per_scenario]
+        .iter()
+        .any(|o| o.is_some())
+    {
+        true => args.exp.source().load()?.input_files(),
+        false => vec![],
+    };
     let inputs: Vec<&std::path::Path> = std::iter::once(args.exp.experiment.as_path())
         .chain(args.exp.controller.as_deref())
+        .chain(read.iter().map(|p| p.as_path()))
         .collect();
     let runs: Vec<&std::path::Path> = args.exp.controller.as_deref().into_iter().collect();
     for (flag, out) in [

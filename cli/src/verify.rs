@@ -149,12 +149,7 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
         ("settling p50", &m.settling_p50_s),
         ("settling p90", &m.settling_p90_s),
     ] {
-        say!(
-            "  {name:<14} {:>8.3} s  [{:.3} … {:.3}] s",
-            x.value,
-            x.low,
-            x.high
-        );
+        say!("  {name:<14} {}", x.text(3, "s"));
     }
     say!("  objective      {:.4}", m.objective);
     say!(
@@ -193,16 +188,7 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
     }
     say!("requirements:");
     for q in &r.requirements {
-        say!(
-            "  {:<18} {} {:<10} estimate {:.4} [{:.4} … {:.4}]  {}",
-            q.key,
-            q.relation,
-            q.limit,
-            q.estimate,
-            q.low,
-            q.high,
-            format!("{:?}", q.verdict).to_uppercase()
-        );
+        say!("  {}", q.line());
     }
     say!("verdict: {}", format!("{:?}", r.verdict).to_uppercase());
 }

@@ -9,13 +9,43 @@ use std::path::{Path, PathBuf};
 
 use super::{parse_toml, InputError};
 
+/// The most files on one include chain (a file, what it includes, what that includes, ...).
+pub const MAX_INCLUDE_DEPTH: usize = 32;
+/// The most `include` entries one experiment resolves (each file is read once however often
+/// it is included).
+pub const MAX_INCLUDES: usize = 1000;
+
+/// The state of resolving one experiment's includes: the chain being followed (for cycles),
+/// each file's resolved table by canonical path (read once), and the entries seen.
+#[derive(Debug, Default)]
+pub struct Includes {
+    chain: Vec<PathBuf>,
+    resolved: std::collections::BTreeMap<PathBuf, toml::Table>,
+    entries: usize,
+}
+
+impl Includes {
+    /// The state for the experiment file `path`.
+    pub fn new(path: &Path) -> Self {
+        Self {
+            chain: vec![path.canonicalize().unwrap_or_else(|_| path.to_owned())],
+            ..Self::default()
+        }
+    }
+
+    /// Every file included, by canonical path.
+    pub fn files(&self) -> impl Iterator<Item = &PathBuf> {
+        self.resolved.keys()
+    }
+}
+
 /// `table` with its `include` files merged under it.
 pub fn resolve(
     mut table: toml::Table,
     path: &Path,
-    chain: &mut Vec<PathBuf>,
+    inc: &mut Includes,
 ) -> Result<toml::Table, InputError> {
-    let Some(inc) = table.remove("include") else {
+    let Some(list) = table.remove("include") else {
         return Ok(table);
     };
     let bad = |message: String| InputError::Key {
@@ -23,7 +53,7 @@ pub fn resolve(
         key: "include".into(),
         message,
     };
-    let files: Vec<String> = match inc {
+    let files: Vec<String> = match list {
         toml::Value::Array(a) => a
             .into_iter()
             .map(|v| match v {
@@ -36,27 +66,45 @@ pub fn resolve(
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut merged = toml::Table::new();
     for f in files {
+        inc.entries += 1;
+        if inc.entries > MAX_INCLUDES {
+            return Err(bad(format!(
+                "more than {MAX_INCLUDES} includes in all: an experiment is a few fragments, not a tree of them"
+            )));
+        }
         let p = dir.join(&f);
         let canon = p.canonicalize().unwrap_or_else(|_| p.clone());
-        if chain.contains(&canon) {
-            let names: Vec<String> = chain
-                .iter()
+        if inc.chain.contains(&canon) {
+            let names: Vec<String> = (inc.chain.iter())
                 .chain(std::iter::once(&canon))
                 .map(|c| c.display().to_string())
                 .collect();
             return Err(bad(format!("circular include: {}", names.join(" → "))));
         }
-        let text = crate::files::read_text(&p, crate::files::MAX_TOML_BYTES).map_err(|error| {
-            InputError::Read {
-                what: "included experiment file",
-                path: p.clone(),
-                error,
+        if inc.chain.len() >= MAX_INCLUDE_DEPTH {
+            return Err(bad(format!(
+                "{f}: includes nested deeper than {MAX_INCLUDE_DEPTH} files"
+            )));
+        }
+        let t = match inc.resolved.get(&canon) {
+            Some(t) => t.clone(),
+            None => {
+                let text =
+                    crate::files::read_text(&p, crate::files::MAX_TOML_BYTES).map_err(|error| {
+                        InputError::Read {
+                            what: "included experiment file",
+                            path: p.clone(),
+                            error,
+                        }
+                    })?;
+                let t = parse_toml(&text, &p)?;
+                inc.chain.push(canon.clone());
+                let t = resolve(t, &p, inc)?;
+                inc.chain.pop();
+                inc.resolved.insert(canon, t.clone());
+                t
             }
-        })?;
-        let t = parse_toml(&text, &p)?;
-        chain.push(canon);
-        let t = resolve(t, &p, chain)?;
-        chain.pop();
+        };
         merge(&mut merged, t);
     }
     merge(&mut merged, table);

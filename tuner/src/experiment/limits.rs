@@ -44,6 +44,9 @@ pub fn check_sizes(c: &ExperimentConfig) -> Result<(), SimError> {
             ),
         ));
     }
+    if let Some(name) = &c.name {
+        check_name(name)?;
+    }
     if c.scenarios.count > MAX_SCENARIOS {
         return Err(SimError::invalid(
             "scenarios.count",
@@ -129,4 +132,44 @@ pub fn check_substep(e: &Experiment) -> Result<(), InputError> {
             w * h
         ),
     })
+}
+
+/// The longest experiment name, characters.
+pub const MAX_NAME_CHARS: usize = 64;
+
+/// An experiment's `name` names a folder under `results/` and appears in generated firmware:
+/// one path component of letters, digits, `.`, `_` and `-`, starting with a letter or digit.
+pub fn check_name(name: &str) -> Result<(), SimError> {
+    let ok = name.chars().count() <= MAX_NAME_CHARS
+        && name.starts_with(|c: char| c.is_ascii_alphanumeric())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if ok {
+        return Ok(());
+    }
+    Err(SimError::invalid(
+        "name",
+        format!("{:?}", ehatune_sim::error::cut(name.to_owned())),
+        format!("must be one folder name: up to {MAX_NAME_CHARS} letters, digits, '.', '_' or '-', starting with a letter or digit (it names the folder under results/ and appears in the exported firmware)"),
+    ))
+}
+
+/// The name of an experiment without `name`: its file's stem, with any character
+/// [`check_name`] refuses made `-`.
+pub fn default_name(stem: &str) -> String {
+    let s: String = stem
+        .chars()
+        .take(MAX_NAME_CHARS)
+        .map(
+            |c| match c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') {
+                true => c,
+                false => '-',
+            },
+        )
+        .collect();
+    match s.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        true => s,
+        false => format!("x{s}"),
+    }
 }

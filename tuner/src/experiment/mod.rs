@@ -19,6 +19,7 @@ pub mod fit;
 pub mod front;
 pub mod gain;
 mod includes;
+mod inputs;
 pub mod limits;
 pub mod overrides;
 mod ranges;
@@ -26,6 +27,7 @@ pub mod scenarios;
 pub mod schema;
 pub mod search;
 mod soak;
+mod syntax;
 mod tables;
 pub mod template;
 pub mod uncertain;
@@ -45,7 +47,9 @@ pub use overrides::{apply_set, apply_value};
 pub use soak::{MAX_SOAK_S, MIN_SOAK_S};
 
 use config::validate_metrics;
+pub use inputs::absolute;
 use ranges::{number_at, resolve_ranges};
+use syntax::parse_toml;
 use tables::parse_table;
 
 /// A validated experiment with its CSV tables loaded.
@@ -67,6 +71,8 @@ pub struct Experiment {
     plant_box: uncertain::PlantBox,
     /// The CSV tables its signals read, by path: read once, shared by every scenario.
     tables: Tables,
+    /// The files its `include`s read (canonical paths).
+    includes: Vec<PathBuf>,
 }
 
 /// Signal tables by the path they were read from.
@@ -90,8 +96,9 @@ impl Experiment {
     /// relative CSV paths).
     pub fn from_str(text: &str, path: &Path, sets: &[String]) -> Result<Self, InputError> {
         let table = parse_toml(text, path)?;
-        let mut chain = vec![path.canonicalize().unwrap_or_else(|_| path.to_owned())];
-        let mut table = includes::resolve(table, path, &mut chain)?;
+        let mut inc = includes::Includes::new(path);
+        let mut table = includes::resolve(table, path, &mut inc)?;
+        let included: Vec<PathBuf> = inc.files().cloned().collect();
         for s in sets {
             apply_set(&mut table, s).map_err(|(key, message)| InputError::Key {
                 path: path.to_owned(),
@@ -109,6 +116,7 @@ impl Experiment {
         }
         let mut e = Self::build(config, path, &Tables::new())?;
         e.table = table;
+        e.includes = included;
         e.validate_scenarios(path)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
         limits::check_substep(&e)?;
@@ -171,7 +179,7 @@ impl Experiment {
         let flow = load(&c.disturbance.flow, "disturbance.flow")?;
         let name = config.name.clone().unwrap_or_else(|| {
             path.file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
+                .map(|s| limits::default_name(&s.to_string_lossy()))
                 .unwrap_or_else(|| "experiment".into())
         });
         let table = match toml::Value::try_from(&config) {
@@ -198,6 +206,7 @@ impl Experiment {
             flow,
             plant_box: uncertain::PlantBox::nominal(&config),
             tables,
+            includes: vec![],
             config,
         })
     }
@@ -319,6 +328,7 @@ impl Experiment {
         let mut e =
             Experiment::build(config, &self.path, &self.tables).map_err(|e| relabel(e, index))?;
         e.table = table;
+        e.includes = self.includes.clone();
         Ok(e)
     }
 
@@ -359,15 +369,6 @@ fn relabel(e: InputError, index: usize) -> InputError {
         },
         other => other,
     }
-}
-
-/// Parses TOML text; the error names the file, line and column.
-fn parse_toml(text: &str, path: &Path) -> Result<toml::Table, InputError> {
-    text.parse()
-        .map_err(|e: toml::de::Error| InputError::Syntax {
-            path: path.to_owned(),
-            message: e.to_string().trim().to_owned(),
-        })
 }
 
 /// Whether the dotted `key` of `table` holds a number.

@@ -38,16 +38,25 @@ fn looks_numeric(raw: &str) -> bool {
             .all(|c| c.is_ascii_digit() || matches!(c, '.' | 'e' | 'E' | '+' | '-' | '_'))
 }
 
+/// The most segments a dotted key has (`scenarios.vary."friction.coulomb"` has three).
+pub const MAX_KEY_SEGMENTS: usize = 16;
+
 /// Sets the value at a dotted key (`a.b[2].c`), creating tables on the way.
 pub fn apply_value(
     table: &mut toml::Table,
     key: &str,
     value: toml::Value,
 ) -> Result<(), (String, String)> {
-    let bad = |m: &str| (key.to_owned(), m.to_owned());
+    let bad = |m: &str| (ehatune_sim::error::cut(key.to_owned()), m.to_owned());
     let parts = split_key(key).ok_or_else(|| bad("unbalanced quotes in key"))?;
     if parts.iter().any(|p| p.is_empty()) {
         return Err(bad("empty key segment"));
+    }
+    if parts.len() > MAX_KEY_SEGMENTS {
+        return Err(bad(&format!(
+            "{} segments: an experiment's keys are at most {MAX_KEY_SEGMENTS} deep",
+            parts.len()
+        )));
     }
     let mut cur = table;
     for (i, part) in parts.iter().enumerate() {

@@ -4,6 +4,11 @@
 use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
+/// The most bootstrap resamples `[verify] bootstrap` takes.
+pub const MAX_BOOTSTRAP: usize = 100_000;
+/// The most worst-case searches `[verify] worst_case_starts` takes.
+pub const MAX_WORST_CASE_STARTS: usize = 100;
+
 /// The experiment's `[verify]` table. Every requirement is optional; the margins default to the
 /// `[analysis]` constraints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -72,6 +77,27 @@ impl VerifyConfig {
                 "verify.confidence",
                 self.confidence,
                 "must be in (0.5, 1), e.g. 0.95",
+            ));
+        }
+        if self.scenarios > super::limits::MAX_SCENARIOS {
+            return Err(SimError::invalid(
+                "verify.scenarios",
+                self.scenarios,
+                format!("at most {}", super::limits::MAX_SCENARIOS),
+            ));
+        }
+        if self.bootstrap > MAX_BOOTSTRAP {
+            return Err(SimError::invalid(
+                "verify.bootstrap",
+                self.bootstrap,
+                format!("at most {MAX_BOOTSTRAP} (a 95 % interval needs about 1000)"),
+            ));
+        }
+        if self.worst_case_starts > MAX_WORST_CASE_STARTS {
+            return Err(SimError::invalid(
+                "verify.worst_case_starts",
+                self.worst_case_starts,
+                format!("at most {MAX_WORST_CASE_STARTS}"),
             ));
         }
         if self.bootstrap < 100 {

@@ -65,6 +65,20 @@ fn fixed_section(fixed: Option<&Fixed>) -> String {
     }
 }
 
+/// `text` made safe inside a C comment and a string literal: printable ASCII only (anything
+/// else `?`), no `*/` that would end the comment, no `"` or `\\` that would end or escape
+/// the literal.
+pub fn comment_text(text: &str) -> String {
+    let ascii: String = text
+        .chars()
+        .map(|c| match c {
+            ' '..='~' if c != '"' && c != '\\' => c,
+            _ => '?',
+        })
+        .collect();
+    ascii.replace("*/", "*?")
+}
+
 /// `ehatune_controller.h`.
 pub fn header(v: &ExportValues, fixed: Option<&Fixed>) -> String {
     let s = &v.si;
@@ -74,9 +88,9 @@ pub fn header(v: &ExportValues, fixed: Option<&Fixed>) -> String {
         _ => f64::INFINITY,
     };
     let values = [
-        ("EXP", v.experiment.clone()),
-        ("SHA", v.experiment_sha256.clone()),
-        ("RUN", v.run_id.clone()),
+        ("EXP", comment_text(&v.experiment)),
+        ("SHA", comment_text(&v.experiment_sha256)),
+        ("RUN", comment_text(&v.run_id)),
         ("CAND", v.candidate.to_string()),
         ("SCHEMA", v.schema_version.to_string()),
         ("SUM", v.checksum.clone()),
@@ -118,8 +132,8 @@ pub fn header(v: &ExportValues, fixed: Option<&Fixed>) -> String {
 /// `ehatune_controller.c`.
 pub fn source(v: &ExportValues, fixed: Option<&Fixed>) -> String {
     let values = [
-        ("EXPERIMENT", v.experiment.clone()),
-        ("RUN", v.run_id.clone()),
+        ("EXPERIMENT", comment_text(&v.experiment)),
+        ("RUN", comment_text(&v.run_id)),
         ("CHECKSUM", v.checksum.clone()),
         (
             "Q",
@@ -157,4 +171,18 @@ fn margins_text(v: &ExportValues) -> String {
         num(m.min_gain_margin_db),
         num(m.min_phase_margin_deg),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn names_cannot_end_the_comment_or_the_string_they_are_pasted_into() {
+        let t = super::comment_text("x */\n#define ehatune_injected 1 \"q\" \\ µ");
+        assert!(
+            !t.contains("*/") && !t.contains('\n') && !t.contains('"'),
+            "{t}"
+        );
+        assert!(!t.contains('\\') && t.is_ascii(), "{t}");
+        assert_eq!(super::comment_text("main-job_2.v1"), "main-job_2.v1");
+    }
 }

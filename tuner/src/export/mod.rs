@@ -132,8 +132,9 @@ fn command_range(
 
 /// Exports a run's best (or `candidate`) controller.
 pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
-    // locked before reading, so a run still being written is named as such
-    let _lock = folder::lock_run(dir, "an export")?;
+    // locked before reading, so a run still being written is named as such; an export to a
+    // folder of its own only reads the run (which may be read-only)
+    let lock = folder::lock_run_for(dir, o.out.as_deref(), "an export")?;
     let data = folder::load(dir)?;
     if data.manifest.command == folder::Mode::Fit {
         return Err(UsageError::new(format!(
@@ -161,18 +162,26 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
         None
     };
     let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), index, o.force)?;
-    let files = write_files(dir, o, &v, fixed.as_ref())?;
+    let files = write_files(dir, o, &v, fixed.as_ref(), &data.exp.input_files())?;
     let check = ExportCheck {
         candidate: index,
         checks,
         fixed_point: fixed,
         command_range: Some(range.clone()),
     };
-    let check_path = dir.join(folder::EXPORT_CHECK);
-    crate::files::write_atomic(
-        &check_path,
-        (serde_json::to_string_pretty(&serde_json::to_value(&check)?)? + "\n").as_bytes(),
-    )?;
+    // the check goes where the firmware went: the run folder, or an --out folder of C
+    let check_dir = match (&o.out, o.format) {
+        (None, _) => Some(dir.to_owned()),
+        (Some(out), Format::C) => Some(out.clone()),
+        (Some(_), _) => None,
+    };
+    if let Some(d) = check_dir {
+        crate::files::write_atomic(
+            &d.join(folder::EXPORT_CHECK),
+            (serde_json::to_string_pretty(&serde_json::to_value(&check)?)? + "\n").as_bytes(),
+        )?;
+    }
+    drop(lock);
     Ok(ExportOutcome {
         files,
         values: v,
@@ -424,15 +433,34 @@ fn write_files(
     o: &ExportOptions,
     v: &ExportValues,
     fixed: Option<&Fixed>,
+    inputs: &[PathBuf],
 ) -> anyhow::Result<Vec<PathBuf>> {
     let fw = dir.join("firmware");
-    let write = |p: &Path, text: String| crate::files::write_atomic(p, text.as_bytes());
+    // no export replaces a file the run's experiment reads (rig.toml, a table, a trace)
+    let refuse = |p: &Path| -> anyhow::Result<()> {
+        let a = crate::experiment::absolute(p);
+        match inputs.iter().find(|i| **i == a) {
+            Some(i) => Err(UsageError::new(format!(
+                "{} is an input of the run's experiment ({}); export to another path",
+                p.display(),
+                i.display()
+            ))
+            .into()),
+            None => Ok(()),
+        }
+    };
+    let write = |p: &Path, text: String| {
+        refuse(p)?;
+        crate::files::write_atomic(p, text.as_bytes())
+    };
     if o.format == Format::C {
         let out = o.out.clone().unwrap_or(fw);
         std::fs::create_dir_all(&out)
             .with_context(|| format!("cannot create {}", out.display()))?;
         let h = out.join("ehatune_controller.h");
         let s = out.join("ehatune_controller.c");
+        refuse(&h)?;
+        refuse(&s)?;
         crate::files::write_all_atomic(&[
             (&h, header(v, fixed).as_bytes()),
             (&s, source(v, fixed).as_bytes()),

@@ -25,6 +25,7 @@ use ehatune_sim::episode::{Observer, Sample};
 use serde::{Deserialize, Serialize};
 
 use super::trace::Trace;
+use super::INVALID_LOSS;
 use crate::experiment::fit::LossWeights;
 
 /// Samples farther than this many counts from the reference are the large-motion part.
@@ -256,7 +257,7 @@ impl Observer for ReplayObserver<'_> {
     }
 }
 
-/// The weighted sum of the terms (a diverged replay costs 1e6).
+/// The weighted sum of the terms (a diverged replay costs [`INVALID_LOSS`]).
 pub fn total(
     w: &LossWeights,
     rms_counts: f64,
@@ -266,7 +267,7 @@ pub fn total(
     diverged: bool,
 ) -> f64 {
     if diverged || !(rms_counts.is_finite() && rms_force_n.is_finite()) {
-        return 1e6;
+        return INVALID_LOSS;
     }
     let t = w.rms * rms_counts
         + w.force * rms_force_n
@@ -274,7 +275,7 @@ pub fn total(
         + w.settling * (s.settling_s - m.settling_s).abs() / 0.01
         + w.final_offset * (s.final_offset_counts - m.final_offset_counts).abs()
         + w.cycle * (s.cycle_amplitude_counts - m.cycle_amplitude_counts).abs();
-    t.min(1e6)
+    t.min(INVALID_LOSS)
 }
 
 #[cfg(test)]

@@ -40,6 +40,27 @@ pub struct Fit {
     weights: LossWeights,
 }
 
+/// The loss of a replay that diverged or could not run (values invalid for the plant): a
+/// fit whose best loss reaches it fitted nothing.
+pub const INVALID_LOSS: f64 = 1e6;
+
+/// What is wrong with a trace's `set`, without the scenario wording of [`Experiment::variant`]'s
+/// errors (a trace is no scenario).
+fn set_message(e: &InputError) -> String {
+    let scenario = " (in scenario 0 drawn from [scenarios.vary])";
+    match e {
+        InputError::Key { key, message, .. } if key == "scenarios.vary" => message
+            .trim_start_matches("scenario 0 draws an invalid value: ")
+            .to_owned(),
+        InputError::Key { key, message, .. } => {
+            let key = key.trim_start_matches("scenarios.vary.");
+            let message = message.strip_suffix(scenario).unwrap_or(message);
+            format!("`{}`: {message}", key.trim_matches('"'))
+        }
+        other => other.to_string(),
+    }
+}
+
 /// The `[fit]` section of `exp` (a fit experiment has one).
 pub fn config(exp: &Experiment) -> Option<&FitConfig> {
     exp.config.fit.as_ref()
@@ -53,26 +74,42 @@ impl Fit {
             return Ok(None);
         };
         let c = &exp.config;
-        let ts = c.controller.sample_time;
         let dir = exp.path.parent().unwrap_or(std::path::Path::new("."));
-        let read = |specs: &[crate::experiment::fit::TraceSpec]| -> Result<Vec<Trace>, InputError> {
-            specs
-                .iter()
-                .map(|s| trace::read(dir, s, ts, cfg.time_tolerance))
+        // each trace's `set` applied and validated now (a typo is an input error, not a fit
+        // whose every replay is invalid), and its samples checked at the sample time of the
+        // controller it ran with
+        let read = |specs: &[crate::experiment::fit::TraceSpec],
+                    section: &str|
+         -> Result<Vec<(Trace, f64)>, InputError> {
+            (specs.iter().enumerate())
+                .map(|(i, s)| {
+                    let draws: Vec<(String, toml::Value)> =
+                        s.set.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+                    let v = exp.variant(&draws, 0).map_err(|e| InputError::Key {
+                        path: exp.path.clone(),
+                        key: format!("fit.{section}[{i}].set"),
+                        message: format!("({}) {}", s.csv, set_message(&e)),
+                    })?;
+                    let ts = v.config.controller.sample_time;
+                    Ok((trace::read(dir, s, ts, cfg.time_tolerance)?, ts))
+                })
                 .collect()
         };
-        let traces = read(&cfg.traces)?;
-        let holdout = read(&cfg.holdout)?;
+        let traces = read(&cfg.traces, "traces")?;
+        let holdout = read(&cfg.holdout, "holdout")?;
         let res = c.encoder.resolution;
-        let feats = |ts_: &[Trace]| -> Vec<Features> {
+        let feats = |ts_: &[(Trace, f64)]| -> Vec<Features> {
             ts_.iter()
-                .map(|t| measured_features(t, &c.metrics, ts, res))
+                .map(|(t, ts)| measured_features(t, &c.metrics, *ts, res))
                 .collect()
         };
+        let (measured, measured_holdout) = (feats(&traces), feats(&holdout));
+        let traces: Vec<Trace> = traces.into_iter().map(|t| t.0).collect();
+        let holdout: Vec<Trace> = holdout.into_iter().map(|t| t.0).collect();
         Ok(Some(Fit {
             names: cfg.free.keys().cloned().collect(),
-            measured: feats(&traces),
-            measured_holdout: feats(&holdout),
+            measured,
+            measured_holdout,
             traces,
             holdout,
             weights: cfg.loss.clone(),
@@ -162,7 +199,7 @@ impl Fit {
         flat.chunks(nt.max(1)).map(<[_]>::to_vec).collect()
     }
 
-    /// The total loss of each candidate (1e6 and infeasible where its values are invalid).
+    /// The total loss of each candidate ([`INVALID_LOSS`] and infeasible where its values are invalid).
     pub fn objectives(
         &self,
         dist: Dist<'_>,
@@ -173,7 +210,7 @@ impl Fit {
             .iter()
             .map(|per| {
                 if per.iter().any(Option::is_none) {
-                    return (1e6, false);
+                    return (INVALID_LOSS, false);
                 }
                 (per.iter().flatten().map(|l| l.total).sum(), true)
             })

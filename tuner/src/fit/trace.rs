@@ -21,6 +21,18 @@ pub const COLUMNS: [(&str, bool); 7] = [
     ("dp_pa", false),
 ];
 
+/// The largest magnitude each standard column takes (after `t_s`, whose times are checked
+/// against the sample time): no rig travels 100 m, drives 100 kV, sees 1 GN, 10 m³/s or
+/// 10 GPa, so a value past these is a unit mistake or a corrupt file, not a measurement.
+pub const BOUNDS: [(&str, f64); 6] = [
+    ("x_ref_m", 100.0),
+    ("x_meas_m", 100.0),
+    ("u_v", 1e5),
+    ("f_dis_n", 1e9),
+    ("q_dis_m3_s", 10.0),
+    ("dp_pa", 1e10),
+];
+
 /// A measured trace, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
@@ -94,6 +106,17 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
     if header.iter().all(|h| h.is_empty()) {
         return Err(bad(1, "", "empty file: needs a header and rows".into()));
     }
+    if let Some(k) = (spec.columns.keys()).find(|k| !COLUMNS.iter().any(|(c, _)| c == k)) {
+        let names: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
+        return Err(bad(
+            1,
+            k,
+            format!(
+                "`columns` maps `{k}`, which is not a standard column (those are {})",
+                names.join(", ")
+            ),
+        ));
+    }
     let mut pos: Vec<Option<usize>> = vec![];
     for (name, required) in COLUMNS {
         let file_name = spec.columns.get(name).map(String::as_str).unwrap_or(name);
@@ -123,6 +146,18 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
                 .map_err(|_| bad(line, name, format!("`{field}` is not a number")))?;
             if !v.is_finite() {
                 return Err(bad(line, name, format!("{field} is not a finite number")));
+            }
+            if let Some((_, max)) = BOUNDS.iter().find(|(c, _)| *c == COLUMNS[j].0) {
+                if v.abs() > *max {
+                    return Err(bad(
+                        line,
+                        name,
+                        format!(
+                            "{field} is beyond any rig's (|{}| at most {max:e} in SI units): a unit mistake or a corrupt file?",
+                            COLUMNS[j].0
+                        ),
+                    ));
+                }
             }
             cols[j].push(v);
         }
@@ -266,6 +301,28 @@ mod tests {
         }
         let t = read(&d, &s, 1e-3, 1e-3).expect("reads");
         assert_eq!(t.x_meas_m, vec![0.0, 1e-6]);
+        // a key that is no standard column is a mistake, not ignored
+        s.columns.insert("x_mes_m".into(), "pos".into());
+        let e = read(&d, &s, 1e-3, 1e-3).expect_err("unknown").to_string();
+        assert!(
+            e.contains("x_mes_m") && e.contains("not a standard column"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn values_past_any_rig_are_refused() {
+        for (csv, column) in [
+            ("t_s,x_ref_m,x_meas_m\n0,0,0\n0.001,0,1e200\n", "x_meas_m"),
+            (
+                "t_s,x_ref_m,x_meas_m,dp_pa\n0,0,0,0\n0.001,0,0,1e300\n",
+                "dp_pa",
+            ),
+            ("t_s,x_ref_m,x_meas_m,u_v\n0,0,0,-2e5\n0.001,0,0,0\n", "u_v"),
+        ] {
+            let e = err("huge.csv", csv);
+            assert!(e.contains(column) && e.contains("beyond any rig"), "{e}");
+        }
     }
 }

@@ -184,10 +184,39 @@ pub struct ScenariosOptions {
 
 /// The controller on N scenarios: its evaluation and the scenarios.
 pub fn scenarios(o: &ScenariosOptions) -> anyhow::Result<(ScenariosReport, Vec<Scenario>)> {
+    check_count(o.count)?;
     let e = o.source.load()?;
     let seed = o.seed.unwrap_or(e.config.seed);
     let set = crate::scenarios::draw_set(&e, seed, o.count)?;
     Ok((crate::simulate::simulate_scenarios(&e, &set, seed), set))
+}
+
+/// A usage error unless `n` scenarios is a count simulate takes (1 to [`MAX_SCENARIOS`]).
+///
+/// [`MAX_SCENARIOS`]: crate::experiment::MAX_SCENARIOS
+fn check_count(n: usize) -> anyhow::Result<()> {
+    let max = crate::experiment::MAX_SCENARIOS;
+    if n == 0 || n > max {
+        return Err(crate::error::UsageError::new(format!(
+            "{n} scenarios: simulate takes 1 to {max}"
+        ))
+        .into());
+    }
+    Ok(())
+}
+
+/// A usage error unless shard `k` of `count` is one (0 ≤ k < count ≤ [`MAX_SHARDS`]).
+///
+/// [`MAX_SHARDS`]: crate::runfolder::MAX_SHARDS
+pub fn check_shard((k, count): (usize, usize)) -> anyhow::Result<()> {
+    let max = crate::runfolder::MAX_SHARDS;
+    if count == 0 || count > max || k >= count {
+        return Err(crate::error::UsageError::new(format!(
+            "shard {k}/{count}: a shard is K/N with 0 <= K < N <= {max}"
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// One shard of [`scenarios`], written to `out` (default
@@ -198,6 +227,8 @@ pub fn scenarios_shard(
     out: Option<PathBuf>,
     threads: usize,
 ) -> anyhow::Result<(PathBuf, Shard, u64)> {
+    check_shard((k, count))?;
+    check_count(o.count)?;
     let e = o.source.load()?;
     let seed = o.seed.unwrap_or(e.config.seed);
     let out = out.unwrap_or_else(|| {
@@ -211,6 +242,7 @@ pub fn scenarios_shard(
         seed,
         total: o.count,
         verifies: None,
+        verified_controller_sha256: None,
         threads,
     };
     let (dir, s) = crate::run::scenario_shards::simulate_shard(&what, (k, count), &out)?;

@@ -114,6 +114,7 @@ pub fn search(o: &SearchOptions, ctx: Context<'_>) -> anyhow::Result<Searched> {
         require_free(&e)?;
     }
     if let Some(shard) = o.shard {
+        super::check_shard(shard)?;
         let out = o.out.clone().unwrap_or_else(|| {
             PathBuf::from("results")
                 .join(&e.name)
@@ -387,16 +388,7 @@ fn write_verdict(
         duration_s,
     );
     for q in &v.requirements {
-        text.push_str(&format!(
-            "  {} {} {}: estimate {:.4} [{:.4} .. {:.4}] {}\n",
-            q.key,
-            q.relation,
-            q.limit,
-            q.estimate,
-            q.low,
-            q.high,
-            format!("{:?}", q.verdict).to_uppercase()
-        ));
+        text.push_str(&format!("  {}\n", q.line()));
     }
     text.push_str(
         "details: ../verify/verify.json; sign off again with `verify` on more scenarios\n",

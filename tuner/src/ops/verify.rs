@@ -65,7 +65,11 @@ pub fn run(r: &VerifyRequest, ctx: Context<'_>) -> anyhow::Result<Verified> {
     }
     // in an MPI run rank 0 holds the lock and writes; the other ranks compute their share
     let lock = match ctx.writes() {
-        true => Some(runfolder::lock_run(&r.run, "a verify")?),
+        true => Some(runfolder::lock_run_for(
+            &r.run,
+            r.out.as_deref(),
+            "a verify",
+        )?),
         false => None,
     };
     let data = runfolder::load(&r.run)?;
@@ -76,6 +80,7 @@ pub fn run(r: &VerifyRequest, ctx: Context<'_>) -> anyhow::Result<Verified> {
         ))
         .into());
     }
+    check_request(r, &data.exp)?;
     let ctrl = load_controller(&r.run, r.candidate)?;
     let candidate = r.candidate.unwrap_or(data.best.index);
     if let Some((k, n)) = r.shard {
@@ -115,10 +120,49 @@ pub fn run(r: &VerifyRequest, ctx: Context<'_>) -> anyhow::Result<Verified> {
     })
 }
 
+/// Refuses a request whose size the machine cannot hold, or whose seed would draw the
+/// scenarios the controller was tuned or judged on (they are not fresh).
+fn check_request(r: &VerifyRequest, exp: &crate::experiment::Experiment) -> anyhow::Result<()> {
+    use crate::experiment::MAX_SCENARIOS;
+    use crate::seeds::{seed, Stream};
+    if let Some(shard) = r.shard {
+        super::check_shard(shard)?;
+    }
+    if let Some(n) = r.scenarios {
+        if !(16..=MAX_SCENARIOS).contains(&n) {
+            return Err(UsageError::new(format!(
+                "--scenarios {n}: verify takes 16 to {MAX_SCENARIOS} scenarios"
+            ))
+            .into());
+        }
+    }
+    if let Some(s) = r.seed {
+        let base = exp.config.seed;
+        let taken = [
+            (
+                Stream::Tuning,
+                "the tuning scenarios (the experiment's seed)",
+            ),
+            (
+                Stream::Holdout,
+                "the held-out scenarios best.json is scored on",
+            ),
+            (Stream::Rerank, "the re-ranking's scenarios"),
+        ];
+        if let Some((_, what)) = taken.iter().find(|(st, _)| seed(base, *st) == s) {
+            return Err(UsageError::new(format!(
+                "--seed {s} draws {what}: a sign-off needs fresh scenarios; choose another seed, or leave --seed out for the verify stream"
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
 /// Finishes a verification from the folders of its Monte Carlo shards into `out`, as the
 /// whole verify with that folder would.
 pub fn merge_shards(dirs: &[PathBuf], out: &Path, ctx: Context<'_>) -> anyhow::Result<Verified> {
-    let (shards, locks) = runfolder::shards::read_set(dirs, Mode::Verify)?;
+    let shards = runfolder::shards::read_set(dirs, Mode::Verify)?;
     let m = &shards[0].manifest;
     let Some((run, candidate)) = m.verifies.clone() else {
         return Err(UsageError::new(format!(
@@ -138,7 +182,7 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path, ctx: Context<'_>) -> anyhow::R
         }
     }
     let run_dir = PathBuf::from(&run);
-    let _run_lock = runfolder::lock_run(&run_dir, "a verify")?;
+    let _run_lock = runfolder::lock_run_for(&run_dir, Some(out), "a verify")?;
     let data = runfolder::load(&run_dir)?;
     if data.manifest.experiment_sha256 != m.experiment_sha256 {
         return Err(UsageError::new(format!(
@@ -147,10 +191,21 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path, ctx: Context<'_>) -> anyhow::R
         .into());
     }
     let ctrl = load_controller(&run_dir, candidate)?;
+    let sha = runfolder::controller_sha256(&ctrl);
+    if let Some(s) = shards
+        .iter()
+        .find(|s| (s.manifest.verified_controller_sha256.as_ref()).is_some_and(|x| *x != sha))
+    {
+        return Err(UsageError::new(format!(
+            "{} verified another controller than {run} now holds (candidate {}): its episodes cannot be merged into this verify; run the shards again",
+            s.dir.display(),
+            candidate.map_or("the best".to_owned(), |c| c.to_string())
+        ))
+        .into());
+    }
     let candidate = candidate.unwrap_or(data.best.index);
     let (seed, total) = (m.seed, m.scenarios);
     let mc = crate::run::scenario_shards::gather_episodes(&shards)?;
-    drop(locks);
     let o = VerifyOptions {
         scenarios: Some(total),
         seed: Some(seed),

@@ -2,7 +2,7 @@
 
 use super::render::Block;
 use crate::analysis::robust::describe_at;
-use crate::runfolder::verify::{Rate, VerifyReport};
+use crate::runfolder::verify::{self as vfile, Rate, VerifyReport};
 
 fn pct(x: f64) -> String {
     format!("{:.2} %", 100.0 * x)
@@ -41,8 +41,12 @@ pub fn section(r: &VerifyReport, doc: &mut Vec<Block>) {
     let q = |name: &str, i: &crate::runfolder::verify::Interval| {
         vec![
             name.into(),
-            format!("{:.3} s", i.value),
-            format!("{:.3} … {:.3} s", i.low, i.high),
+            vfile::figure(i.value, 3, "s"),
+            format!(
+                "{} … {}",
+                vfile::figure(i.low, 3, "s"),
+                vfile::figure(i.high, 3, "s")
+            ),
         ]
     };
     doc.push(Block::Table(
@@ -67,8 +71,12 @@ pub fn section(r: &VerifyReport, doc: &mut Vec<Block>) {
                 vec![
                     format!("`{}`", x.key),
                     format!("{} {}", x.relation, x.limit),
-                    format!("{:.4}", x.estimate),
-                    format!("{:.4} … {:.4}", x.low, x.high),
+                    vfile::figure(x.estimate, 4, ""),
+                    format!(
+                        "{} … {}",
+                        vfile::figure(x.low, 4, ""),
+                        vfile::figure(x.high, 4, "")
+                    ),
                     format!("{:?}", x.verdict).to_lowercase(),
                 ]
             })

@@ -42,6 +42,14 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     let Some(cfg) = exp.config.fit.as_ref() else {
         return Ok(0);
     };
+    if best_row.objective >= crate::fit::INVALID_LOSS {
+        return Err(UsageError::new(format!(
+            "{}: the fit found no candidate that replays every trace (best loss {:e}: a replay diverged or the values were invalid everywhere); no fitted.toml is written: check each trace's `set`, its columns and units, and the [fit.free] bounds",
+            exp.path.display(),
+            best_row.objective
+        ))
+        .into());
+    }
     let bounds: Vec<_> = fit.names.iter().filter_map(|n| cfg.free.get(n)).collect();
     let best = &best_row.values;
     let parameters = slices(problem.dist(), fit, exp, best, &bounds, best_row.objective);

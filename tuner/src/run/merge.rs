@@ -26,6 +26,7 @@ fn write_rows(shards: &[ShardDir], dir: &Path) -> anyhow::Result<usize> {
     let mut index = 0usize;
     for s in shards {
         let path = s.dir.join(folder::EVALUATIONS);
+        let _lock = s.lock()?;
         let n = evaluations::for_each_checked_row(&path, sha, |header, text| {
             if header0.as_deref() != Some(header) {
                 if let Some(h) = &header0 {
@@ -99,7 +100,7 @@ pub fn merge(
     threads: usize,
     ctx: Context<'_>,
 ) -> anyhow::Result<Outcome> {
-    let (shards, locks) = read_set(dirs, Mode::Sweep)?;
+    let shards = read_set(dirs, Mode::Sweep)?;
     let exp = shards[0].exp.clone();
     ctx.cancel.arm();
     let dir = folder::create(&exp.name, &Some(out.to_owned()))?;
@@ -112,7 +113,6 @@ pub fn merge(
             dir.join(folder::EVALUATIONS).display()
         ));
     }
-    drop(locks);
     let opts = RunOptions {
         out: Some(dir),
         threads,

@@ -122,6 +122,7 @@ struct ManifestBase<'a> {
     resumed_from: Option<usize>,
     shard: Option<Shard>,
     merged_shards: Option<usize>,
+    inputs: Vec<folder::InputFile>,
 }
 
 impl ManifestBase<'_> {
@@ -135,7 +136,9 @@ impl ManifestBase<'_> {
             episodes_per_s: episodes as f64 / wall_s.max(1e-9),
             evaluations,
             experiment: serde_json::to_value(c).unwrap_or_default(),
-            experiment_file: self.exp.path.display().to_string(),
+            experiment_file: crate::experiment::absolute(&self.exp.path)
+                .display()
+                .to_string(),
             experiment_name: self.exp.name.clone(),
             experiment_sha256: self.sha.clone(),
             experiment_toml: self.toml_text.clone(),
@@ -150,6 +153,8 @@ impl ManifestBase<'_> {
             merged_shards: self.merged_shards,
             episodes_sha256: None,
             verifies: None,
+            verified_controller_sha256: None,
+            inputs: self.inputs.clone(),
             rustc: env!("EHATUNE_RUSTC_VERSION").into(),
             scenarios: c.scenarios.count,
             seed: c.seed,
@@ -461,6 +466,7 @@ fn execute<T>(
     let planned = planned(exp, mode, &space, design.len());
     progress.start(planned.min(budget) as u64);
     let (toml_text, sha) = folder::resolved(exp);
+    let inputs = folder::inputs::hashes(exp)?;
     let (cache, observer) = match writes {
         true => open_outputs(&dir, &space, opts.resume, &sha, progress)?,
         false => (vec![], Box::new(Unobserved) as Box<dyn Observer>),
@@ -479,6 +485,7 @@ fn execute<T>(
         resumed_from: (opts.resume && opts.merged_shards.is_none()).then_some(cache.len()),
         shard,
         merged_shards: opts.merged_shards,
+        inputs,
     };
     base.write_if(writes, &dir, Status::Running, cache.len(), 0)?;
     let problem = Problem::new(

@@ -35,6 +35,10 @@ pub struct EpisodesShard<'a> {
     pub total: usize,
     /// For verify: the run folder and the candidate given (`None`: the best).
     pub verifies: Option<(String, Option<usize>)>,
+    /// For verify: the SHA-256 of the verified controller ([`controller_sha256`]).
+    ///
+    /// [`controller_sha256`]: crate::runfolder::controller_sha256
+    pub verified_controller_sha256: Option<String>,
     /// Worker threads (for the manifest).
     pub threads: usize,
 }
@@ -75,7 +79,7 @@ pub fn write_episodes_shard(
         episodes_per_s: episodes.len() as f64 / wall_s.max(1e-9),
         evaluations: episodes.len(),
         experiment: serde_json::to_value(c).unwrap_or_default(),
-        experiment_file: exp.path.display().to_string(),
+        experiment_file: crate::experiment::absolute(&exp.path).display().to_string(),
         experiment_name: exp.name.clone(),
         experiment_sha256: sha,
         experiment_toml: toml_text,
@@ -90,6 +94,8 @@ pub fn write_episodes_shard(
         merged_shards: None,
         episodes_sha256: Some(sha_episodes),
         verifies: what.verifies.clone(),
+        verified_controller_sha256: what.verified_controller_sha256.clone(),
+        inputs: folder::inputs::hashes(exp)?,
         rustc: env!("EHATUNE_RUSTC_VERSION").into(),
         scenarios: what.total,
         seed: what.seed,
@@ -131,6 +137,7 @@ pub fn gather_episodes(shards: &[ShardDir]) -> anyhow::Result<Vec<EpisodeMetrics
     for s in shards {
         let sha = s.manifest.episodes_sha256.as_deref().unwrap_or_default();
         let path = s.dir.join(episodes::EPISODES);
+        let _lock = s.lock()?;
         all.extend(episodes::read(&path, sha, s.shard.first, s.shard.len())?);
     }
     Ok(all)
@@ -139,13 +146,12 @@ pub fn gather_episodes(shards: &[ShardDir]) -> anyhow::Result<Vec<EpisodeMetrics
 /// Merges `simulate --scenarios N --shard K/N` folders into `out`: scenarios.json and
 /// per-scenario.csv, as the whole command writes them.
 pub fn merge_simulate(dirs: &[PathBuf], out: &Path) -> anyhow::Result<ScenariosReport> {
-    let (shards, locks) = read_set(dirs, Mode::Simulate)?;
+    let shards = read_set(dirs, Mode::Simulate)?;
     let exp = shards[0].exp.clone();
     let (seed, total) = (shards[0].manifest.seed, shards[0].manifest.scenarios);
     let episodes = gather_episodes(&shards)?;
     let set = draw_range(&exp, seed, 0, total)?;
     let dir = folder::create(&exp.name, &Some(out.to_owned()))?;
-    drop(locks);
     write_per_scenario(&dir.join(PER_SCENARIO), &set, &episodes)?;
     let report = scenarios_report(&exp, seed, episodes);
     let mut json = serde_json::to_string_pretty(&report)?;

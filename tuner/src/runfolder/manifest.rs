@@ -69,6 +69,15 @@ pub struct Manifest {
     /// best, as best.json holds it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub verifies: Option<(String, Option<usize>)>,
+    /// For a shard of `verify`: the SHA-256 of the controller it verifies (its JSON), so a
+    /// merge cannot join shards of two controllers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verified_controller_sha256: Option<String>,
+    /// The data files the experiment read (signal tables, `[fit]` traces) with their SHA-256:
+    /// the resolved TOML names them but does not hold them, so resume, verify, report and
+    /// reproduce check that they are unchanged.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inputs: Vec<InputFile>,
     /// For a run merged from shards: how many.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merged_shards: Option<usize>,
@@ -90,6 +99,15 @@ pub struct Manifest {
     pub version: String,
     /// Wall time so far, s.
     pub wall_s: f64,
+}
+
+/// A data file a run read: its absolute path and SHA-256.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputFile {
+    /// Absolute path.
+    pub path: String,
+    /// SHA-256 of its bytes, hex.
+    pub sha256: String,
 }
 
 /// Shard `index` of `count`: the design rows `first..end` of the whole sweep (its own

@@ -18,6 +18,7 @@ pub mod evaluations;
 pub mod export_check;
 pub mod fit;
 pub mod history;
+pub mod inputs;
 pub mod lock;
 pub mod manifest;
 pub mod shards;
@@ -33,7 +34,8 @@ use sha2::{Digest, Sha256};
 
 pub use best::{Best, Summary};
 pub use export_check::{Change, Check, CommandRange, ExportCheck, Fixed};
-pub use manifest::{Manifest, Mode, Shard, Status};
+pub use manifest::{InputFile, Manifest, Mode, Shard, Status};
+pub use shards::MAX_SHARDS;
 
 use crate::error::{Remedy, UsageError};
 use crate::experiment::Experiment;
@@ -85,7 +87,7 @@ pub fn read_front(dir: &Path) -> anyhow::Result<Option<crate::search::front::Fro
 }
 
 fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
-    let text = crate::files::read_text(path, crate::files::MAX_TOML_BYTES)
+    let text = crate::files::read_text(path, MAX_JSON_BYTES)
         .with_context(|| format!("cannot read {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| {
         format!(
@@ -113,6 +115,38 @@ pub fn lock_run(dir: &Path, what: &str) -> anyhow::Result<lock::RunLock> {
     lock::RunLock::acquire(dir, what)
 }
 
+/// Locks run folder `dir` for `what`, a command that writes to `out` (`None`: into `dir`):
+/// as a writer when `out` is inside `dir`, else as a reader, which a read-only folder
+/// (an archive, a shared results folder) lets it be ([`lock::RunLock::acquire_reader`]).
+pub fn lock_run_for(dir: &Path, out: Option<&Path>, what: &str) -> anyhow::Result<lock::RunLock> {
+    require_run_folder(dir)?;
+    let inside = |o: &Path| {
+        let absolute = |p: &Path| {
+            p.canonicalize()
+                .or_else(|_| std::path::absolute(p))
+                .unwrap_or_else(|_| p.to_owned())
+        };
+        let (d, mut o) = (absolute(dir), absolute(o));
+        // an output not made yet: its nearest existing folder decides
+        while !o.exists() {
+            match o.parent() {
+                Some(p) => o = p.to_owned(),
+                None => break,
+            }
+        }
+        absolute(&o).starts_with(d)
+    };
+    match out {
+        Some(o) if !inside(o) => lock::RunLock::acquire_reader(dir, what),
+        _ => lock::RunLock::acquire(dir, what),
+    }
+}
+
+/// The largest JSON file of a run folder, bytes (128 MiB): a manifest holds the resolved
+/// experiment twice (as JSON and as TOML), so an experiment at the 16 MiB input cap fits.
+/// [`write_json`] refuses to write a larger one.
+pub const MAX_JSON_BYTES: u64 = 128 << 20;
+
 /// Reads a run folder's manifest and rebuilds its experiment (no best.json needed).
 pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
     require_run_folder(dir)?;
@@ -128,6 +162,8 @@ pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
         ))
         .into());
     }
+    // the data files first: the experiment reads them again, and must read what the run did
+    inputs::check(dir, &manifest)?;
     let exp = Experiment::from_str(
         &manifest.experiment_toml,
         Path::new(&manifest.experiment_file),
@@ -176,6 +212,16 @@ pub fn export_check(dir: &Path) -> Option<ExportCheck> {
 pub fn write_json(path: &Path, v: &impl Serialize) -> anyhow::Result<()> {
     let mut text = serde_json::to_string_pretty(v)?;
     text.push('\n');
+    // what cannot be read back is not written: a run folder no command could open
+    if text.len() as u64 > MAX_JSON_BYTES {
+        return Err(UsageError::new(format!(
+            "{} would be {} MiB, over the {} MiB a run folder's JSON is read back with: the experiment is too large (put long signals in CSV tables, `reference.csv`)",
+            path.display(),
+            text.len() >> 20,
+            MAX_JSON_BYTES >> 20
+        ))
+        .into());
+    }
     crate::files::write_atomic(path, text.as_bytes())
 }
 
@@ -189,6 +235,12 @@ pub fn resolved(exp: &Experiment) -> (String, String) {
     let text = toml::to_string(&exp.config).unwrap_or_default();
     let hash = Sha256::digest(text.as_bytes());
     (text, hash.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The SHA-256 of a controller (of its JSON): what a verify shard records of the controller
+/// it verified.
+pub fn controller_sha256(c: &ControllerConfig) -> String {
+    inputs::sha256_hex(serde_json::to_string(c).unwrap_or_default().as_bytes())
 }
 
 /// The commit the binary was built from (when built from a git checkout).

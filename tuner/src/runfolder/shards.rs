@@ -18,6 +18,9 @@ fn short(sha: &str) -> &str {
     &sha[..sha.len().min(12)]
 }
 
+/// Shards of one sweep at most (a job array of more tasks than that is a mistake).
+pub const MAX_SHARDS: usize = 1_000_000;
+
 /// One shard folder, read and checked on its own.
 pub struct ShardDir {
     /// Its folder.
@@ -28,6 +31,13 @@ pub struct ShardDir {
     pub manifest: Manifest,
     /// Which part it holds.
     pub shard: Shard,
+}
+
+impl ShardDir {
+    /// Locks the shard folder for a merge that reads it (refused while a writer holds it).
+    pub fn lock(&self) -> anyhow::Result<RunLock> {
+        RunLock::acquire_reader(&self.dir, "a merge")
+    }
 }
 
 /// Reads shard folder `dir`: a manifest of a shard of `mode`, complete.
@@ -43,6 +53,14 @@ fn read_shard(dir: &Path, mode: Mode) -> anyhow::Result<ShardDir> {
         )
         .into());
     };
+    if shard.count == 0 || shard.count > MAX_SHARDS || shard.index >= shard.count {
+        return Err(usage(format!(
+            "{}: its manifest says shard {}/{}, not K/N with 0 <= K < N <= {MAX_SHARDS} (edited by hand?)",
+            dir.display(),
+            shard.index,
+            shard.count
+        )));
+    }
     if manifest.command != mode {
         return Err(usage(format!(
             "{} is a shard of `{}`, the first one given of `{}`: merge the shards of one command",
@@ -139,24 +157,32 @@ fn check_set(shards: Vec<ShardDir>) -> anyhow::Result<Vec<ShardDir>> {
         by_index.insert(s.shard.index, s);
     }
     let rows = by_index.values().map(|s| s.shard.end).max().unwrap_or(0);
-    let missing: Vec<String> = (0..count)
-        .filter(|k| !by_index.contains_key(k))
-        .map(|k| {
-            let s = Shard::of(k, count, rows);
-            format!("{k}/{count} (rows {}..{})", s.first, s.end)
-        })
-        .collect();
-    if !missing.is_empty() {
+    // the count of missing shards, and the first few named (a count of millions would make
+    // a message of millions)
+    const NAMED: usize = 10;
+    let n_missing = count - by_index.len();
+    if n_missing > 0 {
+        let mut named: Vec<String> = (0..count)
+            .filter(|k| !by_index.contains_key(k))
+            .take(NAMED)
+            .map(|k| {
+                let s = Shard::of(k, count, rows);
+                format!("{k}/{count} (rows {}..{})", s.first, s.end)
+            })
+            .collect();
+        if n_missing > NAMED {
+            named.push(format!("and {} more", n_missing - NAMED));
+        }
         return Err(UsageError::with(
             format!(
                 "missing shard{} {} of the {count}",
-                if missing.len() == 1 { "" } else { "s" },
-                missing.join(", ")
+                if n_missing == 1 { "" } else { "s" },
+                named.join(", ")
             ),
             Remedy::RunMissingShards {
                 mode: command,
                 count,
-                several: missing.len() > 1,
+                several: n_missing > 1,
             },
         )
         .into());
@@ -165,20 +191,21 @@ fn check_set(shards: Vec<ShardDir>) -> anyhow::Result<Vec<ShardDir>> {
 }
 
 /// Reads and checks the shard folders `dirs` of `mode` (the first one's command when `None`)
-/// as one complete set, in shard order; each stays locked (a shard still being written is
-/// refused) until the locks returned are dropped.
-pub fn read_set(dirs: &[PathBuf], mode: Mode) -> anyhow::Result<(Vec<ShardDir>, Vec<RunLock>)> {
-    let mut locks = vec![];
+/// as one complete set, in shard order; each is locked while it is read (a shard still being
+/// written is refused), one at a time, so a merge of many shards holds one lock file open,
+/// not one per shard. Its rows are read again later under [`ShardDir::lock`].
+pub fn read_set(dirs: &[PathBuf], mode: Mode) -> anyhow::Result<Vec<ShardDir>> {
     let mut shards = vec![];
     let mut seen = std::collections::BTreeSet::new();
     for d in dirs {
         if !seen.insert(d.canonicalize().unwrap_or_else(|_| d.clone())) {
             return Err(usage(format!("{} is given twice", d.display())));
         }
-        locks.push(folder::lock_run(d, "a merge")?);
+        folder::require_run_folder(d)?;
+        let _lock = RunLock::acquire_reader(d, "a merge")?;
         shards.push(read_shard(d, mode)?);
     }
-    Ok((check_set(shards)?, locks))
+    check_set(shards)
 }
 
 /// The command of the first shard folder of `dirs` (what `merge` is merging).

@@ -27,15 +27,80 @@ pub struct Rate {
     pub high: f64,
 }
 
-/// An estimate with its interval.
+/// An estimate with its interval. A settling time of scenarios that never settle is +∞
+/// (`"inf"` in the JSON): a quantile that reaches them is beyond anything the episodes saw.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Interval {
     /// The estimate.
+    #[serde(with = "unbounded")]
     pub value: f64,
     /// Lower end of the interval.
+    #[serde(with = "unbounded")]
     pub low: f64,
     /// Upper end.
+    #[serde(with = "unbounded")]
     pub high: f64,
+}
+
+impl Interval {
+    /// `value [low … high]` with `digits` decimals and `unit`; an end beyond every settled
+    /// episode reads "unsettled".
+    pub fn text(&self, digits: usize, unit: &str) -> String {
+        format!(
+            "{} [{} … {}]",
+            figure(self.value, digits, unit),
+            figure(self.low, digits, unit),
+            figure(self.high, digits, unit)
+        )
+    }
+}
+
+/// `x` with `digits` decimals and `unit`, or "unsettled" / "∞" where it is infinite.
+pub fn figure(x: f64, digits: usize, unit: &str) -> String {
+    match (x.is_finite(), unit.is_empty()) {
+        (true, true) => format!("{x:.digits$}"),
+        (true, false) => format!("{x:.digits$} {unit}"),
+        (false, false) if unit == "s" => "unsettled".into(),
+        (false, _) => if x > 0.0 { "∞" } else { "−∞" }.into(),
+    }
+}
+
+/// Serde for a figure that may be infinite: a JSON number, or `"inf"` / `"-inf"` (JSON has
+/// no infinity, and a `null` would not say which).
+pub mod unbounded {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes `x`: a number, or "inf" / "-inf".
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        match *x {
+            x if x.is_finite() => s.serialize_f64(x),
+            x if x > 0.0 => s.serialize_str("inf"),
+            x if x < 0.0 => s.serialize_str("-inf"),
+            _ => s.serialize_str("nan"),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Figure {
+        Number(f64),
+        Word(String),
+    }
+
+    /// Reads a number, or "inf" / "-inf".
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        match Figure::deserialize(d)? {
+            Figure::Number(x) => Ok(x),
+            Figure::Word(w) => match w.as_str() {
+                "inf" => Ok(f64::INFINITY),
+                "-inf" => Ok(f64::NEG_INFINITY),
+                "nan" => Ok(f64::NAN),
+                other => Err(serde::de::Error::custom(format!(
+                    "`{other}` is not a number (nor \"inf\" or \"-inf\")"
+                ))),
+            },
+        }
+    }
 }
 
 /// The Monte Carlo figures.
@@ -151,13 +216,36 @@ pub struct Requirement {
     /// The required value.
     pub limit: f64,
     /// The estimate.
+    #[serde(with = "unbounded")]
     pub estimate: f64,
     /// Its interval (equal to the estimate for the margins, which are computed, not sampled).
+    #[serde(with = "unbounded")]
     pub low: f64,
     /// Upper end.
+    #[serde(with = "unbounded")]
     pub high: f64,
     /// The verdict.
     pub verdict: Verdict,
+}
+
+impl Requirement {
+    /// One line of a console listing: key, relation, limit, estimate and interval, verdict.
+    pub fn line(&self) -> String {
+        let unit = if self.key.ends_with("_s") { "s" } else { "" };
+        let i = Interval {
+            value: self.estimate,
+            low: self.low,
+            high: self.high,
+        };
+        format!(
+            "{:<18} {} {:<10} estimate {}  {}",
+            self.key,
+            self.relation,
+            self.limit,
+            i.text(4, unit),
+            format!("{:?}", self.verdict).to_uppercase()
+        )
+    }
 }
 
 /// Margins of the controller over the uncertain plant.

@@ -86,10 +86,12 @@ impl Ctx<'_> {
             .raw
     }
 
+    /// An episode's settling time for the quantiles: +∞ where it never settled (a limit on
+    /// a quantile that reaches the unsettled scenarios cannot pass, however long it is).
     fn settling(&self, m: &EpisodeMetrics) -> f64 {
         match m.settling_time_s {
             Some(t) if !m.diverged => t,
-            _ => self.exp.config.duration_s,
+            _ => f64::INFINITY,
         }
     }
 
@@ -101,7 +103,8 @@ impl Ctx<'_> {
     fn target(&self, target: WorstTarget, m: &EpisodeMetrics) -> f64 {
         match target {
             WorstTarget::Objective => self.objective(m),
-            WorstTarget::SettlingTime => self.settling(m),
+            // the search climbs towards the unsettled: the episode's length stands for them
+            WorstTarget::SettlingTime => self.settling(m).min(self.exp.config.duration_s),
             WorstTarget::LimitCycleAmplitude => m.limit_cycle_amplitude_m,
         }
     }
@@ -599,7 +602,12 @@ pub fn monte_carlo_shard(
         mode: crate::runfolder::Mode::Verify,
         seed,
         total: n,
-        verifies: Some((run_dir.display().to_string(), candidate)),
+        // the run by its absolute path: a merge started elsewhere finds the same run
+        verifies: Some((
+            crate::experiment::absolute(run_dir).display().to_string(),
+            candidate,
+        )),
+        verified_controller_sha256: Some(crate::runfolder::controller_sha256(ctrl)),
         threads,
     };
     let dir = write_episodes_shard(&what, shard, &o.out, &episodes, started)?;
