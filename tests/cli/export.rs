@@ -429,3 +429,66 @@ fn tuned_gains_load_back_into_analyze_and_simulate() {
     let out = ehatune(&["analyze", "experiments/default.toml", "--candidate", "3"]);
     assert_eq!(out.status.code(), Some(2), "--candidate needs --controller");
 }
+
+/// Every step function of the firmware stays within the DAC's range: an 8-bit DAC of ±1 V
+/// full scale (±127 counts) under a plant of ±10 V, driven by a 0.1 m error, writes ±127,
+/// never 1270 (which an 8-bit register would wrap to a command of the wrong sign).
+#[test]
+fn every_step_function_clamps_to_the_dac_range() {
+    use ehatune_tuner::export::{header, source, ExportValues, Fixed};
+    let dir = tmp("dac-range");
+    std::fs::create_dir_all(&*dir).expect("dir");
+    let ctrl = ControllerConfig {
+        kind: ControllerKind::Scheduled,
+        kp: 900.0,
+        ..Default::default()
+    };
+    let mut v = ExportValues::new(&ctrl, 10.0, 1e-6, 1.0 / 127.0);
+    assert_eq!(v.firmware.u_max_dac, 1270, "the plant's range in counts");
+    // what export does when the DAC is narrower than the plant: the firmware clamps there
+    v.firmware.u_max_dac = 127;
+    let f = Fixed::new(&v).expect("fixed point fits");
+    std::fs::write(dir.join("ehatune_controller.h"), header(&v, Some(&f))).expect("h");
+    std::fs::write(dir.join("ehatune_controller.c"), source(&v, Some(&f))).expect("c");
+    std::fs::write(
+        dir.join("driver.c"),
+        r#"
+#include <stdio.h>
+#include "ehatune_controller.h"
+int main(void) {
+    ehatune_state_t a, b;
+    ehatune_init(&a);
+    ehatune_init(&b);
+    printf("%ld %ld\n", ehatune_step_dac(&a, 0, 100000), ehatune_step_fixed(&b, 0, 100000));
+    printf("%ld %ld\n", ehatune_step_dac(&a, 0, -100000), ehatune_step_fixed(&b, 0, -100000));
+    printf("%ld %ld\n", ehatune_step_dac(&a, 0, 10), ehatune_step_fixed(&b, 0, 10));
+    return 0;
+}
+"#,
+    )
+    .expect("driver");
+    let exe = dir.join("driver");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let status = Command::new(&cc)
+        .args([
+            "-std=c99",
+            "-O2",
+            "-ffp-contract=off",
+            "-Wall",
+            "-Werror",
+            "-o",
+        ])
+        .arg(&exe)
+        .arg(dir.join("driver.c"))
+        .arg(dir.join("ehatune_controller.c"))
+        .status()
+        .expect("the C compiler runs");
+    assert!(status.success(), "{cc} failed");
+    let out = Command::new(&exe).output().expect("driver runs");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "127 127", "{text}");
+    assert_eq!(lines[1], "-127 -127", "{text}");
+    // inside the range nothing is clamped: 900 V/m × 10 µm = 9 mV = 1.143 counts → 1
+    assert_eq!(lines[2], "1 1", "{text}");
+}

@@ -15,6 +15,7 @@ mod keys;
 mod mpi;
 mod paper;
 mod racing;
+mod red_team;
 mod rig;
 mod robust;
 mod scenarios;

@@ -501,3 +501,108 @@ fn simulate_and_verify_shards_merge_into_what_the_whole_commands_write() {
         );
     }
 }
+
+/// A shard whose best row was edited and its checksum chain re-made (with the library's
+/// own writer, as someone who read the format would) passes every check of the chain; the
+/// merge scores that row again and refuses, leaving no half-made folder.
+#[test]
+fn merge_refuses_a_shard_whose_row_was_edited_and_re_chained() {
+    use ehatune_tuner::runfolder::evaluations::EvaluationsWriter;
+    let t = TempDir::new("shards-rechained");
+    let dir = |n: &str| t.join(n).to_str().expect("utf8").to_owned();
+    for k in 0..2 {
+        let (s, d) = (format!("{k}/2"), dir(&format!("s{k}")));
+        let args = [
+            "sweep",
+            "experiments/sweep.toml",
+            "--quiet",
+            "--set",
+            "search.candidates=16",
+            "--set",
+            "scenarios.count=2",
+            "--shard",
+            &s,
+            "--out",
+            &d,
+        ];
+        ok(&ehatune(&args), &d);
+    }
+    let path = t.join("s0/evaluations.csv");
+    let text = String::from_utf8_lossy(&read(&path)).into_owned();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&read(&t.join("s0/manifest.json"))).expect("manifest");
+    let sha = manifest["experiment_sha256"].as_str().expect("sha");
+    let mut lines = text.lines();
+    let head = lines.next().expect("header");
+    let cols: Vec<&str> = head.split(',').collect();
+    let at = cols
+        .iter()
+        .position(|c| *c == "objective")
+        .expect("objective");
+    let mut w = EvaluationsWriter::create(&path, head, sha).expect("writer");
+    for (i, line) in lines.enumerate() {
+        // every field but the checksum, row 3's objective lowered to 0.001
+        let mut f: Vec<String> = line.split(',').map(String::from).collect();
+        f.pop();
+        if i == 3 {
+            f[at] = "0.001".into();
+        }
+        w.write_text(&f.join(",")).expect("row");
+    }
+    w.flush().expect("flush");
+    let out = ehatune(&[
+        "merge",
+        &dir("s0"),
+        &dir("s1"),
+        "--out",
+        &dir("merged"),
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("row 3 of evaluations.csv holds objective 0.001") && err.contains("edited"),
+        "{err}"
+    );
+    assert!(
+        !t.join("merged").exists(),
+        "a refused merge left its folder"
+    );
+}
+
+/// A merge holds one shard's lock at a time: 80 shards merge under a limit of 48 open files.
+#[test]
+fn many_shards_merge_under_a_small_open_file_limit() {
+    let t = TempDir::new("shards-many");
+    let exp = small_sweep_file(&t, 80);
+    let e = exp.to_str().expect("utf8");
+    let mut dirs = vec![];
+    for k in 0..80 {
+        let (s, d) = (format!("{k}/80"), t.join(format!("s{k}")));
+        let d = d.to_str().expect("utf8").to_owned();
+        ok(
+            &ehatune(&["sweep", e, "--quiet", "--shard", &s, "--out", &d]),
+            &d,
+        );
+        dirs.push(d);
+    }
+    let merged = t.join("merged");
+    let script = format!(
+        "ulimit -n 48 && exec {} merge {} --out {} --quiet",
+        bin(),
+        dirs.join(" "),
+        merged.display()
+    );
+    let out = Command::new("bash")
+        .arg("-c")
+        .arg(&script)
+        .current_dir(root())
+        .output()
+        .expect("bash runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(merged.join("best.json").is_file());
+}

@@ -161,7 +161,7 @@ pub fn export(dir: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     } else {
         None
     };
-    let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), index, o.force)?;
+    let checks = quantisation_checks(&data, &ctrl, &v, fixed.as_ref(), (index, &range), o.force)?;
     let files = write_files(dir, o, &v, fixed.as_ref(), &data.exp.input_files())?;
     let check = ExportCheck {
         candidate: index,
@@ -343,16 +343,17 @@ fn as_float32(ctrl: &ControllerConfig) -> ControllerConfig {
     }
 }
 
-/// Re-simulates the run's scenarios, held on for the soak, with the tuned, float32 and
-/// fixed-point controllers (the last writing whole DAC counts, as `ehatune_step_fixed` and
-/// `ehatune_step_dac` do); refuses (unless `force`) a candidate that violates the
-/// constraints.
+/// Re-simulates the run's scenarios, held on for the soak, with the tuned and float32
+/// controllers, and with the firmware's whole-count outputs: `ehatune_step_dac` (the double
+/// step rounded to DAC counts) and, with `fixed`, `ehatune_step_fixed`, both clamped to the
+/// DAC's range (`range`) as the firmware clamps them. Refuses (unless `force`) a candidate
+/// that violates the constraints.
 fn quantisation_checks(
     data: &RunData,
     ctrl: &ControllerConfig,
     v: &ExportValues,
     fixed: Option<&Fixed>,
-    index: usize,
+    (index, range): (usize, &CommandRange),
     force: bool,
 ) -> anyhow::Result<Vec<Check>> {
     let exp = &data
@@ -361,17 +362,12 @@ fn quantisation_checks(
     let c = &exp.config;
     let res = c.encoder.resolution;
     let scenarios = draw_set(exp, data.manifest.seed, c.scenarios.count)?;
-    let mut ctrls = vec![ctrl.clone(), as_float32(ctrl)];
-    if let Some(x) = fixed {
-        // the integer step writes whole counts of the export's DAC; the drive limit stays what
-        // the tune simulated
-        ctrls.push(ControllerConfig {
-            dac_resolution_v: Some(v.si.dac_scale_v_per_count),
-            max_pump_speed_rad_s: ctrl.max_pump_speed_rad_s,
-            ..x.as_controller(v)
-        });
-    }
-    let results = evaluate_many(Dist::LOCAL, exp, &ctrls, &scenarios);
+    let results = evaluate_many(
+        Dist::LOCAL,
+        exp,
+        &[ctrl.clone(), as_float32(ctrl)],
+        &scenarios,
+    );
     if let (false, Some(m)) = (results[0].feasible, &results[0].measured) {
         if !force {
             return Err(UsageError::with(
@@ -384,12 +380,44 @@ fn quantisation_checks(
             .into());
         }
     }
-    let mut checks = vec![check::compare("float32", &results[0], &results[1], res)];
+    // the firmware's whole-count steps write DAC counts, clamped at the DAC's range where it
+    // is narrower than the plant's; the drive limit stays what the tune simulated
+    let dac = Some(v.si.dac_scale_v_per_count);
+    let mut counted = vec![ControllerConfig {
+        dac_resolution_v: dac,
+        ..ctrl.clone()
+    }];
+    if let Some(x) = fixed {
+        counted.push(ControllerConfig {
+            dac_resolution_v: dac,
+            max_pump_speed_rad_s: ctrl.max_pump_speed_rad_s,
+            ..x.as_controller(v)
+        });
+    }
+    let narrower = range.firmware_v < range.plant_v;
+    let dac_exp = match narrower {
+        true => {
+            let draws = [(
+                "plant.u_max".to_owned(),
+                toml::Value::Float(range.firmware_v),
+            )];
+            let e = exp.variant(&draws, 0)?;
+            let set = draw_set(&e, data.manifest.seed, c.scenarios.count)?;
+            Some((e, set))
+        }
+        false => None,
+    };
+    let (e, set) = dac_exp.as_ref().map_or((exp, &scenarios), |(e, s)| (e, s));
+    let on_counts = evaluate_many(Dist::LOCAL, e, &counted, set);
+    let mut checks = vec![
+        check::compare("float32", &results[0], &results[1], res),
+        check::compare("DAC counts", &results[0], &on_counts[0], res),
+    ];
     if let Some(x) = fixed {
         checks.push(check::compare(
             &format!("Q{}", x.q),
             &results[0],
-            &results[2],
+            &on_counts[1],
             res,
         ));
     }

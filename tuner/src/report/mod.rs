@@ -101,7 +101,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     sections::margins(&run, &mut doc);
     sections::firmware(&run, &mut doc);
     if let Some(v) = runfolder::verify::read(dir)? {
-        verify::section(&v, &mut doc);
+        verify::section(&v, data.best.index, &mut doc);
     }
     sections::reproduce(&run, &mut doc);
     write_docs(dir, &exp.name, &doc)

@@ -16,13 +16,19 @@ fn rate_row(name: &str, r: &Rate) -> Vec<String> {
     ]
 }
 
-/// The sign-off: Monte Carlo, requirements, worst cases, sensitivity.
-pub fn section(r: &VerifyReport, doc: &mut Vec<Block>) {
+/// The sign-off: Monte Carlo, requirements, worst cases, sensitivity. `best` is the run's
+/// result: a verify of another candidate is headed as such, so its verdict is not read as
+/// the result's.
+pub fn section(r: &VerifyReport, best: usize, doc: &mut Vec<Block>) {
     let m = &r.monte_carlo;
+    let whose = match r.candidate == best {
+        true => String::new(),
+        false => format!(" of candidate {} (not the result, row {best})", r.candidate),
+    };
     doc.push(Block::H(
         2,
         format!(
-            "Verification: {}",
+            "Verification{whose}: {}",
             format!("{:?}", r.verdict).to_lowercase()
         ),
     ));

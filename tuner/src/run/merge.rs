@@ -103,21 +103,49 @@ pub fn merge(
     let shards = read_set(dirs, Mode::Sweep)?;
     let exp = shards[0].exp.clone();
     ctx.cancel.arm();
+    let existed = out.exists();
     let dir = folder::create(&exp.name, &Some(out.to_owned()))?;
-    {
-        let _lock = folder::lock::RunLock::acquire(&dir, "merge")?;
-        let rows = write_rows(&shards, &dir)?;
-        ctx.progress.note(&format!(
-            "merge: {rows} rows of {} shards written to {}",
-            shards.len(),
-            dir.join(folder::EVALUATIONS).display()
-        ));
+    let merged = (|| {
+        {
+            let _lock = folder::lock::RunLock::acquire(&dir, "merge")?;
+            let rows = write_rows(&shards, &dir)?;
+            ctx.progress.note(&format!(
+                "merge: {rows} rows of {} shards written to {}",
+                shards.len(),
+                dir.join(folder::EVALUATIONS).display()
+            ));
+        }
+        let opts = RunOptions {
+            out: Some(dir.clone()),
+            threads,
+            resume: true,
+            merged_shards: Some(shards.len()),
+        };
+        run(&exp, Mode::Sweep, &opts, ctx)
+    })();
+    // a refused merge leaves nothing behind (an interrupted one stays, to resume as a sweep)
+    if let Err(e) = &merged {
+        if !e.is::<crate::context::Cancelled>() {
+            discard(&dir, existed);
+        }
     }
-    let opts = RunOptions {
-        out: Some(dir),
-        threads,
-        resume: true,
-        merged_shards: Some(shards.len()),
-    };
-    run(&exp, Mode::Sweep, &opts, ctx)
+    merged
+}
+
+/// Removes what a refused merge wrote into `dir` (the folder too, unless it `existed`, empty,
+/// before the merge).
+fn discard(dir: &Path, existed: bool) {
+    if !existed {
+        let _ = std::fs::remove_dir_all(dir);
+        return;
+    }
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let p = e.path();
+            let _ = match p.is_dir() {
+                true => std::fs::remove_dir_all(&p),
+                false => std::fs::remove_file(&p),
+            };
+        }
+    }
 }

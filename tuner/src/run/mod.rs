@@ -301,7 +301,9 @@ fn search(
             }
         }
     }
-    Ok(())
+    // a resumed (or merged) run's best row on disk, scored again: rows edited under a valid
+    // checksum chain are found here
+    problem.audit()
 }
 
 /// Runs a sweep or a tune of a validated experiment.

@@ -174,9 +174,12 @@ pub struct Problem<'a> {
     front: Mutex<Vec<(usize, CandidateResult)>>,
     /// Every row's sketch, in row order (evaluated or replayed).
     sketches: Mutex<Vec<Option<Sketch>>>,
+    /// The best row replayed from disk so far, to score again once the replay is over
+    /// ([`Problem::audit`]).
+    pub(super) replayed_best: Mutex<Option<super::audit::Replayed>>,
 }
 
-fn poisoned<T>(_: T) -> anyhow::Error {
+pub(super) fn poisoned<T>(_: T) -> anyhow::Error {
     anyhow::anyhow!("a worker thread panicked")
 }
 
@@ -211,6 +214,7 @@ impl<'a> Problem<'a> {
             level: Mutex::new(None),
             front: Mutex::new(vec![]),
             sketches: Mutex::new(vec![]),
+            replayed_best: Mutex::new(None),
         }
     }
 
@@ -304,6 +308,7 @@ impl<'a> Problem<'a> {
             let values = self.space.values(u);
             let row = if k < cached {
                 let (objective, feasible) = self.replay(index, &values)?;
+                self.note_replayed(index, u, stage, done, objective)?;
                 Row {
                     index,
                     stage,
@@ -359,6 +364,31 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
+    /// The scorer's results for `points` (rows from `first_row` on), raced against `best_before`.
+    pub(super) fn score(
+        &self,
+        points: &[Vec<f64>],
+        first_row: usize,
+        stage: Stage,
+        best_before: Option<&Row>,
+    ) -> anyhow::Result<(Vec<CandidateResult>, usize)> {
+        self.scorer.score(&Batch {
+            dist: self.ctx.dist,
+            exp: self.exp,
+            space: &self.space,
+            points,
+            first_row,
+            stage,
+            best_before,
+        })
+    }
+
+    /// The rows so far (a copy) up to `end`.
+    pub(super) fn rows_before(&self, end: usize) -> anyhow::Result<Vec<Row>> {
+        let log = self.log.lock().map_err(poisoned)?;
+        Ok(log.rows[..end.min(log.rows.len())].to_vec())
+    }
+
     /// The candidates of `points` (rows from `first_row` on) scored by the problem's scorer.
     fn evaluate(
         &self,
@@ -373,15 +403,7 @@ impl<'a> Problem<'a> {
             let before = log.rows.len().min(first_row);
             Row::best(&log.rows[..before]).cloned()
         };
-        let (results, n) = self.scorer.score(&Batch {
-            dist: self.ctx.dist,
-            exp: self.exp,
-            space: &self.space,
-            points,
-            first_row,
-            stage,
-            best_before: best_before.as_ref(),
-        })?;
+        let (results, n) = self.score(points, first_row, stage, best_before.as_ref())?;
         self.episodes.fetch_add(n, Ordering::SeqCst);
         Ok(results)
     }
