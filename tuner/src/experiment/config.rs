@@ -75,7 +75,8 @@ fn default_duration() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
-    /// Name used for the results folder; default the file's stem.
+    /// Name used for the results folder and in the exported firmware: one folder name (up to
+    /// 64 letters, digits, `.`, `_`, `-`); default the file's stem.
     #[serde(default)]
     pub name: Option<String>,
     /// One paragraph saying what the experiment shows.

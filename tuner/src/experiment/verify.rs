@@ -14,18 +14,20 @@ pub const MAX_WORST_CASE_STARTS: usize = 100;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VerifyConfig {
-    /// Monte Carlo scenarios (fresh: a seed other than tuning's and the holdout's). Default 4096.
+    /// Monte Carlo scenarios (fresh: a seed other than tuning's and the holdout's; at most
+    /// 1000000). Default 4096.
     pub scenarios: usize,
     /// Confidence level of every interval. Default 0.95.
     pub confidence: f64,
-    /// Bootstrap resamples for the settling-time quantiles. Default 1000.
+    /// Bootstrap resamples for the settling-time quantiles (at most 100000). Default 1000.
     pub bootstrap: usize,
     /// Base samples of the Sobol sensitivity analysis (it simulates N·(d+2) episodes for d
     /// varied keys). Default 256.
     pub sensitivity_samples: usize,
     /// Worst Monte Carlo scenarios each worst-case search starts from. Default 3.
     pub worst_case_starts: usize,
-    /// Required p90 of the settling time, s (unsettled counts as the episode length).
+    /// Required p90 of the settling time, s (a scenario that never settles counts as +∞, so
+    /// a quantile that reaches the unsettled scenarios fails however long the limit).
     pub settling_p90_s: Option<f64>,
     /// Required median settling time, s.
     pub settling_p50_s: Option<f64>,

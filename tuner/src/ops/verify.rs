@@ -131,7 +131,7 @@ fn check_request(r: &VerifyRequest, exp: &crate::experiment::Experiment) -> anyh
     if let Some(n) = r.scenarios {
         if !(16..=MAX_SCENARIOS).contains(&n) {
             return Err(UsageError::new(format!(
-                "--scenarios {n}: verify takes 16 to {MAX_SCENARIOS} scenarios"
+                "{n} scenarios: verify takes 16 to {MAX_SCENARIOS}"
             ))
             .into());
         }
@@ -151,7 +151,7 @@ fn check_request(r: &VerifyRequest, exp: &crate::experiment::Experiment) -> anyh
         ];
         if let Some((_, what)) = taken.iter().find(|(st, _)| seed(base, *st) == s) {
             return Err(UsageError::new(format!(
-                "--seed {s} draws {what}: a sign-off needs fresh scenarios; choose another seed, or leave --seed out for the verify stream"
+                "seed {s} draws {what}: a sign-off needs fresh scenarios; choose another seed, or none (the verify stream)"
             ))
             .into());
         }
