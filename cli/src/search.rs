@@ -278,10 +278,11 @@ fn print_fit(out: &Outcome, f: &FitSummary) {
         for t in traces {
             match &t.loss {
                 Some(l) => say!(
-                    "  {what:<9} {:<28} loss {:>8.3}  rms {:.2} counts  settling {:.3} s (measured {:.3} s)  final {:+.0} counts (measured {:+.0})",
+                    "  {what:<9} {:<28} loss {:>8.3}  rms {:.2} counts (residual correlation {:.2})  settling {:.3} s (measured {:.3} s)  final {:+.0} counts (measured {:+.0})",
                     t.csv,
                     l.total,
                     l.rms_counts,
+                    l.residual_lag_correlation,
                     l.simulated.settling_s,
                     l.measured.settling_s,
                     l.simulated.final_offset_counts,
@@ -291,9 +292,17 @@ fn print_fit(out: &Outcome, f: &FitSummary) {
             }
         }
     }
+    for m in &f.mismatch {
+        say!("MODEL MISMATCH: {m}");
+    }
     say!(
-        "fitted.toml: {} (include it from a tune experiment)",
-        out.dir.join(runfolder::FITTED).display()
+        "fitted.toml: {} (include it from a tune experiment{})",
+        out.dir.join(runfolder::FITTED).display(),
+        if f.mismatch.is_empty() {
+            ""
+        } else {
+            ", after reading the mismatch above: its values are the best of a model that does not describe the rig"
+        }
     );
 }
 

@@ -9,6 +9,12 @@ use crate::{ehatune, root, TempDir};
 /// The example's files in a temp folder, with its traces regenerated there from truth.toml
 /// exactly as experiments/fit/make-data.sh does.
 fn example(name: &str) -> TempDir {
+    example_of(name, &[])
+}
+
+/// [`example`] with `truth` (`--set`s) applied to the hidden rig of every trace: a rig the
+/// fit's model class may not describe.
+fn example_of(name: &str, truth_sets: &[&str]) -> TempDir {
     let d = TempDir::new(name);
     std::fs::create_dir_all(d.join("data")).expect("dir");
     for f in ["rig.toml", "truth.toml", "fit.toml"] {
@@ -17,7 +23,7 @@ fn example(name: &str) -> TempDir {
     let truth = d.join("truth.toml");
     let sim = |sets: &[&str], out: &str| {
         let mut args = vec!["simulate", truth.to_str().expect("utf8")];
-        for s in sets {
+        for s in sets.iter().chain(truth_sets) {
             args.extend(["--set", s]);
         }
         let trace = d.join("data").join(out);
@@ -107,6 +113,9 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
         assert!(f[i].parse::<f64>().is_ok(), "{row}");
     }
     let f = json(&out.join("fit.json"));
+    // the model describes this rig: no mismatch alarm
+    assert!(f.get("mismatch").is_none(), "{}", f["mismatch"]);
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("MODEL MISMATCH"));
     // the hidden values of truth.toml, and the tolerance each is recovered to
     for (key, truth, tol) in [
         ("friction.coulomb", 17.0, 0.10),
@@ -131,6 +140,8 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
             p["interval_high"].as_f64().expect("hi"),
         );
         assert!(lo <= v && v <= hi, "{key}: {lo} <= {v} <= {hi}");
+        // never a zero width: at worst the finest move probed, and said so
+        assert!(hi > lo, "{key}: a zero-width interval {lo} .. {hi}");
     }
     // the held-out 5 mm step: settling within 20 ms, final reading within 1 count
     let h = &f["holdout"][0]["loss"];
@@ -172,6 +183,39 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(out.join("report.md").exists() && out.join("fit_trace0_zoom.svg").exists());
+}
+
+/// Recordings of a rig with LuGre friction (bristle dynamics the fit's Karnopp-Stribeck
+/// model cannot produce) fit to a loss several times the matched rig's, with residuals
+/// that are smooth, not noise: the console, fit.json, fitted.toml and the report say so.
+#[test]
+fn a_rig_the_model_class_cannot_describe_raises_the_mismatch_alarm() {
+    let d = example_of("fit-mismatch", &["friction.model=lugre"]);
+    let out = d.join("run");
+    let o = fit(&d, &out, &[]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("MODEL MISMATCH"), "{stdout}");
+    let f = json(&out.join("fit.json"));
+    let alarms = f["mismatch"].as_array().expect("mismatch");
+    assert!(!alarms.is_empty());
+    let fitted = std::fs::read_to_string(out.join("fitted.toml")).expect("fitted");
+    assert!(fitted.contains("# MODEL MISMATCH"), "{fitted}");
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    assert!(report.contains("## Model mismatch"), "{report}");
+    // the traces it fires on: residuals above 3 counts, successive ones correlated above 0.8
+    for t in f["traces"].as_array().expect("traces") {
+        let l = &t["loss"];
+        let (rms, rho) = (
+            l["rms_counts"].as_f64().expect("rms"),
+            l["residual_lag_correlation"].as_f64().expect("rho"),
+        );
+        let named = alarms.iter().any(|a| {
+            a.as_str()
+                .is_some_and(|a| a.starts_with(t["csv"].as_str().expect("csv")))
+        });
+        assert_eq!(named, rms > 3.0 && rho > 0.8, "{t}");
+    }
 }
 
 #[test]

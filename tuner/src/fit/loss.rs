@@ -83,6 +83,11 @@ pub struct TraceLoss {
     pub rms_counts: f64,
     /// RMS error of the hydraulic force A·ΔP, N (0 without a `dp_pa` column).
     pub rms_force_n: f64,
+    /// The correlation of successive residuals of the reading (simulated − measured), over
+    /// the whole trace: near 0 for residuals that are encoder noise, near 1 for a miss that
+    /// is smooth at the sample rate, i.e. structure (absent in older fit.json: 0).
+    #[serde(default)]
+    pub residual_lag_correlation: f64,
     /// The simulation's features.
     pub simulated: Features,
     /// The measurement's features.
@@ -169,6 +174,9 @@ pub fn measured_features(
 /// Watches a simulated replay of a trace and compares it online (no trajectory is kept).
 pub struct ReplayObserver<'a> {
     trace: &'a Trace,
+    /// The residual of the sample before.
+    previous: Option<f64>,
+    sum_lag: f64,
     count_m: f64,
     sum_sq: f64,
     n_large: usize,
@@ -193,6 +201,8 @@ impl<'a> ReplayObserver<'a> {
     ) -> Self {
         Self {
             trace,
+            previous: None,
+            sum_lag: 0.0,
             count_m: count_m(resolution_m),
             sum_sq: 0.0,
             n_large: 0,
@@ -222,10 +232,15 @@ impl<'a> ReplayObserver<'a> {
             0.0
         };
         let simulated = Features::of(&self.acc.finish(diverged), d, offset, self.count_m);
+        let residual_lag_correlation = match self.sum_sq_all > 0.0 {
+            true => self.sum_lag / self.sum_sq_all,
+            false => 0.0,
+        };
         TraceLoss {
             total: total(w, rms_counts, rms_force_n, measured, &simulated, diverged),
             rms_counts,
             rms_force_n,
+            residual_lag_correlation,
             simulated,
             measured: *measured,
         }
@@ -241,6 +256,10 @@ impl Observer for ReplayObserver<'_> {
         };
         let d = (s.x_meas_m - meas) / self.count_m;
         self.sum_sq_all += d * d;
+        if let Some(p) = self.previous {
+            self.sum_lag += d * p;
+        }
+        self.previous = Some(d);
         self.n_all += 1;
         if let Some(dp) = &self.trace.dp_pa {
             let f = (s.dp_pa - dp[s.k]) * self.area_m2;
@@ -384,6 +403,7 @@ crate::wire_struct!(TraceLoss {
     total,
     rms_counts,
     rms_force_n,
+    residual_lag_correlation,
     simulated,
     measured,
 });

@@ -4,7 +4,9 @@
 //! moved by ±0.5, 1, 2, 5, 10, 20, 35 and 50 % (within its bounds), the others held at their fitted
 //! values. The interval is the range around the optimum over which the loss stays below
 //! [`THRESHOLD_FACTOR`] × the best loss + [`THRESHOLD_FLOOR`]: the values the traces cannot
-//! tell from the fit. It is a conditional (slice) interval, not a profile: holding the others
+//! tell from the fit. Where even the first move (±0.5 %) leaves it, that side ends at the
+//! move and the parameter says "narrower than ±0.5 %": the probe's resolution, not a zero
+//! width. It is a conditional (slice) interval, not a profile: holding the others
 //! fixed makes it narrower than a profile wherever two parameters trade off, which is why a
 //! parameter whose loss hardly moves over ±50 % is flagged as weakly identified. A slice costs
 //! 16 replays per parameter and trace, against a profile's re-optimisation at every point.
@@ -39,16 +41,29 @@ pub struct FittedParameter {
     pub interval_high: f64,
     /// What limits the identification, if anything.
     pub warning: Option<String>,
+    /// Where the smallest move probed (±0.5 %) already leaves the interval on a side, the
+    /// interval is narrower than that: this many %, and that side of the interval is the
+    /// move itself (an upper bound on its width, never a width of zero).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub narrower_than_pct: Option<f64>,
 }
 
 impl FittedParameter {
     /// `value  (interval lo .. hi): warning`, as the console and fitted.toml show it.
     pub fn describe(&self) -> String {
+        let interval = match self.narrower_than_pct {
+            Some(p) => format!(
+                "interval {:.4e} .. {:.4e}: narrower than ±{p} % where it ends there, the finest move probed",
+                self.interval_low, self.interval_high
+            ),
+            None => format!(
+                "interval {:.4e} .. {:.4e}",
+                self.interval_low, self.interval_high
+            ),
+        };
         format!(
-            "{:.6e}  (interval {:.4e} .. {:.4e}){}",
+            "{:.6e}  ({interval}){}",
             self.value,
-            self.interval_low,
-            self.interval_high,
             self.warning
                 .as_ref()
                 .map(|w| format!(": {w}"))
@@ -87,6 +102,7 @@ pub fn slices(
                 // walk outward while the loss stays below the threshold
                 let mut edge = best[j];
                 let mut open = true;
+                let mut first_out = false;
                 for i in 0..n {
                     let idx = j * 2 * n + k * n + i;
                     let (l, ok) = losses[idx];
@@ -94,12 +110,19 @@ pub fn slices(
                         edge = candidates[idx][j];
                     } else {
                         open = false;
+                        first_out = i == 0;
+                        if first_out {
+                            // not zero wide: at most the finest move (its loss was over)
+                            edge = candidates[idx][j];
+                        }
                         break;
                     }
                 }
-                (edge, open)
+                (edge, open, first_out)
             };
-            let ((lo, lo_open), (hi, hi_open)) = (side(0), side(1));
+            let ((lo, lo_open, lo_first), (hi, hi_open, hi_first)) = (side(0), side(1));
+            // a side whose first move already left the interval: narrower than that move
+            let narrower_than_pct = (lo_first || hi_first).then_some(100.0 * STEPS[0]);
             let span = b.high - b.low;
             let warning = if (best[j] - b.low).abs() <= 0.01 * span
                 || (b.high - best[j]).abs() <= 0.01 * span
@@ -121,6 +144,7 @@ pub fn slices(
                 interval_low: lo,
                 interval_high: hi,
                 warning,
+                narrower_than_pct,
             }
         })
         .collect()

@@ -37,6 +37,13 @@ pub fn blocks(dir: &Path, data: &RunData, run: &Run<'_>) -> anyhow::Result<Vec<B
         crate::words::count(data.manifest.threads, "thread"),
         summary.loss
     )));
+    if !summary.mismatch.is_empty() {
+        doc.push(Block::H(2, "Model mismatch".into()));
+        doc.push(Block::P(format!(
+            "The recordings show what the model class cannot produce, so the values below are the best of a model that does not describe the rig; tune on them only knowing that. Signs: {}",
+            summary.mismatch.join(" ")
+        )));
+    }
     parameters(&summary, &mut doc);
     doc.push(Block::H(2, "Traces".into()));
     traces_table(&summary.traces, &mut doc);
@@ -67,7 +74,14 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
             vec![
                 format!("`{}`", p.name),
                 e4(p.value),
-                format!("{} .. {}", e4(p.interval_low), e4(p.interval_high)),
+                format!(
+                    "{} .. {}{}",
+                    e4(p.interval_low),
+                    e4(p.interval_high),
+                    p.narrower_than_pct
+                        .map(|x| format!(" (narrower than ±{x} % at an end)"))
+                        .unwrap_or_default()
+                ),
                 format!("{} .. {}", e4(p.low), e4(p.high)),
                 p.warning.clone().unwrap_or_else(|| "identified".into()),
             ]
@@ -99,6 +113,7 @@ fn traces_table(traces: &[TraceResult], doc: &mut Vec<Block>) {
                 format!("`{}`", t.csv),
                 cell(&t.loss, &|l| format!("{:.3}", l.total)),
                 cell(&t.loss, &|l| format!("{:.2}", l.rms_counts)),
+                cell(&t.loss, &|l| format!("{:.2}", l.residual_lag_correlation)),
                 cell(&t.loss, &|l| format!("{:.2}", l.rms_force_n)),
                 cell(&t.loss, &|l| {
                     format!("{:.3} / {:.3}", l.simulated.rise_s, l.measured.rise_s)
@@ -123,6 +138,7 @@ fn traces_table(traces: &[TraceResult], doc: &mut Vec<Block>) {
             "trace",
             "loss",
             "RMS reading error (counts)",
+            "correlation of successive residuals",
             "RMS A·ΔP error (N)",
             "rise (s) sim / meas",
             "settling ±3 counts (s) sim / meas",

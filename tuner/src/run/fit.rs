@@ -65,11 +65,13 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
             })
             .collect()
     };
+    let (traces, holdout) = (per(false), per(true));
     let summary = FitSummary {
         loss: best_row.objective,
         parameters,
-        traces: per(false),
-        holdout: per(true),
+        mismatch: crate::runfolder::fit::mismatch(&traces, &holdout),
+        traces,
+        holdout,
     };
     if let Some(dir) = dir {
         folder::write_json(&dir.join(folder::FIT), &summary)?;

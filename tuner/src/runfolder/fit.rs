@@ -29,6 +29,55 @@ pub struct FitSummary {
     pub traces: Vec<TraceResult>,
     /// The held-out traces (the fit's prediction check).
     pub holdout: Vec<TraceResult>,
+    /// What says the model class cannot reproduce the recordings ([`mismatch`]): each a
+    /// sentence for the console, fitted.toml and the report. Empty: no alarm.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mismatch: Vec<String>,
+}
+
+/// A trace's residual above this many counts rms, with successive residuals correlated
+/// above [`MISMATCH_CORRELATION`], is a miss the model makes systematically, not encoder
+/// noise (matched rigs fit to about 0.6 counts with a correlation under 0.5; LuGre friction
+/// or a 4-sample delay the model lacks, to 3-60 counts at 0.94-1.00).
+pub const MISMATCH_RMS_COUNTS: f64 = 3.0;
+/// See [`MISMATCH_RMS_COUNTS`].
+pub const MISMATCH_CORRELATION: f64 = 0.8;
+/// Held-out traces missed by more than this many times the fitted traces' rms (plus
+/// [`MISMATCH_RMS_COUNTS`]) are predicted far worse than the model fits.
+pub const MISMATCH_HOLDOUT_RATIO: f64 = 3.0;
+
+/// The model-mismatch alarm: sentences for each sign that the fitted model cannot produce
+/// what was recorded (residuals with structure, held-out traces far worse than the fit's
+/// own), or none.
+pub fn mismatch(traces: &[TraceResult], holdout: &[TraceResult]) -> Vec<String> {
+    let mut out = vec![];
+    for t in traces.iter().chain(holdout) {
+        let Some(l) = &t.loss else { continue };
+        if l.rms_counts > MISMATCH_RMS_COUNTS && l.residual_lag_correlation > MISMATCH_CORRELATION {
+            out.push(format!(
+                "{}: the best fit still misses by {:.1} counts rms, and its residual is smooth (successive residuals correlate {:.2}), not encoder noise: the recording has structure the model class cannot produce (a friction law, a lag or a delay ehatune does not model?)",
+                t.csv,
+                l.rms_counts,
+                l.residual_lag_correlation
+            ));
+        }
+    }
+    let mean = |v: &[TraceResult]| {
+        let r: Vec<f64> = v
+            .iter()
+            .filter_map(|t| t.loss.as_ref())
+            .map(|l| l.rms_counts)
+            .collect();
+        (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+    };
+    if let (Some(f), Some(h)) = (mean(traces), mean(holdout)) {
+        if h > MISMATCH_HOLDOUT_RATIO * f + MISMATCH_RMS_COUNTS {
+            out.push(format!(
+                "the held-out traces are missed by {h:.1} counts rms, the fitted ones by {f:.1}: the model predicts recordings it was not fitted on far worse than it fits them (over-fitted to a plant it does not describe)"
+            ));
+        }
+    }
+    out
 }
 
 /// Writes `fitted.toml`: the fitted keys as an experiment fragment, with a comment saying
@@ -52,6 +101,9 @@ pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::
     );
     for p in &summary.parameters {
         text.push_str(&format!("# {} = {}\n", p.name, p.describe()));
+    }
+    for m in &summary.mismatch {
+        text.push_str(&format!("# MODEL MISMATCH: {m}\n"));
     }
     text.push('\n');
     text.push_str(&toml::to_string(&table)?);
