@@ -63,7 +63,12 @@ fn exported_c_matches_the_simulated_controller_sample_by_sample() {
 
 /// Compiles the driver with the exported controller in `cdir`; returns the executable.
 fn build_driver(cdir: &Path) -> PathBuf {
-    std::fs::write(cdir.join("driver.c"), DRIVER).expect("write driver");
+    build(cdir, DRIVER)
+}
+
+/// Compiles the C program `driver` with the exported controller in `cdir`.
+fn build(cdir: &Path, driver: &str) -> PathBuf {
+    std::fs::write(cdir.join("driver.c"), driver).expect("write driver");
     let exe = cdir.join("driver");
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let status = Command::new(&cc)
@@ -450,8 +455,8 @@ fn every_step_function_clamps_to_the_dac_range() {
     let f = Fixed::new(&v).expect("fixed point fits");
     std::fs::write(dir.join("ehatune_controller.h"), header(&v, Some(&f))).expect("h");
     std::fs::write(dir.join("ehatune_controller.c"), source(&v, Some(&f))).expect("c");
-    std::fs::write(
-        dir.join("driver.c"),
+    let exe = build(
+        &dir,
         r#"
 #include <stdio.h>
 #include "ehatune_controller.h"
@@ -465,25 +470,7 @@ int main(void) {
     return 0;
 }
 "#,
-    )
-    .expect("driver");
-    let exe = dir.join("driver");
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    let status = Command::new(&cc)
-        .args([
-            "-std=c99",
-            "-O2",
-            "-ffp-contract=off",
-            "-Wall",
-            "-Werror",
-            "-o",
-        ])
-        .arg(&exe)
-        .arg(dir.join("driver.c"))
-        .arg(dir.join("ehatune_controller.c"))
-        .status()
-        .expect("the C compiler runs");
-    assert!(status.success(), "{cc} failed");
+    );
     let out = Command::new(&exe).output().expect("driver runs");
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     let lines: Vec<&str> = text.lines().collect();
