@@ -26,7 +26,7 @@ pub struct Args {
     #[arg(long, value_name = "N")]
     scenarios: Option<usize>,
     /// Scenario seed (default: derived from the experiment's, distinct from the tuning and
-    /// holdout sets).
+    /// holdout sets; the tuning, held-out and re-ranking seeds are refused: not fresh).
     #[arg(long, value_name = "S")]
     seed: Option<u64>,
     /// Output folder (default: RUN_DIR/verify, which also adds a section to the run's

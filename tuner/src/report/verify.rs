@@ -16,6 +16,28 @@ fn rate_row(name: &str, r: &Rate) -> Vec<String> {
     ]
 }
 
+/// The table of `[verify]`'s requirements with their verdicts.
+fn requirements(r: &VerifyReport, doc: &mut Vec<Block>) {
+    let fig = |x: f64| vfile::figure(x, 4, "");
+    doc.push(Block::Table(
+        ["requirement", "limit", "estimate", "interval", "verdict"]
+            .map(String::from)
+            .to_vec(),
+        r.requirements
+            .iter()
+            .map(|x| {
+                vec![
+                    format!("`{}`", x.key),
+                    format!("{} {}", x.relation, x.limit),
+                    fig(x.estimate),
+                    format!("{} … {}", fig(x.low), fig(x.high)),
+                    format!("{:?}", x.verdict).to_lowercase(),
+                ]
+            })
+            .collect(),
+    ));
+}
+
 /// The sign-off: Monte Carlo, requirements, worst cases, sensitivity. `best` is the run's
 /// result: a verify of another candidate is headed as such, so its verdict is not read as
 /// the result's.
@@ -67,27 +89,7 @@ pub fn section(r: &VerifyReport, best: usize, doc: &mut Vec<Block>) {
             q("settling p90", &m.settling_p90_s),
         ],
     ));
-    doc.push(Block::Table(
-        ["requirement", "limit", "estimate", "interval", "verdict"]
-            .map(String::from)
-            .to_vec(),
-        r.requirements
-            .iter()
-            .map(|x| {
-                vec![
-                    format!("`{}`", x.key),
-                    format!("{} {}", x.relation, x.limit),
-                    vfile::figure(x.estimate, 4, ""),
-                    format!(
-                        "{} … {}",
-                        vfile::figure(x.low, 4, ""),
-                        vfile::figure(x.high, 4, "")
-                    ),
-                    format!("{:?}", x.verdict).to_lowercase(),
-                ]
-            })
-            .collect(),
-    ));
+    requirements(r, doc);
     doc.push(Block::P("Worst cases: a compass search over the continuous scenario keys within their ranges, from the worst Monte Carlo scenarios; each is replayed as a trace in the verify folder.".into()));
     doc.push(Block::Table(
         [
