@@ -491,8 +491,9 @@ fn resume_with_another_experiment_is_refused() {
     fails_with(
         &["sweep", "experiments/default.toml", "--resume", run],
         &[
-            "was run from experiments/sweep.toml",
-            "not experiments/default.toml",
+            // the manifest holds the experiment file's absolute path
+            "was run from /",
+            "experiments/sweep.toml, not experiments/default.toml",
         ],
     );
     assert!(
