@@ -30,7 +30,6 @@ use anyhow::Context as _;
 use ehatune_sim::prelude::ControllerConfig;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 
 pub use best::{Best, Summary};
 pub use export_check::{Change, Check, CommandRange, ExportCheck, Fixed};
@@ -151,10 +150,7 @@ pub const MAX_JSON_BYTES: u64 = 128 << 20;
 pub fn load_manifest(dir: &Path) -> anyhow::Result<(Experiment, Manifest)> {
     require_run_folder(dir)?;
     let manifest: Manifest = read_json(&dir.join(MANIFEST))?;
-    let sha: String = Sha256::digest(manifest.experiment_toml.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let sha = inputs::sha256_hex(manifest.experiment_toml.as_bytes());
     if sha != manifest.experiment_sha256 {
         return Err(UsageError::new(format!(
             "{}: its experiment_toml does not match its experiment_sha256 (edited by hand?); the run cannot be trusted",
@@ -233,8 +229,8 @@ pub fn write_json_sorted(path: &Path, v: &impl Serialize) -> anyhow::Result<()> 
 /// Canonical TOML of the resolved experiment and its SHA-256.
 pub fn resolved(exp: &Experiment) -> (String, String) {
     let text = toml::to_string(&exp.config).unwrap_or_default();
-    let hash = Sha256::digest(text.as_bytes());
-    (text, hash.iter().map(|b| format!("{b:02x}")).collect())
+    let hash = inputs::sha256_hex(text.as_bytes());
+    (text, hash)
 }
 
 /// The SHA-256 of a controller (of its JSON): what a verify shard records of the controller
