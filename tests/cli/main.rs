@@ -14,6 +14,7 @@ mod init;
 mod keys;
 mod mpi;
 mod paper;
+mod python;
 mod racing;
 mod red_team;
 mod rig;

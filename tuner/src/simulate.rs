@@ -80,30 +80,49 @@ fn episode(
     (report, samples)
 }
 
+/// A trace column: its name and how a sample gives its value.
+pub type TraceColumn = (&'static str, fn(&Sample) -> f64);
+
+/// The columns of a trace, in file order: each column's name and how a sample gives it.
+pub const TRACE_COLUMNS: [TraceColumn; 11] = [
+    ("t_s", |s| s.t_s),
+    ("x_ref_m", |s| s.x_ref_m),
+    ("x_m", |s| s.x_m),
+    ("x_meas_m", |s| s.x_meas_m),
+    ("v_m_s", |s| s.v_m_s),
+    ("dp_pa", |s| s.dp_pa),
+    ("u_v", |s| s.u_v),
+    ("w_p_rad_s", |s| s.w_p_rad_s),
+    ("f_friction_n", |s| s.f_friction_n),
+    ("f_dis_n", |s| s.f_dis_n),
+    ("q_dis_m3_s", |s| s.q_dis_m3_s),
+];
+
 /// Column names of a trace file.
 pub const TRACE_HEADER: &str =
     "t_s,x_ref_m,x_m,x_meas_m,v_m_s,dp_pa,u_v,w_p_rad_s,f_friction_n,f_dis_n,q_dis_m3_s";
+
+/// The samples as the trace file's columns (name, one value per sample), for a binding that
+/// hands them over as arrays instead of writing a file.
+pub fn trace_columns(samples: &[Sample]) -> Vec<(&'static str, Vec<f64>)> {
+    (TRACE_COLUMNS.iter())
+        .map(|(name, f)| (*name, samples.iter().map(f).collect()))
+        .collect()
+}
 
 /// Writes samples as a trace CSV (one row per controller sample).
 pub fn write_trace(path: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     let mut w: Vec<u8> = Vec::with_capacity(160 * (samples.len() + 1));
     writeln!(w, "{TRACE_HEADER}")?;
     for s in samples {
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            s.t_s,
-            s.x_ref_m,
-            s.x_m,
-            s.x_meas_m,
-            s.v_m_s,
-            s.dp_pa,
-            s.u_v,
-            s.w_p_rad_s,
-            s.f_friction_n,
-            s.f_dis_n,
-            s.q_dis_m3_s
-        )?;
+        for (i, (_, f)) in TRACE_COLUMNS.iter().enumerate() {
+            let sep = if i + 1 == TRACE_COLUMNS.len() {
+                "\n"
+            } else {
+                ","
+            };
+            write!(w, "{}{sep}", f(s))?;
+        }
     }
     crate::files::write_atomic(path, &w)
 }
@@ -319,4 +338,15 @@ pub fn plot_episode(
         },
     ];
     panels(path, &format!("{}: {what}", exp.name), "time (s)", &p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_trace_header_names_the_trace_columns_in_order() {
+        let names: Vec<&str> = TRACE_COLUMNS.iter().map(|(n, _)| *n).collect();
+        assert_eq!(names.join(","), TRACE_HEADER);
+    }
 }

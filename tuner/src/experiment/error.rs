@@ -64,8 +64,21 @@ pub enum InputError {
 
 /// Deserialises a resolved TOML value into a configuration; errors name the key.
 pub fn deserialize(value: toml::Value, path: &Path) -> Result<ExperimentConfig, InputError> {
+    deserialize_table(value, path, "")
+}
+
+/// Deserialises a table of the experiment found at `prefix` (`"controller."`, or `""` for
+/// the whole file); errors name the key with the prefix.
+pub fn deserialize_table<T: serde::de::DeserializeOwned>(
+    value: toml::Value,
+    path: &Path,
+    prefix: &str,
+) -> Result<T, InputError> {
     serde_path_to_error::deserialize(value).map_err(|e| {
-        let key = e.path().to_string();
+        let key = match e.path().to_string() {
+            p if p == "." => prefix.trim_end_matches('.').to_owned(),
+            p => format!("{prefix}{p}"),
+        };
         // toml's value deserializer appends "in `table`" lines; the key says that already
         let raw = e.inner().to_string();
         let lines: Vec<&str> = raw

@@ -21,7 +21,9 @@
 //! | `init` | [`init`] |
 //! | `paper` | [`paper`] |
 //! | `bench` | [`bench`] |
+//! | (bindings) many candidates on one scenario set | [`evaluate`], [`candidate_at`], [`candidate_with`], [`free`] |
 
+mod evaluate;
 mod search;
 mod verify;
 
@@ -29,6 +31,7 @@ use std::path::{Path, PathBuf};
 
 use ehatune_sim::episode::Sample;
 
+pub use evaluate::{candidate_at, candidate_with, evaluate, free, Evaluated, FreeParameter};
 pub use search::{After, Finished, SearchOptions, Searched};
 pub use verify::{Verified, VerifyRequest};
 
@@ -62,18 +65,30 @@ impl Source {
     /// apply to the loaded controller too (on top of it, never dropped).
     pub fn load(&self) -> anyhow::Result<Experiment> {
         let e = Experiment::load(&self.experiment, &self.sets)?;
-        let Some(p) = &self.controller else {
-            return Ok(e);
-        };
-        let mut c = crate::export::load_controller(p, self.candidate)?;
-        let over: Vec<&String> = (self.sets.iter())
-            .filter(|s| s.trim_start().starts_with("controller."))
-            .collect();
-        if !over.is_empty() {
-            c = overridden(c, &over, &self.experiment)?;
+        match &self.controller {
+            None => Ok(e),
+            Some(p) => with_controller_file(e, &self.sets, p, self.candidate),
         }
-        Ok(e.with_controller(c)?)
     }
+}
+
+/// `e` with the controller of `file` (a run folder, its best or row `candidate`, or a
+/// controller file an export wrote) instead of its `[controller]`; the `controller.*`
+/// overrides among `sets` apply on top of the loaded controller (never dropped).
+pub fn with_controller_file(
+    e: Experiment,
+    sets: &[String],
+    file: &Path,
+    candidate: Option<usize>,
+) -> anyhow::Result<Experiment> {
+    let mut c = crate::export::load_controller(file, candidate)?;
+    let over: Vec<&String> = (sets.iter())
+        .filter(|s| s.trim_start().starts_with("controller."))
+        .collect();
+    if !over.is_empty() {
+        c = overridden(c, &over, &e.path)?;
+    }
+    Ok(e.with_controller(c)?)
 }
 
 /// `ctrl` with the `controller.*` overrides `sets` applied (checked as the experiment's are).
@@ -95,14 +110,11 @@ fn overridden(
     let value = t
         .remove("controller")
         .unwrap_or(toml::Value::Table(toml::Table::new()));
-    value.try_into().map_err(|e: toml::de::Error| {
-        InputError::Key {
-            path: path.to_owned(),
-            key: "controller".into(),
-            message: format!("the loaded controller with its overrides: {}", e.message()),
-        }
-        .into()
-    })
+    Ok(crate::experiment::error::deserialize_table(
+        value,
+        path,
+        "controller.",
+    )?)
 }
 
 /// Runs (or resumes) a tune, sweep or fit, and writes what follows it.
@@ -153,11 +165,21 @@ pub struct Simulated {
 
 /// Simulates one episode.
 pub fn simulate(o: &SimulateOptions) -> anyhow::Result<Simulated> {
-    let e = o.source.load()?;
-    let (scenario, (report, samples)) = match o.scenario {
-        None => (None, crate::simulate::simulate(&e, o.record)),
+    simulate_experiment(o.source.load()?, o.scenario, o.seed, o.record)
+}
+
+/// Simulates one episode of a loaded experiment: the nominal one, or scenario `scenario` of
+/// `seed` (default the experiment's); `record` keeps every sample.
+pub fn simulate_experiment(
+    e: Experiment,
+    scenario: Option<usize>,
+    seed: Option<u64>,
+    record: bool,
+) -> anyhow::Result<Simulated> {
+    let (scenario, (report, samples)) = match scenario {
+        None => (None, crate::simulate::simulate(&e, record)),
         Some(i) => {
-            let seed = o.seed.unwrap_or(e.config.seed);
+            let seed = seed.unwrap_or(e.config.seed);
             let sc = crate::scenarios::draw(&e, seed, i)?;
             let r = crate::simulate::simulate_scenario(&e, &sc);
             (Some(sc), r)

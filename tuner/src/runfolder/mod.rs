@@ -22,6 +22,7 @@ pub mod inputs;
 pub mod lock;
 pub mod manifest;
 pub mod shards;
+pub mod table;
 pub mod verify;
 
 use std::path::{Path, PathBuf};
