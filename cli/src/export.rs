@@ -15,6 +15,9 @@ pub enum FormatArg {
     Json,
     /// TOML.
     Toml,
+    /// An FMI 2.0 Co-Simulation FMU (the C controller behind the FMI calls, built with the
+    /// system's C compiler: $CC, else cc), for Simulink, Dymola, OpenModelica, Hopsan or FMPy.
+    Fmu,
 }
 
 impl From<FormatArg> for Format {
@@ -23,6 +26,7 @@ impl From<FormatArg> for Format {
             FormatArg::C => Format::C,
             FormatArg::Json => Format::Json,
             FormatArg::Toml => Format::Toml,
+            FormatArg::Fmu => Format::Fmu,
         }
     }
 }
@@ -35,7 +39,8 @@ pub struct Args {
     /// Output format.
     #[arg(long, value_enum, default_value = "c")]
     format: FormatArg,
-    /// Output file (json, toml) or folder (c). Default: RUN_DIR/firmware/.
+    /// Output file (json, toml, fmu) or folder (c). Default: RUN_DIR/firmware/
+    /// (controller.json, controller.toml, ehatune_controller.fmu).
     #[arg(long, value_name = "PATH")]
     out: Option<PathBuf>,
     /// Export this row of evaluations.csv instead of the best.

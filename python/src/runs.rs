@@ -245,7 +245,8 @@ impl Run {
     }
 
     /// Exports the best (or row `candidate`) to firmware configuration, as `ehatune export`:
-    /// `format` "c" (a folder with the header and source), "json" or "toml"; `out` default
+    /// `format` "c" (a folder with the header and source), "json", "toml" or "fmu" (an FMI 2.0
+    /// Co-Simulation FMU, built with the system's C compiler); `out` default
     /// `RUN/firmware/`; `force` exports a candidate that violates the constraints. Returns
     /// the folder (C) or file written.
     #[pyo3(signature = (format="c", candidate=None, out=None, force=false, fixed_point=false))]
@@ -262,9 +263,10 @@ impl Run {
             "c" => Format::C,
             "json" => Format::Json,
             "toml" => Format::Toml,
+            "fmu" => Format::Fmu,
             other => {
                 return Err(UsageError::new_err(format!(
-                    "format {other:?}: one of \"c\", \"json\", \"toml\""
+                    "format {other:?}: one of \"c\", \"json\", \"toml\", \"fmu\""
                 )))
             }
         };

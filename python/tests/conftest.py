@@ -20,9 +20,10 @@ def binary() -> pathlib.Path:
     return p
 
 
-def cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    """Runs the command line in the repository."""
-    out = subprocess.run([str(binary()), *args], cwd=REPO, capture_output=True, text=True)
+def cli(*args: str, check: bool = True, env: dict = None) -> subprocess.CompletedProcess:
+    """Runs the command line in the repository (with `env` added to the environment)."""
+    out = subprocess.run([str(binary()), *args], cwd=REPO, capture_output=True, text=True,
+                         env={**os.environ, **(env or {})})
     if check and out.returncode != 0:
         raise AssertionError(f"ehatune {' '.join(args)} failed ({out.returncode}):\n{out.stderr}")
     return out

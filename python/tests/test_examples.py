@@ -38,3 +38,8 @@ def test_optuna_ask_and_tell_through_evaluate_agrees_with_the_command_line():
               "--compare", "--compare-trials", "4")
     assert "optuna through evaluate: 32 trials" in out
     assert "objectives identical bit for bit: yes" in out
+
+
+def test_throughput_compares_evaluate_with_bench():
+    out = run("throughput.py", "--threads", "1", "--repeats", "1")
+    assert "evaluate" in out and "ehatune bench" in out and "ratio" in out

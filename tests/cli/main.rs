@@ -9,6 +9,7 @@ mod compare;
 mod export;
 mod faults;
 mod fit;
+mod fmu;
 mod front;
 mod init;
 mod keys;

@@ -1,0 +1,112 @@
+"""The controller FMU (`export --format fmu`), checked by an independent FMI implementation (FMPy)."""
+
+import csv
+import importlib.util
+import os
+import shutil
+
+import pytest
+
+import ehatune
+from conftest import DEFAULT, SMALL, cli
+
+
+def need_fmpy():
+    if importlib.util.find_spec("fmpy") is None:
+        if os.environ.get("EHATUNE_REQUIRE_EXAMPLES"):
+            pytest.fail("fmpy is not installed (CI installs it: pip install fmpy)")
+        pytest.skip("fmpy is not installed")
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu") / "run"
+    return ehatune.tune(DEFAULT, out=d, set=SMALL, threads=2)
+
+
+def replay(fmu: str, trace: str) -> tuple:
+    """Feeds the trace's x_ref_m and x_meas_m to the FMU sample by sample; its u_v against the trace's."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(fmu)
+    unzipped = extract(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="controller")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    step = md.defaultExperiment.stepSize
+    got, want = [], []
+    with open(trace, newline="") as fh:
+        for r in csv.DictReader(fh):
+            f.setReal([vr["x_ref_m"], vr["x_meas_m"]], [float(r["x_ref_m"]), float(r["x_meas_m"])])
+            got.append(f.getReal([vr["u_v"]])[0])
+            want.append(float(r["u_v"]))
+            f.doStep(currentCommunicationPoint=float(r["t_s"]), communicationStepSize=float(step))
+    kp = f.getReal([vr["kp_v_per_m"]])[0]
+    f.terminate()
+    f.freeInstance()
+    shutil.rmtree(unzipped, ignore_errors=True)
+    return got, want, kp
+
+
+def test_fmpy_validates_the_controller_fmu(tuned, tmp_path):
+    need_fmpy()
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    fmu = ehatune.Run(tuned).export("fmu", out=tmp_path / "c.fmu")
+    assert validate_fmu(fmu) == []
+    md = read_model_description(fmu)
+    assert md.fmiVersion == "2.0" and md.coSimulation is not None
+    assert float(md.defaultExperiment.stepSize) == 0.001
+    ports = {v.name: (v.causality, v.unit) for v in md.modelVariables}
+    assert ports["x_ref_m"] == ("input", "m") and ports["x_meas_m"] == ("input", "m")
+    assert ports["u_v"] == ("output", "V")
+    assert ports["kp_v_per_m"] == ("parameter", "V/m")
+    best = ehatune.Run(tuned).best
+    kp = next(v for v in md.modelVariables if v.name == "kp_v_per_m")
+    assert float(kp.start) == best["controller"]["kp"]
+
+
+@pytest.mark.parametrize("scenario", [0, 4, 7])
+def test_the_fmu_fed_a_trace_gives_the_traces_command_sample_for_sample(tuned, tmp_path, scenario):
+    need_fmpy()
+    fmu = ehatune.Run(tuned).export("fmu", out=tmp_path / "c.fmu")
+    trace = tmp_path / "t.csv"
+    cli("simulate", str(DEFAULT), "--controller", tuned, "--scenario", str(scenario), "--trace", str(trace))
+    got, want, kp = replay(fmu, str(trace))
+    assert len(got) == 5001
+    assert any(abs(u) > 0.01 for u in want), "the scenario moves the controller"
+    assert got == want
+    assert kp == ehatune.Run(tuned).best["controller"]["kp"]
+
+
+def test_the_fmu_refuses_another_guid_and_setting_a_gain(tuned, tmp_path):
+    need_fmpy()
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = ehatune.Run(tuned).export("fmu", out=tmp_path / "c.fmu")
+    md = read_model_description(fmu)
+    d = extract(fmu)
+    wrong = FMU2Slave(guid="{not-this-one}", unzipDirectory=d, modelIdentifier="ehatune_controller", instanceName="w")
+    with pytest.raises(Exception):
+        wrong.instantiate()
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="ehatune_controller", instanceName="c")
+    f.instantiate()
+    kp = next(v.valueReference for v in md.modelVariables if v.name == "kp_v_per_m")
+    with pytest.raises(Exception):
+        f.setReal([kp], [1.0])
+    f.freeInstance()
+    shutil.rmtree(d, ignore_errors=True)
+
+
+def test_without_a_c_compiler_the_export_says_what_is_missing(tuned, tmp_path):
+    out = cli("export", tuned, "--format", "fmu", "--out", str(tmp_path / "x.fmu"), check=False,
+              env={"CC": "/nonexistent/cc"})
+    assert out.returncode == 2 and "C compiler" in out.stderr and "/nonexistent/cc" in out.stderr
+    assert not (tmp_path / "x.fmu").exists()
