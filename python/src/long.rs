@@ -2,7 +2,7 @@
 //! `progress` callable told how far they are, and Ctrl-C (or an exception in `progress`)
 //! asking them to stop at their next check.
 
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ehatune_tuner::context::{Cancel, Context, Progress};
@@ -13,8 +13,10 @@ use crate::convert::error;
 use crate::UsageError;
 
 /// A pool of `threads` workers, or `None` for rayon's default (RAYON_NUM_THREADS, else every
-/// core).
-pub fn pool(threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
+/// core). Pools are kept for the life of the module, one per thread count: a fresh pool's
+/// threads would start cold on every call (≈ 30 ms of an `evaluate` of 1,000 episodes).
+pub fn pool(threads: Option<usize>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
+    static POOLS: Mutex<Vec<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(Vec::new());
     let Some(n) = threads else {
         return Ok(None);
     };
@@ -23,11 +25,19 @@ pub fn pool(threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
             "threads: a whole number ≥ 1 (or None for all cores)",
         ));
     }
-    rayon::ThreadPoolBuilder::new()
+    let mut pools = POOLS
+        .lock()
+        .map_err(|_| UsageError::new_err("threads: the pools are poisoned"))?;
+    if let Some((_, p)) = pools.iter().find(|(k, _)| *k == n) {
+        return Ok(Some(p.clone()));
+    }
+    let p = rayon::ThreadPoolBuilder::new()
         .num_threads(n)
         .build()
-        .map(Some)
-        .map_err(|e| UsageError::new_err(format!("threads = {n}: {e}")))
+        .map(Arc::new)
+        .map_err(|e| UsageError::new_err(format!("threads = {n}: {e}")))?;
+    pools.push((n, p.clone()));
+    Ok(Some(p))
 }
 
 /// Tells a Python callable `progress(stage, done, total)` how far the operation is.
