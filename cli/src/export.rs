@@ -57,12 +57,48 @@ pub struct Args {
     /// Export even if the candidate violates the experiment's constraints.
     #[arg(long)]
     force: bool,
+    /// With --format fmu: the run's plant (its resolved experiment: plant, friction,
+    /// encoder) as a Co-Simulation FMU with inputs u_v, f_dis_n, q_dis_m3_s and outputs x_m,
+    /// x_meas_m, dp_pa, v_m_s, instead of the controller (default
+    /// RUN_DIR/firmware/ehatune_plant.fmu). Its library is the one built beside this binary
+    /// (or EHATUNE_PLANT_LIB).
+    #[arg(long, conflicts_with_all = ["candidate", "dac_scale", "fixed_point", "force"])]
+    plant: bool,
+}
+
+/// The plant FMU's library: `EHATUNE_PLANT_LIB`, else beside this binary.
+fn plant_library() -> anyhow::Result<PathBuf> {
+    if let Some(p) = std::env::var_os("EHATUNE_PLANT_LIB") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe()?;
+    let dir = exe.parent().map(PathBuf::from).unwrap_or_default();
+    let name = "libehatune_plant.so";
+    [dir.join(name), dir.join("deps").join(name)]
+        .into_iter()
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            super::args::usage(&format!(
+                "no plant FMU library ({name}) beside {}: build the workspace (cargo build --release) or set EHATUNE_PLANT_LIB",
+                exe.display()
+            ))
+        })
 }
 
 /// Runs `export`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
     if let Some(out) = &args.out {
         super::args::refuse_overwrite("--out", out, &[], &[&args.run_dir])?;
+    }
+    if args.plant {
+        if args.format != FormatArg::Fmu {
+            return Err(super::args::usage(
+                "--plant exports an FMU: give --format fmu",
+            ));
+        }
+        let f = ehatune_tuner::ops::export_plant(&args.run_dir, args.out, &plant_library()?)?;
+        say!("plant FMU: {}", f.display());
+        return Ok(());
     }
     let o = ExportOptions {
         format: args.format.into(),

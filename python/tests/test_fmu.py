@@ -110,3 +110,89 @@ def test_without_a_c_compiler_the_export_says_what_is_missing(tuned, tmp_path):
               env={"CC": "/nonexistent/cc"})
     assert out.returncode == 2 and "C compiler" in out.stderr and "/nonexistent/cc" in out.stderr
     assert not (tmp_path / "x.fmu").exists()
+
+
+def open_slave(path: str, name: str):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(path)
+    d = extract(path)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    return f, {v.name: v.valueReference for v in md.modelVariables}, d
+
+
+def closed_loop(controller: str, plant: str, trace: str) -> tuple:
+    """The two FMUs in a loop (controller first in each step), the reference and disturbances
+    from the trace; the number of samples identical in every signal, of how many."""
+    ctrl, cv, cd = open_slave(controller, "controller")
+    pl, pv, pd = open_slave(plant, "plant")
+    same = total = 0
+    with open(trace, newline="") as fh:
+        for r in csv.DictReader(fh):
+            t = float(r["t_s"])
+            xm, xmeas, dp, v = pl.getReal([pv["x_m"], pv["x_meas_m"], pv["dp_pa"], pv["v_m_s"]])
+            ctrl.setReal([cv["x_ref_m"], cv["x_meas_m"]], [float(r["x_ref_m"]), xmeas])
+            u = ctrl.getReal([cv["u_v"]])[0]
+            pl.setReal([pv["u_v"], pv["f_dis_n"], pv["q_dis_m3_s"]], [u, float(r["f_dis_n"]), float(r["q_dis_m3_s"])])
+            got = (xm, xmeas, dp, v, u)
+            want = tuple(float(r[k]) for k in ("x_m", "x_meas_m", "dp_pa", "v_m_s", "u_v"))
+            same += got == want
+            total += 1
+            ctrl.doStep(t, 0.001)
+            pl.doStep(t, 0.001)
+    for f, d in ((ctrl, cd), (pl, pd)):
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+    return same, total
+
+
+def test_fmpy_validates_the_plant_fmu(tuned, tmp_path):
+    need_fmpy()
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    p = tmp_path / "p.fmu"
+    out = cli("export", tuned, "--format", "fmu", "--plant", "--out", str(p))
+    assert "plant FMU" in out.stdout
+    assert validate_fmu(str(p)) == []
+    md = read_model_description(str(p))
+    ports = {v.name: (v.causality, v.unit) for v in md.modelVariables}
+    for name, unit in (("u_v", "V"), ("f_dis_n", "N"), ("q_dis_m3_s", "m3/s")):
+        assert ports[name] == ("input", unit)
+    for name, unit in (("x_m", "m"), ("x_meas_m", "m"), ("dp_pa", "Pa"), ("v_m_s", "m/s")):
+        assert ports[name] == ("output", unit)
+
+
+@pytest.mark.parametrize("sets", [
+    ["reference.steps=[{time_s=0.0,size=0.01},{time_s=2.0,size=-0.000003}]"],
+    ["reference.steps=[{time_s=0.0,size=0.003}]", "disturbance.flow.steps=[{time_s=2.0,size=-2e-8}]"],
+])
+def test_the_two_fmus_in_a_loop_reproduce_simulate_sample_for_sample(tuned, tmp_path, sets):
+    need_fmpy()
+    c, p, trace = tmp_path / "c.fmu", tmp_path / "p.fmu", tmp_path / "t.csv"
+    cli("export", tuned, "--format", "fmu", "--out", str(c))
+    cli("export", tuned, "--format", "fmu", "--plant", "--out", str(p))
+    args = ["simulate", str(DEFAULT), "--controller", tuned, "--trace", str(trace)]
+    for s in sets:
+        args += ["--set", s]
+    cli(*args)
+    same, total = closed_loop(str(c), str(p), str(trace))
+    assert total == 5001 and same == total, f"{total - same} of {total} samples differ"
+
+
+def test_the_plant_fmu_refuses_a_step_that_is_not_whole_samples(tuned, tmp_path):
+    need_fmpy()
+    p = tmp_path / "p.fmu"
+    cli("export", tuned, "--format", "fmu", "--plant", "--out", str(p))
+    pl, pv, d = open_slave(str(p), "plant")
+    with pytest.raises(Exception):
+        pl.doStep(0.0, 0.0015)
+    pl.doStep(0.0, 0.002)
+    pl.freeInstance()
+    shutil.rmtree(d, ignore_errors=True)

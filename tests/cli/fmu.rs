@@ -95,3 +95,46 @@ fn without_a_c_compiler_the_fmu_export_names_what_is_missing() {
     );
     assert!(!dir.join("firmware").join("ehatune_controller.fmu").exists());
 }
+
+#[test]
+fn the_plant_exports_as_an_fmu_holding_the_runs_experiment() {
+    let dir = TempDir::new("fmu-plant");
+    small_tune(&dir);
+    let d = dir.to_str().expect("utf8");
+    let refused = ehatune(&["export", d, "--plant"]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--format fmu"));
+    let out = ehatune(&["export", d, "--format", "fmu", "--plant"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fmu = dir.join("firmware").join("ehatune_plant.fmu");
+    let bytes = std::fs::read(&fmu).expect("the plant FMU");
+    let names = entries(&bytes);
+    for want in [
+        "modelDescription.xml",
+        "binaries/linux64/ehatune_plant.so",
+        "resources/experiment.toml",
+    ] {
+        assert!(names.iter().any(|n| n == want), "{want} not in {names:?}");
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    for port in [
+        "\"u_v\"",
+        "\"f_dis_n\"",
+        "\"q_dis_m3_s\"",
+        "\"x_m\"",
+        "\"x_meas_m\"",
+        "\"dp_pa\"",
+        "\"v_m_s\"",
+    ] {
+        assert!(text.contains(&format!("name={port}")), "{port}");
+    }
+    // the resolved experiment: the run's plant
+    assert!(
+        text.contains("[plant]") && text.contains("mass = 20.0"),
+        "no plant table"
+    );
+}

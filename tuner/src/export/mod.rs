@@ -13,6 +13,7 @@ pub mod c;
 pub mod check;
 pub mod fixed;
 pub mod fmu;
+pub mod fmu_plant;
 pub mod values;
 mod zip;
 

@@ -13,7 +13,7 @@
 //! | `verify` | [`verify`] (and [`verify_merge`] for its shards) |
 //! | `simulate` | [`simulate`], [`scenarios`], [`scenarios_shard`] |
 //! | `analyze` | [`analyze`] |
-//! | `export` | [`export`] |
+//! | `export` | [`export`], [`export_plant`] |
 //! | `report` | [`report`] |
 //! | `merge` | [`merge`] |
 //! | `reproduce` | [`reproduce`] |
@@ -274,6 +274,12 @@ pub fn scenarios_shard(
 /// Exports a run's controller to firmware configuration.
 pub fn export(run: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
     crate::export::export(run, o)
+}
+
+/// Writes the plant of the run in `dir` as an FMI 2.0 Co-Simulation FMU to `out` (default
+/// `RUN/firmware/ehatune_plant.fmu`), packing the plant library at `library`.
+pub fn export_plant(dir: &Path, out: Option<PathBuf>, library: &Path) -> anyhow::Result<PathBuf> {
+    crate::export::fmu_plant::export_plant(dir, out, library)
 }
 
 /// Writes a run's report (report.md, report.html, the plots); returns report.md.
