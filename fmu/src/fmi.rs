@@ -115,6 +115,17 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
     }
 }
 
+/// `f` on the instance behind `c`: OK, or an error for a null component.
+unsafe fn on(c: *mut c_void, f: impl FnOnce(&mut Instance)) -> Status {
+    match unsafe { instance(c) } {
+        Some(i) => {
+            f(i);
+            OK
+        }
+        None => ERROR,
+    }
+}
+
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetupExperiment(
     c: *mut c_void,
@@ -124,35 +135,17 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     _: c_int,
     _: f64,
 ) -> Status {
-    match unsafe { instance(c) } {
-        Some(i) => {
-            i.time_s = start;
-            OK
-        }
-        None => ERROR,
-    }
+    unsafe { on(c, |i| i.time_s = start) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
-    match unsafe { instance(c) } {
-        Some(i) => {
-            i.initialising = true;
-            OK
-        }
-        None => ERROR,
-    }
+    unsafe { on(c, |i| i.initialising = true) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
-    match unsafe { instance(c) } {
-        Some(i) => {
-            i.initialising = false;
-            OK
-        }
-        None => ERROR,
-    }
+    unsafe { on(c, |i| i.initialising = false) }
 }
 
 #[no_mangle]
@@ -162,13 +155,11 @@ pub extern "C" fn fmi2Terminate(_: *mut c_void) -> Status {
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
-    match unsafe { instance(c) } {
-        Some(i) => {
+    unsafe {
+        on(c, |i| {
             i.plant.reset();
             i.initialising = true;
-            OK
-        }
-        None => ERROR,
+        })
     }
 }
 
