@@ -27,6 +27,9 @@ class InputError(Error):
 class UsageError(Error):
     """A bad argument, or a run folder that cannot be used for what was asked."""
 
+class SetupWarning(UserWarning):
+    """A run's set-up warning, or why no firmware was written (warnings.warn)."""
+
 class Experiment:
     """An experiment, loaded and checked as the command line loads one."""
 

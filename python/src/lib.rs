@@ -32,6 +32,13 @@ pyo3::create_exception!(
     "A bad argument or a run folder that cannot be used for what was asked."
 );
 
+pyo3::create_exception!(
+    _ehatune,
+    SetupWarning,
+    pyo3::exceptions::PyUserWarning,
+    "What a run found suspect in its set-up or result (a flat objective, no better than the rig's own controller, a fitted value outside the scenario ranges), and why no firmware was written; the command line prints the same."
+);
+
 /// The extension module.
 #[pymodule]
 fn _ehatune(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -39,6 +46,7 @@ fn _ehatune(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("Error", py.get_type::<Error>())?;
     m.add("InputError", py.get_type::<InputError>())?;
     m.add("UsageError", py.get_type::<UsageError>())?;
+    m.add("SetupWarning", py.get_type::<SetupWarning>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<experiment::Experiment>()?;
     m.add_class::<runs::Run>()?;

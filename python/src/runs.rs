@@ -3,8 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use ehatune_tuner::context::Mode;
+use ehatune_tuner::experiment::checks::Warning;
 use ehatune_tuner::export::{ExportOptions, Format};
-use ehatune_tuner::ops::{self, SearchOptions, Searched, Verified, VerifyRequest};
+use ehatune_tuner::ops::{self, After, SearchOptions, Searched, Verified, VerifyRequest};
 use ehatune_tuner::runfolder::{self, table};
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -47,12 +48,37 @@ fn search(
         ops::search(&o, ctx)
     })?;
     let dir = match done {
-        Searched::Finished(f) => f.outcome.dir,
+        Searched::Finished(f) => {
+            warn(py, &f.outcome.best.warnings, &f.after)?;
+            f.outcome.dir
+        }
         Searched::AlreadyComplete { dir, .. } => dir,
         Searched::Shard(s) => s.dir,
         Searched::Worker => return Err(crate::Error::new_err("an MPI worker writes no run")),
     };
     Ok(dir.display().to_string())
+}
+
+/// Each set-up warning of a finished run, and why no firmware was written, as a
+/// `SetupWarning` (what the command line prints).
+fn warn(py: Python<'_>, warnings: &[Warning], after: &After) -> PyResult<()> {
+    let category = py.get_type::<crate::SetupWarning>();
+    for w in warnings {
+        PyErr::warn(
+            py,
+            &category,
+            &std::ffi::CString::new(w.message.clone())?,
+            1,
+        )?;
+    }
+    if let After::Controller {
+        refused: Some(why), ..
+    } = after
+    {
+        let text = format!("no firmware was written: {why} (force=True writes it anyway)");
+        PyErr::warn(py, &category, &std::ffi::CString::new(text)?, 1)?;
+    }
+    Ok(())
 }
 
 /// Tunes the controller of the experiment at `path` (as `ehatune tune`) and returns the run

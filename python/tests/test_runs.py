@@ -94,3 +94,16 @@ def test_verify_signs_off_the_tuned_controller(tmp_path):
     assert report["candidate"] == ehatune.Run(d).best["index"]
     assert report["verdict"] in ("pass", "fail", "undecided")
     assert len(open(os.path.join(v, "per-scenario.csv")).read().splitlines()) == 17
+
+
+def test_a_set_up_warning_and_a_withheld_firmware_are_python_warnings(tmp_path):
+    from conftest import REPO
+
+    # the example rig's tune finds nothing better than the rig's own controller on its
+    # held-out set: the command line says so and writes no firmware; so does the binding
+    with pytest.warns(ehatune.SetupWarning) as record:
+        d = ehatune.tune(REPO / "experiments" / "fit" / "tune.toml", out=tmp_path / "rig", threads=2)
+    texts = [str(w.message) for w in record]
+    assert any("no firmware was written" in t and "force=True" in t for t in texts), texts
+    assert not os.path.exists(os.path.join(d, "firmware"))
+    assert ehatune.Run(d).best["warnings"]
