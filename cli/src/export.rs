@@ -67,7 +67,7 @@ pub struct Args {
 }
 
 /// The plant FMU's library: `EHATUNE_PLANT_LIB`, else beside this binary.
-fn plant_library() -> anyhow::Result<PathBuf> {
+pub(crate) fn plant_library() -> anyhow::Result<PathBuf> {
     if let Some(p) = std::env::var_os("EHATUNE_PLANT_LIB") {
         return Ok(PathBuf::from(p));
     }

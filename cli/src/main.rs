@@ -15,6 +15,7 @@ mod args;
 mod bench;
 mod compare;
 mod export;
+mod fmu;
 mod init;
 mod keys;
 mod merge;
@@ -84,6 +85,10 @@ pub enum Command {
     /// and source, JSON or TOML, in SI and firmware units (counts, DAC counts), after checking
     /// what rounding to float32 (and fixed point) changes on the run's scenarios.
     Export(export::Args),
+    /// Write an experiment's controller (its [controller], or --controller RUN|FILE) or, with
+    /// --plant, its plant as an FMI 2.0 Co-Simulation FMU, without a run folder (the paper's
+    /// controllers, a hand-tuned one); a run's are `export RUN --format fmu [--plant]`
+    Fmu(fmu::Args),
     /// Measure episode throughput on the standard workload (random gain-scheduled candidates ×
     /// friction scenarios, 10 mm steps) after an untimed warm-up, and the accuracy of the fast
     /// integration against a 10× finer reference on the same episodes.
@@ -263,6 +268,7 @@ fn dispatch(command: Command, session: &Session) -> anyhow::Result<()> {
         Command::Report(a) => report::exec(a),
         Command::Reproduce(a) => reproduce::exec(a, session),
         Command::Export(a) => export::exec(a),
+        Command::Fmu(a) => fmu::exec(a),
         Command::Bench(a) => bench::exec(a),
         Command::Paper(a) => paper::exec(a),
         Command::Verify(a) => verify::exec(a, session),

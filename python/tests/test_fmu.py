@@ -196,3 +196,26 @@ def test_the_plant_fmu_refuses_a_step_that_is_not_whole_samples(tuned, tmp_path)
     pl.doStep(0.0, 0.002)
     pl.freeInstance()
     shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.mark.parametrize("experiment", ["nl-p.toml", "p585.toml", "nl-i.toml"])
+def test_the_papers_controllers_and_plant_in_a_loop_reproduce_simulate(tmp_path, experiment):
+    need_fmpy()
+    from conftest import REPO
+
+    e = str(REPO / "experiments" / "paper" / experiment)
+    c, p, trace = tmp_path / "c.fmu", tmp_path / "p.fmu", tmp_path / "t.csv"
+    assert "controller FMU" in cli("fmu", e, "--out", str(c)).stdout
+    assert "plant FMU" in cli("fmu", e, "--plant", "--out", str(p)).stdout
+    cli("simulate", e, "--trace", str(trace))
+    same, total = closed_loop(str(c), str(p), str(trace))
+    assert total > 1000 and same == total, f"{experiment}: {total - same} of {total} samples differ"
+
+
+def test_fmu_refuses_to_overwrite_its_experiment(tmp_path):
+    from conftest import REPO
+
+    e = tmp_path / "e.toml"
+    e.write_text((REPO / "experiments" / "paper" / "nl-p.toml").read_text())
+    out = cli("fmu", str(e), "--out", str(e), check=False)
+    assert out.returncode == 2 and "nl-p" in e.read_text()

@@ -19,7 +19,7 @@ pub mod fit;
 pub mod front;
 pub mod gain;
 mod includes;
-mod inputs;
+pub mod inputs;
 pub mod limits;
 pub mod overrides;
 mod ranges;

@@ -114,15 +114,17 @@ pub fn model_description(name: &str, sha256: &str, ts: f64, x0_m: f64) -> String
 pub fn export_plant(dir: &Path, out: Option<PathBuf>, library: &Path) -> anyhow::Result<PathBuf> {
     let _lock = folder::lock_run_for(dir, out.as_deref(), "an export")?;
     let data = folder::load(dir)?;
-    let so = std::fs::read(library).map_err(|e| {
-        UsageError::new(format!(
-            "cannot read the plant FMU's library {}: {e} (the ehatune-fmu crate builds it, with the command line)",
-            library.display()
-        ))
-    })?;
-    let so = stripped(&so).unwrap_or(so);
-    let (text, sha) = folder::resolved(&data.exp);
-    let e = &data.exp;
+    let so = self::library(library)?;
+    let out = out.unwrap_or_else(|| dir.join("firmware").join(format!("{MODEL_IDENTIFIER}.fmu")));
+    write_plant(&data.exp, &out, &so)?;
+    Ok(out)
+}
+
+/// Writes the plant FMU of experiment `e` (its resolved TOML as the resource) to `out`, with
+/// the plant library's bytes `so`.
+pub fn write_plant(e: &crate::experiment::Experiment, out: &Path, so: &[u8]) -> anyhow::Result<()> {
+    let so = stripped(so).unwrap_or_else(|| so.to_vec());
+    let (text, sha) = folder::resolved(e);
     let x0 = e.nominal_setup().reference.initial();
     let md = model_description(&e.name, &sha, e.config.controller.sample_time, x0);
     let zip = super::zip::archive(&[
@@ -130,12 +132,21 @@ pub fn export_plant(dir: &Path, out: Option<PathBuf>, library: &Path) -> anyhow:
         (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), so),
         ("resources/experiment.toml".into(), text.into_bytes()),
     ])?;
-    let out = out.unwrap_or_else(|| dir.join("firmware").join(format!("{MODEL_IDENTIFIER}.fmu")));
     if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
     }
-    crate::files::write_atomic(&out, &zip)?;
-    Ok(out)
+    crate::files::write_atomic(out, &zip)
+}
+
+/// The plant library's bytes (an error saying where it comes from when it cannot be read).
+pub fn library(path: &Path) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| {
+        UsageError::new(format!(
+            "cannot read the plant FMU's library {}: {e} (the ehatune-fmu crate builds it, with the command line)",
+            path.display()
+        ))
+        .into()
+    })
 }
 
 /// The library without its debug information (`strip`, when the system has it): a tenth of

@@ -305,17 +305,30 @@ fn values(
     index: usize,
     dac_scale: f64,
 ) -> ExportValues {
-    let c = &data.exp.config;
-    let mut v = ExportValues::new(ctrl, c.plant.u_max, c.encoder.resolution, dac_scale);
-    v.experiment = data.exp.name.clone();
-    v.experiment_sha256 = data.manifest.experiment_sha256.clone();
-    v.run_id = dir
+    let run_id = dir
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
+    let sha = &data.manifest.experiment_sha256;
+    stamped(&data.exp, ctrl, (sha, &run_id, index), dac_scale)
+}
+
+/// The export values of `ctrl` on `exp`, stamped with the experiment's SHA-256, the run and
+/// the row (`("", 0)` for an experiment's own controller), with its robust margins.
+pub fn stamped(
+    exp: &Experiment,
+    ctrl: &ControllerConfig,
+    (sha, run_id, index): (&str, &str, usize),
+    dac_scale: f64,
+) -> ExportValues {
+    let c = &exp.config;
+    let mut v = ExportValues::new(ctrl, c.plant.u_max, c.encoder.resolution, dac_scale);
+    v.experiment = exp.name.clone();
+    v.experiment_sha256 = sha.to_owned();
+    v.run_id = run_id.to_owned();
     v.candidate = index;
     let model = c.analysis.margin_model;
-    let m = robust_margins(Dist::LOCAL, &data.exp, ctrl, model).summary();
+    let m = robust_margins(Dist::LOCAL, exp, ctrl, model).summary();
     v.margins = Some(ExportMargins {
         margin_model: model.key().to_owned(),
         min_gain_margin_db: m.gain_margin_db,

@@ -14,6 +14,7 @@
 //! | `simulate` | [`simulate`], [`scenarios`], [`scenarios_shard`] |
 //! | `analyze` | [`analyze`] |
 //! | `export` | [`export`], [`export_plant`] |
+//! | `fmu` | [`fmu`] |
 //! | `report` | [`report`] |
 //! | `merge` | [`merge`] |
 //! | `reproduce` | [`reproduce`] |
@@ -280,6 +281,49 @@ pub fn export(run: &Path, o: &ExportOptions) -> anyhow::Result<ExportOutcome> {
 /// `RUN/firmware/ehatune_plant.fmu`), packing the plant library at `library`.
 pub fn export_plant(dir: &Path, out: Option<PathBuf>, library: &Path) -> anyhow::Result<PathBuf> {
     crate::export::fmu_plant::export_plant(dir, out, library)
+}
+
+/// What `fmu` writes of an experiment.
+#[derive(Debug, Clone)]
+pub struct FmuOptions {
+    /// The experiment (and, optionally, a controller instead of its `[controller]`).
+    pub source: Source,
+    /// The FMU to write.
+    pub out: PathBuf,
+    /// The plant instead of the controller, packing the plant library at this path.
+    pub plant_library: Option<PathBuf>,
+}
+
+/// An experiment's controller (or, with a plant library, its plant) as an FMI 2.0
+/// Co-Simulation FMU, without a run folder: the FMUs of `export --format fmu [--plant]` for
+/// an experiment's own `[controller]` (the paper's, a hand-tuned one).
+pub fn fmu(o: &FmuOptions) -> anyhow::Result<PathBuf> {
+    let e = o.source.load()?;
+    let abs = crate::experiment::inputs::absolute(&o.out);
+    if let Some(i) = e.input_files().iter().find(|i| **i == abs) {
+        return Err(crate::error::UsageError::new(format!(
+            "{} is an input of the experiment ({}); write the FMU to another path",
+            o.out.display(),
+            i.display()
+        ))
+        .into());
+    }
+    if let Some(lib) = &o.plant_library {
+        let so = crate::export::fmu_plant::library(lib)?;
+        crate::export::fmu_plant::write_plant(&e, &o.out, &so)?;
+        return Ok(o.out.clone());
+    }
+    let c = &e.config;
+    let dac = c.export.dac_scale_v_per_count(c.plant.u_max);
+    let (_, sha) = runfolder::resolved(&e);
+    let v = crate::export::stamped(&e, &c.controller, (&sha, "", 0), dac);
+    let bytes = crate::export::fmu::build(&v, None)?;
+    if let Some(p) = o.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(p)
+            .map_err(|err| anyhow::anyhow!("cannot create {}: {err}", p.display()))?;
+    }
+    crate::files::write_atomic(&o.out, &bytes)?;
+    Ok(o.out.clone())
 }
 
 /// Writes a run's report (report.md, report.html, the plots); returns report.md.
