@@ -144,9 +144,11 @@ pub fn run<T: Send>(
         return Err(raised);
     }
     match (result, interrupt) {
-        (Ok(v), _) => Ok(v),
-        // the interrupt that stopped it, with what the library says of where it resumes
-        (Err(e), Some(_)) => Err(error(py, e)),
-        (Err(e), None) => Err(error(py, e)),
+        // stopped by the interrupt: the library's words say where it resumes
+        (Err(e), _) => Err(error(py, e)),
+        // it ended before it saw the interrupt: what it wrote is complete, and Ctrl-C still
+        // raises KeyboardInterrupt
+        (Ok(_), Some(interrupt)) => Err(interrupt),
+        (Ok(v), None) => Ok(v),
     }
 }
