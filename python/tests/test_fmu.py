@@ -198,7 +198,7 @@ def test_the_plant_fmu_refuses_a_step_that_is_not_whole_samples(tuned, tmp_path)
     shutil.rmtree(d, ignore_errors=True)
 
 
-@pytest.mark.parametrize("experiment", ["nl-p.toml", "p585.toml", "nl-i.toml"])
+@pytest.mark.parametrize("experiment", ["nl-p.toml", "p585.toml", "nl-i.toml", "pi.toml"])
 def test_the_papers_controllers_and_plant_in_a_loop_reproduce_simulate(tmp_path, experiment):
     need_fmpy()
     from conftest import REPO
@@ -206,6 +206,9 @@ def test_the_papers_controllers_and_plant_in_a_loop_reproduce_simulate(tmp_path,
     e = str(REPO / "experiments" / "paper" / experiment)
     c, p, trace = tmp_path / "c.fmu", tmp_path / "p.fmu", tmp_path / "t.csv"
     assert "controller FMU" in cli("fmu", e, "--out", str(c)).stdout
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(c)) == []
     assert "plant FMU" in cli("fmu", e, "--plant", "--out", str(p)).stdout
     cli("simulate", e, "--trace", str(trace))
     same, total = closed_loop(str(c), str(p), str(trace))

@@ -102,6 +102,16 @@ fn xml_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// `x` as an xs:double that reads back to the same value (`INF` for an unbounded threshold,
+/// where C says `HUGE_VAL`).
+fn xml_number(x: f64) -> String {
+    match x {
+        x if x == f64::INFINITY => "INF".into(),
+        x if x == f64::NEG_INFINITY => "-INF".into(),
+        x => format!("{x:?}"),
+    }
+}
+
 /// The FMU's GUID: the values' checksum and the experiment's SHA-256.
 pub fn guid(v: &ExportValues) -> String {
     let e = &v.experiment_sha256;
@@ -185,7 +195,7 @@ pub fn model_description(v: &ExportValues) -> String {
             true => String::new(),
             false => format!("unit=\"{}\" ", xml_escape(unit)),
         };
-        let start = format!("{unit}start=\"{}\"", c::lit(*value));
+        let start = format!("{unit}start=\"{}\"", xml_number(*value));
         var(
             &mut x,
             name,
@@ -316,5 +326,16 @@ mod tests {
             assert!(x.contains(want), "{want} not in\n{x}");
         }
         assert!(wrapper(&v).contains(&format!("#define GUID \"{}\"", guid(&v))));
+        // a PI controller integrates at every error: its threshold is unbounded
+        let pi = ControllerConfig {
+            kind: ControllerKind::Pi,
+            ..Default::default()
+        };
+        let x = model_description(&ExportValues::new(&pi, 10.0, 1e-6, 10.0 / 32767.0));
+        assert!(x.contains("name=\"integral_threshold_m\""), "{x}");
+        assert!(
+            x.contains("start=\"INF\"") && !x.contains("HUGE_VAL"),
+            "{x}"
+        );
     }
 }
