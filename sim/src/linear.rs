@@ -18,6 +18,10 @@ use crate::discretize::Discrete;
 use crate::params::PlantParams;
 use crate::plant::continuous_matrices;
 
+mod scan;
+
+use scan::margins_on;
+
 type C64 = Complex<f64>;
 
 /// Hydraulic constants of Eq. 7.
@@ -572,131 +576,6 @@ pub fn margins(l: impl Fn(f64) -> C64, w0: f64, w1: f64) -> Margins {
     margins_on(&ws, |i| l(ws[i]), &l, true)
 }
 
-/// [`margins`] on the grid `ws`, with the loop at grid point i given by `at(i)` (the same
-/// value as `l(ws[i])`, from factors computed once) and anywhere else by `l`.
-fn margins_on(
-    ws: &[f64],
-    at: impl Fn(usize) -> C64,
-    l: impl Fn(f64) -> C64,
-    disk: bool,
-) -> Margins {
-    let n = ws.len();
-    let pi = std::f64::consts::PI;
-    // per grid point: the unwrapped phase, its turn count ⌊(φ + π)/2π⌋, and which side of
-    // |L| = 1 it is on (±1; NaN where |L| is 0, ∞ or NaN: ln|L| is not finite there)
-    let mut ph = Vec::with_capacity(n);
-    let mut turn = Vec::with_capacity(n);
-    let mut side = Vec::with_capacity(n);
-    let mut prev = 0.0;
-    for i in 0..n {
-        let v = at(i);
-        let a = unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
-        prev = a;
-        ph.push(a);
-        turn.push(((a + pi) / (2.0 * pi)).floor());
-        side.push(above_one(v.norm()));
-    }
-    let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-    let mut out = if disk {
-        disk_margin_on(ws, &at, &l)
-    } else {
-        Margins::with_disk(f64::NAN, None)
-    };
-    for i in 1..n {
-        // gain crossover: |L| through 1
-        if side[i - 1] != side[i] && side[i - 1].is_finite() && side[i].is_finite() {
-            out.gain_crossovers += 1;
-            let w = bisect(|w| l(w).norm() - 1.0, ws[i - 1], ws[i]);
-            let phi = phase_at(w, ph[i - 1]);
-            let pm = (phi + pi).rem_euclid(2.0 * pi);
-            let pm = if pm > pi { pm - 2.0 * pi } else { pm }.to_degrees();
-            if out.phase_margin_deg.is_none_or(|m| pm < m) {
-                out.phase_margin_deg = Some(pm);
-                out.gain_crossover_rad_s = Some(w);
-            }
-        }
-        // phase crossover: unwrapped phase through −180° (mod 360°)
-        let (k0, k1) = (turn[i - 1], turn[i]);
-        if k0 != k1 {
-            let target = k0.max(k1) * 2.0 * pi - pi;
-            let near = ph[i - 1];
-            let w = bisect(|w| phase_at(w, near) - target, ws[i - 1], ws[i]);
-            let gm = -20.0 * l(w).norm().log10();
-            if out.gain_margin_db.is_none_or(|m| gm < m) {
-                out.gain_margin_db = Some(gm);
-                out.phase_crossover_rad_s = Some(w);
-            }
-        }
-    }
-    out
-}
-
-/// The disk margin on the grid `ws` (loop values `at(i)`), refined at the vertex of the
-/// parabola (of α, in log ω) through the lowest grid point and its neighbours (one more evaluation of
-/// `l`; the lower of the two is kept).
-fn disk_margin_on(ws: &[f64], at: impl Fn(usize) -> C64, l: impl Fn(f64) -> C64) -> Margins {
-    let alpha: Vec<f64> = (0..ws.len()).map(|i| disk_alpha_sq(at(i))).collect();
-    let Some(i) = (0..ws.len())
-        .filter(|&i| !alpha[i].is_nan())
-        .min_by(|&a, &b| alpha[a].total_cmp(&alpha[b]))
-    else {
-        return Margins::with_disk(f64::NAN, None);
-    };
-    let (mut a, mut w) = (alpha[i].sqrt(), ws[i]);
-    if i > 0 && i + 1 < ws.len() {
-        let (y0, y1, y2) = (alpha[i - 1].sqrt(), a, alpha[i + 1].sqrt());
-        let (x0, x1, x2) = (ws[i - 1].ln(), ws[i].ln(), ws[i + 1].ln());
-        let den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0);
-        if den != 0.0 && y0.is_finite() && y2.is_finite() {
-            let num = (x1 - x0).powi(2) * (y1 - y2) - (x1 - x2).powi(2) * (y1 - y0);
-            let x = x1 - 0.5 * num / den;
-            if x > x0 && x < x2 {
-                let v = disk_alpha_sq(l(x.exp())).sqrt();
-                if v < a {
-                    (a, w) = (v, x.exp());
-                }
-            }
-        }
-    }
-    Margins::with_disk(a, Some(w))
-}
-
-/// The sign of ln|L| from |L| without the logarithm: 1 for |L| ≥ 1, −1 below, NaN where
-/// ln|L| is not finite (|L| = 0, ∞ or NaN).
-fn above_one(norm: f64) -> f64 {
-    if !(norm > 0.0 && norm.is_finite()) {
-        f64::NAN
-    } else if norm >= 1.0 {
-        1.0
-    } else {
-        -1.0
-    }
-}
-
-fn unwrap(a: f64, near: f64) -> f64 {
-    let tau = std::f64::consts::TAU;
-    a + ((near - a) / tau).round() * tau
-}
-
-/// Bisection (on the log scale) for a sign change of `f` in [lo, hi]: 80 halvings, or fewer
-/// when an interval of adjacent floats has stopped changing (the rest would change nothing).
-fn bisect(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
-    let flo = f(lo);
-    for _ in 0..80 {
-        let mid = (lo * hi).sqrt();
-        let (l2, h2) = if (f(mid) > 0.0) == (flo > 0.0) {
-            (mid, hi)
-        } else {
-            (lo, mid)
-        };
-        if l2.to_bits() == lo.to_bits() && h2.to_bits() == hi.to_bits() {
-            break;
-        }
-        (lo, hi) = (l2, h2);
-    }
-    (lo * hi).sqrt()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -727,13 +606,14 @@ mod tests {
         let (mut ph, mut mag, mut prev) = (vec![], vec![], 0.0);
         for (i, &w) in ws.iter().enumerate() {
             let v = l(w);
-            let a = unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
+            let a = scan::unwrap(v.arg(), if i == 0 { v.arg() } else { prev });
             prev = a;
             ph.push(a);
             mag.push(v.norm().ln());
         }
-        let phase_at = |w: f64, near: f64| unwrap(l(w).arg(), near);
-        let mut out = disk_margin_on(&ws, |i| l(ws[i]), &l);
+        let phase_at = |w: f64, near: f64| scan::unwrap(l(w).arg(), near);
+        let vals: Vec<C64> = ws.iter().map(|&w| l(w)).collect();
+        let mut out = scan::disk_margin_on(&ws, &vals, &l);
         let pi = std::f64::consts::PI;
         for i in 1..N {
             if mag[i - 1].signum() != mag[i].signum()
