@@ -262,6 +262,43 @@ impl Aggregate {
         }
     }
 
+    /// [`Aggregate::new`] of the episodes `idx` picks (a bootstrap resampling), with the
+    /// statistics of the metrics in `needed` alone: every other metric's are zero. The same
+    /// numbers as `new` on the picked episodes for what a score reads (see
+    /// [`ObjectiveConfig::metrics_read`]), without copying an episode or sorting the rest.
+    pub fn of_picked(
+        episodes: &[EpisodeMetrics],
+        idx: &[usize],
+        needed: &[Metric],
+        duration_s: f64,
+        travel_m: f64,
+        pct: f64,
+        alpha: f64,
+    ) -> Self {
+        let n = idx.len().max(1) as f64;
+        let zero = Stats::of(&[], pct, alpha);
+        let mut metrics = MetricStats([zero; 13]);
+        let mut values = Vec::with_capacity(idx.len());
+        for &metric in needed {
+            values.clear();
+            values.extend(
+                idx.iter()
+                    .map(|&j| metric.value(&episodes[j], duration_s, travel_m)),
+            );
+            metrics.0[metric.index()] = Stats::of(&values, pct, alpha);
+        }
+        let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| {
+            idx.iter().filter(|&&j| f(&episodes[j])).count() as f64 / n
+        };
+        Self {
+            scenarios: idx.len(),
+            metrics,
+            unsettled_rate: count(&|m| m.diverged || m.settling_time_s.is_none()),
+            limit_cycle_rate: count(&|m| m.diverged || m.limit_cycle),
+            diverged_rate: count(&|m| m.diverged),
+        }
+    }
+
     /// Statistics of a metric.
     pub fn stats_of(&self, metric: Metric) -> &Stats {
         self.metrics.get(metric)
@@ -422,6 +459,20 @@ impl ObjectiveConfig {
             }
         }
         Ok(())
+    }
+
+    /// The metrics whose statistics [`score`] reads with this objective: its terms' and the
+    /// two the constraints check (saturation, peak pressure), each once.
+    pub fn metrics_read(&self) -> Vec<Metric> {
+        let mut out = vec![Metric::SaturationFraction, Metric::PeakDp];
+        for t in &self.terms {
+            if let Quantity::Metric(m) = t.metric {
+                if !out.contains(&m) {
+                    out.push(m);
+                }
+            }
+        }
+        out
     }
 
     /// The weighted sum of terms (finite).

@@ -16,7 +16,9 @@ mod baselines;
 use std::cmp::Ordering;
 
 use ehatune_objectives::aggregate::{score, Violations};
-use ehatune_objectives::{Aggregate, EpisodeMetrics, MetricsAccumulator, MetricsConfig, Score};
+use ehatune_objectives::{
+    Aggregate, EpisodeMetrics, Metric, MetricsAccumulator, MetricsConfig, Score,
+};
 use ehatune_sim::episode::run;
 use ehatune_sim::prelude::ControllerConfig;
 
@@ -94,6 +96,31 @@ pub fn score_episodes(
     );
     let v = exp.constraints().violations(margins, &agg);
     (score(o, &agg, v), agg)
+}
+
+/// [`score_episodes`]'s score of the episodes `idx` picks from `episodes` (a bootstrap
+/// resampling), bit for bit, computing only the statistics the score reads (`needed`:
+/// [`ehatune_objectives::ObjectiveConfig::metrics_read`]) and copying no episode.
+pub fn score_picked(
+    exp: &Experiment,
+    episodes: &[EpisodeMetrics],
+    idx: &[usize],
+    needed: &[Metric],
+    margins: &[RegionMargins],
+) -> Score {
+    let c = &exp.config;
+    let o = &c.objective;
+    let agg = Aggregate::of_picked(
+        episodes,
+        idx,
+        needed,
+        c.duration_s,
+        c.numerics.travel_limit,
+        o.percentile,
+        o.cvar_alpha,
+    );
+    let v = exp.constraints().violations(margins, &agg);
+    score(o, &agg, v)
 }
 
 /// The margins of `ctrl` the constraints check: under the experiment's margin model, the

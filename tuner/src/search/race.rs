@@ -21,7 +21,7 @@ use ehatune_sim::prelude::ControllerConfig;
 use rayon::prelude::*;
 
 use crate::distribute::Dist;
-use crate::eval::{self, rank, score_episodes, CandidateResult, RegionMargins};
+use crate::eval::{self, rank, score_episodes, score_picked, CandidateResult, RegionMargins};
 use crate::experiment::search::Racing;
 use crate::experiment::Experiment;
 use crate::scenarios::Scenario;
@@ -69,10 +69,6 @@ impl Incumbent {
     }
 }
 
-fn pick(episodes: &[EpisodeMetrics], idx: &[usize]) -> Vec<EpisodeMetrics> {
-    idx.iter().map(|&j| episodes[j].clone()).collect()
-}
-
 /// The fraction of paired resamplings of the scenarios in which `a` ranks no worse than `b`.
 fn no_worse_fraction(
     exp: &Experiment,
@@ -82,10 +78,11 @@ fn no_worse_fraction(
     seed: u64,
 ) -> f64 {
     let n = a.0.len().min(b.0.len());
+    let needed = exp.config.objective.metrics_read();
     let no_worse = stats::draws(n, resamples, seed)
         .filter(|idx| {
-            let (sa, _) = score_episodes(exp, &pick(a.0, idx), a.1);
-            let (sb, _) = score_episodes(exp, &pick(b.0, idx), b.1);
+            let sa = score_picked(exp, a.0, idx, &needed, a.1);
+            let sb = score_picked(exp, b.0, idx, &needed, b.1);
             rank((sa.feasible, sa.objective), (sb.feasible, sb.objective)) != Ordering::Greater
         })
         .count();
@@ -100,12 +97,9 @@ pub fn objective_ci(
     resamples: usize,
     seed: u64,
 ) -> (f64, f64) {
+    let needed = exp.config.objective.metrics_read();
     let v = stats::draws(episodes.len(), resamples, seed)
-        .map(|idx| {
-            score_episodes(exp, &pick(episodes, &idx), margins)
-                .0
-                .objective
-        })
+        .map(|idx| score_picked(exp, episodes, &idx, &needed, margins).objective)
         .collect();
     stats::percentile_interval(v, 0.95)
 }
@@ -120,10 +114,11 @@ pub fn difference_ci(
     resamples: usize,
     seed: u64,
 ) -> ((f64, f64), (f64, f64)) {
+    let needed = exp.config.objective.metrics_read();
     let (d, raw): (Vec<f64>, Vec<f64>) = stats::draws(a.0.len().min(b.0.len()), resamples, seed)
         .map(|idx| {
-            let (sa, _) = score_episodes(exp, &pick(a.0, &idx), a.1);
-            let (sb, _) = score_episodes(exp, &pick(b.0, &idx), b.1);
+            let sa = score_picked(exp, a.0, &idx, &needed, a.1);
+            let sb = score_picked(exp, b.0, &idx, &needed, b.1);
             (sa.objective - sb.objective, sa.raw - sb.raw)
         })
         .unzip();
@@ -225,4 +220,62 @@ pub fn evaluate(
         })
         .collect();
     (results, run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenarios::draw_set;
+    use std::path::Path;
+
+    /// The bootstrap's scores from the statistics the objective reads equal the scores of the
+    /// picked episodes copied and aggregated whole, bit for bit, for objectives that read
+    /// means, percentiles, worst cases, CVaR and rates.
+    #[test]
+    fn scores_of_a_resampling_are_those_of_the_copied_episodes() {
+        let objectives = [
+            "objective.terms=[{ metric = \"settling_time_s\", stat = \"p\", weight = 1.0 }, { metric = \"unsettled_rate\", weight = 10.0 }]",
+            "objective.terms=[{ metric = \"iae_m_s\", stat = \"cvar\", weight = 1e3 }, { metric = \"overshoot_pct\", stat = \"worst\", weight = 0.1 }, { metric = \"control_effort_v2_s\", stat = \"median\", weight = 1.0 }]",
+        ];
+        // the constraints on saturation and pressure bind in the last set
+        let tight = "objective.max_peak_dp_pa=1e6";
+        for (k, set) in [None, Some(objectives[0]), Some(objectives[1]), Some(tight)]
+            .into_iter()
+            .enumerate()
+        {
+            let mut sets: Vec<String> = set.into_iter().map(String::from).collect();
+            sets.push("duration_s=2".into());
+            if k == 3 {
+                sets.push("objective.max_saturation_fraction=0.01".into());
+            }
+            let exp = Experiment::load(Path::new("../experiments/default.toml"), &sets)
+                .expect("default.toml");
+            let sc = draw_set(&exp, 11, 24).expect("scenarios");
+            let mut ctrl = exp.config.controller.clone();
+            ctrl.kp = 1500.0;
+            let episodes = eval::evaluate(Dist::LOCAL, &sc, &ctrl, &exp.config.metrics);
+            let margins = eval::constraint_margins(Dist::LOCAL, &exp, &ctrl).per_region();
+            let needed = exp.config.objective.metrics_read();
+            for idx in stats::draws(episodes.len(), 40, 7 + k as u64) {
+                let copied: Vec<EpisodeMetrics> =
+                    idx.iter().map(|&j| episodes[j].clone()).collect();
+                let (whole, _) = score_episodes(&exp, &copied, &margins);
+                let lean = score_picked(&exp, &episodes, &idx, &needed, &margins);
+                assert_eq!(
+                    whole.objective.to_bits(),
+                    lean.objective.to_bits(),
+                    "{set:?}"
+                );
+                assert_eq!(whole.raw.to_bits(), lean.raw.to_bits(), "{set:?}");
+                assert_eq!(whole.feasible, lean.feasible);
+                if k == 3 {
+                    assert!(whole.violations.peak_dp > 0.0, "the pressure limit binds");
+                    assert!(
+                        whole.violations.saturation_fraction > 0.0,
+                        "saturation binds"
+                    );
+                }
+            }
+        }
+    }
 }
