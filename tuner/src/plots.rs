@@ -6,6 +6,10 @@ use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
+mod scatter;
+
+pub use scatter::scatter;
+
 /// A plot failure as an anyhow error naming the file.
 fn err(path: &Path, e: impl std::fmt::Debug) -> anyhow::Error {
     anyhow::anyhow!("cannot draw {}: {e:?}", path.display())
@@ -377,88 +381,6 @@ pub fn histograms(
                 .label(label.clone())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
         }
-        legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
-        root.present().map_err(|e| err(path, e))?;
-    }
-    crate::files::write_atomic(path, svg.as_bytes())
-}
-
-/// Scatter of candidates (feasible / infeasible) with a front drawn through `front`, and
-/// highlighted named points.
-#[allow(clippy::too_many_arguments)]
-pub fn scatter(
-    path: &Path,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    feasible: &[(f64, f64)],
-    infeasible: &[(f64, f64)],
-    front: &[(f64, f64)],
-    marks: &[(String, (f64, f64), usize)],
-) -> anyhow::Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(path, e))?;
-        let pts: Vec<(f64, f64)> = feasible
-            .iter()
-            .chain(infeasible)
-            .chain(marks.iter().map(|m| &m.1))
-            .copied()
-            .collect();
-        let fx = |f: fn(f64, f64) -> f64, init: f64, g: fn(&(f64, f64)) -> f64| {
-            pts.iter().map(g).fold(init, f)
-        };
-        let (x0, x1) = (
-            fx(f64::min, f64::INFINITY, |p| p.0),
-            fx(f64::max, f64::NEG_INFINITY, |p| p.0),
-        );
-        let (y0, y1) = (
-            fx(f64::min, f64::INFINITY, |p| p.1),
-            fx(f64::max, f64::NEG_INFINITY, |p| p.1),
-        );
-        let (x0, x1) = if x1 > x0 {
-            (x0 - 0.03 * (x1 - x0), x1 + 0.03 * (x1 - x0))
-        } else {
-            (x0 - 1.0, x0 + 1.0)
-        };
-        let (y0, y1) = if y1 > y0 {
-            (y0 - 0.05 * (y1 - y0), y1 + 0.05 * (y1 - y0))
-        } else {
-            (y0 - 1.0, y0 + 1.0)
-        };
-        let mut chart = cartesian(&root, title, (x0..x1, y0..y1), (x_label, y_label), path)?;
-        let grey = RGBColor(190, 190, 190);
-        chart
-            .draw_series(infeasible.iter().map(|p| Cross::new(*p, 3, grey)))
-            .map_err(|e| err(path, e))?
-            .label("infeasible (margins)")
-            .legend(move |(x, y)| Cross::new((x + 8, y), 4, grey));
-        let blue = RGBColor(31, 119, 180);
-        chart
-            .draw_series(
-                feasible
-                    .iter()
-                    .map(|p| Circle::new(*p, 2, blue.mix(0.6).filled())),
-            )
-            .map_err(|e| err(path, e))?
-            .label("feasible")
-            .legend(move |(x, y)| Circle::new((x + 8, y), 3, blue.filled()));
-        let black = RGBColor(0, 0, 0);
-        chart
-            .draw_series(LineSeries::new(
-                front.to_vec(),
-                ShapeStyle::from(&black).stroke_width(2),
-            ))
-            .map_err(|e| err(path, e))?
-            .label("Pareto front (feasible)")
-            .legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    ShapeStyle::from(&black).stroke_width(2),
-                )
-            });
-        draw_marks(&mut chart, marks, 9, path)?;
         legend(&mut chart, SeriesLabelPosition::UpperRight, path)?;
         root.present().map_err(|e| err(path, e))?;
     }

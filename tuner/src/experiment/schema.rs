@@ -158,19 +158,19 @@ fn walk(
             walk(&sub, &format!("{path}.<name>"), None, defs, out);
             return;
         }
-        out.push(leaf(&format!("{path}.<name>"), &sub, None, &r));
+        out.push(leaf(&format!("{path}.<name>"), &sub, None, &r, defs));
         tagged_fields(&format!("{path}.<name>"), &sub, defs, out);
         return;
     }
     if let Some(items) = r.get("items") {
         let it = resolve(items, defs);
         if it.get("properties").is_some() {
-            out.push(leaf(path, &r, own_default, &r));
+            out.push(leaf(path, &r, own_default, &r, defs));
             walk(&it, &format!("{path}[]"), None, defs, out);
             return;
         }
     }
-    out.push(leaf(path, &r, own_default, &r));
+    out.push(leaf(path, &r, own_default, &r, defs));
 }
 
 /// The fields of an internally tagged table (a `[scenarios.vary]` distribution): one row per
@@ -202,14 +202,20 @@ fn tagged_fields(path: &str, r: &Value, defs: &Map<String, Value>, out: &mut Vec
         }
     }
     for (k, (v, uses)) in fields {
-        let mut row = leaf(&format!("{path}.{k}"), &v, None, &v);
+        let mut row = leaf(&format!("{path}.{k}"), &v, None, &v, defs);
         row.meaning = uses.join("; ");
         out.push(row);
     }
 }
 
 /// The row of a leaf key.
-fn leaf(path: &str, r: &Value, default: Option<&Value>, doc: &Value) -> KeyDoc {
+fn leaf(
+    path: &str,
+    r: &Value,
+    default: Option<&Value>,
+    doc: &Value,
+    defs: &Map<String, Value>,
+) -> KeyDoc {
     let description = doc
         .get("description")
         .or_else(|| r.get("description"))
@@ -217,7 +223,7 @@ fn leaf(path: &str, r: &Value, default: Option<&Value>, doc: &Value) -> KeyDoc {
         .unwrap_or("")
         .replace('\n', " ");
     let (meaning, unit) = meaning_and_unit(&description);
-    let (kind, allowed) = kind_and_allowed(r);
+    let (kind, allowed) = kind_and_allowed(r, defs);
     KeyDoc {
         key: path.to_owned(),
         kind,
@@ -268,7 +274,7 @@ fn number(x: f64) -> String {
 }
 
 /// The kind of a leaf and its allowed values or range.
-fn kind_and_allowed(r: &Value) -> (String, Option<String>) {
+fn kind_and_allowed(r: &Value, defs: &Map<String, Value>) -> (String, Option<String>) {
     let strings = |a: &Vec<Value>| -> Vec<String> {
         a.iter()
             .filter_map(|x| x.as_str().map(|s| format!("\"{s}\"")))
@@ -324,14 +330,24 @@ fn kind_and_allowed(r: &Value) -> (String, Option<String>) {
     }
     let kind = match ty.as_str() {
         "object" => "table".to_owned(),
-        "array" => match r
-            .get("items")
-            .and_then(|i| i.get("type"))
-            .and_then(Value::as_str)
-        {
-            Some("object") | None => "array of tables".into(),
-            Some(t) => format!("array of {t}"),
-        },
+        "array" => {
+            let items = r.get("items").map(|i| resolve(i, defs));
+            match items
+                .as_ref()
+                .and_then(|i| i.get("type"))
+                .and_then(Value::as_str)
+            {
+                Some("object") => "array of tables".into(),
+                Some(t) => format!("array of {t}"),
+                // an array of a choice (a `$ref` to string constants): its values
+                None => match items.map(|i| kind_and_allowed(&i, defs)) {
+                    Some((k, values)) if k == "choice" => {
+                        return ("array of choice".into(), values);
+                    }
+                    _ => "array of tables".into(),
+                },
+            }
+        }
         _ => ty,
     };
     (kind, (!range.is_empty()).then(|| range.join(", ")))
@@ -457,5 +473,24 @@ mod tests {
                 "{k}"
             );
         }
+    }
+
+    #[test]
+    fn an_array_of_names_is_typed_as_a_choice_with_its_values() {
+        let rows = keys(Some("search")).expect("rows");
+        let pareto = rows
+            .iter()
+            .find(|r| r.key == "search.pareto")
+            .expect("pareto listed");
+        assert_eq!(pareto.kind, "array of choice");
+        let allowed = pareto.allowed.as_deref().unwrap_or("");
+        for name in ["\"objective\"", "\"gain_margin_db\"", "\"peak_dp\""] {
+            assert!(allowed.contains(name), "{allowed}");
+        }
+        let levels = rows
+            .iter()
+            .find(|r| r.key == "search.pareto_levels")
+            .expect("levels listed");
+        assert_eq!(levels.kind, "array of number");
     }
 }
