@@ -153,3 +153,84 @@ fn a_front_that_is_not_the_objective_against_a_margin_is_refused() {
         );
     }
 }
+
+/// A front tune stopped by SIGINT inside the sweep and resumed ends byte for byte as the
+/// uninterrupted one: the sweep's rows replay from the run folder and the levels go on.
+#[test]
+fn an_interrupted_front_resumes_to_the_same_front() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let tmp = TempDir::new("front-resume");
+    let args = |out: &std::path::Path| -> Vec<String> {
+        let mut a: Vec<String> = ["tune", FRONT, "--quiet", "--threads", "2", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.push(out.to_str().expect("UTF-8").into());
+        for kv in [
+            "scenarios.count=16",
+            "search.candidates=24",
+            "search.iterations=8",
+            "search.starts=1",
+            "search.pareto_iterations=40",
+            "search.pareto_levels=[4.0, 6.0, 8.0, 10.0, 12.0, 14.0]",
+            "search.rerank.scenarios=8",
+        ] {
+            a.extend(["--set".into(), kv.into()]);
+        }
+        a
+    };
+    let rows = |dir: &std::path::Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("evaluations.csv"))
+            .map(|t| t.lines().skip(1).map(String::from).collect())
+            .unwrap_or_default()
+    };
+    let a = tmp.join("a");
+    let o = ehatune(&args(&a).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{o:?}");
+    let all = rows(&a);
+    let search = all.iter().filter(|r| !r.contains(",front,")).count();
+    assert!(
+        all.len() > search + 200,
+        "{} rows, {search} before the front",
+        all.len()
+    );
+    // stopped a hundred rows into the sweep
+    let b = tmp.join("b");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .args(args(&b))
+        .current_dir(super::root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ehatune starts");
+    let t0 = Instant::now();
+    while rows(&b).len() < search + 100 && t0.elapsed() < Duration::from_secs(60) {
+        assert!(
+            child.try_wait().ok().flatten().is_none(),
+            "ended before the sweep"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(ok.success());
+    let out = child.wait_with_output().expect("exits");
+    assert_eq!(out.status.code(), Some(130), "{out:?}");
+    let kept = rows(&b).len();
+    assert!(
+        kept > search && kept < all.len(),
+        "stopped inside the sweep: {kept} rows of {}",
+        all.len()
+    );
+    let o = ehatune(&["tune", "--resume", b.to_str().expect("UTF-8"), "--quiet"]);
+    assert!(o.status.success(), "{o:?}");
+    for f in ["evaluations.csv", "pareto.csv", "pareto.json", "best.json"] {
+        assert!(
+            std::fs::read(a.join(f)).expect(f) == std::fs::read(b.join(f)).expect(f),
+            "{f} differs between the uninterrupted and the resumed run"
+        );
+    }
+}
