@@ -18,6 +18,9 @@ pub enum WarningKind {
     FlatObjective,
     /// The result is no better than the experiment's own controller.
     NotBetterThanOwn,
+    /// The DAC the episodes apply (`controller.dac_resolution_v`) is not the one the firmware
+    /// writes (`[export]`).
+    DacMismatch,
 }
 
 impl WarningKind {
@@ -75,6 +78,9 @@ impl Experiment {
                 }
             }
         }
+        if let Some(w) = self.dac_warning() {
+            out.push(w);
+        }
         if let Some(x) = sizes.iter().find(|x| **x != 0.0 && x.abs() <= band) {
             out.push(Warning {
                 kind: WarningKind::StepWithinBand,
@@ -84,6 +90,33 @@ impl Experiment {
             });
         }
         out
+    }
+}
+
+impl Experiment {
+    /// A DAC the episodes apply that is not the firmware's: `controller.dac_resolution_v` more
+    /// than 1 % from a count of `[export]`'s DAC, or unset while `[export]` names a DAC.
+    fn dac_warning(&self) -> Option<Warning> {
+        let c = &self.config;
+        let count = c.export.dac_scale_v_per_count(c.plant.u_max);
+        let dac = format!(
+            "the firmware's DAC ([export]: {} bits, ±{} V) steps {count:e} V per count",
+            c.export.dac_bits,
+            c.export.dac_full_scale_v.unwrap_or(c.plant.u_max)
+        );
+        let message = match c.controller.dac_resolution_v {
+            Some(q) if (q / count - 1.0).abs() > 0.01 => format!(
+                "controller.dac_resolution_v = {q:e} V is what the episodes apply, but {dac}: the tune judges another command than the firmware writes; set controller.dac_resolution_v = {count:e}, or [export] to the DAC the rig has"
+            ),
+            None if !c.export.is_default() => format!(
+                "{dac}, but the episodes apply a continuous command (controller.dac_resolution_v is not set): a gain that holds with a smooth command can hunt by one count; set controller.dac_resolution_v = {count:e}"
+            ),
+            _ => return None,
+        };
+        Some(Warning {
+            kind: WarningKind::DacMismatch,
+            message,
+        })
     }
 }
 
@@ -132,6 +165,32 @@ mod tests {
         )
         .expect("valid");
         assert!(fine.setup_warnings().is_empty());
+    }
+
+    #[test]
+    fn a_dac_the_episodes_apply_that_is_not_the_firmwares_is_named() {
+        let load = |text: &str| {
+            Experiment::from_str(text, Path::new("x.toml"), &[])
+                .expect("valid")
+                .setup_warnings()
+        };
+        // one count of a 16-bit ±10 V DAC: what init's rig.toml writes
+        let count = 10.0 / 32767.0;
+        assert!(load(&format!("[controller]\ndac_resolution_v = {count:e}\n")).is_empty());
+        assert!(load("").is_empty(), "no DAC anywhere: nothing to compare");
+        let w = load("[controller]\ndac_resolution_v = 1e-3\n");
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert_eq!(w[0].kind, WarningKind::DacMismatch);
+        assert!(w[0].message.contains("3.0518"), "{}", w[0].message);
+        // a 12-bit DAC named in [export] while the episodes apply a smooth command
+        let w = load("[export]\ndac_bits = 12\n");
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].message.contains("12 bits") && w[0].message.contains("continuous"),
+            "{}",
+            w[0].message
+        );
+        assert!(!WarningKind::DacMismatch.refuses_firmware());
     }
 
     #[test]

@@ -136,10 +136,29 @@ fn rig(template: Template) -> String {
         "encoder",
         "The position sensor the controller reads.",
     ));
-    out.push_str(&section(
+    let controller = section(
         "controller",
         "The controller running on the rig today: `ehatune tune` evaluates it as a baseline beside \
          the tuned one, and its sample time and delay are the firmware's.",
+    );
+    out.push_str(&match template {
+        // the firmware writes whole counts of the rig's DAC: every episode applies them
+        Template::Rig => controller.replace(
+            "# dac_resolution_v =  # V (off unless given)",
+            &format!(
+                "dac_resolution_v = {:e}  # V: one count of the DAC of [export] below (full scale / \
+                 (2^(dac_bits-1) - 1)); change both together",
+                super::export::ExportConfig::default()
+                    .dac_scale_v_per_count(ehatune_sim::params::PlantParams::default().u_max)
+            ),
+        ),
+        Template::Paper => controller,
+    });
+    out.push_str(&section(
+        "export",
+        "The DAC the firmware writes the command to: `ehatune export` scales the firmware to it, \
+         and its count is the controller's dac_resolution_v above (a set-up check warns when they \
+         differ).",
     ));
     out.push_str(
         "\n# what `ehatune simulate rig.toml` runs: a 10 mm step at t = 0 (tune.toml draws its own)\n\
