@@ -1,7 +1,10 @@
 //! `ehatune analyze`: the linear model of an experiment, its margins at every gain the
 //! controller can apply, static errors and the linear step response.
 
+mod many;
 pub mod robust;
+
+pub use many::robust_margins_many;
 
 use ehatune_sim::linear::{Hydraulics, LinearModel, Margins, StepMetrics};
 use serde::Serialize;

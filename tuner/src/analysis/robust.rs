@@ -101,7 +101,7 @@ pub struct RobustMargins {
 
 /// The order of a margin from worst to best: `None` is +∞ for a gain margin, −∞ for a phase
 /// margin (no crossover is a failed constraint).
-fn key(v: Option<f64>, gain: bool) -> f64 {
+pub(super) fn key(v: Option<f64>, gain: bool) -> f64 {
     match v {
         Some(x) => x,
         None if gain => f64::INFINITY,
@@ -109,77 +109,29 @@ fn key(v: Option<f64>, gain: bool) -> f64 {
     }
 }
 
-/// The margins of `ctrl` under `model` over the uncertain plant of `exp`.
+/// The margins of `ctrl` under `model` over the uncertain plant of `exp` (see
+/// [`super::many::robust_margins_many`], which computes those of many controllers at once).
 pub fn robust_margins(
     dist: Dist<'_>,
     exp: &Experiment,
     ctrl: &ControllerConfig,
     model: MarginModel,
 ) -> RobustMargins {
-    let bx = exp.plant_box();
-    let lin = |p: &PlantPoint| p.model(ctrl.sample_time, ctrl.delay_samples);
-    let models = bx.models(ctrl.sample_time, ctrl.delay_samples);
-    let gains = ctrl.regions();
-    let np = models.len();
-    // every region at every plant, in parallel (a single candidate of a Nelder-Mead step
-    // would leave cores idle) and gathered in order
-    // (and, in an MPI run, across the ranks: a Nelder-Mead step is one candidate)
-    let all: Vec<Margins> = dist.map(gains.len() * np, |k| {
-        model.judged(&models[k % np], gains[k / np].0, gains[k / np].1)
-    });
-    let mut evaluated = np;
-    let mut regions = Vec::new();
-    for (r, &(kp, ki)) in gains.iter().enumerate() {
-        let ms = &all[r * np..(r + 1) * np];
-        let mut worst = |gain: bool| -> Worst {
-            let get = |m: &Margins| {
-                if gain {
-                    m.gain_margin_db
-                } else {
-                    m.phase_margin_deg
-                }
-            };
-            let mut best = (get(&ms[0]), &bx.points[0]);
-            for (m, p) in ms.iter().zip(&bx.points) {
-                if key(get(m), gain) < key(best.0, gain) {
-                    best = (get(m), p);
-                }
-            }
-            let mut refined: Option<(Option<f64>, PlantPoint)> = None;
-            for e in &bx.edges {
-                let v: Vec<f64> = e.points.iter().map(|&i| key(get(&ms[i]), gain)).collect();
-                let Some(k) = (1..4).find(|&k| v[k] < v[k - 1] && v[k] < v[k + 1]) else {
-                    continue;
-                };
-                let base = bx.points[e.points[0]].values.clone().unwrap_or_default();
-                // inside a box whose corners are valid plants; a probe that is not is skipped
-                let probe = |t: f64| {
-                    let mut vals = base.clone();
-                    vals[e.axis] = bx.lerp(e.axis, t);
-                    let p = PlantBox::plant_at(exp, &bx.parameters, &vals).ok()?;
-                    let m = get(&model.classical(&lin(&p), kp, ki));
-                    Some((key(m, gain), (m, p)))
-                };
-                let (found, n) = golden(probe, (k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);
-                evaluated += n;
-                let better = refined
-                    .as_ref()
-                    .map_or(key(best.0, gain), |r| key(r.0, gain));
-                if let Some((_, found)) = found.filter(|f| f.0 < better) {
-                    refined = Some(found);
-                }
-            }
-            let (value, at) = match &refined {
-                Some((m, p)) if key(*m, gain) < key(best.0, gain) => (*m, p),
-                _ => (best.0, best.1),
-            };
-            Worst {
-                value,
-                at: coordinates(bx, at),
-            }
-        };
-        let gm = worst(true);
-        let pm = worst(false);
+    let mut all = super::many::robust_margins_many(dist, exp, std::slice::from_ref(ctrl), model);
+    all.remove(0)
+}
+
+impl RegionRobust {
+    /// One region at gains (`kp`, `ki`) from its margins `ms` at the box's points and its
+    /// worst gain and phase margins: the disk margins' and the stability's worst over `ms`.
+    pub(super) fn of_grid(
+        bx: &PlantBox,
+        ms: &[Margins],
+        kp: f64,
+        ki: f64,
+        gm: Worst,
+        pm: Worst,
+    ) -> Self {
         let lowest = |get: &dyn Fn(&Margins) -> f64| {
             let (m, p) = ms
                 .iter()
@@ -208,7 +160,7 @@ pub fn robust_margins(
             .zip(&bx.points)
             .find(|(m, _)| m.stable == Some(false))
             .map(|(_, p)| coordinates(bx, p));
-        regions.push(RegionRobust {
+        RegionRobust {
             gain_v_per_m: kp,
             integral_gain_v_per_m_s: ki,
             nominal: ms[0],
@@ -219,56 +171,17 @@ pub fn robust_margins(
             max_gain_crossovers: ms.iter().map(|m| m.gain_crossovers).max().unwrap_or(0),
             stable: unstable_at.is_none(),
             unstable_at,
-        });
-    }
-    RobustMargins {
-        margin_model: model,
-        parameters: bx.parameters.clone(),
-        plants_evaluated: evaluated,
-        regions,
+        }
     }
 }
 
-fn coordinates(bx: &PlantBox, p: &PlantPoint) -> BTreeMap<String, f64> {
+/// The box coordinates of a point of it (empty: the nominal plant).
+pub(super) fn coordinates(bx: &PlantBox, p: &PlantPoint) -> BTreeMap<String, f64> {
     p.values
         .iter()
         .flat_map(|v| bx.parameters.iter().zip(v))
         .map(|(q, v)| (q.key.clone(), *v))
         .collect()
-}
-
-/// Golden-section search for the minimum of a probe's first value on t ∈ [a, b] (edge
-/// fractions), to 1 % of the edge: the lowest probe and the number of probes. A `None` probe
-/// (no valid plant there) counts as +∞.
-fn golden<T>(
-    f: impl Fn(f64) -> Option<(f64, T)>,
-    mut a: f64,
-    mut b: f64,
-) -> (Option<(f64, T)>, usize) {
-    let r = (5f64.sqrt() - 1.0) / 2.0;
-    let score = |p: &Option<(f64, T)>| p.as_ref().map_or(f64::INFINITY, |p| p.0);
-    let mut c = b - r * (b - a);
-    let mut d = a + r * (b - a);
-    let mut pc = f(c);
-    let mut pd = f(d);
-    let mut n = 2;
-    while b - a > 0.01 {
-        if score(&pc) < score(&pd) {
-            b = d;
-            d = c;
-            pd = pc;
-            c = b - r * (b - a);
-            pc = f(c);
-        } else {
-            a = c;
-            c = d;
-            pc = pd;
-            d = a + r * (b - a);
-            pd = f(d);
-        }
-        n += 1;
-    }
-    (if score(&pc) < score(&pd) { pc } else { pd }, n)
 }
 
 impl RobustMargins {
@@ -520,16 +433,56 @@ mod tests {
     }
 
     #[test]
+    fn many_controllers_at_once_have_each_ones_margins() {
+        // a box where the margins dip along an edge (refined), controllers of other sample
+        // times and delays among them
+        let e = default_exp(&[
+            "scenarios.vary={ \"plant.mass\" = { dist = \"uniform\", low = 4.0, high = 100.0 }, \"plant.bulk_modulus\" = { dist = \"uniform\", low = 1.68e8, high = 2.52e8 } }",
+        ]);
+        let mut a = tuned(&e);
+        a.kp = 3000.0;
+        let mut b = tuned(&e);
+        b.sample_time = 2e-3;
+        b.delay_samples = 1;
+        b.kp = 900.0;
+        let mut c = e.config.controller.clone();
+        c.kp = 585.0;
+        let ctrls = [a.clone(), b, c, a];
+        for model in [MarginModel::Continuous, MarginModel::Sampled] {
+            let many = super::super::many::robust_margins_many(Dist::LOCAL, &e, &ctrls, model);
+            let refined: usize = many.iter().map(|m| m.plants_evaluated - e.plant_box().points.len()).sum();
+            assert!(refined > 0, "{model:?}: no edge refined");
+            for (m, ctrl) in many.iter().zip(&ctrls) {
+                assert_eq!(*m, robust_margins(Dist::LOCAL, &e, ctrl, model));
+            }
+            assert_eq!(many[0], many[3]);
+        }
+    }
+
+    #[test]
     fn golden_section_finds_an_interior_minimum_to_one_percent() {
-        for t0 in [0.3, 0.37, 0.49] {
-            let (best, n) = golden(|t| Some(((t - t0) * (t - t0), t)), 0.25, 0.5);
-            let (_, t) = best.expect("a probe");
+        let mins = [0.3, 0.37, 0.49];
+        let brackets = [(0.25, 0.5); 3];
+        let found = super::super::many::golden_all(
+            &brackets,
+            |asks| {
+                asks.iter()
+                    .map(|&(i, t)| Some((t - mins[i]) * (t - mins[i])))
+                    .collect()
+            },
+            |p: &Option<f64>| p.unwrap_or(f64::INFINITY),
+        );
+        for ((_, t, n), t0) in found.iter().zip(mins) {
             assert!((t - t0).abs() < 0.01, "{t} vs {t0}");
-            assert!(n < 12, "{n} probes");
+            assert!(*n < 12, "{n} probes");
         }
         // no valid probe: nothing found
-        let (best, _) = golden(|_| None::<(f64, ())>, 0.0, 0.5);
-        assert!(best.is_none());
+        let found = super::super::many::golden_all(
+            &[(0.0, 0.5)],
+            |asks| vec![None::<f64>; asks.len()],
+            |p| p.unwrap_or(f64::INFINITY),
+        );
+        assert!(found[0].0.is_none());
     }
 
     #[test]

@@ -133,6 +133,16 @@ pub fn constraint_margins(
     robust_margins(dist, exp, ctrl, exp.config.analysis.margin_model)
 }
 
+/// [`constraint_margins`] of each of `ctrls`, computed together: one split map for the grid
+/// and one per refinement step, however many candidates (the same numbers).
+pub fn constraint_margins_many(
+    dist: Dist<'_>,
+    exp: &Experiment,
+    ctrls: &[ControllerConfig],
+) -> Vec<RobustMargins> {
+    crate::analysis::robust_margins_many(dist, exp, ctrls, exp.config.analysis.margin_model)
+}
+
 /// One candidate's result: its objective, and what its scenarios measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidateResult {
@@ -192,11 +202,8 @@ pub fn evaluate_many(
 ) -> Vec<CandidateResult> {
     let ns = scenarios.len();
     let episodes = episodes(dist, ctrls, scenarios, &exp.config.metrics);
-    // one candidate after another, each over its regions × plants in parallel (and in an MPI
-    // run across the ranks: a split computation is called in the same order on every rank)
-    let robust: Vec<RobustMargins> = (ctrls.iter())
-        .map(|c| constraint_margins(dist, exp, c))
-        .collect();
+    // every candidate's regions × plants in one map (in an MPI run across the ranks)
+    let robust = constraint_margins_many(dist, exp, ctrls);
     ctrls
         .par_iter()
         .zip(robust)

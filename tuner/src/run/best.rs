@@ -138,10 +138,7 @@ pub fn summarise(
     // on the held-out set with the episodes kept, for the intervals
     let n = holdout.len();
     let held = eval::episodes(problem.dist(), &ctrls, holdout, &exp.config.metrics);
-    let robust: Vec<_> = ctrls
-        .iter()
-        .map(|c| eval::constraint_margins(problem.dist(), exp, c))
-        .collect();
+    let robust = eval::constraint_margins_many(problem.dist(), exp, &ctrls);
     let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
     let on_holdout: Vec<CandidateResult> = ctrls
         .iter()

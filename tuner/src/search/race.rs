@@ -141,11 +141,8 @@ pub fn evaluate(
 ) -> (Vec<CandidateResult>, usize) {
     let n = ctrls.len();
     let cfg = &exp.config.metrics;
-    // candidate after candidate, as `evaluate_many` does (the same order on every MPI rank)
-    let robust: Vec<_> = ctrls
-        .iter()
-        .map(|c| eval::constraint_margins(dist, exp, c))
-        .collect();
+    // every candidate's margins together, as `evaluate_many` computes them
+    let robust = eval::constraint_margins_many(dist, exp, ctrls);
     let regions: Vec<Vec<RegionMargins>> = robust.iter().map(|r| r.per_region()).collect();
     let mut episodes: Vec<Vec<EpisodeMetrics>> = vec![vec![]; n];
     let mut estimate: Vec<Option<f64>> = vec![None; n];
