@@ -1,9 +1,7 @@
 //! The margins of many controllers over the uncertain plant at once: one map over every
 //! candidate's regions × plants, then the golden-section refinements of all of them stepped
 //! together, one map per step. In an MPI run each map is one collective whatever the number
-//! of candidates, and the refinement's probes are split across the ranks like the rest; the
-//! numbers are [`super::robust::robust_margins`]'s, bit for bit (the search is the same, only
-//! its order of evaluation changes).
+//! of candidates, and the refinement's probes are split across the ranks like the rest.
 
 use ehatune_sim::linear::Margins;
 use ehatune_sim::prelude::ControllerConfig;
@@ -19,7 +17,7 @@ use crate::experiment::Experiment;
 struct Search {
     cand: usize,
     region: usize,
-    gain: bool,
+    what: Which,
     edge: usize,
     /// The bracket, edge fractions.
     bracket: (f64, f64),
@@ -28,12 +26,50 @@ struct Search {
 /// What a probe found: (the margin's order key, the margin), `None` where no valid plant is.
 type Probe = Option<(f64, Option<f64>)>;
 
-/// The margin a worst case reads (gain or phase).
-fn get(m: &Margins, gain: bool) -> Option<f64> {
-    if gain {
-        m.gain_margin_db
-    } else {
-        m.phase_margin_deg
+/// The margin a worst case reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Which {
+    Gain,
+    Phase,
+    DiskGain,
+    DiskPhase,
+}
+
+impl Which {
+    const ALL: [Which; 4] = [Which::Gain, Which::Phase, Which::DiskGain, Which::DiskPhase];
+
+    fn get(self, m: &Margins) -> Option<f64> {
+        match self {
+            Which::Gain => m.gain_margin_db,
+            Which::Phase => m.phase_margin_deg,
+            Which::DiskGain => m.disk_gain_margin_db,
+            Which::DiskPhase => Some(m.disk_phase_margin_deg),
+        }
+    }
+
+    /// Whether `None` is +∞ (a gain margin) rather than −∞ ([`key`]).
+    fn gain(self) -> bool {
+        matches!(self, Which::Gain | Which::DiskGain)
+    }
+
+    /// The order key of this margin of `m`, worst first.
+    fn key(self, m: &Margins) -> f64 {
+        key(self.get(m), self.gain())
+    }
+
+    /// The margins a probe of this quantity computes: the classical ones alone, or all of them
+    /// with the stability verdict (an unstable loop's disk margin is 0, as on the grid).
+    fn probe(
+        self,
+        model: MarginModel,
+        lin: &ehatune_sim::linear::LinearModel,
+        kp: f64,
+        ki: f64,
+    ) -> Margins {
+        match self {
+            Which::Gain | Which::Phase => model.classical(lin, kp, ki),
+            Which::DiskGain | Which::DiskPhase => model.judged(lin, kp, ki),
+        }
     }
 }
 
@@ -68,16 +104,16 @@ pub fn robust_margins_many(
     let mut searches = vec![];
     for (c, g) in gains.iter().enumerate() {
         for r in 0..g.len() {
-            for gain in [true, false] {
+            for what in Which::ALL {
                 let ms = grid(c, r);
                 for (edge, e) in bx.edges.iter().enumerate() {
-                    let v: Vec<f64> = e.points.iter().map(|&i| key(get(&ms[i], gain), gain)).collect();
+                    let v: Vec<f64> = e.points.iter().map(|&i| what.key(&ms[i])).collect();
                     if let Some(k) = (1..4).find(|&k| v[k] < v[k - 1] && v[k] < v[k + 1]) {
                         let bracket = ((k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);
                         searches.push(Search {
                             cand: c,
                             region: r,
-                            gain,
+                            what,
                             edge,
                             bracket,
                         });
@@ -98,11 +134,9 @@ pub fn robust_margins_many(
         let p = plant(s, t)?;
         let ctrl = &ctrls[s.cand];
         let (kp, ki) = gains[s.cand][s.region];
-        let m = get(
-            &model.classical(&p.model(ctrl.sample_time, ctrl.delay_samples), kp, ki),
-            s.gain,
-        );
-        Some((key(m, s.gain), m))
+        let lin = p.model(ctrl.sample_time, ctrl.delay_samples);
+        let m = s.what.get(&s.what.probe(model, &lin, kp, ki));
+        Some((key(m, s.what.gain()), m))
     };
     let brackets: Vec<(f64, f64)> = searches.iter().map(|s| s.bracket).collect();
     let found = golden_all(
@@ -115,16 +149,19 @@ pub fn robust_margins_many(
     for (c, g) in gains.iter().enumerate() {
         for (r, &(kp, ki)) in g.iter().enumerate() {
             let ms = grid(c, r);
-            let mut worst = |gain: bool| -> Worst {
-                let mut best = (get(&ms[0], gain), &bx.points[0]);
+            let mut worst = |what: Which| -> Worst {
+                let gain = what.gain();
+                let mut best = (what.get(&ms[0]), &bx.points[0]);
                 for (m, p) in ms.iter().zip(&bx.points) {
-                    if key(get(m, gain), gain) < key(best.0, gain) {
-                        best = (get(m, gain), p);
+                    if what.key(m) < key(best.0, gain) {
+                        best = (what.get(m), p);
                     }
                 }
                 let mut refined: Option<(Option<f64>, PlantPoint)> = None;
                 let mine = searches.iter().zip(&found);
-                for (s, (p, t, n)) in mine.filter(|(s, _)| (s.cand, s.region, s.gain) == (c, r, gain)) {
+                for (s, (p, t, n)) in
+                    mine.filter(|(s, _)| (s.cand, s.region, s.what) == (c, r, what))
+                {
                     evaluated[c] += n;
                     let better = refined
                         .as_ref()
@@ -146,9 +183,8 @@ pub fn robust_margins_many(
                     at: coordinates(bx, at),
                 }
             };
-            let gm = worst(true);
-            let pm = worst(false);
-            regions[c].push(RegionRobust::of_grid(bx, ms, kp, ki, gm, pm));
+            let worsts = Which::ALL.map(&mut worst);
+            regions[c].push(RegionRobust::of_grid(bx, ms, kp, ki, worsts));
         }
     }
     regions

@@ -52,10 +52,11 @@ pub struct RegionRobust {
     pub worst_gain_margin: Worst,
     /// Smallest phase margin over the box, degrees.
     pub worst_phase_margin: Worst,
-    /// Smallest symmetric disk gain margin over the plants evaluated (nominal, corners, edge
-    /// points; not refined), dB.
+    /// Smallest symmetric disk gain margin over the box (nominal, corners, edge points, refined
+    /// along an edge where it dips inside as the classical margins are), dB.
     pub worst_disk_gain_margin: Worst,
-    /// Smallest symmetric disk phase margin over the plants evaluated, degrees.
+    /// Smallest symmetric disk phase margin over the box (found as the disk gain margin),
+    /// degrees.
     pub worst_disk_phase_margin: Worst,
     /// The most times |L| crosses 1 at any plant evaluated: above 1, a resonance lifts |L|
     /// through 1 again and the worst phase margin may be read at that crossing.
@@ -123,38 +124,14 @@ pub fn robust_margins(
 
 impl RegionRobust {
     /// One region at gains (`kp`, `ki`) from its margins `ms` at the box's points and its
-    /// worst gain and phase margins: the disk margins' and the stability's worst over `ms`.
+    /// worst gain, phase, disk gain and disk phase margins; stable if it is at every point.
     pub(super) fn of_grid(
         bx: &PlantBox,
         ms: &[Margins],
         kp: f64,
         ki: f64,
-        gm: Worst,
-        pm: Worst,
+        [gm, pm, dgm, dpm]: [Worst; 4],
     ) -> Self {
-        let lowest = |get: &dyn Fn(&Margins) -> f64| {
-            let (m, p) = ms
-                .iter()
-                .zip(&bx.points)
-                .fold((&ms[0], &bx.points[0]), |b, c| {
-                    if get(c.0) < get(b.0) {
-                        c
-                    } else {
-                        b
-                    }
-                });
-            (m, coordinates(bx, p))
-        };
-        let (m, at) = lowest(&|m| key(m.disk_gain_margin_db, true));
-        let dgm = Worst {
-            value: m.disk_gain_margin_db,
-            at,
-        };
-        let (m, at) = lowest(&|m| m.disk_phase_margin_deg);
-        let dpm = Worst {
-            value: Some(m.disk_phase_margin_deg),
-            at,
-        };
         let unstable_at = ms
             .iter()
             .zip(&bx.points)
@@ -450,12 +427,50 @@ mod tests {
         let ctrls = [a.clone(), b, c, a];
         for model in [MarginModel::Continuous, MarginModel::Sampled] {
             let many = super::super::many::robust_margins_many(Dist::LOCAL, &e, &ctrls, model);
-            let refined: usize = many.iter().map(|m| m.plants_evaluated - e.plant_box().points.len()).sum();
+            let refined: usize = many
+                .iter()
+                .map(|m| m.plants_evaluated - e.plant_box().points.len())
+                .sum();
             assert!(refined > 0, "{model:?}: no edge refined");
             for (m, ctrl) in many.iter().zip(&ctrls) {
                 assert_eq!(*m, robust_margins(Dist::LOCAL, &e, ctrl, model));
             }
             assert_eq!(many[0], many[3]);
+        }
+    }
+
+    #[test]
+    fn the_worst_disk_margins_over_an_edge_agree_with_a_fine_scan() {
+        let e = default_exp(&[
+            "scenarios.vary={ \"plant.mass\" = { dist = \"uniform\", low = 4.0, high = 100.0 } }",
+        ]);
+        let mut c = tuned(&e);
+        c.kp = 3000.0;
+        let r = robust_margins(Dist::LOCAL, &e, &c, MarginModel::Continuous);
+        for g in &r.regions {
+            let (kp, ki) = (g.gain_v_per_m, g.integral_gain_v_per_m_s);
+            let (mut dgm, mut dpm, mut grid) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            for i in 0..=400 {
+                let mass = 4.0 + 96.0 * i as f64 / 400.0;
+                let mut p = e.config.plant.clone();
+                p.mass = mass;
+                let lin = LinearModel::new(&p, e.config.friction.viscous, c.sample_time, 0);
+                let m = MarginModel::Continuous.judged(&lin, kp, ki);
+                dgm = dgm.min(m.disk_gain_margin_db.unwrap_or(f64::INFINITY));
+                dpm = dpm.min(m.disk_phase_margin_deg);
+                if i % 100 == 0 {
+                    grid = grid.min(m.disk_gain_margin_db.unwrap_or(f64::INFINITY));
+                }
+            }
+            let wg = g.worst_disk_gain_margin.value.unwrap_or(f64::INFINITY);
+            let wp = g
+                .worst_disk_phase_margin
+                .value
+                .expect("a disk phase margin");
+            assert!((wg - dgm).abs() < 0.01, "disk GM {wg} vs scan {dgm}");
+            assert!((wp - dpm).abs() < 0.05, "disk PM {wp} vs scan {dpm}");
+            // never above what the grid's own points give
+            assert!(wg <= grid, "{wg} above the grid's {grid}");
         }
     }
 
