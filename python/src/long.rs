@@ -134,6 +134,12 @@ pub fn run<T: Send>(
                 }
             }
         }
+        // a Ctrl-C that came in the last poll's interval, as the operation finished
+        if interrupt.is_none() {
+            if let Err(e) = py.check_signals() {
+                interrupt = Some(e);
+            }
+        }
         work.join()
     });
     let result = match result {

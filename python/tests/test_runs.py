@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -62,6 +63,9 @@ def test_ctrl_c_stops_the_tune_and_resume_finishes_it_identically(tmp_path):
         seen[0] += 1
         if seen[0] == 3:
             os.kill(os.getpid(), signal.SIGINT)
+            # the operation waits here while the caller sees the interrupt (it polls every
+            # 50 ms), so the stop comes at the next batch however fast the rest of the run is
+            time.sleep(0.3)
 
     with pytest.raises(KeyboardInterrupt, match="resumes where it stopped"):
         ehatune.tune(DEFAULT, out=tmp_path / "cut", set=SMALL, threads=2, progress=interrupt_at_the_third_report)
