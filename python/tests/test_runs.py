@@ -56,6 +56,8 @@ def test_run_reads_a_run_folder(tmp_path):
 
 
 def test_ctrl_c_stops_the_tune_and_resume_finishes_it_identically(tmp_path):
+    # a process started in the background inherits SIGINT ignored; Python then never raises
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     whole = ehatune.tune(DEFAULT, out=tmp_path / "whole", set=SMALL, threads=2)
     seen = [0]
 
