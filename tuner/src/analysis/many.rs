@@ -100,28 +100,7 @@ pub fn robust_margins_many(
         offsets.push(offsets.last().copied().unwrap_or(0) + g.len() * np);
     }
     let grid = |c: usize, r: usize| &all[offsets[c] + r * np..offsets[c] + (r + 1) * np];
-    // the edges along which a margin dips inside: each a search
-    let mut searches = vec![];
-    for (c, g) in gains.iter().enumerate() {
-        for r in 0..g.len() {
-            for what in Which::ALL {
-                let ms = grid(c, r);
-                for (edge, e) in bx.edges.iter().enumerate() {
-                    let v: Vec<f64> = e.points.iter().map(|&i| what.key(&ms[i])).collect();
-                    if let Some(k) = (1..4).find(|&k| v[k] < v[k - 1] && v[k] < v[k + 1]) {
-                        let bracket = ((k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);
-                        searches.push(Search {
-                            cand: c,
-                            region: r,
-                            what,
-                            edge,
-                            bracket,
-                        });
-                    }
-                }
-            }
-        }
-    }
+    let searches = dips(bx, &gains, &grid);
     // the plant of a search at edge fraction t (inside a box whose corners are valid plants;
     // where it is not, none)
     let plant = |s: &Search, t: f64| -> Option<PlantPoint> {
@@ -197,6 +176,37 @@ pub fn robust_margins_many(
             regions,
         })
         .collect()
+}
+
+/// The edges along which a margin of a candidate's region dips inside (lower at an interior
+/// point than at both its neighbours): each a search, bracketed by those neighbours.
+fn dips<'a>(
+    bx: &PlantBox,
+    gains: &[Vec<(f64, f64)>],
+    grid: &impl Fn(usize, usize) -> &'a [Margins],
+) -> Vec<Search> {
+    let mut searches = vec![];
+    for (c, g) in gains.iter().enumerate() {
+        for r in 0..g.len() {
+            for what in Which::ALL {
+                let ms = grid(c, r);
+                for (edge, e) in bx.edges.iter().enumerate() {
+                    let v: Vec<f64> = e.points.iter().map(|&i| what.key(&ms[i])).collect();
+                    if let Some(k) = (1..4).find(|&k| v[k] < v[k - 1] && v[k] < v[k + 1]) {
+                        let bracket = ((k - 1) as f64 / 4.0, (k + 1) as f64 / 4.0);
+                        searches.push(Search {
+                            cand: c,
+                            region: r,
+                            what,
+                            edge,
+                            bracket,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    searches
 }
 
 /// Golden-section searches for the minimum of a probe's score on t ∈ [a, b] (edge fractions)
