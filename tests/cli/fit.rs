@@ -142,7 +142,30 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
         assert!(lo <= v && v <= hi, "{key}: {lo} <= {v} <= {hi}");
         // never a zero width: at worst the finest move probed, and said so
         assert!(hi > lo, "{key}: a zero-width interval {lo} .. {hi}");
+        // the bootstrap's 95 % interval holds the truth, and the slice is kept beside it
+        assert_eq!(p["confidence"].as_f64(), Some(0.95), "{key}");
+        assert!(
+            lo <= truth && truth <= hi,
+            "{key}: truth {truth} outside {lo} .. {hi}"
+        );
+        assert!(p["std_error"].as_f64().is_some_and(|se| se > 0.0), "{key}");
+        assert!(p["slice_low"].as_f64().is_some() && p["slice_high"].as_f64().is_some());
     }
+    // the refits' correlation matrix: symmetric, unit diagonal, entries in [-1, 1]
+    let b = &f["bootstrap"];
+    assert_eq!(b["replicates"].as_u64(), Some(16), "{b}");
+    assert_eq!(b["refits"].as_array().map(Vec::len), Some(16));
+    let c: Vec<Vec<f64>> = serde_json::from_value(b["correlation"].clone()).expect("matrix");
+    assert_eq!(c.len(), 4);
+    for j in 0..4 {
+        assert_eq!(c[j][j], 1.0);
+        for k in 0..4 {
+            assert_eq!(c[j][k], c[k][j]);
+            assert!(c[j][k].abs() <= 1.0);
+        }
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    assert!(report.contains("### Correlations") && report.contains("95 % confidence"));
     // the held-out 5 mm step: settling within 20 ms, final reading within 1 count
     let h = &f["holdout"][0]["loss"];
     let (s_sim, s_meas) = (
@@ -183,6 +206,63 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(out.join("report.md").exists() && out.join("fit_trace0_zoom.svg").exists());
+}
+
+/// A smaller version of `scripts/coverage.py`: four rigs drawn at random inside the
+/// example's bounds (its seed-1 draws 1, 4, 5 and 16), recorded as make-data.sh records, fitted:
+/// the 95 % intervals hold at least 15 of the 16 true values, and the bootstrap does not buy
+/// that by inflating them (every half-width under 25 %; the fits are within a few %). Refits
+/// that start at the fit (no start move) held 13 of these 16 in that script's run.
+#[test]
+fn the_intervals_hold_the_truth_of_rigs_drawn_at_random() {
+    let rigs = [
+        (18.8996, 34.7637, 1606.97, 1.99472e8),
+        (13.032769, 31.725993, 2514.298913, 1.02714239610416e8),
+        (8.55981, 16.689, 2690.11, 1.39617e8),
+        (16.243466, 29.672817, 1243.376663, 1.97684506673897e8),
+    ];
+    let (mut held, mut n) = (0, 0);
+    let mut misses = vec![];
+    for (i, (fc, fs, b, beta)) in rigs.into_iter().enumerate() {
+        let sets = [
+            format!("friction.coulomb={fc}"),
+            format!("friction.static={fs}"),
+            format!("friction.viscous={b}"),
+            format!("plant.bulk_modulus={beta}"),
+        ];
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        let d = example_of(&format!("fit-coverage-{i}"), &sets);
+        let out = d.join("run");
+        let o = fit(&d, &out, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let f = json(&out.join("fit.json"));
+        for (key, truth) in [
+            ("friction.coulomb", fc),
+            ("friction.static", fs),
+            ("friction.viscous", b),
+            ("plant.bulk_modulus", beta),
+        ] {
+            let p = (f["parameters"].as_array().expect("parameters").iter())
+                .find(|p| p["name"] == key)
+                .expect("parameter");
+            let (v, lo, hi) = (
+                p["value"].as_f64().expect("value"),
+                p["interval_low"].as_f64().expect("lo"),
+                p["interval_high"].as_f64().expect("hi"),
+            );
+            n += 1;
+            if lo <= truth && truth <= hi {
+                held += 1;
+            } else {
+                misses.push(format!(
+                    "rig {i} {key}: truth {truth}, fit {v}, {lo} .. {hi}"
+                ));
+            }
+            let half = 0.5 * (hi - lo) / v;
+            assert!(half < 0.25, "rig {i} {key}: ±{:.0} %", 100.0 * half);
+        }
+    }
+    assert!(held >= 15, "{held} of {n} held: {misses:?}");
 }
 
 /// Recordings of a rig with LuGre friction (bristle dynamics the fit's Karnopp-Stribeck

@@ -46,6 +46,14 @@ pub enum Stream {
     /// Monte Carlo's seed, not the experiment's (an XOR with `q`: with the experiment's seed
     /// as base, `Quantile(90)` would be `Annealing`'s).
     Quantile(u8),
+    /// The encoder noise of the fit's parametric bootstrap: replicate `replicate`'s
+    /// re-recording of fitted trace `trace`.
+    FitBootstrap {
+        /// The replicate (from 0).
+        replicate: usize,
+        /// The fitted trace, in `[fit] traces` order.
+        trace: usize,
+    },
 }
 
 /// SplitMix64's finaliser over (seed, row, stage).
@@ -71,6 +79,7 @@ pub fn seed(seed: u64, stream: Stream) -> u64 {
         Stream::HoldoutDifference(i) => mix(seed, i, 254),
         Stream::RerankInterval(row) => mix(seed, row, 255),
         Stream::Quantile(q) => seed ^ u64::from(q),
+        Stream::FitBootstrap { replicate, trace } => mix(seed, (replicate << 16) | trace, 252),
     }
 }
 
@@ -95,6 +104,18 @@ mod tests {
             Stream::HoldoutInterval(1),
             Stream::HoldoutDifference(1),
             Stream::RerankInterval(0),
+            Stream::FitBootstrap {
+                replicate: 0,
+                trace: 0,
+            },
+            Stream::FitBootstrap {
+                replicate: 0,
+                trace: 1,
+            },
+            Stream::FitBootstrap {
+                replicate: 1,
+                trace: 0,
+            },
         ];
         // (seed 0 is a fixed point of the SplitMix finaliser: its row-0, stage-0 race stream
         // is the tuning stream, which only a zero seed can meet)

@@ -52,6 +52,18 @@ pub fn z_of(conf: f64) -> f64 {
     }
 }
 
+/// The two-sided Student-t quantile of confidence `conf` on `dof` degrees of freedom (2.131
+/// for 0.95 on 15): the Cornish-Fisher expansion of the t quantile in the normal one to
+/// 1/ν³ (at 0.95: within 0.2 % for ν ≥ 5, 0.8 % low at ν = 3; the normal quantile for ν = ∞).
+pub fn t_of(conf: f64, dof: usize) -> f64 {
+    let z = z_of(conf);
+    let n = dof.max(1) as f64;
+    let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
+    z + (z3 + z) / (4.0 * n)
+        + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
+        + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
+}
+
 /// The Wilson score interval `(low, high)` of `k` successes in `n` trials at confidence
 /// `conf`. No success has a lower bound of exactly 0, all successes an upper bound of exactly 1
 /// (the formula's rounding would otherwise leave 1e-19 there, and a zero tolerance would fail).
@@ -104,6 +116,25 @@ mod tests {
         assert!((z_of(0.95) - 1.959964).abs() < 1e-5);
         assert!((z_of(0.99) - 2.575829).abs() < 1e-5);
         assert!((z_of(0.9) - 1.644854).abs() < 1e-5);
+    }
+
+    #[test]
+    fn t_matches_the_t_table() {
+        // two-sided 95 % and 90 %, from the t table
+        assert!((t_of(0.95, 3) / 3.182 - 1.0).abs() < 0.008);
+        for (conf, dof, t) in [
+            (0.95, 5, 2.571),
+            (0.95, 15, 2.131),
+            (0.95, 30, 2.042),
+            (0.90, 15, 1.753),
+        ] {
+            let got = t_of(conf, dof);
+            assert!(
+                (got - t).abs() < 0.002 * t,
+                "t({conf}, {dof}) = {got}, table {t}"
+            );
+        }
+        assert!((t_of(0.95, 1_000_000) - z_of(0.95)).abs() < 1e-5);
     }
 
     #[test]

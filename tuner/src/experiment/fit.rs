@@ -127,10 +127,57 @@ pub struct FitConfig {
     /// only the run folder's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub write_fitted: Option<String>,
+    /// The intervals: a parametric bootstrap of this many refits (0: the loss slices only).
+    #[serde(default)]
+    pub intervals: IntervalConfig,
 }
 
 fn default_tolerance() -> f64 {
     1e-3
+}
+
+/// `[fit.intervals]`: how the intervals of the fitted values are found.
+///
+/// A **parametric bootstrap**: `replicates` times, every fitted trace is re-recorded from the
+/// fitted model with a fresh encoder-noise realisation (as the rig would record it again),
+/// the values are refitted to those recordings from the fit by Nelder-Mead, and the spread of
+/// the refits gives each value's standard error, the interval at `confidence` (a Student-t
+/// interval on `replicates − 1` degrees of freedom) and the correlation matrix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IntervalConfig {
+    /// Refits of the bootstrap (0: no bootstrap; the intervals are the loss slices, at no
+    /// stated confidence). Default 16.
+    #[serde(default = "default_replicates")]
+    pub replicates: usize,
+    /// Confidence of the intervals. Default 0.95.
+    #[serde(default = "default_confidence")]
+    pub confidence: f64,
+    /// Nelder-Mead iterations of each refit. Default 120.
+    #[serde(default = "default_refit_iterations")]
+    pub iterations: usize,
+}
+
+impl Default for IntervalConfig {
+    fn default() -> Self {
+        Self {
+            replicates: default_replicates(),
+            confidence: default_confidence(),
+            iterations: default_refit_iterations(),
+        }
+    }
+}
+
+fn default_replicates() -> usize {
+    16
+}
+
+fn default_confidence() -> f64 {
+    0.95
+}
+
+fn default_refit_iterations() -> usize {
+    120
 }
 
 impl FitConfig {
@@ -171,6 +218,28 @@ impl FitConfig {
                     "a log-scale bound needs low > 0",
                 ));
             }
+        }
+        let iv = &self.intervals;
+        if iv.replicates == 1 {
+            return Err(SimError::invalid(
+                "fit.intervals.replicates",
+                iv.replicates,
+                "a spread needs at least 2 refits (0 turns the bootstrap off)",
+            ));
+        }
+        if !(iv.confidence > 0.0 && iv.confidence < 1.0) {
+            return Err(SimError::invalid(
+                "fit.intervals.confidence",
+                iv.confidence,
+                "a confidence between 0 and 1, e.g. 0.95",
+            ));
+        }
+        if iv.replicates > 0 && iv.iterations == 0 {
+            return Err(SimError::invalid(
+                "fit.intervals.iterations",
+                iv.iterations,
+                "a refit needs at least 1 iteration",
+            ));
         }
         if self.traces.is_empty() {
             return Err(SimError::invalid(

@@ -12,6 +12,7 @@
 //! - [`Fit`]: the loaded traces and the evaluator;
 //! - [`sensitivity`]: the interval and identifiability of each fitted parameter.
 
+pub mod bootstrap;
 pub mod loss;
 pub mod sensitivity;
 pub mod trace;

@@ -46,20 +46,38 @@ pub struct FittedParameter {
     /// move itself (an upper bound on its width, never a width of zero).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub narrower_than_pct: Option<f64>,
+    /// With a bootstrap (`[fit.intervals]`): the standard error, SI; `interval_low` ..
+    /// `interval_high` is then the interval at `confidence`, and the loss slice moves to
+    /// `slice_low` .. `slice_high`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_error: Option<f64>,
+    /// See `std_error`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f64>,
+    /// See `std_error`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slice_low: Option<f64>,
+    /// See `std_error`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slice_high: Option<f64>,
 }
 
 impl FittedParameter {
     /// `value  (interval lo .. hi): warning`, as the console and fitted.toml show it.
     pub fn describe(&self) -> String {
-        let interval = match self.narrower_than_pct {
-            Some(p) => format!(
-                "interval {:.4e} .. {:.4e}: narrower than ±{p} % where it ends there, the finest move probed",
-                self.interval_low, self.interval_high
+        let (lo, hi) = (self.interval_low, self.interval_high);
+        let interval = match (self.confidence, self.std_error, self.narrower_than_pct) {
+            (Some(c), Some(se), narrower) => format!(
+                "{:.0} % interval {lo:.4e} .. {hi:.4e}, s.e. {se:.2e}{}",
+                100.0 * c,
+                narrower.map_or(String::new(), |p| format!(
+                    ": the refits moved less than ±{p} %, shown as ±{p} %"
+                ))
             ),
-            None => format!(
-                "interval {:.4e} .. {:.4e}",
-                self.interval_low, self.interval_high
+            (_, _, Some(p)) => format!(
+                "interval {lo:.4e} .. {hi:.4e}: narrower than ±{p} % where it ends there, the finest move probed"
             ),
+            _ => format!("interval {lo:.4e} .. {hi:.4e}"),
         };
         format!(
             "{:.6e}  ({interval}){}",
@@ -145,7 +163,29 @@ pub fn slices(
                 interval_high: hi,
                 warning,
                 narrower_than_pct,
+                std_error: None,
+                confidence: None,
+                slice_low: None,
+                slice_high: None,
             }
         })
         .collect()
+}
+
+/// Replaces each parameter's slice interval by the bootstrap's at its confidence (the slice
+/// kept as `slice_low` .. `slice_high`): the fit ± t × standard error, within the bounds, at
+/// least ±[`STEPS`]`[0]` wide (then `narrower_than_pct` says so).
+pub fn with_bootstrap(parameters: &mut [FittedParameter], b: &super::bootstrap::Bootstrap) {
+    for (p, &se) in parameters.iter_mut().zip(&b.std_error) {
+        let floor = STEPS[0] * p.value.abs();
+        let half = b.t_quantile * se;
+        p.narrower_than_pct = (half < floor).then_some(100.0 * STEPS[0]);
+        let half = half.max(floor);
+        p.slice_low = Some(p.interval_low);
+        p.slice_high = Some(p.interval_high);
+        p.interval_low = (p.value - half).max(p.low);
+        p.interval_high = (p.value + half).min(p.high);
+        p.std_error = Some(se);
+        p.confidence = Some(b.confidence);
+    }
 }

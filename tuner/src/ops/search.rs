@@ -52,7 +52,7 @@ pub enum Searched {
         /// What was missing and is written now (`report`, `firmware`).
         wrote: Vec<&'static str>,
         /// The export and report written now, if any were missing.
-        after: Option<After>,
+        after: Option<Box<After>>,
     },
     /// A shard of a sweep.
     Shard(ShardOutcome),
@@ -179,7 +179,13 @@ fn resume(o: &SearchOptions, dir: &Path, ctx: Context<'_>) -> anyhow::Result<Sea
     let wrote = missing_outputs(dir, &e, o.mode)?;
     let after = match wrote.is_empty() {
         true => None,
-        false => Some(after_controller(dir, &e, o.mode, o.force, ctx.alone())?),
+        false => Some(Box::new(after_controller(
+            dir,
+            &e,
+            o.mode,
+            o.force,
+            ctx.alone(),
+        )?)),
     };
     Ok(Searched::AlreadyComplete {
         dir: dir.to_owned(),

@@ -63,25 +63,47 @@ pub fn blocks(dir: &Path, data: &RunData, run: &Run<'_>) -> anyhow::Result<Vec<B
     Ok(doc)
 }
 
-/// The fitted values with bounds, intervals and warnings.
+/// The fitted values with bounds, intervals and warnings, and the bootstrap's correlations.
 fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
     doc.push(Block::H(2, "Fitted parameters".into()));
-    doc.push(Block::P("Interval: the values that keep the loss within 25 % (+0.1) of the fit's when the parameter alone moves (a slice through the optimum; it is narrower than a profile where two parameters trade off). `fitted.toml` holds the values as an experiment fragment to `include`.".into()));
+    let slice = "the values that keep the loss within 25 % (+0.1) of the fit's when the parameter alone moves (a slice through the optimum: what the traces tell apart, at no stated confidence)";
+    doc.push(Block::P(match &s.bootstrap {
+        Some(b) => format!(
+            "Interval: {:.0} % confidence, the fit ± {:.3} standard errors (Student t on {} degrees of freedom). The standard errors are the spread of a parametric bootstrap: {} times, every fitted trace was recorded again from the fitted model with fresh encoder noise and the values refitted ({} replays). Slice: {slice}. `fitted.toml` holds the values as an experiment fragment to `include`.",
+            100.0 * b.confidence,
+            b.t_quantile,
+            b.replicates - 1,
+            b.replicates,
+            b.replays
+        ),
+        None => format!("Interval: {slice}; `[fit.intervals] replicates = 0` turned the bootstrap off. `fitted.toml` holds the values as an experiment fragment to `include`."),
+    }));
+    let range = |lo: f64, hi: f64, narrower: Option<f64>| {
+        format!(
+            "{} .. {}{}",
+            e4(lo),
+            e4(hi),
+            narrower
+                .map(|x| format!(" (narrower than ±{x} %)"))
+                .unwrap_or_default()
+        )
+    };
     let rows = s
         .parameters
         .iter()
         .map(|p| {
+            let slice = match (p.slice_low, p.slice_high) {
+                (Some(lo), Some(hi)) => range(lo, hi, None),
+                _ => "(the interval)".into(),
+            };
             vec![
                 format!("`{}`", p.name),
                 e4(p.value),
-                format!(
-                    "{} .. {}{}",
-                    e4(p.interval_low),
-                    e4(p.interval_high),
-                    p.narrower_than_pct
-                        .map(|x| format!(" (narrower than ±{x} % at an end)"))
-                        .unwrap_or_default()
-                ),
+                range(p.interval_low, p.interval_high, p.narrower_than_pct),
+                p.std_error.map_or("—".into(), |se| {
+                    format!("{} ({:.1} %)", e4(se), 100.0 * se / p.value.abs())
+                }),
+                slice,
                 format!("{} .. {}", e4(p.low), e4(p.high)),
                 p.warning.clone().unwrap_or_else(|| "identified".into()),
             ]
@@ -92,6 +114,8 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
             "key",
             "fitted",
             "interval",
+            "standard error",
+            "slice",
             "search bounds",
             "identifiability",
         ]
@@ -99,6 +123,41 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
         .to_vec(),
         rows,
     ));
+    if let Some(b) = &s.bootstrap {
+        correlations(s, b, doc);
+    }
+}
+
+/// The correlation matrix of the bootstrap's refits, and the pairs that trade off.
+fn correlations(s: &FitSummary, b: &crate::fit::bootstrap::Bootstrap, doc: &mut Vec<Block>) {
+    doc.push(Block::H(3, "Correlations".into()));
+    let names: Vec<String> = s.parameters.iter().map(|p| p.name.clone()).collect();
+    let mut strong = vec![];
+    for (j, row) in b.correlation.iter().enumerate() {
+        for (k, r) in row.iter().enumerate().skip(j + 1) {
+            if r.abs() >= 0.7 {
+                strong.push(format!("`{}` and `{}` ({r:+.2})", names[j], names[k]));
+            }
+        }
+    }
+    doc.push(Block::P(if strong.is_empty() {
+        "Of the bootstrap's refits; no pair correlates beyond ±0.7, so each interval can be read on its own.".into()
+    } else {
+        format!(
+            "Of the bootstrap's refits. Strongly correlated: {}: the traces fix a combination of the two better than either, so their intervals are not independent (moving one within its interval moves the other).",
+            strong.join(", ")
+        )
+    }));
+    let mut header = vec![String::new()];
+    header.extend(names.iter().map(|n| format!("`{n}`")));
+    let rows = (names.iter().zip(&b.correlation))
+        .map(|(n, row)| {
+            let mut r = vec![format!("`{n}`")];
+            r.extend(row.iter().map(|c| format!("{c:+.2}")));
+            r
+        })
+        .collect();
+    doc.push(Block::Table(header, rows));
 }
 
 /// One row per trace: loss terms and features, simulated against measured.

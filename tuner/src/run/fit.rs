@@ -7,7 +7,8 @@ use std::path::Path;
 use crate::error::UsageError;
 use crate::experiment::search::SearchConfig;
 use crate::experiment::Experiment;
-use crate::fit::sensitivity::slices;
+use crate::fit::bootstrap::bootstrap;
+use crate::fit::sensitivity::{slices, with_bootstrap};
 use crate::runfolder::fit::{write_fitted, FitSummary, TraceResult};
 use crate::runfolder::{self as folder, Mode};
 use crate::search::{Problem, Row, Scorer};
@@ -52,7 +53,11 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     }
     let bounds: Vec<_> = fit.names.iter().filter_map(|n| cfg.free.get(n)).collect();
     let best = &best_row.values;
-    let parameters = slices(problem.dist(), fit, exp, best, &bounds, best_row.objective);
+    let mut parameters = slices(problem.dist(), fit, exp, best, &bounds, best_row.objective);
+    let boot = bootstrap(problem.dist(), fit, exp, best, &bounds, &cfg.intervals);
+    if let Some(b) = &boot {
+        with_bootstrap(&mut parameters, b);
+    }
     let per = |holdout: bool| -> Vec<TraceResult> {
         let specs = if holdout { &cfg.holdout } else { &cfg.traces };
         let losses = fit.losses(problem.dist(), exp, std::slice::from_ref(best), holdout);
@@ -70,6 +75,7 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
         loss: best_row.objective,
         parameters,
         mismatch: crate::runfolder::fit::mismatch(&traces, &holdout),
+        bootstrap: boot,
         traces,
         holdout,
     };
@@ -83,5 +89,6 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
         }
     }
     let n = fit.traces.len() + fit.holdout.len();
-    Ok(n * (1 + 2 * crate::fit::sensitivity::STEPS.len() * fit.names.len()))
+    let booted = summary.bootstrap.as_ref().map_or(0, |b| b.replays);
+    Ok(n * (1 + 2 * crate::fit::sensitivity::STEPS.len() * fit.names.len()) + booted)
 }

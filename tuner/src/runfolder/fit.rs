@@ -33,6 +33,10 @@ pub struct FitSummary {
     /// sentence for the console, fitted.toml and the report. Empty: no alarm.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mismatch: Vec<String>,
+    /// The parametric bootstrap the intervals come from (`[fit.intervals]`), with the
+    /// refits and the correlation matrix; absent when it is off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bootstrap: Option<crate::fit::bootstrap::Bootstrap>,
 }
 
 /// A trace's residual above this many counts rms, with successive residuals correlated
