@@ -157,11 +157,11 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
     assert_eq!(b["refits"].as_array().map(Vec::len), Some(16));
     let c: Vec<Vec<f64>> = serde_json::from_value(b["correlation"].clone()).expect("matrix");
     assert_eq!(c.len(), 4);
-    for j in 0..4 {
-        assert_eq!(c[j][j], 1.0);
-        for k in 0..4 {
-            assert_eq!(c[j][k], c[k][j]);
-            assert!(c[j][k].abs() <= 1.0);
+    for (j, row) in c.iter().enumerate() {
+        assert_eq!(row[j], 1.0);
+        for (k, r) in row.iter().enumerate() {
+            assert_eq!(*r, c[k][j]);
+            assert!(r.abs() <= 1.0);
         }
     }
     let report = std::fs::read_to_string(out.join("report.md")).expect("report");

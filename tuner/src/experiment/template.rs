@@ -318,12 +318,18 @@ fn fit(template: Template) -> String {
          \"friction.static\" = { low = 5.0, high = 120.0 }                     # N\n\
          \"friction.viscous\" = { low = 100.0, high = 5000.0, scale = \"log\" }  # N·s/m\n\
          \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\n\
+         # the 95 % intervals: a bootstrap of 16 refits to the traces re-recorded from the fit\n\
+         [fit.intervals]\n\
+         replicates = 16\n\
+         confidence = 0.95\n\n\
+         # a friction fit has valleys: with 256 points and 4 starts the truth scored a lower\n\
+         # loss than the fit on 7 of 20 rigs (the search stopped short), with this budget on 3\n\
          [search]\n\
          design = \"sobol\"\n\
-         candidates = 256\n\
+         candidates = 1024\n\
          optimizer = \"nelder-mead\"\n\
-         starts = 4\n\
-         iterations = 100\n",
+         starts = 8\n\
+         iterations = 200\n",
     );
     out
 }
