@@ -2,7 +2,7 @@
 """How often the fit's intervals hold the truth, over rigs drawn at random.
 
     scripts/coverage.py OUT_DIR [--rigs 20] [--seed 1] [--bin target/release/ehatune]
-                        [--no-dp] [--fit experiments/fit]
+                        [--no-dp] [--open-loop] [--fit experiments/fit]
 
 Each rig is the example rig of experiments/fit (its nameplate, rig.toml) with friction and
 bulk modulus drawn inside fit.toml's bounds: Coulomb 8-30 N, static 1.3-2.5 x Coulomb, viscous
@@ -10,7 +10,8 @@ bulk modulus drawn inside fit.toml's bounds: Coulomb 8-30 N, static 1.3-2.5 x Co
 the draw (OUT_DIR/rig-NN/truth.toml): it records the four traces make-data.sh records
 (`simulate --trace` of the truth with encoder noise, keeping time, target, reading, pressure
 and command; with --no-dp the pressure column is dropped), then runs `ehatune fit` on a copy
-of fit.toml and compares fit.json's intervals with the truth.
+of fit.toml (with --open-loop, every trace replayed with `mode = "open-loop"`: driven by its
+recorded command) and compares fit.json's intervals with the truth.
 
 Prints one line per rig and a table per parameter (held / rigs, the fitted error, the
 interval's half-width), writes OUT_DIR/coverage.json.
@@ -62,11 +63,14 @@ def keep(path: Path, dp: bool):
     path.write_text("\n".join(out) + "\n")
 
 
-def rig(bin_: Path, fit_dir: Path, out: Path, truth: dict, dp: bool) -> dict:
+def rig(bin_: Path, fit_dir: Path, out: Path, truth: dict, dp: bool, open_loop: bool = False) -> dict:
     out.mkdir(parents=True)
     (out / "data").mkdir()
     shutil.copy(fit_dir / "rig.toml", out / "rig.toml")
-    shutil.copy(fit_dir / "fit.toml", out / "fit.toml")
+    text = (fit_dir / "fit.toml").read_text()
+    if open_loop:
+        text = text.replace('{ csv = "', '{ mode = "open-loop", csv = "')
+    (out / "fit.toml").write_text(text)
     lines = ['include = ["rig.toml"]', "[plant]", f"bulk_modulus = {truth['plant.bulk_modulus']!r}",
              "[friction]"] + [f"{k.split('.')[1]} = {v!r}" for k, v in truth.items() if k.startswith("friction.")]
     (out / "truth.toml").write_text("\n".join(lines) + "\n")
@@ -105,6 +109,7 @@ def main():
     ap.add_argument("--bin", type=Path, default=Path("target/release/ehatune"))
     ap.add_argument("--fit", type=Path, default=Path("experiments/fit"))
     ap.add_argument("--no-dp", action="store_true", help="record without the pressure column")
+    ap.add_argument("--open-loop", action="store_true", help="replay every trace driven by its recorded command")
     a = ap.parse_args()
     if a.out.exists() and any(a.out.iterdir()):
         sys.exit(f"{a.out} exists and is not empty")
@@ -112,7 +117,7 @@ def main():
     results = []
     for i in range(a.rigs):
         truth = draw(rng)
-        r = rig(a.bin.resolve(), a.fit.resolve(), a.out / f"rig-{i:02}", truth, not a.no_dp)
+        r = rig(a.bin.resolve(), a.fit.resolve(), a.out / f"rig-{i:02}", truth, not a.no_dp, a.open_loop)
         results.append(r)
         ps = r["parameters"]
         print(f"rig {i:2}: " + "  ".join(

@@ -167,6 +167,9 @@ pub fn sample_count(duration_s: f64, ts: f64) -> usize {
 /// The ring of delayed outputs (`controller.delay_samples` ≤ this, checked by validation).
 const MAX_DELAY: usize = crate::controller::MAX_DELAY_SAMPLES as usize;
 
+mod open_loop;
+pub use open_loop::run_open_loop;
+
 /// Runs one closed-loop episode with `controller`, reporting each sample to `obs`.
 pub fn run<O: Observer>(
     setup: &EpisodeSetup,

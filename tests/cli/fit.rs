@@ -265,6 +265,57 @@ fn the_intervals_hold_the_truth_of_rigs_drawn_at_random() {
     assert!(held >= 15, "{held} of {n} held: {misses:?}");
 }
 
+/// Open-loop replay: driven by the command the rig's controller wrote, the fit needs no model
+/// of that controller. With the experiment's controller wrong (kp 500 V/m against the rig's
+/// 800), the closed-loop fit cannot reproduce the recordings (the mismatch alarm), the
+/// open-loop fit is the same as with the right controller, to the last bit, and recovers the
+/// hidden rig.
+#[test]
+fn open_loop_traces_identify_the_plant_without_the_controller_model() {
+    let d = example("fit-open-loop");
+    let open = [
+        "fit.traces=[{ csv = \"data/step-10mm.csv\", mode = \"open-loop\" }, { csv = \"data/ramp-5mm-s.csv\", mode = \"open-loop\" }, { csv = \"data/step-20um.csv\", mode = \"open-loop\" }]",
+        "fit.holdout=[{ csv = \"data/hold-5mm.csv\", mode = \"open-loop\" }]",
+        "fit.intervals.replicates=4",
+    ];
+    let wrong = [&open[..], &["controller.kp=500"]].concat();
+    let (right_dir, wrong_dir) = (d.join("right"), d.join("wrong"));
+    for (out, sets) in [(&right_dir, &open[..]), (&wrong_dir, &wrong[..])] {
+        let o = fit(&d, out, sets);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (right, wrong) = (
+        json(&right_dir.join("fit.json")),
+        json(&wrong_dir.join("fit.json")),
+    );
+    assert_eq!(right["parameters"], wrong["parameters"]);
+    assert_eq!(right["loss"], wrong["loss"]);
+    assert!(right.get("mismatch").is_none(), "{}", right["mismatch"]);
+    for (key, truth, tol) in [
+        ("friction.coulomb", 17.0, 0.05),
+        ("friction.static", 38.0, 0.05),
+        ("friction.viscous", 1100.0, 0.02),
+        ("plant.bulk_modulus", 1.5e8, 0.01),
+    ] {
+        let p = (right["parameters"].as_array().expect("parameters").iter())
+            .find(|p| p["name"] == key)
+            .expect("parameter");
+        let v = p["value"].as_f64().expect("value");
+        assert!((v / truth - 1.0).abs() <= tol, "{key}: {v} vs {truth}");
+    }
+    // the same recordings replayed closed-loop through the wrong controller: no fit
+    let closed = d.join("closed");
+    let o = fit(
+        &d,
+        &closed,
+        &["controller.kp=500", "fit.intervals.replicates=0"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("MODEL MISMATCH"));
+    let c = json(&closed.join("fit.json"));
+    assert!(c["loss"].as_f64().expect("loss") > 100.0 * right["loss"].as_f64().expect("loss"));
+}
+
 /// Recordings of a rig with LuGre friction (bristle dynamics the fit's Karnopp-Stribeck
 /// model cannot produce) fit to a loss several times the matched rig's, with residuals
 /// that are smooth, not noise: the console, fit.json, fitted.toml and the report say so.
@@ -309,6 +360,11 @@ fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
     lines.remove(7);
     std::fs::write(d.join("data/gap.csv"), lines.join("\n") + "\n").expect("w");
     std::fs::write(d.join("data/nocol.csv"), "t_s,x_ref_m\n0,0\n0.001,0\n").expect("w");
+    std::fs::write(
+        d.join("data/nocommand.csv"),
+        "t_s,x_ref_m,x_meas_m\n0,0,0\n0.001,0,0\n",
+    )
+    .expect("w");
     let cases: [(&str, &str); 8] = [
         ("fit.traces=[{ csv = \"data/missing.csv\" }]", "missing.csv"),
         ("fit.traces=[{ csv = \"data/nan.csv\" }]", "line 6"),
@@ -316,8 +372,8 @@ fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
         ("fit.traces=[{ csv = \"data/nocol.csv\" }]", "`x_meas_m`"),
         ("fit.traces=[]", "fit.traces"),
         (
-            "fit.traces=[{ csv = \"data/step-10mm.csv\", mode = \"open-loop\" }]",
-            "open-loop",
+            "fit.traces=[{ csv = \"data/nocommand.csv\", mode = \"open-loop\" }]",
+            "`u_v`",
         ),
         (
             "fit.free.\"friction.model\"={ low = 1.0, high = 2.0 }",

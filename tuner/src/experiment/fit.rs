@@ -33,7 +33,8 @@ pub enum TraceMode {
     /// plant; the trace's `x_ref_m` is the reference.
     #[default]
     ClosedLoop,
-    /// The recorded `u_v` drives the plant (not implemented yet: refused at load).
+    /// The recorded `u_v` (required) drives the plant sample by sample; no controller model
+    /// is involved (its gains, delay and DAC need not match the firmware's).
     OpenLoop,
 }
 
@@ -52,7 +53,8 @@ pub struct TraceSpec {
     /// Column names of this file for the standard ones, e.g. `{ x_meas_m = "pos" }`.
     #[serde(default)]
     pub columns: BTreeMap<String, String>,
-    /// `closed-loop` (default).
+    /// `closed-loop` (default): the experiment's controller closes the loop; `open-loop`: the
+    /// recorded command `u_v` drives the plant.
     #[serde(default)]
     pub mode: TraceMode,
 }
@@ -247,15 +249,6 @@ impl FitConfig {
                 "[]",
                 "needs at least one trace, e.g. [{ csv = \"data/step.csv\" }]",
             ));
-        }
-        for (i, t) in self.traces.iter().chain(&self.holdout).enumerate() {
-            if t.mode == TraceMode::OpenLoop {
-                return Err(SimError::invalid(
-                    format!("fit trace {i} ({}).mode", t.csv),
-                    "open-loop",
-                    "open-loop replay is not implemented yet; use closed-loop",
-                ));
-            }
         }
         let w = &self.loss;
         for (k, v) in [

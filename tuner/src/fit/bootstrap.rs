@@ -20,13 +20,13 @@ use std::cell::Cell;
 
 use argmin::core::{CostFunction, Error, Executor, State};
 use argmin::solver::neldermead::NelderMead;
-use ehatune_sim::episode::{run, Recorder};
+use ehatune_sim::episode::Recorder;
 use serde::{Deserialize, Serialize};
 
 use super::loss::measured_features;
 use super::{Fit, INVALID_LOSS};
 use crate::distribute::Dist;
-use crate::experiment::fit::IntervalConfig;
+use crate::experiment::fit::{IntervalConfig, TraceMode};
 use crate::experiment::search::{Bound, Scale};
 use crate::experiment::Experiment;
 use crate::seeds::{self, Stream};
@@ -58,9 +58,10 @@ pub struct Bootstrap {
 }
 
 impl Fit {
-    /// The fitted traces as the model at `values` records them again: each replayed with the
-    /// noise stream of `replicate` and read back as a measurement (reading, and the pressure
-    /// and command where the trace has them). `None` if the values are invalid for a trace.
+    /// The fitted traces as the model at `values` records them again: each replayed (as the
+    /// fit replays it: closed-loop, or driven by its command) with the noise stream of
+    /// `replicate` and read back as a measurement (reading, and the pressure and command where
+    /// the trace has them). `None` if the values are invalid for a trace.
     pub fn rerecorded(&self, exp: &Experiment, values: &[f64], replicate: usize) -> Option<Fit> {
         let mut traces = Vec::with_capacity(self.traces.len());
         let mut measured = Vec::with_capacity(self.traces.len());
@@ -72,7 +73,7 @@ impl Fit {
             };
             setup.noise_seed = seeds::seed(exp.config.seed, stream);
             let mut r = Recorder::default();
-            run(&setup, &e.config.controller, &mut r);
+            Self::run_trace(&e, &setup, trace, &mut r);
             let mut t = trace.clone();
             let pick = |k: usize, f: fn(&ehatune_sim::episode::Sample) -> f64, old: f64| {
                 r.samples.get(k).map_or(old, f)
@@ -85,7 +86,8 @@ impl Fit {
                     *v = pick(k, |s| s.dp_pa, *v);
                 }
             }
-            if let Some(u) = &mut t.u_v {
+            // (an open-loop trace keeps the command that drove it)
+            if let (Some(u), TraceMode::ClosedLoop) = (&mut t.u_v, t.spec.mode) {
                 for (k, v) in u.iter_mut().enumerate() {
                     *v = pick(k, |s| s.u_v, *v);
                 }

@@ -17,12 +17,12 @@ pub mod loss;
 pub mod sensitivity;
 pub mod trace;
 
-use ehatune_sim::episode::{run, Recorder, Sample};
+use ehatune_sim::episode::{run, run_open_loop, EpisodeSetup, Observer, Outcome, Recorder, Sample};
 use ehatune_sim::prelude::{Signal, SignalConfig};
 
 use crate::distribute::Dist;
 use crate::eval::CandidateResult;
-use crate::experiment::fit::{FitConfig, LossWeights};
+use crate::experiment::fit::{FitConfig, LossWeights, TraceMode};
 use crate::experiment::{Experiment, InputError};
 use loss::{measured_features, Features, ReplayObserver, TraceLoss};
 use trace::Trace;
@@ -147,6 +147,21 @@ impl Fit {
         Some((e, setup))
     }
 
+    /// Runs the replay `setup` of `trace` on `e`: closed-loop with `e`'s controller, or driven
+    /// by the recorded command for an open-loop trace.
+    fn run_trace<O: Observer>(
+        e: &Experiment,
+        setup: &EpisodeSetup,
+        trace: &Trace,
+        obs: &mut O,
+    ) -> Outcome {
+        let c = &e.config.controller;
+        match (trace.spec.mode, &trace.u_v) {
+            (TraceMode::OpenLoop, Some(u)) => run_open_loop(setup, c.sample_time, u, obs),
+            _ => run(setup, c, obs),
+        }
+    }
+
     /// The loss of replaying `trace` (with measured features `measured`) at `values`.
     pub fn replay(
         &self,
@@ -164,7 +179,7 @@ impl Fit {
             c.encoder.resolution,
             c.plant.area,
         );
-        let out = run(&setup, &c.controller, &mut obs);
+        let out = Self::run_trace(&e, &setup, trace, &mut obs);
         Some(obs.finish(out.diverged, measured, &self.weights))
     }
 
@@ -174,7 +189,7 @@ impl Fit {
             return vec![];
         };
         let mut r = Recorder::default();
-        run(&setup, &e.config.controller, &mut r);
+        Self::run_trace(&e, &setup, trace, &mut r);
         r.samples
     }
 

@@ -162,6 +162,14 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
             cols[j].push(v);
         }
     }
+    if spec.mode == crate::experiment::fit::TraceMode::OpenLoop && pos[3].is_none() {
+        let name = spec.columns.get("u_v").map_or("u_v", String::as_str);
+        return Err(bad(
+            1,
+            name,
+            "missing: an open-loop trace (`mode = \"open-loop\"`) is replayed by driving the plant with its recorded command, volts".into(),
+        ));
+    }
     if cols[0].len() < 2 {
         return Err(bad(
             2,
