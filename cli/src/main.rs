@@ -20,6 +20,7 @@ mod init;
 mod keys;
 mod merge;
 mod paper;
+mod plan;
 mod progress;
 mod ranks;
 mod report;
@@ -75,6 +76,11 @@ pub enum Command {
     /// closed-loop, the design then the optimizer on the loss; writes the run folder,
     /// fitted.toml (include it from a tune experiment), fit.json and a report.
     Fit(search::FitArgs),
+    /// Plan the recordings of a fit: rank candidate recordings (steps, ramps, an open-loop
+    /// doublet) by the Fisher information they carry on each [fit.free] key, choose the
+    /// D-optimal few, predict each key's standard error for them and for today's traces, and
+    /// (--out DIR) write the references to play and a fit.toml that reads the recordings back.
+    Plan(plan::Args),
     /// Write report.md, report.html and SVG plots for a run folder (done automatically at the
     /// end of sweep and tune).
     Report(report::Args),
@@ -260,6 +266,7 @@ pub fn run(cli: Cli, session: &Session) -> anyhow::Result<()> {
 fn dispatch(command: Command, session: &Session) -> anyhow::Result<()> {
     match command {
         Command::Analyze(a) => analyze::exec(a),
+        Command::Plan(a) => plan::exec(a),
         Command::Simulate(a) => simulate::exec(a),
         Command::Sweep(a) => search::sweep(a, session),
         Command::Merge(a) => merge::exec(a, session),

@@ -15,6 +15,7 @@ mod init;
 mod keys;
 mod mpi;
 mod paper;
+mod plan;
 mod python;
 mod racing;
 mod red_team;

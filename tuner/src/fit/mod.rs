@@ -14,6 +14,7 @@
 
 pub mod bootstrap;
 pub mod loss;
+pub mod plan;
 pub mod sensitivity;
 pub mod trace;
 

@@ -487,3 +487,20 @@ pub fn bench(
 ) -> anyhow::Result<crate::bench::BenchReport> {
     crate::bench::bench(candidates, scenarios, duration_s, accuracy)
 }
+
+pub use crate::fit::plan::{Plan, PlanOptions, Recording};
+
+/// The recording plan of a fit experiment ([`crate::fit::plan`]); with `out`, also the
+/// references to play and the fit.toml that reads the recordings back, written there.
+pub fn plan(
+    src: &Source,
+    opts: &PlanOptions,
+    out: Option<&std::path::Path>,
+) -> anyhow::Result<Plan> {
+    let exp = src.load()?;
+    let p = crate::fit::plan::plan(&exp, opts)?;
+    if let Some(dir) = out {
+        crate::fit::plan::write(&p, &exp, dir)?;
+    }
+    Ok(p)
+}
