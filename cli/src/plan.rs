@@ -26,7 +26,7 @@ pub struct Args {
     /// Offer closed-loop recordings only (the rig's drive cannot play a voltage).
     #[arg(long)]
     closed_loop_only: bool,
-    /// Write the references to play (references/<name>.csv), plan.json and a fit.toml that
+    /// Write the references to play (references/<name>.csv), plan.md, plan.json and a fit.toml that
     /// reads the recordings back from data/<name>.csv into this folder.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -63,7 +63,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     if let Some(dir) = &args.out {
         say!();
         say!(
-            "wrote {0}/references/<name>.csv (what the rig plays), {0}/fit.toml and {0}/plan.json: record each reference into {0}/data/<name>.csv, then `ehatune fit {0}/fit.toml`",
+            "wrote {0}/references/<name>.csv (what the rig plays), {0}/fit.toml, {0}/plan.md and {0}/plan.json: record each reference into {0}/data/<name>.csv, then `ehatune fit {0}/fit.toml`",
             dir.display()
         );
     }
@@ -75,9 +75,10 @@ fn short(key: &str) -> &str {
 }
 
 fn pct(v: f64) -> String {
-    match v.is_finite() {
-        true => format!("{v:.2}"),
-        false => "unident.".into(),
+    match v {
+        v if !v.is_finite() => "unident.".into(),
+        v if v < 0.01 => format!("{v:.1e}"),
+        v => format!("{v:.2}"),
     }
 }
 

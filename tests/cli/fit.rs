@@ -313,6 +313,14 @@ fn open_loop_traces_identify_the_plant_without_the_controller_model() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("MODEL MISMATCH"));
     let c = json(&closed.join("fit.json"));
+    // the alarm says what would help: these traces carry their command
+    let hint = c["mismatch"].as_array().expect("mismatch").iter();
+    assert!(
+        hint.filter_map(|m| m.as_str())
+            .any(|m| m.contains("mode = \"open-loop\"")),
+        "{}",
+        c["mismatch"]
+    );
     assert!(c["loss"].as_f64().expect("loss") > 100.0 * right["loss"].as_f64().expect("loss"));
 }
 

@@ -30,6 +30,11 @@ fn a_plan_is_recorded_from_its_references_and_fits_the_hidden_rig() {
         "{text}"
     );
     let p = json(&plan.join("plan.json"));
+    let md = std::fs::read_to_string(plan.join("plan.md")).expect("plan.md");
+    assert!(
+        md.contains("## Record these") && md.contains("Identifies"),
+        "{md}"
+    );
     let chosen: Vec<usize> = serde_json::from_value(p["chosen"].clone()).expect("chosen");
     assert_eq!(chosen.len(), 3);
     // every predicted standard error is finite and positive: the plan identifies all four

@@ -30,7 +30,7 @@ pub fn run_open_loop<O: Observer>(
         let x = st.s[idx::X];
         let x_seen = x + noise.next();
         let x_ref = setup.reference.value(t);
-        let e = enc.error_to(enc.counts(x_ref), x_ref, x_seen);
+        let e = enc.error(x_ref, x_seen);
         let recorded = u_v.get(k).or(u_v.last()).copied().unwrap_or(0.0);
         let u = recorded.clamp(-u_max, u_max);
         obs.sample(&Sample {

@@ -466,7 +466,80 @@ pub fn write(plan: &Plan, exp: &Experiment, dir: &Path) -> anyhow::Result<()> {
     );
     let body = toml::to_string(&table)?;
     crate::files::write_atomic(&dir.join("fit.toml"), format!("{head}{body}").as_bytes())?;
-    Ok(())
+    crate::files::write_atomic(&dir.join("plan.md"), markdown(plan, exp).as_bytes())
+}
+
+/// `plan.md`: what to record, what each recording identifies, the predicted standard errors.
+fn markdown(plan: &Plan, exp: &Experiment) -> String {
+    let short = |k: &str| k.rsplit('.').next().unwrap_or(k).to_owned();
+    let mut md = format!(
+        "# Recording plan for `{}`\n\nAround the experiment's values {}; noise: the encoder's ({:e} m, resolution {:e} m){}.\n\n## Record these\n\n",
+        exp.path.display(),
+        (plan.parameters.iter().zip(&plan.nominal))
+            .map(|(k, v)| format!("`{k}` = {v:.4e}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        exp.config.encoder.noise,
+        exp.config.encoder.resolution,
+        plan.options
+            .pressure_noise_pa
+            .map_or(", no pressure recorded".into(), |p| format!(" and the pressure transducers' ({p:e} Pa on ΔP)"))
+    );
+    for &i in &plan.chosen {
+        let r = &plan.recordings[i];
+        let top = (plan.parameters.iter().zip(&r.share_pct))
+            .filter(|(_, s)| **s >= 25.0)
+            .map(|(k, s)| format!("{} ({s:.0} % of its information)", short(k)))
+            .collect::<Vec<_>>();
+        md.push_str(&format!(
+            "- **{}**: {}; travels {:.3} mm. Play `references/{}.csv`, save `data/{}.csv`. Identifies {}.\n",
+            r.name,
+            r.description,
+            r.travel_m * 1e3,
+            r.name,
+            r.name,
+            if top.is_empty() { "nothing alone (it adds to the others)".into() } else { top.join(", ") }
+        ));
+    }
+    md.push_str("\n## Predicted standard errors\n\nThe Cramér-Rao bound of the linearised model, relative: a floor to compare plans by (a stick-slip fit spreads more; the fit's bootstrap measures it).\n\n| | ");
+    md.push_str(
+        &plan
+            .parameters
+            .iter()
+            .map(|k| format!("`{k}`"))
+            .collect::<Vec<_>>()
+            .join(" | "),
+    );
+    md.push_str(" |\n|---|");
+    md.push_str(&"---|".repeat(plan.parameters.len()));
+    let row = |name: &str, v: &[f64]| {
+        let cells: Vec<String> = v
+            .iter()
+            .map(|x| {
+                if x.is_finite() {
+                    format!("{x:.2} %")
+                } else {
+                    "not identified".into()
+                }
+            })
+            .collect();
+        format!("\n| {name} | {} |", cells.join(" | "))
+    };
+    md.push_str(&row("this plan", &plan.plan_se_pct));
+    if let Some(t) = &plan.today_se_pct {
+        md.push_str(&row("the experiment's traces today", t));
+    }
+    md.push_str("\n\n## Every candidate\n\n| recording | chosen | travel mm | informs most |\n|---|---|---|---|\n");
+    for (i, r) in plan.recordings.iter().enumerate() {
+        md.push_str(&format!(
+            "| {} | {} | {:.3} | `{}` |\n",
+            r.name,
+            if plan.chosen.contains(&i) { "yes" } else { "" },
+            r.travel_m * 1e3,
+            r.identifies
+        ));
+    }
+    md
 }
 
 #[cfg(test)]

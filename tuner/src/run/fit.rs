@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use crate::error::UsageError;
+use crate::experiment::fit::TraceMode;
 use crate::experiment::search::SearchConfig;
 use crate::experiment::Experiment;
 use crate::fit::bootstrap::bootstrap;
@@ -31,6 +32,9 @@ pub fn search_config(exp: &Experiment, mode: Mode) -> Result<SearchConfig, Usage
         ..c.search.clone()
     })
 }
+
+/// What the mismatch alarm adds when closed-loop traces carry their command.
+pub const OPEN_LOOP_HINT: &str = "if the rig's controller is not exactly the experiment's (a lag, a filter, other gains or sample time), replay the traces open loop: `mode = \"open-loop\"` on each trace drives the model with the recorded `u_v`, so the fit no longer needs a model of the controller";
 
 /// For a fit: the intervals, the per-trace and held-out losses at the best row, `fit.json`
 /// and `fitted.toml` in `dir` (`None`: an MPI rank that writes nothing, but computes its
@@ -71,10 +75,17 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
             .collect()
     };
     let (traces, holdout) = (per(false), per(true));
+    let mut mismatch = crate::runfolder::fit::mismatch(&traces, &holdout);
+    // a closed-loop replay trusts the controller model: say what takes it out of the fit
+    let closed_with_command = (fit.traces.iter().chain(&fit.holdout))
+        .any(|t| t.spec.mode == TraceMode::ClosedLoop && t.u_v.is_some());
+    if !mismatch.is_empty() && closed_with_command {
+        mismatch.push(OPEN_LOOP_HINT.to_owned());
+    }
     let summary = FitSummary {
         loss: best_row.objective,
         parameters,
-        mismatch: crate::runfolder::fit::mismatch(&traces, &holdout),
+        mismatch,
         bootstrap: boot,
         traces,
         holdout,
