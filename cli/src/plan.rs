@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long)]
     closed_loop_only: bool,
     /// Write the references to play (references/<name>.csv), plan.md, plan.json and a fit.toml that
-    /// reads the recordings back from data/<name>.csv into this folder.
+    /// reads the recordings back from data/<name>.csv into this folder (new or empty).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Print JSON instead of a table.
@@ -45,6 +45,14 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
             "--pressure-noise-pa {}: a noise level above 0 Pa (or --no-pressure)",
             args.pressure_noise_pa
         );
+    }
+    if let Some(dir) = &args.out {
+        if std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some()) {
+            anyhow::bail!(
+                "--out {}: the folder exists and is not empty (a plan's recordings go into its data/): choose a new one",
+                dir.display()
+            );
+        }
     }
     let opts = PlanOptions {
         count: args.count,

@@ -31,6 +31,15 @@ fn a_plan_is_recorded_from_its_references_and_fits_the_hidden_rig() {
     );
     let p = json(&plan.join("plan.json"));
     let md = std::fs::read_to_string(plan.join("plan.md")).expect("plan.md");
+    // a second plan into the same folder is refused (its data/ may hold recordings)
+    let again = ehatune(&[
+        "plan",
+        d.join("fit.toml").to_str().expect("utf8"),
+        "--out",
+        plan.to_str().expect("utf8"),
+    ]);
+    assert_ne!(again.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("not empty"));
     assert!(
         md.contains("## Record these") && md.contains("Identifies"),
         "{md}"
