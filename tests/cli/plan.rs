@@ -40,6 +40,27 @@ fn a_plan_is_recorded_from_its_references_and_fits_the_hidden_rig() {
     ]);
     assert_ne!(again.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&again.stderr).contains("not empty"));
+    // a bare file name, run from its folder, plans the same
+    let here = std::process::Command::new(env!("CARGO_BIN_EXE_ehatune"))
+        .args([
+            "plan",
+            "fit.toml",
+            "--closed-loop-only",
+            "--out",
+            "plan-here",
+        ])
+        .current_dir(&*d)
+        .output()
+        .expect("runs");
+    assert!(
+        here.status.success(),
+        "{}",
+        String::from_utf8_lossy(&here.stderr)
+    );
+    assert_eq!(
+        std::fs::read(d.join("plan-here/plan.json")).expect("json"),
+        std::fs::read(plan.join("plan.json")).expect("json")
+    );
     assert!(
         md.contains("## Record these") && md.contains("Identifies"),
         "{md}"

@@ -408,8 +408,10 @@ pub fn write(plan: &Plan, exp: &Experiment, dir: &Path) -> anyhow::Result<()> {
     let ts = exp.config.controller.sample_time;
     let u_max = exp.config.plant.u_max;
     let candidates = menu(0.2 * u_max, ts, plan.options.open_loop);
-    std::fs::create_dir_all(dir.join("references"))?;
-    std::fs::create_dir_all(dir.join("data"))?;
+    for sub in ["references", "data"] {
+        std::fs::create_dir_all(dir.join(sub))
+            .map_err(|e| anyhow::anyhow!("cannot make {}: {e}", dir.join(sub).display()))?;
+    }
     let mut traces = vec![];
     for &i in &plan.chosen {
         let c = &candidates[i];
@@ -444,9 +446,14 @@ pub fn write(plan: &Plan, exp: &Experiment, dir: &Path) -> anyhow::Result<()> {
         traces.push(toml::Value::Table(spec));
     }
     // the experiment file as written (its includes made absolute), the traces replaced
-    let text = std::fs::read_to_string(&exp.path)?;
+    let text = std::fs::read_to_string(&exp.path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", exp.path.display()))?;
     let mut table: toml::Table = text.parse()?;
-    let base = exp.path.parent().unwrap_or(Path::new(".")).canonicalize()?;
+    let parent = (exp.path.parent()).filter(|p| !p.as_os_str().is_empty());
+    let parent = parent.unwrap_or(Path::new("."));
+    let base = parent
+        .canonicalize()
+        .map_err(|e| anyhow::anyhow!("cannot resolve {}: {e}", parent.display()))?;
     if let Some(toml::Value::Array(inc)) = table.get_mut("include") {
         for v in inc.iter_mut() {
             if let toml::Value::String(s) = v {
