@@ -37,6 +37,8 @@ pub struct PlantInstance {
     u_v: f64,
     force: (f64, Signal),
     flow: (f64, Signal),
+    /// The inputs waiting out the plant's `lag_samples`, oldest first (empty without one).
+    lagged: std::collections::VecDeque<f64>,
     /// Samples advanced since the start.
     k: u64,
     /// The sample time, s.
@@ -52,7 +54,9 @@ impl PlantInstance {
         let e = Experiment::from_str(&text, &path, &[]).map_err(|e| e.to_string())?;
         let setup = e.nominal_setup();
         let x0_m = setup.reference.initial();
+        let lag = e.config.plant.lag_samples as usize;
         Ok(Self {
+            lagged: std::iter::repeat_n(0.0, lag).collect(),
             state: setup.plant.rest_state(x0_m),
             ts: e.config.controller.sample_time,
             setup,
@@ -70,6 +74,7 @@ impl PlantInstance {
         self.u_v = 0.0;
         self.force = (0.0, Signal::constant(0.0));
         self.flow = (0.0, Signal::constant(0.0));
+        self.lagged.iter_mut().for_each(|u| *u = 0.0);
         self.k = 0;
     }
 
@@ -120,7 +125,15 @@ impl PlantInstance {
         let plant = &self.setup.plant;
         for _ in 0..n as u64 {
             let t0 = self.k as f64 * self.ts;
-            plant.advance(&mut self.state, self.u_v, t0, &self.force.1, &self.flow.1);
+            // the input reaches the motor `lag_samples` later
+            let u = match self.lagged.pop_front() {
+                Some(u) => {
+                    self.lagged.push_back(self.u_v);
+                    u
+                }
+                None => self.u_v,
+            };
+            plant.advance(&mut self.state, u, t0, &self.force.1, &self.flow.1);
             self.k += 1;
         }
         let x = self.state.s[idx::X];

@@ -164,7 +164,8 @@ pub fn sample_count(duration_s: f64, ts: f64) -> usize {
     (duration_s / ts).round() as usize + 1
 }
 
-/// The ring of delayed outputs (`controller.delay_samples` ≤ this, checked by validation).
+/// The ring of delayed outputs (`controller.delay_samples` + `plant.lag_samples` ≤ this, checked
+/// by validation).
 const MAX_DELAY: usize = crate::controller::MAX_DELAY_SAMPLES as usize;
 
 mod open_loop;
@@ -185,7 +186,8 @@ pub fn run<O: Observer>(
         ts,
         u_max: controller.command_limit_v(plant.params().u_max, plant.params().motor_gain()),
         dac: controller.dac_resolution_v,
-        delay: (controller.delay_samples as usize).min(MAX_DELAY),
+        delay: (controller.delay_samples + plant.params().lag_samples).min(MAX_DELAY as u32)
+            as usize,
     };
     let mut ctrl = controller.build(enc.resolution);
     let mut st = plant.rest_state(setup.reference.initial());
@@ -672,7 +674,7 @@ mod tests {
         let mut st = plant.rest_state(setup.reference.initial());
         let mut noise = Noise::new(setup.noise_seed, enc.noise);
         let n = sample_count(setup.duration_s, ts);
-        let d = controller.delay_samples as usize;
+        let d = (controller.delay_samples + plant.params().lag_samples) as usize;
         let mut held = [0.0f64; MAX_DELAY];
         let mut out = vec![];
         for k in 0..n {

@@ -187,8 +187,10 @@ const MARGIN_GRID: usize = 1500;
 const CONTINUOUS_GRID: (f64, f64) = (1e-3, 1e5);
 
 impl LinearModel {
-    /// The linear model for plant `p`, viscous coefficient `viscous` (N·s/m), sample time `ts`.
+    /// The linear model for plant `p`, viscous coefficient `viscous` (N·s/m), sample time `ts`,
+    /// with the controller's `delay_samples` (the plant's `lag_samples` adds to it).
     pub fn new(p: &PlantParams, viscous: f64, ts: f64, delay_samples: u32) -> Self {
+        let delay_samples = delay_samples + p.lag_samples;
         let (a, b, _) = continuous_matrices(p, viscous);
         let disc = Discrete::new(&a, &b, ts);
         Self {

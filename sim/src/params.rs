@@ -33,6 +33,11 @@ pub struct PlantParams {
     pub u_max: f64,
     /// Crossover relief valve: |ΔP| is limited to this, Pa. Absent = no relief valve.
     pub relief_pressure: Option<f64>,
+    /// Transport lag from the controller's output to the motor, samples: the whole controller
+    /// samples a drive or a fieldbus delays the command by, which a nameplate rarely gives and
+    /// `ehatune fit` can identify. It adds to `controller.delay_samples`, the firmware's own.
+    /// Default 0.
+    pub lag_samples: u32,
 }
 
 impl Default for PlantParams {
@@ -49,6 +54,7 @@ impl Default for PlantParams {
             motor_den: [5.780e-5, 1.016e-2, 1.0],
             u_max: 10.0,
             relief_pressure: None,
+            lag_samples: 0,
         }
     }
 }
@@ -74,6 +80,14 @@ impl PlantParams {
         positive("plant.u_max", self.u_max)?;
         if let Some(p) = self.relief_pressure {
             positive("plant.relief_pressure", p)?;
+        }
+        let most = crate::controller::MAX_DELAY_SAMPLES;
+        if self.lag_samples > most {
+            return Err(SimError::invalid(
+                "plant.lag_samples",
+                self.lag_samples,
+                format!("must be 0 to {most} samples"),
+            ));
         }
         Ok(())
     }

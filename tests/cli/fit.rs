@@ -324,6 +324,76 @@ fn open_loop_traces_identify_the_plant_without_the_controller_model() {
     assert!(c["loss"].as_f64().expect("loss") > 100.0 * right["loss"].as_f64().expect("loss"));
 }
 
+/// A rig whose drive lags its controller by a sample (a transport delay its nameplate does not
+/// give): with `plant.lag_samples` free the fit finds the lag, fits the rest as on the rig
+/// without one and raises no alarm; fitted.toml writes the lag as a whole number, and an
+/// experiment that includes it analyses as the loop with that delay.
+#[test]
+fn a_lag_the_nameplate_does_not_give_is_fitted_as_a_whole_number_of_samples() {
+    let d = example_of("fit-lag", &["controller.delay_samples=1"]);
+    let out = d.join("run");
+    let o = fit(
+        &d,
+        &out,
+        &[
+            "fit.free.\"plant.lag_samples\"={ low = 0, high = 3 }",
+            "fit.intervals.replicates=4",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f = json(&out.join("fit.json"));
+    assert!(f.get("mismatch").is_none(), "{}", f["mismatch"]);
+    let params = f["parameters"].as_array().expect("parameters");
+    let lag = (params.iter())
+        .find(|p| p["name"] == "plant.lag_samples")
+        .expect("lag");
+    assert_eq!(lag["value"].as_f64(), Some(1.0), "{lag}");
+    assert_eq!(lag["integer"].as_bool(), Some(true), "{lag}");
+    // every other whole number replays worse: the interval is the lag alone
+    assert_eq!(lag["interval_low"].as_f64(), Some(1.0), "{lag}");
+    assert_eq!(lag["interval_high"].as_f64(), Some(1.0), "{lag}");
+    for (key, truth, tol) in [
+        ("friction.coulomb", 17.0, 0.08),
+        ("friction.static", 38.0, 0.05),
+        ("friction.viscous", 1100.0, 0.03),
+        ("plant.bulk_modulus", 1.5e8, 0.02),
+    ] {
+        let p = params.iter().find(|p| p["name"] == key).expect("parameter");
+        let v = p["value"].as_f64().expect("value");
+        assert!((v / truth - 1.0).abs() <= tol, "{key}: {v} vs {truth}");
+    }
+    let fitted = std::fs::read_to_string(out.join("fitted.toml")).expect("fitted");
+    assert!(fitted.contains("\nlag_samples = 1\n"), "{fitted}");
+    // included, the lag is the loop's: the margins of a one-sample delay
+    std::fs::copy(out.join("fitted.toml"), d.join("fitted.toml")).expect("copy");
+    std::fs::write(
+        d.join("with-fit.toml"),
+        "include = [\"rig.toml\", \"fitted.toml\"]\n",
+    )
+    .expect("write");
+    let gm = |exp: &str, sets: &[&str]| {
+        let mut args = vec!["analyze", exp, "--json"];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o = ehatune(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        v["regions"][0]["continuous"]["gain_margin_db"].clone()
+    };
+    let with_fit = d.join("with-fit.toml");
+    let with_fit = with_fit.to_str().expect("utf8");
+    let lagged = gm(with_fit, &[]);
+    let delayed = gm(
+        with_fit,
+        &["plant.lag_samples=0", "controller.delay_samples=1"],
+    );
+    let none = gm(with_fit, &["plant.lag_samples=0"]);
+    assert!(lagged.is_number(), "{lagged}");
+    assert_eq!(lagged, delayed);
+    assert_ne!(lagged, none);
+}
+
 /// Recordings of a rig with LuGre friction (bristle dynamics the fit's Karnopp-Stribeck
 /// model cannot produce) fit to a loss several times the matched rig's, with residuals
 /// that are smooth, not noise: the console, fit.json, fitted.toml and the report say so.
@@ -373,7 +443,7 @@ fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
         "t_s,x_ref_m,x_meas_m\n0,0,0\n0.001,0,0\n",
     )
     .expect("w");
-    let cases: [(&str, &str); 8] = [
+    let cases: [(&str, &str); 9] = [
         ("fit.traces=[{ csv = \"data/missing.csv\" }]", "missing.csv"),
         ("fit.traces=[{ csv = \"data/nan.csv\" }]", "line 6"),
         ("fit.traces=[{ csv = \"data/gap.csv\" }]", "sample time"),
@@ -390,6 +460,10 @@ fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
         (
             "fit.free.\"controller.kp\"={ low = 1.0, high = 2.0 }",
             "controller.kp",
+        ),
+        (
+            "fit.free.\"plant.lag_samples\"={ low = 0, high = 1.5 }",
+            "takes whole numbers",
         ),
     ];
     for (i, (set, says)) in cases.iter().enumerate() {

@@ -24,6 +24,7 @@ fn keys_plant_lists_every_plant_key_with_its_unit() {
         ("plant.u_max", "V"),
         ("plant.relief_pressure", "Pa"),
         ("plant.motor_num", "rad/s/V"),
+        ("plant.lag_samples", "samples"),
     ] {
         let line = text
             .lines()
@@ -34,7 +35,7 @@ fn keys_plant_lists_every_plant_key_with_its_unit() {
     // the denominator of G_V(s) has mixed units (s², s, 1) and is listed without one
     assert!(text.contains("plant.motor_den"), "{text}");
     let count = text.lines().filter(|l| l.starts_with("plant.")).count();
-    assert_eq!(count, 11, "{text}");
+    assert_eq!(count, 12, "{text}");
 }
 
 /// An unknown section is a usage error naming the sections there are.

@@ -134,6 +134,39 @@ mod tests {
         }
     }
 
+    /// A drive's lag (`plant.lag_samples`) is the same loop as the firmware's own delay
+    /// (`controller.delay_samples`): bit for bit, and the two add.
+    #[test]
+    fn a_plant_lag_is_the_loop_of_a_controller_delay() {
+        let c = |delay_samples| ControllerConfig {
+            kind: ControllerKind::P,
+            kp: 1500.0,
+            delay_samples,
+            ..ControllerConfig::default()
+        };
+        let with_lag = |lag_samples| {
+            let mut s = setup(3e-7);
+            let p = PlantParams {
+                lag_samples,
+                ..PlantParams::default()
+            };
+            s.plant = Plant::new(&p, &FrictionParams::default(), &Numerics::default(), 1e-3);
+            s
+        };
+        let trace = |s: &EpisodeSetup, c: &ControllerConfig| {
+            let mut r = Recorder::default();
+            run(s, c, &mut r);
+            r.samples
+                .iter()
+                .map(|x| x.x_m.to_bits())
+                .collect::<Vec<_>>()
+        };
+        let (lagged, delayed) = (trace(&with_lag(2), &c(0)), trace(&with_lag(0), &c(2)));
+        assert_eq!(lagged, delayed);
+        assert_eq!(trace(&with_lag(1), &c(1)), delayed);
+        assert_ne!(trace(&with_lag(0), &c(0)), delayed);
+    }
+
     /// No command, no motion: a plant at rest stays at rest; a command beyond u_max is clamped.
     #[test]
     fn zero_command_holds_and_large_commands_clamp() {

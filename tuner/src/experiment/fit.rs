@@ -280,3 +280,67 @@ impl FitConfig {
         Ok(())
     }
 }
+/// Checks that each `[fit.free]` key is a numeric key of the experiment (its resolved `table`)
+/// and marks the whole-number ones (`plant.lag_samples`), in `[search.free]` too: a search
+/// gives them whole numbers. Errors name the key in `path`.
+pub(super) fn mark_free_keys(
+    config: &mut super::config::ExperimentConfig,
+    table: &toml::Table,
+    path: &std::path::Path,
+) -> Result<(), super::InputError> {
+    use super::InputError;
+    if let Some(fit) = &mut config.fit {
+        for (key, b) in fit.free.iter_mut() {
+            if !is_number_at(table, key) {
+                return Err(InputError::Key {
+                    path: path.to_owned(),
+                    key: format!("fit.free.\"{key}\""),
+                    message: format!("`{key}` is not a numeric key of the experiment"),
+                });
+            }
+            b.integer = is_integer_at(table, key);
+            if b.integer && (b.low.fract() != 0.0 || b.high.fract() != 0.0 || b.low < 0.0) {
+                return Err(InputError::Key {
+                    path: path.to_owned(),
+                    key: format!("fit.free.\"{key}\""),
+                    message: format!(
+                        "`{key}` takes whole numbers: its bounds must be too (low = {}, high = {})",
+                        b.low, b.high
+                    ),
+                });
+            }
+        }
+    }
+    for (key, b) in config.search.free.iter_mut() {
+        b.integer = key.contains('.') && is_integer_at(table, key);
+    }
+    Ok(())
+}
+
+/// Whether the dotted `key` of `table` holds a whole number (an integer key of the format).
+fn is_integer_at(table: &toml::Table, key: &str) -> bool {
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut cur = table;
+    for (i, p) in parts.iter().enumerate() {
+        match cur.get(*p) {
+            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
+            Some(toml::Value::Integer(_)) => return i + 1 == parts.len(),
+            _ => return false,
+        }
+    }
+    false
+}
+
+/// Whether the dotted `key` of `table` holds a number.
+fn is_number_at(table: &toml::Table, key: &str) -> bool {
+    let mut cur = table;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, p) in parts.iter().enumerate() {
+        match cur.get(*p) {
+            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
+            Some(toml::Value::Float(_) | toml::Value::Integer(_)) => return i + 1 == parts.len(),
+            _ => return false,
+        }
+    }
+    false
+}

@@ -186,17 +186,8 @@ impl Experiment {
             Ok(toml::Value::Table(t)) => t,
             _ => toml::Table::new(),
         };
-        if let Some(fit) = &config.fit {
-            for key in fit.free.keys() {
-                if !is_number_at(&table, key) {
-                    return Err(InputError::Key {
-                        path: path.to_owned(),
-                        key: format!("fit.free.\"{key}\""),
-                        message: format!("`{key}` is not a numeric key of the experiment"),
-                    });
-                }
-            }
-        }
+        let mut config = config;
+        fit::mark_free_keys(&mut config, &table, path)?;
         Ok(Self {
             path: path.to_owned(),
             name,
@@ -371,20 +362,6 @@ fn relabel(e: InputError, index: usize) -> InputError {
     }
 }
 
-/// Whether the dotted `key` of `table` holds a number.
-fn is_number_at(table: &toml::Table, key: &str) -> bool {
-    let mut cur = table;
-    let parts: Vec<&str> = key.split('.').collect();
-    for (i, p) in parts.iter().enumerate() {
-        match cur.get(*p) {
-            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
-            Some(toml::Value::Float(_) | toml::Value::Integer(_)) => return i + 1 == parts.len(),
-            _ => return false,
-        }
-    }
-    false
-}
-
 /// Time of the last reference change of a reference signal configuration, s.
 pub fn reference_step_time(r: &SignalConfig) -> f64 {
     let steps = r.steps.iter().filter(|s| s.size != 0.0).map(|s| s.time_s);
@@ -407,6 +384,15 @@ fn check(c: &ExperimentConfig) -> Result<(), SimError> {
     c.friction.validate()?;
     c.encoder.validate()?;
     c.controller.validate()?;
+    let (delay, lag) = (c.controller.delay_samples, c.plant.lag_samples);
+    let most = ehatune_sim::controller::MAX_DELAY_SAMPLES;
+    if delay + lag > most {
+        return Err(SimError::invalid(
+            "plant.lag_samples",
+            lag,
+            format!("with controller.delay_samples = {delay}, the loop's delay must be at most {most} samples"),
+        ));
+    }
     c.numerics.validate()?;
     c.reference.validate("reference")?;
     c.disturbance.force.validate("disturbance.force")?;

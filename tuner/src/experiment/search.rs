@@ -32,6 +32,11 @@ pub struct Bound {
     /// Mapping from the unit interval. Default linear.
     #[serde(default)]
     pub scale: Scale,
+    /// Whether the key takes whole numbers only (an integer key of the experiment, such as
+    /// `plant.lag_samples`): set from the experiment when it is built, never written.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub integer: bool,
 }
 
 /// Sweep design.
@@ -310,6 +315,41 @@ impl AtBound {
 }
 
 impl Bound {
+    /// The value at `u` of the unit interval (clamped into it; a non-finite `u` is its middle).
+    /// An integer key splits the interval evenly between the whole numbers `low ..= high`.
+    pub fn at(&self, u: f64) -> f64 {
+        let x = if u.is_finite() {
+            u.clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        if self.integer {
+            let n = self.high - self.low + 1.0;
+            return (self.low + (x * n).floor()).min(self.high);
+        }
+        match self.scale {
+            Scale::Linear => self.low + x * (self.high - self.low),
+            Scale::Log => self.low * (self.high / self.low).powf(x),
+        }
+    }
+
+    /// The point of the unit interval of value `v` (the inverse of [`Bound::at`]; the middle of
+    /// its share for an integer key).
+    pub fn unit(&self, v: f64) -> f64 {
+        if self.integer {
+            return (v.round() - self.low + 0.5) / (self.high - self.low + 1.0);
+        }
+        self.position(v)
+    }
+
+    /// `v` as the experiment's TOML takes it: a whole number for an integer key.
+    pub fn toml(&self, v: f64) -> toml::Value {
+        match self.integer {
+            true => toml::Value::Integer(v.round() as i64),
+            false => toml::Value::Float(v),
+        }
+    }
+
     /// Where `x` lies in the range, 0 at `low` and 1 at `high` (in the scale's own terms).
     pub fn position(&self, x: f64) -> f64 {
         match self.scale {
@@ -325,6 +365,10 @@ impl SearchConfig {
         let mut out = vec![];
         for (name, b) in &self.free {
             let Some(&x) = best.get(name) else { continue };
+            // a whole-number key at a low bound of 0 (no lag) is at no limit
+            if b.integer && b.low == 0.0 && x == 0.0 {
+                continue;
+            }
             let u = b.position(x);
             let (side, bound) = if u <= 0.01 {
                 ("low", b.low)
@@ -509,6 +553,7 @@ mod tests {
                 low: 100.0,
                 high: 1100.0,
                 scale: Scale::Linear,
+                integer: false,
             },
         );
         c.free.insert(
@@ -517,6 +562,7 @@ mod tests {
                 low: 1e-6,
                 high: 1e-4,
                 scale: Scale::Log,
+                integer: false,
             },
         );
         let best = |kp: f64, thr: f64| {

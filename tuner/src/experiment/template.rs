@@ -317,7 +317,10 @@ fn fit(template: Template) -> String {
          \"friction.coulomb\" = { low = 2.0, high = 60.0 }                     # N\n\
          \"friction.static\" = { low = 5.0, high = 120.0 }                     # N\n\
          \"friction.viscous\" = { low = 100.0, high = 5000.0, scale = \"log\" }  # N·s/m\n\
-         \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\n\
+         \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\
+         # the drive's lag in whole controller samples (a drive or fieldbus delay the nameplate\n\
+         # rarely gives; it replays closed loop only, an open-loop trace cannot tell it)\n\
+         \"plant.lag_samples\" = { low = 0, high = 3 }                        # samples\n\n\
          # the 95 % intervals: a bootstrap of 16 refits to the traces re-recorded from the fit\n\
          [fit.intervals]\n\
          replicates = 16\n\

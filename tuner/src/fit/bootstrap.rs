@@ -99,6 +99,7 @@ impl Fit {
         }
         Some(Fit {
             names: self.names.clone(),
+            bounds: self.bounds.clone(),
             traces,
             holdout: vec![],
             measured,
@@ -122,8 +123,12 @@ impl Fit {
 }
 
 /// A value from its refit coordinate: `z` ranges of its bound (of the log range for a log
-/// scale) from the start. `None` outside the bounds.
+/// scale) from the start. `None` outside the bounds. A whole-number key (a lag) stays at the
+/// fit's value: the refits measure the spread of the continuous values given it.
 fn value_at(start: f64, z: f64, b: &Bound) -> Option<f64> {
+    if b.integer {
+        return Some(start);
+    }
     let v = match b.scale {
         Scale::Log => start * (z * (b.high / b.low).ln()).exp(),
         _ => start + z * (b.high - b.low),
@@ -285,6 +290,7 @@ mod tests {
             low: 5.0,
             high: 40.0,
             scale: Scale::Linear,
+            integer: false,
         };
         assert_eq!(value_at(10.0, 0.0, &lin), Some(10.0));
         assert_eq!(value_at(10.0, 0.1, &lin), Some(13.5));
@@ -293,6 +299,7 @@ mod tests {
             low: 1e8,
             high: 1e9,
             scale: Scale::Log,
+            integer: false,
         };
         let v = value_at(2e8, 0.5, &log).unwrap_or(f64::NAN);
         assert!((v / (2e8 * 10f64.sqrt()) - 1.0).abs() < 1e-12, "{v}");

@@ -24,6 +24,7 @@ use ehatune_sim::prelude::{Signal, SignalConfig};
 use crate::distribute::Dist;
 use crate::eval::CandidateResult;
 use crate::experiment::fit::{FitConfig, LossWeights, TraceMode};
+use crate::experiment::search::Bound;
 use crate::experiment::{Experiment, InputError};
 use loss::{measured_features, Features, ReplayObserver, TraceLoss};
 use trace::Trace;
@@ -33,6 +34,8 @@ use trace::Trace;
 pub struct Fit {
     /// The fitted keys, in the order of the search space.
     pub names: Vec<String>,
+    /// Their search bounds (an integer key's values are whole numbers), in the same order.
+    pub bounds: Vec<Bound>,
     /// Traces the loss is computed on.
     pub traces: Vec<Trace>,
     /// Held-out traces.
@@ -110,6 +113,7 @@ impl Fit {
         let holdout: Vec<Trace> = holdout.into_iter().map(|t| t.0).collect();
         Ok(Some(Fit {
             names: cfg.free.keys().cloned().collect(),
+            bounds: cfg.free.values().cloned().collect(),
             measured,
             measured_holdout,
             traces,
@@ -130,8 +134,9 @@ impl Fit {
         let mut draws: Vec<(String, toml::Value)> = self
             .names
             .iter()
+            .zip(&self.bounds)
             .zip(values)
-            .map(|(n, v)| (n.clone(), toml::Value::Float(*v)))
+            .map(|((n, b), v)| (n.clone(), b.toml(*v)))
             .collect();
         draws.extend(trace.spec.set.iter().map(|(k, v)| (k.clone(), v.clone())));
         let e = exp.variant(&draws, 0).ok()?;

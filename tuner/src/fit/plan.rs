@@ -293,7 +293,10 @@ pub fn plan(exp: &Experiment, opts: &PlanOptions) -> anyhow::Result<Plan> {
             exp.path.display()
         )
     })?;
-    let names: Vec<String> = cfg.free.keys().cloned().collect();
+    // (a whole-number key, a lag, has no derivative: the plan holds it at its value)
+    let free: Vec<(&String, &crate::experiment::search::Bound)> =
+        cfg.free.iter().filter(|(_, b)| !b.integer).collect();
+    let names: Vec<String> = free.iter().map(|(k, _)| (*k).clone()).collect();
     let nominal = (names.iter())
         .map(|k| {
             current(exp, k).ok_or_else(|| {
@@ -312,6 +315,7 @@ pub fn plan(exp: &Experiment, opts: &PlanOptions) -> anyhow::Result<Plan> {
         .max(1e-9);
     let fit = Fit {
         names: names.clone(),
+        bounds: free.iter().map(|(_, b)| (*b).clone()).collect(),
         traces: vec![],
         holdout: vec![],
         measured: vec![],

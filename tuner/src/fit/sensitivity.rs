@@ -60,12 +60,24 @@ pub struct FittedParameter {
     /// See `std_error`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slice_high: Option<f64>,
+    /// A whole-number key (a lag in samples): its slice steps by one, its interval is the
+    /// whole numbers that replay the traces as well as the fit, and no bootstrap widens it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub integer: bool,
 }
 
 impl FittedParameter {
     /// `value  (interval lo .. hi): warning`, as the console and fitted.toml show it.
     pub fn describe(&self) -> String {
         let (lo, hi) = (self.interval_low, self.interval_high);
+        if self.integer {
+            let which = match lo == hi {
+                true => "the other whole numbers replay the traces worse".to_owned(),
+                false => format!("{lo} .. {hi} replay the traces as well"),
+            };
+            let warning = self.warning.as_ref().map(|w| format!(": {w}"));
+            return format!("{}  ({which}){}", self.value, warning.unwrap_or_default());
+        }
         let interval = match (self.confidence, self.std_error, self.narrower_than_pct) {
             (Some(c), Some(se), narrower) => format!(
                 "{:.0} % interval {lo:.4e} .. {hi:.4e}, s.e. {se:.2e}{}",
@@ -103,9 +115,14 @@ pub fn slices(
     let mut candidates = vec![];
     for (j, b) in bounds.iter().enumerate() {
         for sign in [-1.0, 1.0] {
-            for s in STEPS {
+            for (i, s) in STEPS.iter().enumerate() {
                 let mut v = best.to_vec();
-                v[j] = (best[j] * (1.0 + sign * s)).clamp(b.low, b.high);
+                v[j] = match b.integer {
+                    // a whole number steps by one: best ± 1, ± 2, …
+                    true => best[j] + sign * (i + 1) as f64,
+                    false => best[j] * (1.0 + sign * s),
+                }
+                .clamp(b.low, b.high);
                 candidates.push(v);
             }
         }
@@ -128,7 +145,7 @@ pub fn slices(
                         edge = candidates[idx][j];
                     } else {
                         open = false;
-                        first_out = i == 0;
+                        first_out = i == 0 && !b.integer;
                         if first_out {
                             // not zero wide: at most the finest move (its loss was over)
                             edge = candidates[idx][j];
@@ -142,10 +159,18 @@ pub fn slices(
             // a side whose first move already left the interval: narrower than that move
             let narrower_than_pct = (lo_first || hi_first).then_some(100.0 * STEPS[0]);
             let span = b.high - b.low;
-            let warning = if (best[j] - b.low).abs() <= 0.01 * span
-                || (b.high - best[j]).abs() <= 0.01 * span
+            // (no lag at a low bound of 0 is at no limit)
+            let no_lag = b.integer && b.low == 0.0 && best[j] == 0.0;
+            let warning = if !no_lag
+                && ((best[j] - b.low).abs() <= 0.01 * span
+                    || (b.high - best[j]).abs() <= 0.01 * span)
             {
                 Some("at a bound of its search range: widen the bounds".to_owned())
+            } else if lo_open && hi_open && b.integer {
+                Some(format!(
+                    "not identified: every whole number within ±{} replays the traces as well",
+                    n
+                ))
             } else if lo_open && hi_open {
                 Some(format!(
                     "weakly identified: the loss changes less than {:.0} % over ±50 %",
@@ -167,6 +192,7 @@ pub fn slices(
                 confidence: None,
                 slice_low: None,
                 slice_high: None,
+                integer: b.integer,
             }
         })
         .collect()
@@ -177,6 +203,9 @@ pub fn slices(
 /// least ±[`STEPS`]`[0]` wide (then `narrower_than_pct` says so).
 pub fn with_bootstrap(parameters: &mut [FittedParameter], b: &super::bootstrap::Bootstrap) {
     for (p, &se) in parameters.iter_mut().zip(&b.std_error) {
+        if p.integer {
+            continue;
+        }
         let floor = STEPS[0] * p.value.abs();
         let half = b.t_quantile * se;
         p.narrower_than_pct = (half < floor).then_some(100.0 * STEPS[0]);

@@ -96,6 +96,18 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
                 (Some(lo), Some(hi)) => range(lo, hi, None),
                 _ => "(the interval)".into(),
             };
+            // a whole-number key (a lag): its interval is the values that replay as well
+            if p.integer {
+                return vec![
+                    format!("`{}`", p.name),
+                    format!("{}", p.value),
+                    format!("{} .. {} (whole numbers)", p.interval_low, p.interval_high),
+                    "—".into(),
+                    "(the interval)".into(),
+                    format!("{} .. {}", p.low, p.high),
+                    p.warning.clone().unwrap_or_else(|| "identified".into()),
+                ];
+            }
             vec![
                 format!("`{}`", p.name),
                 e4(p.value),

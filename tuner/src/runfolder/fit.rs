@@ -90,11 +90,16 @@ pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::
     let mut table = toml::Table::new();
     let mut intervals = toml::Table::new();
     for p in &summary.parameters {
-        apply_value(&mut table, &p.name, toml::Value::Float(p.value))
+        // a whole-number key (a lag) is written as one
+        let value = |v: f64| match p.integer {
+            true => toml::Value::Integer(v.round() as i64),
+            false => toml::Value::Float(v),
+        };
+        apply_value(&mut table, &p.name, value(p.value))
             .map_err(|(k, m)| anyhow::anyhow!("fitted key {k}: {m}"))?;
         let mut i = toml::Table::new();
-        i.insert("low".into(), toml::Value::Float(p.interval_low));
-        i.insert("high".into(), toml::Value::Float(p.interval_high));
+        i.insert("low".into(), value(p.interval_low));
+        i.insert("high".into(), value(p.interval_high));
         intervals.insert(p.name.clone(), toml::Value::Table(i));
     }
     // the intervals, for ranges that widen them (`{ dist = "uniform", widen = 3.0 }`)

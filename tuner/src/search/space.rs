@@ -10,7 +10,7 @@ use ehatune_sim::prelude::{ControllerConfig, ControllerKind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub use crate::experiment::search::{Bound, Design, Free, Scale, SearchConfig};
+pub use crate::experiment::search::{Bound, Design, Free, SearchConfig};
 
 /// The free parameters (in name order) over a fixed base controller.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,34 +40,16 @@ impl SearchSpace {
         self.names.len()
     }
 
-    /// The parameter values (SI) of a point of the unit cube (clamped into it).
+    /// The parameter values (SI) of a point of the unit cube (clamped into it; whole numbers
+    /// for an integer key).
     pub fn values(&self, u: &[f64]) -> Vec<f64> {
-        self.bounds
-            .iter()
-            .zip(u)
-            .map(|(b, &x)| {
-                let x = if x.is_finite() {
-                    x.clamp(0.0, 1.0)
-                } else {
-                    0.5
-                };
-                match b.scale {
-                    Scale::Linear => b.low + x * (b.high - b.low),
-                    Scale::Log => b.low * (b.high / b.low).powf(x),
-                }
-            })
-            .collect()
+        self.bounds.iter().zip(u).map(|(b, &x)| b.at(x)).collect()
     }
 
     /// The point of the unit cube of parameter values (the inverse of [`SearchSpace::values`]).
     pub fn unit(&self, values: &[f64]) -> Vec<f64> {
-        self.bounds
-            .iter()
-            .zip(values)
-            .map(|(b, &v)| match b.scale {
-                Scale::Linear => (v - b.low) / (b.high - b.low),
-                Scale::Log => (v / b.low).ln() / (b.high / b.low).ln(),
-            })
+        (self.bounds.iter().zip(values))
+            .map(|(b, &v)| b.unit(v))
             .collect()
     }
 
@@ -162,6 +144,7 @@ impl SearchSpace {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiment::search::Scale;
     use std::collections::BTreeMap;
 
     fn cfg() -> SearchConfig {
@@ -172,6 +155,7 @@ mod tests {
                 low: 300.0,
                 high: 1200.0,
                 scale: Scale::Linear,
+                integer: false,
             },
         );
         free.insert(
@@ -180,6 +164,7 @@ mod tests {
                 low: 2e-6,
                 high: 2e-5,
                 scale: Scale::Log,
+                integer: false,
             },
         );
         SearchConfig {
@@ -242,6 +227,7 @@ mod tests {
                 low: 10.0,
                 high: 1.0,
                 scale: Scale::Linear,
+                integer: false,
             },
         );
         assert!(c
@@ -256,6 +242,7 @@ mod tests {
                 low: 0.0,
                 high: 1e-6,
                 scale: Scale::Log,
+                integer: false,
             },
         );
         assert!(c.validate().unwrap_err().to_string().contains("log-scale"));
@@ -266,6 +253,7 @@ mod tests {
                 low: 0.0,
                 high: 1.0,
                 scale: Scale::Linear,
+                integer: false,
             },
         );
         assert!(c
@@ -273,5 +261,32 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("search.free.gain"));
+    }
+
+    /// An integer key splits the unit interval evenly between its whole numbers, and a value's
+    /// point maps back to it.
+    #[test]
+    fn an_integer_key_takes_whole_numbers_in_equal_shares() {
+        let b = Bound {
+            low: 0.0,
+            high: 3.0,
+            scale: Scale::Linear,
+            integer: true,
+        };
+        let at: Vec<f64> = [0.0, 0.24, 0.26, 0.5, 0.74, 0.76, 1.0, 7.0, f64::NAN]
+            .iter()
+            .map(|&u| b.at(u))
+            .collect();
+        assert_eq!(at, [0.0, 0.0, 1.0, 2.0, 2.0, 3.0, 3.0, 3.0, 2.0]);
+        for v in [0.0, 1.0, 2.0, 3.0] {
+            assert_eq!(b.at(b.unit(v)), v);
+        }
+        assert_eq!(b.toml(2.0), toml::Value::Integer(2));
+        let c = Bound {
+            integer: false,
+            ..b
+        };
+        assert_eq!(c.at(0.5), 1.5);
+        assert_eq!(c.toml(1.5), toml::Value::Float(1.5));
     }
 }
