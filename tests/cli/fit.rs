@@ -412,6 +412,41 @@ fn a_rig_the_model_class_cannot_describe_raises_the_mismatch_alarm() {
     assert!(fitted.contains("# MODEL MISMATCH"), "{fitted}");
     let report = std::fs::read_to_string(out.join("report.md")).expect("report");
     assert!(report.contains("## Model mismatch"), "{report}");
+    // a tune on that model says so and writes no firmware unless forced
+    std::fs::copy(out.join("fitted.toml"), d.join("fitted.toml")).expect("copy");
+    std::fs::write(
+        d.join("tune.toml"),
+        "include = [\"rig.toml\", \"fitted.toml\"]\nduration_s = 1.0\n\
+         [metrics]\nsoak_s = 1.0\n[verify]\nscenarios = 16\n[scenarios]\ncount = 4\n\
+         [search]\ncandidates = 8\nstarts = 1\niterations = 2\n\
+         [search.free]\nkp = { low = 300.0, high = 1500.0 }\n",
+    )
+    .expect("write");
+    let tune = |out: &Path, force: bool| {
+        let (t, o) = (d.join("tune.toml"), out.to_str().expect("utf8"));
+        let mut args = vec!["tune", t.to_str().expect("utf8"), "--quiet", "--out", o];
+        if force {
+            args.push("--force");
+        }
+        let o = ehatune(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let refused = d.join("tune");
+    let err = tune(&refused, false);
+    assert!(
+        err.contains("MODEL MISMATCH") && err.contains("no firmware written"),
+        "{err}"
+    );
+    assert!(!refused.join("firmware").exists());
+    let best = json(&refused.join("best.json"));
+    let kinds: Vec<&str> = (best["warnings"].as_array().expect("warnings").iter())
+        .filter_map(|w| w["kind"].as_str())
+        .collect();
+    assert!(kinds.contains(&"model-mismatch"), "{kinds:?}");
+    let forced = d.join("forced");
+    tune(&forced, true);
+    assert!(forced.join("firmware/controller.json").is_file());
     // the traces it fires on: residuals above 3 counts, successive ones correlated above 0.8
     for t in f["traces"].as_array().expect("traces") {
         let l = &t["loss"];

@@ -21,6 +21,9 @@ pub enum WarningKind {
     /// The DAC the episodes apply (`controller.dac_resolution_v`) is not the one the firmware
     /// writes (`[export]`).
     DacMismatch,
+    /// The fit that wrote the included fitted values raised the model-mismatch alarm: the
+    /// plant the tune runs on is not the rig.
+    ModelMismatch,
 }
 
 impl WarningKind {
@@ -29,7 +32,7 @@ impl WarningKind {
     pub fn refuses_firmware(self) -> bool {
         matches!(
             self,
-            WarningKind::FlatObjective | WarningKind::NotBetterThanOwn
+            WarningKind::FlatObjective | WarningKind::NotBetterThanOwn | WarningKind::ModelMismatch
         )
     }
 }
@@ -48,6 +51,15 @@ impl Experiment {
     /// value outside its scenario range; a step no larger than the band.
     pub fn setup_warnings(&self) -> Vec<Warning> {
         let mut out = vec![];
+        if let Some(first) = self.config.fitted_mismatch.first() {
+            out.push(Warning {
+                kind: WarningKind::ModelMismatch,
+                message: format!(
+                    "the fit that wrote the included fitted values raised a MODEL MISMATCH ({} alarm(s); the first: {first}): the plant this tune runs on is not the rig, so neither are its results; fix the fit first (free `plant.lag_samples`, replay open loop, another `friction.model`)",
+                    self.config.fitted_mismatch.len()
+                ),
+            });
+        }
         let values = match toml::Value::try_from(&self.config) {
             Ok(toml::Value::Table(t)) => t,
             _ => toml::Table::new(),

@@ -143,6 +143,11 @@ pub struct ExperimentConfig {
     /// `widen` ranges of `[scenarios.vary]` are built from).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub fitted: BTreeMap<String, FittedInterval>,
+    /// The model-mismatch alarms of the fit that wrote the included fitted values (written into
+    /// fitted.toml by `ehatune fit`): a tune on them says so and writes no firmware unless
+    /// `--force`, since its plant is not the rig's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fitted_mismatch: Vec<String>,
 }
 
 /// The interval a fit gives one key.

@@ -104,6 +104,14 @@ pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::
     }
     // the intervals, for ranges that widen them (`{ dist = "uniform", widen = 3.0 }`)
     table.insert("fitted".into(), toml::Value::Table(intervals));
+    // and the alarms, for the tune's set-up check
+    if !summary.mismatch.is_empty() {
+        let alarms = summary.mismatch.iter().cloned().map(toml::Value::String);
+        table.insert(
+            "fitted_mismatch".into(),
+            toml::Value::Array(alarms.collect()),
+        );
+    }
     let mut text = format!(
         "# Fitted by `ehatune fit {source}` (loss {:.4}).\n# Use it from an experiment file: include = [\"<path to this file>\"]\n",
         summary.loss
