@@ -37,32 +37,12 @@ pub struct Args {
 
 /// Runs `plan`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
-    if args.count == 0 {
-        anyhow::bail!("--count 0: a plan chooses at least one recording");
-    }
-    if !(args.pressure_noise_pa.is_finite() && args.pressure_noise_pa > 0.0) {
-        anyhow::bail!(
-            "--pressure-noise-pa {}: a noise level above 0 Pa (or --no-pressure)",
-            args.pressure_noise_pa
-        );
-    }
-    if let Some(dir) = &args.out {
-        if std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some()) {
-            anyhow::bail!(
-                "--out {}: the folder exists and is not empty (a plan's recordings go into its data/): choose a new one",
-                dir.display()
-            );
-        }
-    }
     let opts = PlanOptions {
         count: args.count,
         pressure_noise_pa: (!args.no_pressure).then_some(args.pressure_noise_pa),
         open_loop: !args.closed_loop_only,
     };
     let p = ehatune_tuner::ops::plan(&args.exp.source(), &opts, args.out.as_deref())?;
-    if let Some(dir) = &args.out {
-        std::fs::write(dir.join("plan.json"), serde_json::to_string_pretty(&p)?)?;
-    }
     if args.json {
         say!("{}", serde_json::to_string_pretty(&p)?);
         return Ok(());

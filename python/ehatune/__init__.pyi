@@ -88,6 +88,14 @@ def fit(
     progress: Optional[Progress] = None,
     resume: Optional[PathLike] = None,
 ) -> str: ...
+def plan(
+    path: PathLike,
+    set: Optional[Mapping[str, Value]] = None,
+    count: int = 3,
+    pressure_noise_pa: Optional[float] = 1e4,
+    open_loop: bool = True,
+    out: Optional[PathLike] = None,
+) -> Dict[str, Any]: ...
 def verify(
     run: PathLike,
     scenarios: Optional[int] = None,

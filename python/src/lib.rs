@@ -55,5 +55,6 @@ fn _ehatune(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(runs::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(runs::fit, m)?)?;
     m.add_function(wrap_pyfunction!(runs::verify, m)?)?;
+    m.add_function(wrap_pyfunction!(runs::plan, m)?)?;
     Ok(())
 }

@@ -169,6 +169,37 @@ pub fn fit(
     )
 }
 
+/// The recordings a fit experiment's `[fit.free]` keys are best identified from (as `ehatune
+/// plan --json`): the D-optimal `count` of the candidate menu and their Cramér-Rao standard
+/// errors. `pressure_noise_pa`: the ΔP transducers' noise (None: the rig records no pressure);
+/// `open_loop`: offer the open-loop doublet; `out`: a new folder for the references, fit.toml,
+/// plan.md and plan.json.
+#[pyfunction]
+#[pyo3(signature = (path, set=None, count=3, pressure_noise_pa=Some(1e4), open_loop=true, out=None))]
+pub fn plan<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    set: Option<&Bound<'py, PyDict>>,
+    count: usize,
+    pressure_noise_pa: Option<f64>,
+    open_loop: bool,
+    out: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let src = ops::Source {
+        experiment: path,
+        sets: sets(set)?,
+        controller: None,
+        candidate: None,
+    };
+    let opts = ops::PlanOptions {
+        count,
+        pressure_noise_pa,
+        open_loop,
+    };
+    let p = py_result(py, py.detach(|| ops::plan(&src, &opts, out.as_deref())))?;
+    json(py, &p)
+}
+
 /// Verifies a tune's controller (as `ehatune verify`): a Monte Carlo of `scenarios`
 /// (default `[verify] scenarios`) fresh scenarios of `seed`, a worst-case search and the
 /// requirements; returns the verify folder (verify.json). `candidate`: a row of

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ehatune
-from conftest import DEFAULT, SMALL, cli
+from conftest import DEFAULT, REPO, SMALL, cli
 
 
 def test_a_tune_writes_the_run_the_command_line_writes(tmp_path):
@@ -113,3 +113,17 @@ def test_a_set_up_warning_and_a_withheld_firmware_are_python_warnings(tmp_path):
     assert any("no firmware was written" in t and "force=True" in t for t in texts), texts
     assert not os.path.exists(os.path.join(d, "firmware"))
     assert ehatune.Run(d).best["warnings"]
+
+
+def test_plan_is_the_plan_the_command_line_prints_and_writes(tmp_path):
+    fit = str(REPO / "experiments" / "fit" / "fit.toml")
+    p = ehatune.plan(fit, count=2, pressure_noise_pa=None, out=tmp_path / "py")
+    assert p == json.loads(cli("plan", fit, "--count", "2", "--no-pressure", "--json").stdout)
+    assert len(p["chosen"]) == 2 and len(p["recordings"]) > 2
+    cli("plan", fit, "--count", "2", "--no-pressure", "--out", str(tmp_path / "cli"))
+    for f in ("plan.json", "plan.md", "fit.toml"):
+        assert (tmp_path / "py" / f).read_bytes() == (tmp_path / "cli" / f).read_bytes(), f
+    with pytest.raises(ehatune.UsageError, match="count 0"):
+        ehatune.plan(fit, count=0)
+    with pytest.raises(ehatune.UsageError, match="not empty"):
+        ehatune.plan(fit, out=tmp_path / "py")

@@ -137,7 +137,7 @@ fn a_plan_needs_a_fit_experiment_and_sane_options() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("today's [fit] traces"));
     for (flag, says) in [
-        ("--count=0", "--count 0"),
+        ("--count=0", "count 0"),
         ("--pressure-noise-pa=-1", "above 0 Pa"),
     ] {
         let o = ehatune(&["plan", fit.to_str().expect("utf8"), flag]);

@@ -497,10 +497,34 @@ pub fn plan(
     opts: &PlanOptions,
     out: Option<&std::path::Path>,
 ) -> anyhow::Result<Plan> {
+    if opts.count == 0 {
+        return Err(crate::error::UsageError::new(
+            "count 0: a plan chooses at least one recording",
+        )
+        .into());
+    }
+    if let Some(pa) = opts
+        .pressure_noise_pa
+        .filter(|p| !(p.is_finite() && *p > 0.0))
+    {
+        return Err(crate::error::UsageError::new(format!(
+            "pressure noise {pa} Pa: a noise level above 0 Pa (or a rig that records no pressure)"
+        ))
+        .into());
+    }
+    if let Some(dir) = out.filter(|d| std::fs::read_dir(d).is_ok_and(|mut e| e.next().is_some())) {
+        return Err(crate::error::UsageError::new(format!(
+            "{}: the folder exists and is not empty (a plan's recordings go into its data/): choose a new one",
+            dir.display()
+        ))
+        .into());
+    }
     let exp = src.load()?;
     let p = crate::fit::plan::plan(&exp, opts)?;
     if let Some(dir) = out {
         crate::fit::plan::write(&p, &exp, dir)?;
+        let json = serde_json::to_string_pretty(&p)?;
+        crate::files::write_atomic(&dir.join("plan.json"), json.as_bytes())?;
     }
     Ok(p)
 }
