@@ -143,9 +143,17 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
 /// The correlation matrix of the bootstrap's refits, and the pairs that trade off.
 fn correlations(s: &FitSummary, b: &crate::fit::bootstrap::Bootstrap, doc: &mut Vec<Block>) {
     doc.push(Block::H(3, "Correlations".into()));
-    let names: Vec<String> = s.parameters.iter().map(|p| p.name.clone()).collect();
+    // (a whole-number key, a lag, is held by the refits: it has no correlation to show)
+    let kept: Vec<usize> = (0..s.parameters.len())
+        .filter(|&j| !s.parameters[j].integer)
+        .collect();
+    let names: Vec<String> = kept.iter().map(|&j| s.parameters[j].name.clone()).collect();
+    let correlation: Vec<Vec<f64>> = (kept.iter())
+        .filter_map(|&j| b.correlation.get(j))
+        .map(|row| kept.iter().filter_map(|&k| row.get(k).copied()).collect())
+        .collect();
     let mut strong = vec![];
-    for (j, row) in b.correlation.iter().enumerate() {
+    for (j, row) in correlation.iter().enumerate() {
         for (k, r) in row.iter().enumerate().skip(j + 1) {
             if r.abs() >= 0.7 {
                 strong.push(format!("`{}` and `{}` ({r:+.2})", names[j], names[k]));
@@ -162,7 +170,7 @@ fn correlations(s: &FitSummary, b: &crate::fit::bootstrap::Bootstrap, doc: &mut 
     }));
     let mut header = vec![String::new()];
     header.extend(names.iter().map(|n| format!("`{n}`")));
-    let rows = (names.iter().zip(&b.correlation))
+    let rows = (names.iter().zip(&correlation))
         .map(|(n, row)| {
             let mut r = vec![format!("`{n}`")];
             r.extend(row.iter().map(|c| format!("{c:+.2}")));
