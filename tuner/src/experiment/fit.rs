@@ -291,7 +291,7 @@ pub(super) fn mark_free_keys(
     use super::InputError;
     if let Some(fit) = &mut config.fit {
         for (key, b) in fit.free.iter_mut() {
-            if !is_number_at(table, key) {
+            if super::ranges::number_at(table, key).is_none() {
                 return Err(InputError::Key {
                     path: path.to_owned(),
                     key: format!("fit.free.\"{key}\""),
@@ -319,28 +319,8 @@ pub(super) fn mark_free_keys(
 
 /// Whether the dotted `key` of `table` holds a whole number (an integer key of the format).
 fn is_integer_at(table: &toml::Table, key: &str) -> bool {
-    let parts: Vec<&str> = key.split('.').collect();
-    let mut cur = table;
-    for (i, p) in parts.iter().enumerate() {
-        match cur.get(*p) {
-            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
-            Some(toml::Value::Integer(_)) => return i + 1 == parts.len(),
-            _ => return false,
-        }
-    }
-    false
-}
-
-/// Whether the dotted `key` of `table` holds a number.
-fn is_number_at(table: &toml::Table, key: &str) -> bool {
-    let mut cur = table;
-    let parts: Vec<&str> = key.split('.').collect();
-    for (i, p) in parts.iter().enumerate() {
-        match cur.get(*p) {
-            Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
-            Some(toml::Value::Float(_) | toml::Value::Integer(_)) => return i + 1 == parts.len(),
-            _ => return false,
-        }
-    }
-    false
+    matches!(
+        super::ranges::value_at(table, key),
+        Some(toml::Value::Integer(_))
+    )
 }

@@ -33,17 +33,25 @@ pub(super) fn resolve_ranges(c: &mut ExperimentConfig, path: &Path) -> Result<()
     Ok(())
 }
 
-/// The number at dotted `key` of `table`, if there is one.
-pub(super) fn number_at(table: &toml::Table, key: &str) -> Option<f64> {
+/// The value at dotted `key` of `table` (a leaf, not a table), if there is one.
+pub(super) fn value_at<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
     let mut cur = table;
     let parts: Vec<&str> = key.split('.').collect();
     for (i, p) in parts.iter().enumerate() {
         match cur.get(*p) {
             Some(toml::Value::Table(t)) if i + 1 < parts.len() => cur = t,
-            Some(toml::Value::Float(x)) if i + 1 == parts.len() => return Some(*x),
-            Some(toml::Value::Integer(x)) if i + 1 == parts.len() => return Some(*x as f64),
-            _ => return None,
+            Some(toml::Value::Table(_)) | None => return None,
+            Some(v) => return (i + 1 == parts.len()).then_some(v),
         }
     }
     None
+}
+
+/// The number at dotted `key` of `table`, if there is one.
+pub(super) fn number_at(table: &toml::Table, key: &str) -> Option<f64> {
+    match value_at(table, key)? {
+        toml::Value::Float(x) => Some(*x),
+        toml::Value::Integer(x) => Some(*x as f64),
+        _ => None,
+    }
 }

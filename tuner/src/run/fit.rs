@@ -55,7 +55,7 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
         ))
         .into());
     }
-    let bounds: Vec<_> = fit.names.iter().filter_map(|n| cfg.free.get(n)).collect();
+    let bounds: Vec<_> = fit.bounds.iter().collect();
     let best = &best_row.values;
     let mut parameters = slices(problem.dist(), fit, exp, best, &bounds, best_row.objective);
     let boot = bootstrap(problem.dist(), fit, exp, best, &bounds, &cfg.intervals);
