@@ -104,6 +104,82 @@ fn a_raced_tune_is_the_same_on_one_and_two_threads_and_spends_fewer_episodes() {
 }
 
 #[test]
+fn a_rerank_whose_best_fails_the_requirements_scores_the_next_groups() {
+    // a band narrower than a count: every candidate is unsettled in many scenarios (an error of
+    // other than zero counts), so
+    // no group's best meets `verify.unsettled_rate`, and the re-ranking scores every group
+    let (strict, lenient, one) = (tmp("strict"), tmp("lenient"), tmp("one"));
+    let exp = "experiments/default.toml";
+    let common = [
+        "--set",
+        "search.rerank.top=3",
+        "--set",
+        "search.rerank.rounds=3",
+        "--set",
+        "search.iterations=0",
+        "--force",
+    ];
+    let unsettled = [
+        "--set",
+        "metrics.band_m=1e-9",
+        "--set",
+        "metrics.soak_s=1.0",
+    ];
+    tune(exp, &strict, "2", &[&common[..], &unsettled[..]].concat());
+    let best = json(&strict, "best.json");
+    let rr = &best["rerank"];
+    assert_eq!(rr["rounds"], 3, "{rr}");
+    let cands = rr["candidates"].as_array().expect("candidates");
+    assert_eq!(cands.len(), 9);
+    for c in cands {
+        assert!(num(c, "/unsettled_rate") > 0.01, "{c}");
+    }
+    // the winner is the best of all nine, not of the first three
+    let winner = cands
+        .iter()
+        .min_by(|x, y| {
+            (x["feasible"] != true, num(x, "/rerank_objective"))
+                .partial_cmp(&(y["feasible"] != true, num(y, "/rerank_objective")))
+                .expect("numbers")
+        })
+        .expect("a candidate");
+    assert_eq!(winner["index"], best["index"]);
+    let report = read(&strict, "report.md");
+    assert!(
+        report.contains("so 2 more group(s) of the search's next best were scored"),
+        "{report}"
+    );
+    // with requirements the best of the first group meets, one group and no `rounds`
+    let lenient_sets = [
+        "--set",
+        "verify.unsettled_rate=1.0",
+        "--set",
+        "verify.limit_cycle_rate=1.0",
+    ];
+    tune(
+        exp,
+        &lenient,
+        "2",
+        &[&common[..], &unsettled[..], &lenient_sets[..]].concat(),
+    );
+    let rr = &json(&lenient, "best.json")["rerank"];
+    assert_eq!(rr["candidates"].as_array().expect("candidates").len(), 3);
+    assert!(rr.get("rounds").is_none(), "{rr}");
+    // and `rounds = 1` is today's re-ranking of `top` rows
+    let first = ["--set", "search.rerank.rounds=1"];
+    tune(
+        exp,
+        &one,
+        "2",
+        &[&common[..], &unsettled[..], &first[..]].concat(),
+    );
+    let rr = &json(&one, "best.json")["rerank"];
+    let firsts: Vec<_> = rr["candidates"].as_array().expect("candidates").clone();
+    assert_eq!(firsts.len(), 3);
+    assert_eq!(&firsts[..], &cands[..3]);
+}
+
+#[test]
 fn design_only_racing_races_the_design_and_scores_every_optimizer_step_in_full() {
     // experiments/default.toml: the design raced, Nelder-Mead on every scenario
     let (design, whole, raced) = (tmp("d0"), tmp("d40"), tmp("all"));
@@ -195,6 +271,7 @@ fn bad_racing_and_rerank_keys_are_refused() {
         ("search.racing.confidence=1.5", "search.racing.confidence"),
         ("search.rerank.top=0", "search.rerank.top"),
         ("search.rerank.separation=2", "search.rerank.separation"),
+        ("search.rerank.rounds=0", "search.rerank.rounds"),
         (
             "search.halving={after=[20, 10], keep=[2, 1]}",
             "search.halving.after",

@@ -246,6 +246,17 @@ pub struct Rerank {
     /// are one candidate, not several. Default 0.02.
     #[serde(default = "d_separation")]
     pub separation: f64,
+    /// At most how many groups of `top` are re-ranked. When the best so far hunts or fails
+    /// to settle in more of the re-ranking scenarios than `[verify]` allows
+    /// (`limit_cycle_rate`, `unsettled_rate`; without them, in any), the next `top` distinct
+    /// rows are scored too: the search's short episodes cannot show slow hunting, so the
+    /// rows it ranks first may all hunt. 1 re-ranks `top` rows only. Default 4.
+    #[serde(default = "d_rounds")]
+    pub rounds: usize,
+}
+
+fn d_rounds() -> usize {
+    4
 }
 
 fn d_separation() -> f64 {
@@ -495,6 +506,13 @@ impl SearchConfig {
                     "search.rerank.separation",
                     r.separation,
                     "must be a fraction of the ranges in [0, 1)",
+                ));
+            }
+            if !(1..=64).contains(&r.rounds) {
+                return Err(SimError::invalid(
+                    "search.rerank.rounds",
+                    r.rounds,
+                    "must be 1-64",
                 ));
             }
             if r.scenarios < 2 {

@@ -225,7 +225,7 @@ fn tune(template: Template) -> String {
     ));
     out.push_str(&format!(
         "include = [\"rig.toml\", \"fitted.toml\"]\n\
-         description = \"Gain-scheduled controller for the rig: long, medium, short and small steps, ±20 % friction and bulk modulus, ±10 % load around the fitted (or nameplate) values; GM ≥ {gm} dB and PM ≥ {pm}° at every gain over that plant.\"\n\
+         description = \"Gain-scheduled controller for the rig: long, medium, short and small steps, ±20 % friction, bulk modulus and pump leakage, ±10 % load around the fitted (or nameplate) values; GM ≥ {gm} dB and PM ≥ {pm}° at every gain over that plant.\"\n\
          duration_s = {duration:?}   # s, each episode of the search\n\
          seed = 1\n\n\
          # the episodes that judge the result (the best's summaries, the re-ranking, the check \
@@ -274,7 +274,8 @@ fn tune(template: Template) -> String {
          \"friction.static\" = {{ dist = \"uniform\", rel = 0.2 }}      # N\n\
          \"friction.viscous\" = {{ dist = \"uniform\", rel = 0.2 }}     # N·s/m\n\
          \"plant.bulk_modulus\" = {{ dist = \"uniform\", rel = 0.2 }}   # Pa\n\
-         \"plant.mass\" = {{ dist = \"uniform\", rel = 0.1 }}           # kg\n\n\
+         \"plant.mass\" = {{ dist = \"uniform\", rel = 0.1 }}           # kg\n\
+         \"plant.cross_port_leakage\" = {{ dist = \"uniform\", rel = 0.2 }}   # m³/(s·Pa)\n\n\
          # `ehatune verify RUN_DIR`, and the check that ends every tune: the sign-off before\n\
          # flashing, on fresh scenarios held on for the soak\n\
          [verify]\n\
@@ -301,7 +302,7 @@ fn fit(template: Template) -> String {
     ));
     out.push_str(
         "include = [\"rig.toml\"]\n\
-         description = \"Fit friction and effective bulk modulus of the rig to measured steps.\"\n\
+         description = \"Fit friction, effective bulk modulus, drive lag and pump leakage of the rig to measured steps.\"\n\
          seed = 1\n\n\
          [fit]\n\
          traces = [\n  \
@@ -320,7 +321,10 @@ fn fit(template: Template) -> String {
          \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\
          # the drive's lag in whole controller samples (a drive or fieldbus delay the nameplate\n\
          # rarely gives; it replays closed loop only, an open-loop trace cannot tell it)\n\
-         \"plant.lag_samples\" = { low = 0, high = 3 }                        # samples\n\n\
+         \"plant.lag_samples\" = { low = 0, high = 3 }                        # samples\n\
+         # the pump's leakage from port to port (not on a nameplate; a worn pump leaks more, and\n\
+         # a P controller then stops short of its target by the error that drives the leak)\n\
+         \"plant.cross_port_leakage\" = { low = 1e-14, high = 1e-11, scale = \"log\" }  # m³/(s·Pa)\n\n\
          # the 95 % intervals: a bootstrap of 16 refits to the traces re-recorded from the fit\n\
          [fit.intervals]\n\
          replicates = 16\n\

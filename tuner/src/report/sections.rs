@@ -3,6 +3,7 @@
 use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
+use super::verify::pct;
 use super::Run;
 use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
 use crate::distribute::Dist;
@@ -377,6 +378,16 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
         r.seed,
         b.index
     )));
+    if r.rounds > 1 {
+        let top = run.exp.config.search.rerank.as_ref().map_or(0, |c| c.top);
+        let v = &run.exp.config.verify;
+        doc.push(Block::P(format!(
+            "The best of the first {top} hunted or did not settle in more of these soaked scenarios than the requirements allow (limit cycles {}, unsettled {}), so {} more group(s) of the search's next best were scored (`search.rerank.rounds`): its short episodes could not show that hunting.",
+            pct(v.limit_cycle_rate.unwrap_or(0.0)),
+            pct(v.unsettled_rate.unwrap_or(0.0)),
+            r.rounds - 1
+        )));
+    }
     let rows = r
         .candidates
         .iter()
@@ -390,6 +401,8 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
                     if c.feasible { "" } else { " ✗" }
                 ),
                 ci(c.rerank_ci95),
+                pct(c.limit_cycle_rate),
+                pct(c.unsettled_rate),
             ]
         })
         .collect();
@@ -399,6 +412,8 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
             "objective (search)",
             "objective (re-ranking)",
             "95 % interval",
+            "limit cycles",
+            "unsettled",
         ]
         .map(String::from)
         .to_vec(),

@@ -4,7 +4,7 @@ use super::render::Block;
 use crate::analysis::robust::describe_at;
 use crate::runfolder::verify::{self as vfile, Rate, VerifyReport};
 
-fn pct(x: f64) -> String {
+pub(super) fn pct(x: f64) -> String {
     format!("{:.2} %", 100.0 * x)
 }
 

@@ -2,6 +2,7 @@
 //! beside the paper's controllers (or, for a calibration, its overrides).
 
 use ehatune_objectives::Metric;
+use ehatune_sim::prelude::ControllerConfig;
 
 use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
 use crate::experiment::checks::{flat_share, Warning, WarningKind};
@@ -211,18 +212,123 @@ fn not_better_than_own(best: &Best, exp: &crate::experiment::Experiment) -> Opti
 }
 
 /// The re-ranking: the `top` best distinct rows scored on a fresh scenario set; the best
-/// there wins.
+/// there wins. While the best so far hunts or fails to settle beyond what `[verify]` allows,
+/// the next `top` distinct rows are scored too, up to `rounds` groups, every group on the
+/// soak of them all (the first group scored again when that is longer than its own).
 fn rerank(
     problem: &Problem<'_>,
     rows: &[Row],
     cfg: &crate::experiment::search::Rerank,
 ) -> anyhow::Result<(Row, Rerank, usize)> {
-    let exp = problem.experiment();
+    let base = problem.experiment();
+    let order = distinct_best(problem, rows, cfg, cfg.top * cfg.rounds);
+    let groups: Vec<&[&Row]> = order.chunks(cfg.top).collect();
+    let allowed = (
+        base.config.verify.limit_cycle_rate.unwrap_or(0.0),
+        base.config.verify.unsettled_rate.unwrap_or(0.0),
+    );
+    let passes = |c: &Reranked| c.limit_cycle_rate <= allowed.0 && c.unsettled_rate <= allowed.1;
+    // every episode held on for the soak: hunting that the search's episodes were too short
+    // to show decides here
+    let mut soak = base.soak_for(&controllers(
+        problem,
+        groups.first().copied().unwrap_or(&[]),
+    ));
+    let seed = seeds::seed(base.config.seed, Stream::Rerank);
+    let mut scored: Vec<(Reranked, (bool, f64))> = vec![];
+    let (mut rounds, mut episodes, mut n) = (0, 0, 0);
+    while rounds < groups.len() {
+        if let Some(w) = best_of(&scored) {
+            if passes(&scored[w].0) {
+                break;
+            }
+            let longer = base.soak_for(&controllers(problem, &order));
+            if longer > soak {
+                // a longer soak for the rest: what was scored is scored again on it
+                soak = longer;
+                scored.clear();
+                rounds = 0;
+            }
+        }
+        let exp = &base.soaked(soak)?;
+        let scenarios = draw_set(exp, seed, cfg.scenarios)?;
+        n = scenarios.len();
+        scored.extend(score_group(problem, exp, groups[rounds], &scenarios));
+        episodes += groups[rounds].len() * n;
+        rounds += 1;
+    }
+    let w = best_of(&scored).ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
+    let row = order[w].clone();
+    let report = Rerank {
+        scenarios: n,
+        soak_s: soak,
+        seed,
+        candidates: scored.into_iter().map(|(c, _)| c).collect(),
+        rounds,
+    };
+    Ok((row, report, episodes))
+}
+
+/// The first of the best-ranked (feasibility first, then objective).
+fn best_of(scored: &[(Reranked, (bool, f64))]) -> Option<usize> {
+    let mut winner: Option<(usize, (bool, f64))> = None;
+    for (i, (_, key)) in scored.iter().enumerate() {
+        if winner.is_none_or(|(_, w)| eval::rank(*key, w) == std::cmp::Ordering::Less) {
+            winner = Some((i, *key));
+        }
+    }
+    winner.map(|(i, _)| i)
+}
+
+/// One group of the re-ranking scored on the (soaked) scenarios, with its ranking keys.
+fn score_group(
+    problem: &Problem<'_>,
+    exp: &crate::experiment::Experiment,
+    group: &[&Row],
+    scenarios: &[crate::scenarios::Scenario],
+) -> Vec<(Reranked, (bool, f64))> {
+    let n = scenarios.len();
+    let ctrls = controllers(problem, group);
+    let eps = eval::episodes(problem.dist(), &ctrls, scenarios, &exp.config.metrics);
+    group
+        .iter()
+        .zip(&ctrls)
+        .enumerate()
+        .map(|(i, (row, ctrl))| {
+            let robust = eval::constraint_margins(problem.dist(), exp, ctrl);
+            let regions = robust.per_region();
+            let e = &eps[i * n..(i + 1) * n];
+            let r = eval::candidate_result(exp, ctrl, e, robust);
+            let ci_seed = seeds::seed(exp.config.seed, Stream::RerankInterval(row.index));
+            let (limit_cycle_rate, unsettled_rate) = r.measured.as_ref().map_or((0.0, 0.0), |m| {
+                (m.aggregate.limit_cycle_rate, m.aggregate.unsettled_rate)
+            });
+            let c = Reranked {
+                index: row.index,
+                objective: row.objective,
+                rerank_objective: r.objective,
+                rerank_ci95: race::objective_ci(exp, e, &regions, RESAMPLES, ci_seed),
+                feasible: r.feasible,
+                limit_cycle_rate,
+                unsettled_rate,
+            };
+            (c, (r.feasible, r.objective))
+        })
+        .collect()
+}
+
+/// The best `max` rows (feasibility first, then objective, then row) at least
+/// `separation` apart on the search cube: an optimizer's last steps are one candidate.
+fn distinct_best<'r>(
+    problem: &Problem<'_>,
+    rows: &'r [Row],
+    cfg: &crate::experiment::search::Rerank,
+    max: usize,
+) -> Vec<&'r Row> {
     let mut order: Vec<&Row> = rows.iter().collect();
     order.sort_by(|a, b| {
         eval::rank((a.feasible, a.objective), (b.feasible, b.objective)).then(a.index.cmp(&b.index))
     });
-    // the best rows at least `separation` apart (on the search cube)
     let space = &problem.space;
     let mut top: Vec<(&Row, Vec<f64>)> = vec![];
     for r in order {
@@ -237,50 +343,17 @@ fn rerank(
         };
         if top.iter().all(|(_, v)| apart(v)) {
             top.push((r, u));
-            if top.len() == cfg.top {
+            if top.len() == max {
                 break;
             }
         }
     }
-    let top: Vec<&Row> = top.into_iter().map(|(r, _)| r).collect();
-    let ctrls: Vec<_> = top
-        .iter()
+    top.into_iter().map(|(r, _)| r).collect()
+}
+
+/// The controllers of rows.
+fn controllers(problem: &Problem<'_>, rows: &[&Row]) -> Vec<ControllerConfig> {
+    rows.iter()
         .map(|r| problem.space.controller(&r.values))
-        .collect();
-    // every episode held on for the soak: hunting that the search's episodes were too short
-    // to show decides here
-    let soak = exp.soak_for(&ctrls);
-    let exp = &exp.soaked(soak)?;
-    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
-    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
-    let n = scenarios.len();
-    let eps = eval::episodes(problem.dist(), &ctrls, &scenarios, &exp.config.metrics);
-    let mut candidates = vec![];
-    let mut winner: Option<(usize, (bool, f64))> = None;
-    for (i, (row, ctrl)) in top.iter().zip(&ctrls).enumerate() {
-        let robust = eval::constraint_margins(problem.dist(), exp, ctrl);
-        let regions = robust.per_region();
-        let e = &eps[i * n..(i + 1) * n];
-        let r = eval::candidate_result(exp, ctrl, e, robust);
-        let key = (r.feasible, r.objective);
-        if winner.is_none_or(|(_, w)| eval::rank(key, w) == std::cmp::Ordering::Less) {
-            winner = Some((i, key));
-        }
-        let ci_seed = seeds::seed(exp.config.seed, Stream::RerankInterval(row.index));
-        candidates.push(Reranked {
-            index: row.index,
-            objective: row.objective,
-            rerank_objective: r.objective,
-            rerank_ci95: race::objective_ci(exp, e, &regions, RESAMPLES, ci_seed),
-            feasible: r.feasible,
-        });
-    }
-    let (w, _) = winner.ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
-    let report = Rerank {
-        scenarios: n,
-        soak_s: soak,
-        seed,
-        candidates,
-    };
-    Ok((top[w].clone(), report, ctrls.len() * n))
+        .collect()
 }

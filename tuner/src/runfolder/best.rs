@@ -87,6 +87,18 @@ pub struct Rerank {
     pub seed: u64,
     /// The candidates re-scored, best row first.
     pub candidates: Vec<Reranked>,
+    /// The groups of `top` re-scored: more than one when the best of the first hunted or
+    /// failed to settle beyond what `[verify]` allows (`search.rerank.rounds`).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub rounds: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 /// One re-scored candidate.
@@ -102,6 +114,12 @@ pub struct Reranked {
     pub rerank_ci95: (f64, f64),
     /// Whether the constraints hold there.
     pub feasible: bool,
+    /// The fraction of the re-ranking scenarios with a limit cycle (soaked).
+    #[serde(default)]
+    pub limit_cycle_rate: f64,
+    /// The fraction that did not settle, or left the band in the soak.
+    #[serde(default)]
+    pub unsettled_rate: f64,
 }
 
 /// `best.json`.
