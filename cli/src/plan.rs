@@ -86,9 +86,12 @@ fn print_plan(p: &Plan) {
         }
     );
     say!();
+    // every column wide enough for its parameter's name and a space
+    let w = (p.parameters.iter().map(|k| short(k).chars().count() + 4))
+        .fold(15, usize::max);
     let mut head = format!("  {:<19} {:>6} {:>10} ", "recording", "chosen", "travel mm");
     for k in &p.parameters {
-        head.push_str(&format!("{:>15}", format!("{} %", short(k))));
+        head.push_str(&format!("{:>w$}", format!("{} %", short(k))));
     }
     say!("{head}  informs most");
     for (i, r) in p.recordings.iter().enumerate() {
@@ -100,7 +103,7 @@ fn print_plan(p: &Plan) {
         );
         for s in &r.share_pct {
             line.push_str(&format!(
-                "{:>15}",
+                "{:>w$}",
                 if p.chosen.contains(&i) {
                     format!("{s:.0}")
                 } else {
@@ -114,15 +117,15 @@ fn print_plan(p: &Plan) {
     say!();
     say!("predicted standard error (Cramér-Rao bound, relative %; a floor, the bootstrap measures the real spread):");
     let row = |name: &str, v: &[f64]| {
-        let mut line = format!("  {name:<19}");
+        let mut line = format!("  {name:<21}");
         for x in v {
-            line.push_str(&format!("{:>15}", pct(*x)));
+            line.push_str(&format!("{:>w$}", pct(*x)));
         }
         line
     };
-    let mut head = format!("  {:<19}", "");
+    let mut head = format!("  {:<21}", "");
     for k in &p.parameters {
-        head.push_str(&format!("{:>15}", short(k)));
+        head.push_str(&format!("{:>w$}", short(k)));
     }
     say!("{head}");
     say!("{}", row("the plan", &p.plan_se_pct));

@@ -37,6 +37,12 @@ pub struct Args {
     /// episode (with --trace like the nominal one).
     #[arg(long, value_name = "I", conflicts_with = "scenarios")]
     scenario: Option<usize>,
+    /// Open the loop and play this command into the nominal plant instead: a CSV with columns
+    /// t_s and u_v (V), one row per controller sample, as `ehatune plan` writes for an
+    /// open-loop recording (references/NAME.csv). The episode lasts duration_s, the last
+    /// value held past the file's end; with --trace it is what the rig would record.
+    #[arg(long, value_name = "FILE.csv", conflicts_with_all = ["scenarios", "scenario"])]
+    command: Option<PathBuf>,
     /// Worker threads (default: RAYON_NUM_THREADS if set, else all cores). Results do not
     /// depend on it.
     #[arg(long, value_name = "K", value_parser = super::args::parse_threads)]
@@ -68,6 +74,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     };
     let inputs: Vec<&std::path::Path> = std::iter::once(args.exp.experiment.as_path())
         .chain(args.exp.controller.as_deref())
+        .chain(args.command.as_deref())
         .chain(read.iter().map(|p| p.as_path()))
         .collect();
     let runs: Vec<&std::path::Path> = args.exp.controller.as_deref().into_iter().collect();
@@ -149,6 +156,7 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
         scenario: args.scenario,
         seed: args.seed,
         record: trace.is_some() || args.plot.is_some(),
+        command: args.command.clone(),
     })?;
     let (e, r, samples) = (&sim.experiment, &sim.report, &sim.samples);
     if let (Some(sc), false) = (&sim.scenario, args.json) {
@@ -164,9 +172,10 @@ fn nominal(args: &Args) -> anyhow::Result<()> {
     if let Some(p) = trace {
         write_trace(p, samples).context("writing the trace")?;
     }
-    let what = match args.scenario {
-        Some(i) => format!("scenario {i}"),
-        None => "nominal episode".to_owned(),
+    let what = match (args.scenario, &args.command) {
+        (Some(i), _) => format!("scenario {i}"),
+        (None, Some(c)) => format!("open loop, {}", c.display()),
+        (None, None) => "nominal episode".to_owned(),
     };
     if let Some(p) = &args.plot {
         ehatune_tuner::simulate::plot_episode(p, e, samples, &what)?;

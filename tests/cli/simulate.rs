@@ -232,3 +232,113 @@ fn simulate_plot_draws_the_episode() {
     ]);
     assert_eq!(over.status.code(), Some(2), "{over:?}");
 }
+
+/// The columns of a trace CSV, by name.
+fn columns(path: &std::path::Path) -> std::collections::BTreeMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(path).expect("trace written");
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(String::from)
+        .collect();
+    let mut cols: std::collections::BTreeMap<String, Vec<f64>> =
+        header.iter().map(|h| (h.clone(), vec![])).collect();
+    for l in lines {
+        for (h, v) in header.iter().zip(l.split(',')) {
+            cols.get_mut(h)
+                .expect("column")
+                .push(v.parse().expect("number"));
+        }
+    }
+    cols
+}
+
+#[test]
+fn an_open_loop_command_drives_the_plant_as_the_rig_would_record_it() {
+    let dir = crate::TempDir::new("command");
+    std::fs::create_dir_all(&*dir).expect("temp dir");
+    let exp = "experiments/paper/p585.toml";
+    // a doublet: +3 V for 50 ms from 0.1 s, then -3 V for 50 ms (as `plan` writes one)
+    let mut csv = String::from("t_s,u_v\n");
+    for k in 0..500 {
+        let t = k as f64 * 1e-3;
+        let u = match k {
+            100..150 => 3.0,
+            150..200 => -3.0,
+            _ => 0.0,
+        };
+        csv.push_str(&format!("{t},{u}\n"));
+    }
+    let cmd = dir.join("doublet.csv");
+    std::fs::write(&cmd, csv).expect("write");
+    let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
+    for t in [&a, &b] {
+        let out = ehatune(&[
+            "simulate",
+            exp,
+            "--command",
+            cmd.to_str().expect("utf8"),
+            "--set",
+            "duration_s=0.8",
+            "--trace",
+            t.to_str().expect("utf8"),
+        ]);
+        crate::ok(&out, "simulate --command");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("open loop"));
+    }
+    assert_eq!(std::fs::read(&a).expect("a"), std::fs::read(&b).expect("b"));
+    let c = columns(&a);
+    // one row per sample of duration_s; the command as written, the last value held
+    assert_eq!(c["t_s"].len(), 801);
+    for (k, u) in c["u_v"].iter().enumerate() {
+        let want = match k {
+            100..150 => 3.0,
+            150..200 => -3.0,
+            _ => 0.0,
+        };
+        assert_eq!(*u, want, "sample {k}");
+    }
+    // no controller: the load moves out under the pulse and no loop brings it back to 0
+    let x = &c["x_m"];
+    let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(peak > 1e-4, "peak {peak}");
+    assert!(x[..100].iter().all(|v| *v == 0.0), "moved before the pulse");
+    // a zero command never moves the load
+    let zero = dir.join("zero.csv");
+    std::fs::write(&zero, "t_s,u_v\n0,0\n0.001,0\n").expect("write");
+    let z = dir.join("z.csv");
+    let out = ehatune(&[
+        "simulate",
+        exp,
+        "--command",
+        zero.to_str().expect("utf8"),
+        "--trace",
+        z.to_str().expect("utf8"),
+    ]);
+    crate::ok(&out, "zero command");
+    assert!(columns(&z)["x_m"].iter().all(|v| *v == 0.0));
+    // bad commands name the file, the line and the column
+    for (text, needle) in [
+        ("t_s,volts\n0,0\n0.001,1\n", "column `u_v`: missing"),
+        ("t_s,u_v\n0,0\n0.002,1\n", "line 3, column `t_s`"),
+        ("t_s,u_v\n0,0\n0.001,abc\n", "`abc` is not a number"),
+    ] {
+        let bad = dir.join("bad.csv");
+        std::fs::write(&bad, text).expect("write");
+        let out = ehatune(&["simulate", exp, "--command", bad.to_str().expect("utf8")]);
+        assert_eq!(out.status.code(), Some(2), "{text}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("bad.csv") && err.contains(needle), "{err}");
+    }
+    let out = ehatune(&[
+        "simulate",
+        exp,
+        "--command",
+        cmd.to_str().expect("utf8"),
+        "--scenarios",
+        "4",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use ehatune_objectives::{EpisodeMetrics, MetricsAccumulator};
-use ehatune_sim::episode::{run, EpisodeSetup, Recorder, Sample};
+use ehatune_sim::episode::{run, run_open_loop, EpisodeSetup, Recorder, Sample};
 use serde::Serialize;
 
 use crate::distribute::Dist;
@@ -44,16 +44,51 @@ pub fn simulate_scenario(exp: &Experiment, sc: &Scenario) -> (SimulateReport, Ve
     )
 }
 
-fn episode(
+/// Plays the open-loop command `u_v` (V, one per controller sample, the last held past its
+/// end) into the experiment's nominal plant for its `duration_s`: no controller closes the
+/// loop, as when a rig plays a planned open-loop recording. The metrics read the samples
+/// against the experiment's reference, as a fit's open-loop replay does.
+pub fn simulate_command(
+    exp: &Experiment,
+    u_v: &[f64],
+    trace: bool,
+) -> (SimulateReport, Vec<Sample>) {
+    let c = &exp.config;
+    let setup = exp.nominal_setup();
+    let mut acc = accumulator(
+        exp,
+        &setup,
+        (exp.step_time_s(), exp.reference_move_m()),
+        &exp.event_times(),
+    );
+    let ts = c.controller.sample_time;
+    let (out, samples) = if trace {
+        let mut obs = (Recorder::default(), acc.clone());
+        let out = run_open_loop(&setup, ts, u_v, &mut obs);
+        acc = obs.1;
+        (out, obs.0.samples)
+    } else {
+        (run_open_loop(&setup, ts, u_v, &mut acc), vec![])
+    };
+    let report = SimulateReport {
+        experiment: exp.name.clone(),
+        band_m: c.metrics.band_m,
+        final_position_m: out.state.s[4],
+        metrics: acc.finish(out.diverged),
+    };
+    (report, samples)
+}
+
+/// The metrics of an episode of `setup`, stepping at `step_time_s` by `step_m`.
+fn accumulator(
     exp: &Experiment,
     setup: &EpisodeSetup,
     (step_time_s, step_m): (f64, f64),
     events: &[f64],
-    trace: bool,
-) -> (SimulateReport, Vec<Sample>) {
+) -> MetricsAccumulator {
     let c = &exp.config;
     let enc = &setup.encoder;
-    let mut acc = MetricsAccumulator::new(
+    MetricsAccumulator::new(
         &c.metrics,
         c.controller.sample_time,
         setup.duration_s,
@@ -62,7 +97,18 @@ fn episode(
         enc.resolution,
     )
     .with_encoder_noise(enc.noise, enc.resolution)
-    .with_step(step_m);
+    .with_step(step_m)
+}
+
+fn episode(
+    exp: &Experiment,
+    setup: &EpisodeSetup,
+    (step_time_s, step_m): (f64, f64),
+    events: &[f64],
+    trace: bool,
+) -> (SimulateReport, Vec<Sample>) {
+    let c = &exp.config;
+    let mut acc = accumulator(exp, setup, (step_time_s, step_m), events);
     let (out, samples) = if trace {
         let mut obs = (Recorder::default(), acc.clone());
         let out = run(setup, &c.controller, &mut obs);

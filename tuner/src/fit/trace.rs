@@ -200,6 +200,71 @@ pub fn read(dir: &Path, spec: &TraceSpec, ts: f64, tol: f64) -> Result<Trace, In
     })
 }
 
+/// Reads an open-loop command to play (`t_s` and `u_v`, as `ehatune plan` writes for an
+/// open-loop recording, or any trace with those columns) for sample time `ts`: the volts,
+/// one per sample.
+pub fn read_command(path: &Path, ts: f64, tol: f64) -> Result<Vec<f64>, InputError> {
+    let bad = |line: u64, column: &str, message: String| InputError::Trace {
+        path: path.to_path_buf(),
+        line,
+        column: column.to_owned(),
+        message,
+    };
+    let text = crate::files::read_text(path, crate::files::MAX_CSV_BYTES).map_err(|error| {
+        InputError::Read {
+            what: "command",
+            path: path.to_path_buf(),
+            error,
+        }
+    })?;
+    let mut r = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let header = r
+        .headers()
+        .map_err(|e| bad(1, "", format!("no header: {e}")))?
+        .clone();
+    let at = |name: &str| {
+        header.iter().position(|h| h == name).ok_or_else(|| {
+            let has: Vec<&str> = header.iter().collect();
+            bad(
+                1,
+                name,
+                format!("missing (the header has: {})", has.join(", ")),
+            )
+        })
+    };
+    let (it, iu) = (at("t_s")?, at("u_v")?);
+    let (mut t, mut u) = (vec![], vec![]);
+    for rec in r.records() {
+        let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), "", e.to_string()))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        for (i, out) in [(it, &mut t), (iu, &mut u)] {
+            let field = rec.get(i).unwrap_or("");
+            let v: f64 = field
+                .parse()
+                .map_err(|_| bad(line, &header[i], format!("`{field}` is not a number")))?;
+            if !v.is_finite() || (i == iu && v.abs() > 1e5) {
+                return Err(bad(
+                    line,
+                    &header[i],
+                    format!("{field} is not a command in volts"),
+                ));
+            }
+            out.push(v);
+        }
+    }
+    if t.len() < 2 {
+        return Err(bad(
+            2,
+            "t_s",
+            format!("{} rows: needs at least 2 samples", t.len()),
+        ));
+    }
+    check_times(&t, ts, tol, |row, m| bad(row as u64 + 2, "t_s", m))?;
+    Ok(u)
+}
+
 /// Times must increase by `ts` (± `tol`·ts) from row to row; `err(row, message)` names the
 /// offending data row (0-based).
 fn check_times(

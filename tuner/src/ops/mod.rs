@@ -149,6 +149,8 @@ pub struct SimulateOptions {
     pub seed: Option<u64>,
     /// Keep every sample (for a trace or a plot).
     pub record: bool,
+    /// Play this open-loop command (a CSV of `t_s` and `u_v`) instead of closing the loop.
+    pub command: Option<PathBuf>,
 }
 
 /// An episode simulated.
@@ -166,7 +168,20 @@ pub struct Simulated {
 
 /// Simulates one episode.
 pub fn simulate(o: &SimulateOptions) -> anyhow::Result<Simulated> {
-    simulate_experiment(o.source.load()?, o.scenario, o.seed, o.record)
+    let e = o.source.load()?;
+    let Some(path) = &o.command else {
+        return simulate_experiment(e, o.scenario, o.seed, o.record);
+    };
+    let ts = e.config.controller.sample_time;
+    let tol = e.config.fit.as_ref().map_or(1e-3, |f| f.time_tolerance);
+    let u_v = crate::fit::trace::read_command(path, ts, tol)?;
+    let (report, samples) = crate::simulate::simulate_command(&e, &u_v, o.record);
+    Ok(Simulated {
+        experiment: e,
+        scenario: None,
+        report,
+        samples,
+    })
 }
 
 /// Simulates one episode of a loaded experiment: the nominal one, or scenario `scenario` of
