@@ -87,8 +87,7 @@ fn print_plan(p: &Plan) {
     );
     say!();
     // every column wide enough for its parameter's name and a space
-    let w = (p.parameters.iter().map(|k| short(k).chars().count() + 4))
-        .fold(15, usize::max);
+    let w = (p.parameters.iter().map(|k| short(k).chars().count() + 4)).fold(15, usize::max);
     let mut head = format!("  {:<19} {:>6} {:>10} ", "recording", "chosen", "travel mm");
     for k in &p.parameters {
         head.push_str(&format!("{:>w$}", format!("{} %", short(k))));
