@@ -246,11 +246,11 @@ pub struct Rerank {
     /// are one candidate, not several. Default 0.02.
     #[serde(default = "d_separation")]
     pub separation: f64,
-    /// At most how many groups of `top` are re-ranked. When the best so far hunts or fails
+    /// At most how many groups of `top` are re-ranked: while the best so far hunts or fails
     /// to settle in more of the re-ranking scenarios than `[verify]` allows
     /// (`limit_cycle_rate`, `unsettled_rate`; without them, in any), the next `top` distinct
-    /// rows are scored too: the search's short episodes cannot show slow hunting, so the
-    /// rows it ranks first may all hunt. 1 re-ranks `top` rows only. Default 4.
+    /// rows are scored too, since the search's short episodes cannot show slow hunting and
+    /// the rows it ranks first may all hunt (1: `top` rows only). Default 4.
     #[serde(default = "d_rounds")]
     pub rounds: usize,
 }
