@@ -197,6 +197,30 @@ fn fit_recovers_the_hidden_rig_and_predicts_a_held_out_trace() {
         "--json",
     ]);
     assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    // it says which friction law its values are of, and that law wins over the files before
+    // it: a rig.toml that names another runs the fitted one
+    let fitted = std::fs::read_to_string(out.join("fitted.toml")).expect("fitted");
+    assert!(fitted.contains("\nmodel = \"dwell-slip\"\n"), "{fitted}");
+    let simulate = |rig: &str| {
+        let exp = d.join(format!("with-{rig}"));
+        let text = format!("include = [\"{rig}\", \"fitted.toml\"]\n");
+        std::fs::write(&exp, text).expect("w");
+        let mut v = crate::json(&["simulate", exp.to_str().expect("utf8"), "--json"]);
+        v.as_object_mut().expect("object").remove("experiment");
+        v
+    };
+    let stick = "stick-slip.toml";
+    let text = "include = [\"rig.toml\"]\n[friction]\nmodel = \"stick-slip\"\n";
+    std::fs::write(d.join(stick), text).expect("w");
+    let plain = simulate("rig.toml");
+    assert!(plain.get("settling_time_s").is_some(), "{plain}");
+    assert_eq!(plain, simulate(stick), "the fitted law was not the one run");
+    // and without it the other law runs (the check can fail)
+    let bare = d.join("bare.toml");
+    std::fs::write(&bare, "include = [\"stick-slip.toml\"]\n").expect("w");
+    let mut other = crate::json(&["simulate", bare.to_str().expect("utf8"), "--json"]);
+    other.as_object_mut().expect("object").remove("experiment");
+    assert_ne!(plain, other);
     // the run folder reproduces like a tune's
     let r = ehatune(&[
         "reproduce",

@@ -93,10 +93,11 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     if let Some(dir) = dir {
         folder::write_json(&dir.join(folder::FIT), &summary)?;
         let source = exp.path.display().to_string();
-        write_fitted(&dir.join(folder::FITTED), &summary, &source)?;
+        let model = toml::Value::try_from(exp.config.friction.model)?;
+        write_fitted(&dir.join(folder::FITTED), &summary, &source, model.clone())?;
         if let Some(to) = &cfg.write_fitted {
             let beside = exp.path.parent().unwrap_or(Path::new(".")).join(to);
-            write_fitted(&beside, &summary, &source)?;
+            write_fitted(&beside, &summary, &source, model)?;
         }
     }
     let n = fit.traces.len() + fit.holdout.len();

@@ -86,8 +86,18 @@ pub fn mismatch(traces: &[TraceResult], holdout: &[TraceResult]) -> Vec<String> 
 
 /// Writes `fitted.toml`: the fitted keys as an experiment fragment, with a comment saying
 /// where they come from.
-pub fn write_fitted(path: &Path, summary: &FitSummary, source: &str) -> anyhow::Result<()> {
+///
+/// `friction_model` is the friction law the values were fitted as: written too, so that an
+/// experiment including the file runs that law whatever its other files say.
+pub fn write_fitted(
+    path: &Path,
+    summary: &FitSummary,
+    source: &str,
+    friction_model: toml::Value,
+) -> anyhow::Result<()> {
     let mut table = toml::Table::new();
+    apply_value(&mut table, "friction.model", friction_model)
+        .map_err(|(k, m)| anyhow::anyhow!("fitted key {k}: {m}"))?;
     let mut intervals = toml::Table::new();
     for p in &summary.parameters {
         // a whole-number key (a lag) is written as one
