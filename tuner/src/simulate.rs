@@ -28,8 +28,20 @@ pub struct SimulateReport {
 
 /// Runs the experiment's nominal episode; with `trace` true also returns every sample.
 pub fn simulate(exp: &Experiment, trace: bool) -> (SimulateReport, Vec<Sample>) {
+    nominal(exp, trace, Drive::Loop)
+}
+
+/// The nominal episode, driven by `drive`.
+fn nominal(exp: &Experiment, trace: bool, drive: Drive<'_>) -> (SimulateReport, Vec<Sample>) {
     let at = (exp.step_time_s(), exp.reference_move_m());
-    episode(exp, &exp.nominal_setup(), at, &exp.event_times(), trace)
+    episode(
+        exp,
+        &exp.nominal_setup(),
+        at,
+        &exp.event_times(),
+        trace,
+        drive,
+    )
 }
 
 /// Runs scenario `sc` of `exp` with the experiment's controller as one traced episode: the
@@ -41,6 +53,7 @@ pub fn simulate_scenario(exp: &Experiment, sc: &Scenario) -> (SimulateReport, Ve
         (sc.step_time_s, sc.step_m),
         &sc.events,
         true,
+        Drive::Loop,
     )
 }
 
@@ -53,51 +66,31 @@ pub fn simulate_command(
     u_v: &[f64],
     trace: bool,
 ) -> (SimulateReport, Vec<Sample>) {
-    let c = &exp.config;
-    let setup = exp.nominal_setup();
-    let mut acc = accumulator(
-        exp,
-        &setup,
-        (exp.step_time_s(), exp.reference_move_m()),
-        &exp.event_times(),
-    );
-    let ts = c.controller.sample_time;
-    let (out, samples) = if trace {
-        let mut obs = (Recorder::default(), acc.clone());
-        let out = run_open_loop(&setup, ts, u_v, &mut obs);
-        acc = obs.1;
-        (out, obs.0.samples)
-    } else {
-        (run_open_loop(&setup, ts, u_v, &mut acc), vec![])
-    };
-    let report = SimulateReport {
-        experiment: exp.name.clone(),
-        band_m: c.metrics.band_m,
-        final_position_m: out.state.s[4],
-        metrics: acc.finish(out.diverged),
-    };
-    (report, samples)
+    nominal(exp, trace, Drive::Command(u_v))
 }
 
-/// The metrics of an episode of `setup`, stepping at `step_time_s` by `step_m`.
-fn accumulator(
-    exp: &Experiment,
-    setup: &EpisodeSetup,
-    (step_time_s, step_m): (f64, f64),
-    events: &[f64],
-) -> MetricsAccumulator {
-    let c = &exp.config;
-    let enc = &setup.encoder;
-    MetricsAccumulator::new(
-        &c.metrics,
-        c.controller.sample_time,
-        setup.duration_s,
-        step_time_s,
-        events,
-        enc.resolution,
-    )
-    .with_encoder_noise(enc.noise, enc.resolution)
-    .with_step(step_m)
+/// What moves the plant in an episode.
+#[derive(Clone, Copy)]
+enum Drive<'a> {
+    /// The experiment's controller, closing the loop.
+    Loop,
+    /// A command played open loop, V per sample.
+    Command(&'a [f64]),
+}
+
+impl Drive<'_> {
+    fn run<O: ehatune_sim::episode::Observer>(
+        self,
+        exp: &Experiment,
+        setup: &EpisodeSetup,
+        obs: &mut O,
+    ) -> ehatune_sim::episode::Outcome {
+        let c = &exp.config.controller;
+        match self {
+            Drive::Loop => run(setup, c, obs),
+            Drive::Command(u_v) => run_open_loop(setup, c.sample_time, u_v, obs),
+        }
+    }
 }
 
 fn episode(
@@ -106,16 +99,27 @@ fn episode(
     (step_time_s, step_m): (f64, f64),
     events: &[f64],
     trace: bool,
+    drive: Drive<'_>,
 ) -> (SimulateReport, Vec<Sample>) {
     let c = &exp.config;
-    let mut acc = accumulator(exp, setup, (step_time_s, step_m), events);
+    let enc = &setup.encoder;
+    let mut acc = MetricsAccumulator::new(
+        &c.metrics,
+        c.controller.sample_time,
+        setup.duration_s,
+        step_time_s,
+        events,
+        enc.resolution,
+    )
+    .with_encoder_noise(enc.noise, enc.resolution)
+    .with_step(step_m);
     let (out, samples) = if trace {
         let mut obs = (Recorder::default(), acc.clone());
-        let out = run(setup, &c.controller, &mut obs);
+        let out = drive.run(exp, setup, &mut obs);
         acc = obs.1;
         (out, obs.0.samples)
     } else {
-        (run(setup, &c.controller, &mut acc), vec![])
+        (drive.run(exp, setup, &mut acc), vec![])
     };
     let report = SimulateReport {
         experiment: exp.name.clone(),
