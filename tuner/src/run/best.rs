@@ -237,12 +237,15 @@ fn rerank(
     let seed = seeds::seed(base.config.seed, Stream::Rerank);
     let mut scored: Vec<(Reranked, (bool, f64))> = vec![];
     let (mut rounds, mut episodes, mut n) = (0, 0, 0);
+    let mut longer: Option<f64> = None;
     while rounds < groups.len() {
         if let Some(w) = best_of(&scored) {
             if passes(&scored[w].0) {
                 break;
             }
-            let longer = base.soak_for(&controllers(problem, &order));
+            // (the soak of every candidate, looked up once)
+            let longer =
+                *longer.get_or_insert_with(|| base.soak_for(&controllers(problem, &order)));
             if longer > soak {
                 // a longer soak for the rest: what was scored is scored again on it
                 soak = longer;
