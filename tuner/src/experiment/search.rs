@@ -498,30 +498,36 @@ impl SearchConfig {
             self.check_halving(h)?;
         }
         if let Some(r) = &self.rerank {
-            if r.top == 0 {
-                return Err(SimError::invalid("search.rerank.top", 0, "must be >= 1"));
-            }
-            if !(0.0..1.0).contains(&r.separation) {
-                return Err(SimError::invalid(
-                    "search.rerank.separation",
-                    r.separation,
-                    "must be a fraction of the ranges in [0, 1)",
-                ));
-            }
-            if !(1..=64).contains(&r.rounds) {
-                return Err(SimError::invalid(
-                    "search.rerank.rounds",
-                    r.rounds,
-                    "must be 1-64",
-                ));
-            }
-            if r.scenarios < 2 {
-                return Err(SimError::invalid(
-                    "search.rerank.scenarios",
-                    r.scenarios,
-                    "must be >= 2",
-                ));
-            }
+            Self::check_rerank(r)?;
+        }
+        Ok(())
+    }
+
+    /// `[search.rerank]`: at least one candidate, a separation below 1, 1-64 rounds.
+    fn check_rerank(r: &Rerank) -> Result<(), SimError> {
+        if r.top == 0 {
+            return Err(SimError::invalid("search.rerank.top", 0, "must be >= 1"));
+        }
+        if !(0.0..1.0).contains(&r.separation) {
+            return Err(SimError::invalid(
+                "search.rerank.separation",
+                r.separation,
+                "must be a fraction of the ranges in [0, 1)",
+            ));
+        }
+        if !(1..=64).contains(&r.rounds) {
+            return Err(SimError::invalid(
+                "search.rerank.rounds",
+                r.rounds,
+                "must be 1-64",
+            ));
+        }
+        if r.scenarios < 2 {
+            return Err(SimError::invalid(
+                "search.rerank.scenarios",
+                r.scenarios,
+                "must be >= 2",
+            ));
         }
         Ok(())
     }
