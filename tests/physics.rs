@@ -20,6 +20,7 @@ fn setup(friction: FrictionParams, force: SignalConfig) -> EpisodeSetup {
         flow: Signal::default(),
         duration_s: 2.0,
         noise_seed: 0,
+        external: None,
     }
 }
 

@@ -731,6 +731,7 @@ mod tests {
             flow: Signal::constant(0.0),
             duration_s: 3.0,
             noise_seed: 1,
+            external: None,
         };
         let mut n = 0;
         for friction in [
@@ -830,6 +831,7 @@ mod tests {
                         flow: Signal::constant(0.0),
                         duration_s: duration,
                         noise_seed: 1,
+                        external: None,
                     };
                     for (kp, ks, ki, gate) in [
                         (585.0, 0.0, 0.0, 5e-6),

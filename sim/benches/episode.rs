@@ -17,6 +17,7 @@ fn setup(model: FrictionModel) -> EpisodeSetup {
         flow: Signal::default(),
         duration_s: 3.0,
         noise_seed: 0,
+        external: None,
     }
 }
 

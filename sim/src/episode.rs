@@ -26,6 +26,9 @@ pub struct EpisodeSetup {
     pub duration_s: f64,
     /// Seed of the encoder noise (unused when the noise is 0).
     pub noise_seed: u64,
+    /// A plant outside the simulator that steps in place of `plant` (an FMU): `plant` then
+    /// gives only the travel and command limits. `None`: the simulator's own plant.
+    pub external: Option<SharedPlant>,
 }
 
 /// One controller sample as the outside world sees it. The plant values are those at `t_s`,
@@ -168,7 +171,9 @@ pub fn sample_count(duration_s: f64, ts: f64) -> usize {
 /// by validation).
 const MAX_DELAY: usize = crate::controller::MAX_DELAY_SAMPLES as usize;
 
+mod external;
 mod open_loop;
+pub use external::{ExternalPlant, ExternalStep, Reading, SharedPlant};
 pub use open_loop::run_open_loop;
 
 /// Runs one closed-loop episode with `controller`, reporting each sample to `obs`.
@@ -177,6 +182,9 @@ pub fn run<O: Observer>(
     controller: &ControllerConfig,
     obs: &mut O,
 ) -> Outcome {
+    if let Some(p) = &setup.external {
+        return external::run_external(setup, controller, p.as_ref(), obs);
+    }
     let plant = &setup.plant;
     let ts = controller.sample_time;
     let limit = plant.numerics().travel_limit;
@@ -888,6 +896,7 @@ mod tests {
                             flow: flow.clone(),
                             duration_s: if i == 2 { 0.3 } else { 1.0 },
                             noise_seed: 7,
+                            external: None,
                         };
                         for c in &controllers {
                             let (want, want_out) = reference_loop(&setup, c);

@@ -34,6 +34,7 @@
 //!     flow: Signal::default(),
 //!     duration_s: 1.0,
 //!     noise_seed: 0,
+//!     external: None,
 //! };
 //! let out = run(&setup, &ControllerConfig::default(), &mut ());
 //! assert!((out.state.s[4] - 0.01).abs() < 5e-6); // P 585 ends within a few µm

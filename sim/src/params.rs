@@ -38,6 +38,21 @@ pub struct PlantParams {
     /// `ehatune fit` can identify. It adds to `controller.delay_samples`, the firmware's own.
     /// Default 0.
     pub lag_samples: u32,
+    /// An FMI 2.0 Co-Simulation FMU (path relative to the experiment file) that every episode
+    /// steps in place of this model: a plant ehatune did not write (a Modelica, Hopsan or
+    /// Simulink EHA), or the one `ehatune export --format fmu --plant` wrote. The other
+    /// `plant.*` values still give the linear model the margins are computed on; the FMU
+    /// models its own friction and lags (`[friction]` and `lag_samples` do not reach it).
+    /// Absent: ehatune's own plant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fmu: Option<String>,
+    /// The FMU's variables by the role they play, where its names are not ehatune's: e.g.
+    /// `{ u_v = "motor.u", x_m = "load.s" }`. Roles: inputs `u_v` (V, required), `f_dis_n`
+    /// (N), `q_dis_m3_s` (m³/s); outputs `x_m` (m, required), `v_m_s` (m/s), `dp_pa` (Pa);
+    /// parameter `x0_m` (m, the position it starts at rest at). A role not named connects
+    /// the variable of its own name, if the FMU has one.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub fmu_ports: std::collections::BTreeMap<String, String>,
 }
 
 impl Default for PlantParams {
@@ -55,6 +70,8 @@ impl Default for PlantParams {
             u_max: 10.0,
             relief_pressure: None,
             lag_samples: 0,
+            fmu: None,
+            fmu_ports: Default::default(),
         }
     }
 }

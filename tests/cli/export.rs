@@ -183,6 +183,7 @@ fn compare_with_simulation(ctrl: &ControllerConfig, exe: &Path) {
         flow: Signal::default(),
         duration_s: 4.0,
         noise_seed: 0,
+        external: None,
     };
     let mut rec = Recorder::default();
     run(&setup, ctrl, &mut rec);

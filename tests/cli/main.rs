@@ -10,6 +10,7 @@ mod export;
 mod faults;
 mod fit;
 mod fmu;
+mod fmu_plant;
 mod front;
 mod init;
 mod keys;

@@ -329,8 +329,13 @@ pub fn plot_episode(
         "reading (ideal encoder)".to_owned()
     };
     let u_max = c.plant.u_max;
-    let mut force = vec![line("friction", 0, false, false, &|s| s.f_friction_n)];
-    if samples.iter().any(|s| s.f_dis_n != 0.0) {
+    // an FMU plant gives no friction force (NaN): its panel shows the disturbance alone
+    let fmu = c.plant.fmu.is_some();
+    let mut force = match fmu {
+        true => vec![],
+        false => vec![line("friction", 0, false, false, &|s| s.f_friction_n)],
+    };
+    if fmu || samples.iter().any(|s| s.f_dis_n != 0.0) {
         force.push(line("disturbance", 1, false, false, &|s| s.f_dis_n));
     }
     let p = [
@@ -380,7 +385,10 @@ pub fn plot_episode(
             guides: vec![],
         },
         Panel {
-            title: "forces on the load".into(),
+            title: match fmu {
+                true => "force disturbance (the FMU plant gives no friction force)".into(),
+                false => "forces on the load".into(),
+            },
             y_label: "force (N)".into(),
             lines: force,
             y_range: None,

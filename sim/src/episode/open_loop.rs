@@ -105,6 +105,7 @@ mod tests {
             flow: Signal::new(&SignalConfig::default(), vec![]),
             duration_s: 0.6,
             noise_seed: 5,
+            external: None,
         }
     }
 

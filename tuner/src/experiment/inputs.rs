@@ -14,15 +14,17 @@ pub fn absolute(p: &Path) -> PathBuf {
 
 impl Experiment {
     /// The data files the experiment reads, whose content its resolved TOML names but does
-    /// not hold: its signal tables and its `[fit]` traces, as absolute paths. A run records
+    /// not hold: its signal tables, its `[fit]` traces and its plant FMU, as absolute paths. A run records
     /// each one's SHA-256, so a file edited under a run is found.
     pub fn data_files(&self) -> Vec<PathBuf> {
         let dir = self.path.parent().unwrap_or(Path::new("."));
         let traces = (self.config.fit.iter())
             .flat_map(|f| f.traces.iter().chain(&f.holdout))
             .map(|t| dir.join(&t.csv));
+        let fmu = (self.config.plant.fmu.iter()).map(|f| super::external::fmu_path(self, f));
         let mut v: Vec<PathBuf> = (self.tables.keys().cloned())
             .chain(traces)
+            .chain(fmu)
             .map(|p| absolute(&p))
             .collect();
         v.sort();

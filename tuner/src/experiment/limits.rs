@@ -80,6 +80,10 @@ pub fn check_sizes(c: &ExperimentConfig) -> Result<(), SimError> {
 /// [`MAX_MODE_STEP`], else a reversal of the load can fall between two substeps.
 pub fn check_substep(e: &Experiment) -> Result<(), InputError> {
     let c = &e.config;
+    if e.external_plant().is_some() {
+        // an FMU plant integrates itself: ehatune's substeps step nothing
+        return Ok(());
+    }
     let (key, n) = if c.friction.model.needs_fine_substeps() {
         ("numerics.lugre_substeps", c.numerics.lugre_substeps)
     } else {

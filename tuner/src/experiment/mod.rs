@@ -15,6 +15,7 @@ pub mod checks;
 pub mod config;
 pub mod error;
 pub mod export;
+mod external;
 pub mod fit;
 pub mod front;
 pub mod gain;
@@ -73,6 +74,8 @@ pub struct Experiment {
     tables: Tables,
     /// The files its `include`s read (canonical paths).
     includes: Vec<PathBuf>,
+    /// The FMU that `plant.fmu` names, loaded once and shared by its scenarios.
+    external: Option<ehatune_sim::episode::SharedPlant>,
 }
 
 /// Signal tables by the path they were read from.
@@ -117,6 +120,7 @@ impl Experiment {
         let mut e = Self::build(config, path, &Tables::new())?;
         e.table = table;
         e.includes = included;
+        e.external = external::open(&e)?;
         e.validate_scenarios(path)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
         limits::check_substep(&e)?;
@@ -126,6 +130,7 @@ impl Experiment {
     /// Validates a configuration (`path` names it in errors and anchors relative CSV paths).
     pub fn from_config(config: ExperimentConfig, path: &Path) -> Result<Self, InputError> {
         let mut e = Self::build(config, path, &Tables::new())?;
+        e.external = external::open(&e)?;
         e.plant_box = uncertain::PlantBox::new(&e)?;
         limits::check_substep(&e)?;
         Ok(e)
@@ -198,6 +203,7 @@ impl Experiment {
             plant_box: uncertain::PlantBox::nominal(&config),
             tables,
             includes: vec![],
+            external: None,
             config,
         })
     }
@@ -235,6 +241,11 @@ impl Experiment {
         Ok(self)
     }
 
+    /// The FMU plant (`plant.fmu`) its episodes step, if it names one.
+    pub fn external_plant(&self) -> Option<&ehatune_sim::episode::SharedPlant> {
+        self.external.as_ref()
+    }
+
     /// The nominal episode setup (no randomness).
     pub fn nominal_setup(&self) -> EpisodeSetup {
         let c = &self.config;
@@ -246,6 +257,7 @@ impl Experiment {
             flow: self.flow.clone(),
             duration_s: c.duration_s,
             noise_seed: c.seed,
+            external: self.external.clone(),
         }
     }
 
@@ -320,6 +332,7 @@ impl Experiment {
             Experiment::build(config, &self.path, &self.tables).map_err(|e| relabel(e, index))?;
         e.table = table;
         e.includes = self.includes.clone();
+        e.external = self.external.clone();
         Ok(e)
     }
 

@@ -123,6 +123,13 @@ pub fn export_plant(dir: &Path, out: Option<PathBuf>, library: &Path) -> anyhow:
 /// Writes the plant FMU of experiment `e` (its resolved TOML as the resource) to `out`, with
 /// the plant library's bytes `so`.
 pub fn write_plant(e: &crate::experiment::Experiment, out: &Path, so: &[u8]) -> anyhow::Result<()> {
+    if let Some(fmu) = &e.config.plant.fmu {
+        return Err(crate::error::UsageError::new(format!(
+            "the plant of {} is the FMU {fmu} (plant.fmu) already: use that FMU as the plant",
+            e.path.display()
+        ))
+        .into());
+    }
     let so = stripped(so).unwrap_or_else(|| so.to_vec());
     let (text, sha) = folder::resolved(e);
     let x0 = e.nominal_setup().reference.initial();

@@ -172,6 +172,13 @@ pub fn simulate(o: &SimulateOptions) -> anyhow::Result<Simulated> {
     let Some(path) = &o.command else {
         return simulate_experiment(e, o.scenario, o.seed, o.record);
     };
+    if let Some(fmu) = &e.config.plant.fmu {
+        return Err(crate::error::UsageError::new(format!(
+            "an open-loop command plays into ehatune's own plant; {} steps the FMU {fmu} (plant.fmu) instead: run the FMU open loop in the tool that made it, or drop plant.fmu",
+            e.path.display()
+        ))
+        .into());
+    }
     let ts = e.config.controller.sample_time;
     let tol = e.config.fit.as_ref().map_or(1e-3, |f| f.time_tolerance);
     let u_v = crate::fit::trace::read_command(path, ts, tol)?;

@@ -1,4 +1,4 @@
-//! A run's data files: the signal tables and fit traces its experiment names. The resolved
+//! A run's data files: the signal tables, fit traces and plant FMU its experiment names. The resolved
 //! TOML in the manifest holds the experiment whole except these, so their SHA-256 is
 //! recorded beside it and checked whenever the run is read back (resume, verify, report,
 //! reproduce, export, merge): a file edited under a run is an error that names it, never a
@@ -20,10 +20,22 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// The SHA-256 of the file at `path` (read up to the CSV cap).
+/// The SHA-256 of the file at `path`, its bytes as they are (a table, a trace, a plant FMU;
+/// read up to the FMU cap, the largest input there is).
 fn file_sha256(path: &Path) -> std::io::Result<String> {
-    let text = crate::files::read_text(path, crate::files::MAX_CSV_BYTES)?;
-    Ok(sha256_hex(text.as_bytes()))
+    use std::io::Read;
+    let cap = ehatune_fmi::MAX_FMU_BYTES;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(cap + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("larger than {cap} bytes"),
+        ));
+    }
+    Ok(sha256_hex(&bytes))
 }
 
 /// Each data file of `exp` with its SHA-256, in path order.
