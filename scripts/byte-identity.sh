@@ -45,8 +45,8 @@ outputs() { # BIN DIR
 echo "base: $OLD_BIN"; outputs "$OLD_BIN" "$work/old"
 echo "new:  $NEW_BIN"; outputs "$NEW_BIN" "$work/new"
 
-# Text that legitimately differs between two runs: the run folder's path (old/ vs new/), wall
-# times and the commit. Everything else must match byte for byte.
+# Text that legitimately differs between two runs: the run folder's path (old/ vs new/; verify.json
+# names its run), wall times and the commit. Everything else must match byte for byte.
 normalise() { sed -E -e "s#$work/(old|new)#RUN#g" -e 's/in [0-9]+\.[0-9]+ ?s/in T s/g' \
   -e 's/[0-9.]+ candidates\/s/N candidates\/s/g' -e 's/commit [0-9a-f]{7,40}(-dirty)?/commit C/g' "$1"; }
 # The two intended output changes of the seams release, undone on both sides before a second
@@ -78,7 +78,7 @@ while IFS= read -r f; do
     echo "MISSING in new: $rel"; status=1
   elif ! cmp -s "$f" "$work/new/$rel"; then
     case "$rel" in
-      *.md|*.html|*.stdout)
+      *.md|*.html|*.stdout|*/verify/verify.json)
         if ! diff -q <(normalise "$f") <(normalise "$work/new/$rel") >/dev/null; then
           echo "DIFFERS: $rel"; diff <(normalise "$f") <(normalise "$work/new/$rel") | head -5; status=1
         fi ;;
