@@ -127,8 +127,11 @@ impl Library {
         };
         // SAFETY: loading runs the library's initialisers; an FMU's binary is trusted as the
         // experiment that names it is (ehatune runs it as it would run its own plant)
-        let lib = unsafe { libloading::Library::new(so) }
-            .map_err(|e| format!("cannot load {}: {e}", so.display()))?;
+        let lib = unsafe { libloading::Library::new(so) }.map_err(|e| {
+            // the loader's own words (a missing library, an undefined symbol) are the source
+            let why = std::error::Error::source(&e).map_or(e.to_string(), |s| s.to_string());
+            format!("cannot load {}: {why}", so.display())
+        })?;
         macro_rules! get {
             ($name:literal) => {{
                 // SAFETY: the FMI 2.0 signature of this function, per the standard's headers

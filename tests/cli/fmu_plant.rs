@@ -206,6 +206,17 @@ fn a_hand_written_fmu_is_tuned_verified_and_exported_as_the_plant() {
     );
     assert!(run.join("verify").join("verify.json").is_file());
     ok(&ehatune(&["export", r, "--format", "json"]), "export");
+    // an experiment in another folder that includes it: the FMU is beside the included file
+    std::fs::create_dir_all(dir.join("sub")).expect("sub");
+    let inc = write(
+        &dir.join("sub"),
+        "inc.toml",
+        "include = [\"../hand-eha.toml\"]\n",
+    );
+    ok(
+        &ehatune(&["simulate", &inc, "--json"]),
+        "an including experiment elsewhere",
+    );
     // the tuned gains replayed on the FMU from the run folder
     let again = ehatune(&["simulate", &exp, "--controller", r, "--json"]);
     ok(&again, "simulate --controller RUN");
@@ -253,7 +264,7 @@ fn fmus_that_cannot_be_the_plant_and_what_an_fmu_plant_cannot_do_are_refused_by_
         "role.toml",
         &text.replace("x0_m =", "x_zero ="),
         &sim,
-        &["\"x_zero\"", "u_v"],
+        &["plant.fmu_ports.x_zero", "u_v"],
     );
     let no_ports: String = text
         .lines()

@@ -1,6 +1,7 @@
 //! `include = ["../rig/fitted.toml", ...]`: experiment fragments merged under a file.
 //!
-//! Paths are relative to the including file; later includes override earlier ones, the file's
+//! Paths are relative to the including file (and so is an included file's `plant.fmu`); later
+//! includes override earlier ones, the file's
 //! own keys override its includes (tables merge key by key, anything else is replaced), and
 //! `--set` overrides all. An include that comes back to a file on its chain is an error that
 //! names the chain.
@@ -97,7 +98,8 @@ pub fn resolve(
                             error,
                         }
                     })?;
-                let t = parse_toml(&text, &p)?;
+                let mut t = parse_toml(&text, &p)?;
+                rebase_fmu(&mut t, &p);
                 inc.chain.push(canon.clone());
                 let t = resolve(t, &p, inc)?;
                 inc.chain.pop();
@@ -109,6 +111,22 @@ pub fn resolve(
     }
     merge(&mut merged, table);
     Ok(merged)
+}
+
+/// An included file's `plant.fmu` (a file beside it, as a user writes it) as an absolute
+/// path: the experiment that includes it may be in another folder.
+fn rebase_fmu(t: &mut toml::Table, path: &Path) {
+    let Some(toml::Value::Table(plant)) = t.get_mut("plant") else {
+        return;
+    };
+    if let Some(toml::Value::String(f)) = plant.get_mut("fmu") {
+        if Path::new(f.as_str()).is_relative() {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            *f = super::inputs::absolute(&dir.join(&*f))
+                .display()
+                .to_string();
+        }
+    }
 }
 
 /// Merges `over` into `base`: tables key by key, anything else replaced.
