@@ -88,14 +88,16 @@ fn print_plan(p: &Plan) {
     say!();
     // every column wide enough for its parameter's name and a space
     let w = (p.parameters.iter().map(|k| short(k).chars().count() + 4)).fold(15, usize::max);
-    let mut head = format!("  {:<19} {:>6} {:>10} ", "recording", "chosen", "travel mm");
+    // and the recordings' column for the longest name
+    let n = (p.recordings.iter().map(|r| r.name.chars().count())).fold(19, usize::max);
+    let mut head = format!("  {:<n$} {:>6} {:>10} ", "recording", "chosen", "travel mm");
     for k in &p.parameters {
         head.push_str(&format!("{:>w$}", format!("{} %", short(k))));
     }
     say!("{head}  informs most");
     for (i, r) in p.recordings.iter().enumerate() {
         let mut line = format!(
-            "  {:<19} {:>6} {:>10.3} ",
+            "  {:<n$} {:>6} {:>10.3} ",
             r.name,
             if p.chosen.contains(&i) { "yes" } else { "" },
             r.travel_m * 1e3

@@ -274,11 +274,13 @@ fn print_fit(out: &Outcome, f: &FitSummary) {
     for p in &f.parameters {
         say!("  {:<26} {}", p.name, p.describe());
     }
+    // the file column as wide as the longest name
+    let w = (f.traces.iter().chain(&f.holdout)).fold(28, |w, t| w.max(t.csv.chars().count()));
     for (what, traces) in [("trace", &f.traces), ("held-out", &f.holdout)] {
         for t in traces {
             match &t.loss {
                 Some(l) => say!(
-                    "  {what:<9} {:<28} loss {:>8.3}  rms {:.2} counts (residual correlation {:.2})  settling {:.3} s (measured {:.3} s)  final {:+.0} counts (measured {:+.0})",
+                    "  {what:<9} {:<w$} loss {:>8.3}  rms {:.2} counts (residual correlation {:.2})  settling {:.3} s (measured {:.3} s)  final {:+.0} counts (measured {:+.0})",
                     t.csv,
                     l.total,
                     l.rms_counts,
@@ -288,7 +290,7 @@ fn print_fit(out: &Outcome, f: &FitSummary) {
                     l.simulated.final_offset_counts,
                     l.measured.final_offset_counts
                 ),
-                None => say!("  {what:<9} {:<28} invalid with its overrides", t.csv),
+                None => say!("  {what:<9} {:<w$} invalid with its overrides", t.csv),
             }
         }
     }

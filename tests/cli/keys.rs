@@ -35,7 +35,12 @@ fn keys_plant_lists_every_plant_key_with_its_unit() {
     // the denominator of G_V(s) has mixed units (s², s, 1) and is listed without one
     assert!(text.contains("plant.motor_den"), "{text}");
     let count = text.lines().filter(|l| l.starts_with("plant.")).count();
-    assert_eq!(count, 12, "{text}");
+    assert_eq!(count, 14, "{text}");
+    // the FMU that may step in place of the model, and its ports
+    assert!(
+        text.contains("plant.fmu ") && text.contains("plant.fmu_ports.<name>"),
+        "{text}"
+    );
 }
 
 /// An unknown section is a usage error naming the sections there are.

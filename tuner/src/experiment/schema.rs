@@ -448,7 +448,8 @@ mod tests {
     fn every_plant_key_is_listed_with_its_unit_and_default() {
         let k = keys(Some("plant")).expect("plant keys");
         let names: Vec<&str> = k.iter().map(|x| x.key.as_str()).collect();
-        assert_eq!(names.len(), 12, "{names:?}");
+        assert_eq!(names.len(), 14, "{names:?}");
+        assert!(names.contains(&"plant.fmu") && names.contains(&"plant.fmu_ports.<name>"));
         let mass = k.iter().find(|x| x.key == "plant.mass").expect("mass");
         assert_eq!(mass.unit.as_deref(), Some("kg"));
         assert_eq!(mass.default.as_deref(), Some("20.0"));

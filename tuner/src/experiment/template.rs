@@ -59,6 +59,10 @@ fn section(name: &str, intro: &str) -> String {
     let mut sub_tables: Vec<KeyDoc> = Vec::new();
     for r in rows {
         let short = &r.key[name.len() + 1..];
+        // a nameplate describes the rig: a plant FMU (`plant.fmu`) is another experiment's choice
+        if name == "plant" && short.starts_with("fmu") {
+            continue;
+        }
         if short.contains('.') {
             sub_tables.push(r);
             continue;
@@ -376,8 +380,13 @@ mod tests {
     #[test]
     fn rig_lists_every_plant_key_once() {
         let text = rig(Template::Rig);
+        // (but the FMU that may stand in for the plant: not a nameplate value)
         for k in keys(Some("plant")).unwrap_or_default() {
             let short = &k.key["plant.".len()..];
+            if short.starts_with("fmu") {
+                assert!(!text.contains("fmu"), "{text}");
+                continue;
+            }
             let n = text
                 .lines()
                 .filter(|l| {

@@ -139,21 +139,33 @@ fn ramp(name: &str, rate_m_s: f64, ramp_s: f64, duration_s: f64) -> Candidate {
     }
 }
 
-/// The menu: steps of 10 mm, 1 mm and 50 µm and 20 µm, ramps at 2 and 10 mm/s, and an
-/// open-loop doublet of ±`doublet_v` (+ for 50 ms from 0.1 s, − for the next 50 ms) at sample
-/// time `ts`.
-fn menu(doublet_v: f64, ts: f64, open_loop: bool) -> Vec<Candidate> {
+/// An open-loop doublet of ±`v` (+ for 50 ms from 0.1 s, − for the next 50 ms, then 0; 1 s)
+/// at sample time `ts`.
+fn doublet(name: &str, v: f64, ts: f64) -> Candidate {
     let n = (1.0 / ts).round() as usize;
     let command = (0..n)
-        .map(|k| {
-            let t = k as f64 * ts;
-            match t {
-                t if (0.1..0.15).contains(&t) => doublet_v,
-                t if (0.15..0.2).contains(&t) => -doublet_v,
-                _ => 0.0,
-            }
+        .map(|k| match k as f64 * ts {
+            t if (0.1..0.15).contains(&t) => v,
+            t if (0.15..0.2).contains(&t) => -v,
+            _ => 0.0,
         })
         .collect();
+    Candidate {
+        name: name.into(),
+        description: format!(
+            "an open-loop voltage doublet: +{v} V for 50 ms from 0.1 s, then −{v} V for 50 ms, then 0; 1 s"
+        ),
+        reference: SignalConfig::default(),
+        command: Some(command),
+        duration_s: 1.0,
+    }
+}
+
+/// The menu: steps of 10 mm, 1 mm and 50 µm and 20 µm, ramps at 2 and 10 mm/s, and (with
+/// `open_loop`) open-loop doublets at three levels, ±`doublet_v` and half and twice it: the
+/// load slides at three speeds, which is what separates Coulomb friction from a Stribeck
+/// drop. At sample time `ts`.
+fn menu(doublet_v: f64, ts: f64, open_loop: bool) -> Vec<Candidate> {
     let mut menu = vec![
         step("step-10mm", 0.01, 2.0),
         step("step-1mm", 1e-3, 1.5),
@@ -161,18 +173,13 @@ fn menu(doublet_v: f64, ts: f64, open_loop: bool) -> Vec<Candidate> {
         step("step-20um", 20e-6, 1.5),
         ramp("ramp-2mm-s", 0.002, 1.0, 2.0),
         ramp("ramp-10mm-s", 0.01, 0.5, 1.5),
-        Candidate {
-            name: "doublet-open-loop".into(),
-            description: format!(
-                "an open-loop voltage doublet: +{doublet_v} V for 50 ms from 0.1 s, then −{doublet_v} V for 50 ms, then 0; 1 s"
-            ),
-            reference: SignalConfig::default(),
-            command: Some(command),
-            duration_s: 1.0,
-        },
     ];
-    if !open_loop {
-        menu.pop();
+    if open_loop {
+        menu.extend([
+            doublet("doublet-open-loop", doublet_v, ts),
+            doublet("doublet-small-open-loop", 0.5 * doublet_v, ts),
+            doublet("doublet-large-open-loop", 2.0 * doublet_v, ts),
+        ]);
     }
     menu
 }
