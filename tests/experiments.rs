@@ -16,16 +16,63 @@ fn all_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
     }
 }
 
+/// experiments/fmu/'s FMU, built by examples/fmu-plant/build.sh (a clean checkout has only its
+/// source) into a folder of this test's, removed when the test ends.
+struct BuiltFmu(std::path::PathBuf);
+
+impl BuiltFmu {
+    fn new() -> Self {
+        let dir = std::env::temp_dir().join(format!("ehatune-{}-hand-fmu", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let fmu = dir.join("hand_eha.fmu");
+        let script = experiment_path("../examples/fmu-plant/build.sh");
+        let out = std::process::Command::new("bash")
+            .arg(&script)
+            .arg(&fmu)
+            .output()
+            .expect("bash runs");
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Self(fmu)
+    }
+}
+
+impl Drop for BuiltFmu {
+    fn drop(&mut self) {
+        if let Some(d) = self.0.parent() {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
+
 #[test]
 fn every_experiment_file_validates() {
     let mut files = vec![];
     all_files(&experiment_path(""), &mut files);
     assert!(files.len() >= 8, "{files:?}");
+    let mut built: Option<BuiltFmu> = None;
     for f in files {
-        if let Err(e) = Experiment::load(&f, &[]) {
+        // an experiment of a user's FMU plant validates with that FMU built
+        let text = std::fs::read_to_string(&f).expect("experiment text");
+        let sets = match text.contains("fmu = \"hand_eha.fmu\"") {
+            true => {
+                let fmu = &built.get_or_insert_with(BuiltFmu::new).0;
+                vec![format!("plant.fmu={:?}", fmu.display().to_string())]
+            }
+            false => vec![],
+        };
+        if let Err(e) = Experiment::load(&f, &sets) {
             panic!("{}: {e}", f.display());
         }
     }
+    assert!(
+        built.is_some(),
+        "no experiment of experiments/fmu/ was validated"
+    );
 }
 
 #[test]
