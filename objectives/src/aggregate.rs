@@ -502,11 +502,19 @@ pub struct Violations {
     /// Regions whose closed loop is unstable at some plant of the box (infeasible whatever
     /// their margins read).
     pub unstable_regions: f64,
+    /// Mean control effort above its limit, as a fraction of the limit (0 if met or no
+    /// limit; only a front over the effort sets one).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub control_effort: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Violations {
     /// One normalised number: GM/10 dB + PM/60° + saturation + pressure fraction + disk
-    /// GM/10 dB + disk PM/60° + unstable regions.
+    /// GM/10 dB + disk PM/60° + unstable regions + effort fraction.
     pub fn total(&self) -> f64 {
         self.gain_margin_db / 10.0
             + self.phase_margin_deg / 60.0
@@ -515,6 +523,7 @@ impl Violations {
             + self.disk_gain_margin_db / 10.0
             + self.disk_phase_margin_deg / 60.0
             + self.unstable_regions
+            + self.control_effort
     }
 
     /// True when every constraint holds.
@@ -582,6 +591,8 @@ pub struct Constraints {
     pub max_saturation_fraction: f64,
     /// Largest |ΔP| of any scenario, Pa (`None`: no limit).
     pub max_peak_dp_pa: Option<f64>,
+    /// Largest mean control effort ∫u² dt over the scenarios, V²·s (`None`: no limit).
+    pub max_control_effort_v2_s: Option<f64>,
 }
 
 impl Constraints {
@@ -621,6 +632,10 @@ impl Constraints {
             disk_gain_margin_db: dgm.clamp(0.0, 1e3),
             disk_phase_margin_deg: dpm.clamp(0.0, 1e3),
             unstable_regions: unstable,
+            control_effort: self
+                .max_control_effort_v2_s
+                .map(|lim| ((a.stat(Metric::ControlEffort, Stat::Mean) - lim) / lim).max(0.0))
+                .unwrap_or(0.0),
         }
     }
 
@@ -734,6 +749,7 @@ mod tests {
             min_disk_phase_margin_deg: None,
             max_saturation_fraction: cfg.max_saturation_fraction,
             max_peak_dp_pa: None,
+            max_control_effort_v2_s: None,
         };
         let ok = limits.violations(&[RegionMargins::classical(Some(20.0), Some(80.0))], &a);
         let bad = limits.violations(&[RegionMargins::classical(Some(5.0), Some(80.0))], &a);
@@ -760,6 +776,21 @@ mod tests {
         };
         let v = disk.violations(&[thin], &a);
         assert_eq!((v.disk_gain_margin_db, v.disk_phase_margin_deg), (2.0, 5.0));
+        assert!(!v.feasible());
+        // an effort limit (a front over the effort) binds on the mean effort, as a fraction
+        let busy = EpisodeMetrics {
+            control_effort_v2_s: 3.0,
+            ..ep(Some(1.0), false, false)
+        };
+        let b = Aggregate::new(&[busy.clone(), busy], 3.0, 0.17, 90.0, 0.9);
+        let effort = |lim: f64| Constraints {
+            max_control_effort_v2_s: Some(lim),
+            ..limits
+        };
+        let good = [RegionMargins::classical(Some(20.0), Some(80.0))];
+        assert!(effort(3.0).violations(&good, &b).feasible());
+        let v = effort(2.0).violations(&good, &b);
+        assert_eq!(v.control_effort, 0.5);
         assert!(!v.feasible());
         let s_ok = score(&cfg, &a, ok.clone());
         let s_bad = score(&cfg, &a, bad.clone());

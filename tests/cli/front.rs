@@ -106,9 +106,55 @@ fn a_front_is_searched_written_reported_and_any_point_exported() {
     let md = std::fs::read_to_string(a.join("report.md")).expect("report.md");
     assert!(md.contains("## The price of the margin"), "{md}");
     assert!(
-        md.contains("The experiment asks gain_margin_db ≥ 10 dB"),
+        md.contains("**Held on for the soak:** the experiment asks gain_margin_db ≥ 10 dB"),
         "{md}"
     );
+    assert!(
+        md.contains("On the search's short episodes the same reads: the experiment asks"),
+        "{md}"
+    );
+    // the front again on soaked scenarios, the run's result among its rows
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("best.json")).expect("best.json"))
+            .expect("JSON");
+    let soaked = &v["soaked"];
+    assert_eq!(soaked["scenarios"], 8, "{soaked}");
+    assert!(
+        soaked["soak_s"].as_f64().expect("soak_s") >= 10.0,
+        "{soaked}"
+    );
+    assert_eq!(soaked["result"], best["index"], "{soaked}");
+    let scored = soaked["scored"].as_array().expect("scored");
+    let result = scored
+        .iter()
+        .find(|p| p["row"] == best["index"])
+        .expect("the run's result is scored on the soak");
+    // on the re-ranking's scenarios and soak, the result scores what the re-ranking gave it
+    let rerank = &best["rerank"];
+    if rerank["soak_s"] == soaked["soak_s"] {
+        let mine = (rerank["candidates"].as_array().expect("candidates"))
+            .iter()
+            .find(|c| c["index"] == best["index"])
+            .expect("the result was re-ranked");
+        if mine["feasible"] == true {
+            assert_eq!(mine["rerank_objective"], result["objective"], "{soaked}");
+        }
+    }
+    // the soaked curve: scored, feasible rows, the objective rising with the margin
+    let curve = soaked["curve"].as_array().expect("curve");
+    assert!(!curve.is_empty(), "{soaked}");
+    for w in curve.windows(2) {
+        assert!(
+            w[1][1].as_f64() > w[0][1].as_f64() && w[1][2].as_f64() >= w[0][2].as_f64(),
+            "{soaked}"
+        );
+    }
+    for c in curve {
+        let p = (scored.iter())
+            .find(|p| p["row"] == c[0])
+            .expect("a curve row is a scored row");
+        assert_eq!(p["feasible"], true, "{p}");
+    }
     assert!(a.join("front.svg").exists());
     // the front point with the lowest margin exported by its row (forced: it may be below the
     // experiment's 10 dB)
@@ -131,31 +177,122 @@ fn a_front_is_searched_written_reported_and_any_point_exported() {
 }
 
 #[test]
-fn a_front_that_is_not_the_objective_against_a_margin_is_refused() {
+fn a_front_that_is_not_the_objective_against_a_second_quantity_is_refused() {
     for (set, why) in [
         (
             "search.pareto=[\"gain_margin_db\", \"objective\"]",
-            "the objective against a margin",
+            "the objective against a second quantity",
         ),
-        ("search.pareto=[\"objective\", \"effort\"]", "MARGIN one of"),
+        (
+            "search.pareto=[\"objective\", \"objective\"]",
+            "QUANTITY one of",
+        ),
         (
             "search.pareto=[\"objective\", \"margin\"]",
             "unknown variant",
         ),
         ("search.pareto_levels=[]", "non-empty"),
+        (
+            "search.pareto=[\"objective\", \"peak_dp\"]\nsearch.pareto_levels=[-1.0]",
+            "positive levels",
+        ),
     ] {
-        let o = ehatune(&["tune", FRONT, "--set", set, "--out", "/nonexistent/never"]);
+        let mut args = vec!["tune", FRONT, "--out", "/nonexistent/never"];
+        for one in set.split('\n') {
+            args.extend(["--set", one]);
+        }
+        let o = ehatune(&args);
         assert_eq!(o.status.code(), Some(2), "{set}: {o:?}");
+        assert!(!std::path::Path::new("/nonexistent/never").exists());
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
             err.contains("search.pareto") && err.contains(why),
             "{set}: {err}"
         );
     }
+    // a limit has no default levels (the main job sets none)
+    let o = ehatune(&[
+        "tune",
+        "experiments/default.toml",
+        "--set",
+        "search.pareto=[\"objective\", \"effort\"]",
+        "--out",
+        "/nonexistent/never",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("search.pareto_levels")
+            && err.contains("a front over effort needs its levels"),
+        "{err}"
+    );
 }
 
 /// A front tune stopped by SIGINT inside the sweep and resumed ends byte for byte as the
 /// uninterrupted one: the sweep's rows replay from the run folder and the levels go on.
+/// A front over a limit (the worst peak ΔP, held at most each level): the sweep relaxes the
+/// experiment's own limit upwards, then tightens it, and the front trades a lower objective
+/// for a higher peak pressure.
+#[test]
+fn a_front_over_the_peak_pressure_holds_it_at_most_each_level() {
+    let tmp = TempDir::new("front-dp");
+    let out = tmp.join("run");
+    let mut args = vec![
+        "tune",
+        FRONT,
+        "--quiet",
+        "--out",
+        out.to_str().expect("UTF-8"),
+        "--set",
+        "search.pareto=[\"objective\", \"peak_dp\"]",
+        "--set",
+        "search.pareto_levels=[4e5, 6e5, 9e5]",
+        "--set",
+        "objective.max_peak_dp_pa=6e5",
+        "--set",
+        "search.pareto_iterations=4",
+        "--set",
+        "search.rerank.scenarios=8",
+    ];
+    args.extend(SMALL);
+    let o = ehatune(&args);
+    assert!(o.status.success(), "{o:?}");
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("pareto.json")).expect("pareto.json"),
+    )
+    .expect("JSON");
+    // relaxing 6e5 Pa upwards first, then tightening below it
+    assert_eq!(v["levels"], serde_json::json!([6e5, 9e5, 4e5]), "{v}");
+    assert_eq!(v["constraint"], 6e5);
+    // relaxing a limit raises it by 10, 20 and 40 %
+    let levels: Vec<f64> = (v["relaxed"].as_array().expect("relaxed"))
+        .iter()
+        .filter_map(|r| r["level"].as_f64())
+        .collect();
+    assert_eq!(levels.len(), 3, "{v}");
+    for (l, want) in levels.iter().zip([6.6e5, 7.2e5, 8.4e5]) {
+        assert!((l - want).abs() < 1e-6, "{levels:?}");
+    }
+    // the curve: a higher peak pressure buys a lower objective, never the other way
+    let curve = v["curve"].as_array().expect("curve");
+    assert!(!curve.is_empty(), "{v}");
+    for w in curve.windows(2) {
+        let (o0, o1) = (w[0][1].as_f64(), w[1][1].as_f64());
+        let (q0, q1) = (w[0][2].as_f64(), w[1][2].as_f64());
+        assert!(q1 >= q0 && o1 < o0, "{curve:?}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    assert!(md.contains("## The price of a lower peak pressure"), "{md}");
+    assert!(
+        md.contains("peak_dp at most 600000, 900000, 400000 Pa"),
+        "{md}"
+    );
+    assert!(
+        md.contains("the experiment asks peak_dp ≤ 600000 Pa"),
+        "{md}"
+    );
+}
+
 #[test]
 fn an_interrupted_front_resumes_to_the_same_front() {
     use std::process::{Command, Stdio};

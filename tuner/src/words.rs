@@ -24,6 +24,14 @@ pub fn count<T: std::fmt::Display + PartialEq + From<u8>>(n: T, word: &str) -> S
     }
 }
 
+/// `s` with its first letter in upper case.
+pub fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map(|f| f.to_uppercase().chain(c).collect())
+        .unwrap_or_default()
+}
+
 /// A length in m as mm, µm or nm, whichever reads best, with at most 4 significant digits.
 pub fn length(m: f64) -> String {
     let a = m.abs();

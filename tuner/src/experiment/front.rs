@@ -63,6 +63,32 @@ impl FrontQuantity {
         }
     }
 
+    /// How an axis names it: "worst gain margin (dB)", "mean control effort (V²·s)".
+    pub fn axis(self) -> String {
+        match self {
+            FrontQuantity::Objective => "objective".into(),
+            FrontQuantity::Effort => "mean control effort (V²·s)".into(),
+            FrontQuantity::PeakDp => "worst peak ΔP (Pa)".into(),
+            q => format!(
+                "worst {} ({})",
+                q.name()
+                    .trim_end_matches("_db")
+                    .trim_end_matches("_deg")
+                    .replace('_', " "),
+                q.unit()
+            ),
+        }
+    }
+
+    /// How a constraint on it reads: "≥" for a margin, "≤" for a limit.
+    pub const fn relation(self) -> &'static str {
+        if self.maximised() {
+            "≥"
+        } else {
+            "≤"
+        }
+    }
+
     /// The default levels of a sweep over this margin.
     pub fn default_levels(self) -> Vec<f64> {
         match self {
@@ -82,21 +108,46 @@ pub fn validate(s: &SearchConfig) -> Result<(), SimError> {
     let names = |q: &[FrontQuantity]| -> String {
         q.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
     };
-    if q.first() != Some(&FrontQuantity::Objective) || q.len() < 2 || !q[1].maximised() {
+    if q.first() != Some(&FrontQuantity::Objective)
+        || q.len() < 2
+        || q[1] == FrontQuantity::Objective
+    {
         return Err(SimError::invalid(
             "search.pareto",
             format!("[{}]", names(q)),
-            "the front is searched as the objective against a margin: [\"objective\", MARGIN, ...] with MARGIN one of gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg",
+            "the front is searched as the objective against a second quantity: [\"objective\", QUANTITY, ...] with QUANTITY one of gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg (held at least each level), effort, peak_dp (held at most each level)",
         ));
     }
-    if let Some(levels) = &s.pareto_levels {
-        if levels.is_empty() || levels.iter().any(|l| !l.is_finite()) {
+    let limit = !q[1].maximised();
+    match &s.pareto_levels {
+        Some(levels)
+            if levels.is_empty()
+                || levels
+                    .iter()
+                    .any(|l| !l.is_finite() || (limit && *l <= 0.0)) =>
+        {
             return Err(SimError::invalid(
                 "search.pareto_levels",
                 format!("{levels:?}"),
-                "a non-empty list of finite levels of the front's margin",
+                if limit {
+                    "a non-empty list of positive levels of the front's limit"
+                } else {
+                    "a non-empty list of finite levels of the front's margin"
+                },
             ));
         }
+        None if limit => {
+            return Err(SimError::invalid(
+                "search.pareto_levels",
+                "(unset)",
+                format!(
+                    "a front over {} needs its levels (in {}): it has no default",
+                    q[1].name(),
+                    q[1].unit()
+                ),
+            ));
+        }
+        _ => {}
     }
     if s.pareto_iterations == Some(0) {
         return Err(SimError::invalid(

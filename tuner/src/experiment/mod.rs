@@ -224,6 +224,7 @@ impl Experiment {
             min_disk_phase_margin_deg: a.min_disk_phase_margin_deg,
             max_saturation_fraction: o.max_saturation_fraction,
             max_peak_dp_pa: o.max_peak_dp_pa,
+            max_control_effort_v2_s: None,
         }
     }
 

@@ -158,18 +158,24 @@ pub struct SearchConfig {
     /// ignore it). Absent = every start runs all `iterations`.
     #[serde(default)]
     pub halving: Option<Halving>,
-    /// `tune` also searches the front of the objective against a margin: `["objective",
-    /// MARGIN, ...]`, MARGIN one of gain_margin_db, phase_margin_deg, disk_gain_margin_db,
-    /// disk_phase_margin_deg (worst over the schedule and the uncertain plant, as the
-    /// constraints read them); later entries (those margins, effort, peak_dp) are recorded
-    /// and count in the non-dominated set. A constraint sweep: after the search, Nelder-Mead
-    /// minimises the objective with MARGIN ≥ each of `pareto_levels` in turn, each level
-    /// from the last one's optimum (down from the experiment's own constraint, then up), on
-    /// the search's scenarios, unraced. Absent = no front.
+    /// `tune` also searches the front of the objective against a second quantity:
+    /// `["objective", QUANTITY, ...]`, QUANTITY a margin (gain_margin_db, phase_margin_deg,
+    /// disk_gain_margin_db, disk_phase_margin_deg: worst over the schedule and the uncertain
+    /// plant, as the constraints read them; held at least each level) or a limit (effort: the
+    /// mean control effort ∫u² dt, V²·s; peak_dp: the worst peak |ΔP|, Pa; held at most
+    /// each level). Later entries are recorded and count in the non-dominated set. A
+    /// constraint sweep: after the search, Nelder-Mead minimises the objective with QUANTITY
+    /// held to each of `pareto_levels` in turn, each level from the last one's optimum
+    /// (relaxing the experiment's own constraint first, then tightening it), on the search's
+    /// scenarios, unraced. The front is then scored again on the re-ranking's scenarios
+    /// (`[search.rerank] scenarios`), every episode held on for the soak: the best 3
+    /// distinct rows at each level and the run's result, so the price of each level is what
+    /// slow hunting makes it. Absent = no front.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pareto: Option<Vec<FrontQuantity>>,
-    /// The levels of the front's margin the sweep constrains, in its unit. Default: 4, 6, 8,
-    /// 10, 12, 14 dB for a gain margin; 30, 40, 50, 60, 70° for a phase margin.
+    /// The levels of the front's quantity the sweep holds it to, in its unit. Default: 4, 6,
+    /// 8, 10, 12, 14 dB for a gain margin; 30, 40, 50, 60, 70° for a phase margin; none for
+    /// effort and peak_dp (required).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pareto_levels: Option<Vec<f64>>,
     /// Nelder-Mead iterations per level of the front's sweep. Default 30.
@@ -257,6 +263,17 @@ pub struct Rerank {
 
 fn d_rounds() -> usize {
     4
+}
+
+impl Default for Rerank {
+    fn default() -> Self {
+        Self {
+            top: d_top(),
+            scenarios: d_rerank_scenarios(),
+            separation: d_separation(),
+            rounds: d_rounds(),
+        }
+    }
 }
 
 fn d_separation() -> f64 {

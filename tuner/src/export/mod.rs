@@ -470,6 +470,12 @@ fn violation_text(exp: &Experiment, viol: &Violations) -> String {
             viol.peak_dp * 100.0
         ));
     }
+    if viol.control_effort > 0.0 {
+        why.push(format!(
+            "control effort {:.1} % over the limit",
+            viol.control_effort * 100.0
+        ));
+    }
     why.join(", ")
 }
 

@@ -364,13 +364,14 @@ impl Ended<'_, '_> {
 fn finish_run(end: &Ended<'_, '_>) -> anyhow::Result<Outcome> {
     let rows = &end.rows;
     let best_row = Row::best(rows).ok_or_else(|| anyhow::anyhow!("no candidate was evaluated"))?;
-    let (best, extra) = best::summarise(end.problem, rows, best_row)?;
+    let (best, mut extra) = best::summarise(end.problem, rows, best_row)?;
     if end.writes {
         folder::write_json(&end.dir.join(folder::BEST), &best)?;
-        if let Some(front) = crate::search::front::summarise(end.problem)? {
+        if let Some((front, n)) = crate::search::front::summarise(end.problem, Some(best.index))? {
             folder::write_json(&end.dir.join(folder::PARETO_JSON), &front)?;
             let csv = crate::search::front::csv(&front, &end.problem.space, &rows[..]);
             crate::files::write_atomic(&end.dir.join(folder::PARETO_CSV), csv.as_bytes())?;
+            extra += n;
         }
     }
     let dir = end.writes.then_some(end.dir.as_path());

@@ -26,6 +26,8 @@ use super::problem::{BudgetReached, Problem, ProblemRef, Row, Stage};
 use crate::eval::{baselines, evaluate_many, CandidateResult};
 use crate::experiment::search::FrontQuantity;
 use crate::experiment::Experiment;
+use crate::scenarios::{draw_set, Scenario};
+use crate::seeds::{self, Stream};
 use ehatune_objectives::{Constraints, Metric, Stat};
 
 /// One row of the front.
@@ -91,9 +93,60 @@ pub struct Front {
     pub relaxed: Vec<Relaxed>,
     /// The experiment's own controller and the paper's, on the same scenarios.
     pub baselines: Vec<Marked>,
+    /// The front scored again on fresh scenarios held on for the soak (absent where the
+    /// run has no scenarios to soak).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soaked: Option<Soaked>,
 }
 
-/// The experiment's constraint on margin `q` (`None`: it sets none).
+/// One row of the front scored on the soaked scenarios.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SoakedPoint {
+    /// Its row in evaluations.csv.
+    pub row: usize,
+    /// Its objective there (weighted terms, no penalty).
+    pub objective: f64,
+    /// Its front margin (as on the front: the margins do not depend on the scenarios).
+    pub margin: f64,
+    /// Whether it meets every constraint but the front's margin there.
+    pub feasible: bool,
+    /// Share of those scenarios in which it hunts.
+    pub limit_cycle_rate: f64,
+    /// Share of those scenarios in which it does not settle (or leaves the band again).
+    pub unsettled_rate: f64,
+}
+
+/// The front on soaked scenarios: the search's episodes are too short to show slow hunting
+/// and creep, so the objective they give understates what a margin costs. The best few
+/// distinct rows of the sweep at each level of interest (the levels swept and the
+/// experiment's own constraint relaxed by 1, 2 and 4 units), and the run's result, are scored
+/// on the re-ranking's scenarios (its count and seed), every episode held on for the soak.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Soaked {
+    /// Scenarios each row was scored on.
+    pub scenarios: usize,
+    /// The soak every episode was held on for, s.
+    pub soak_s: f64,
+    /// The seed the scenarios were drawn with.
+    pub seed: u64,
+    /// Every row scored, by the margin ascending.
+    pub scored: Vec<SoakedPoint>,
+    /// The front of the soaked objective against the margin: (row, objective, margin), by
+    /// the margin ascending.
+    pub curve: Vec<(usize, f64, f64)>,
+    /// The knee's row (within the levels swept).
+    pub knee: Option<usize>,
+    /// Whether the constraint binds on the soaked scenarios.
+    pub binding: bool,
+    /// What relaxing the constraint by 1, 2 and 4 units buys there.
+    pub relaxed: Vec<Relaxed>,
+    /// The run's result (best.json's row), scored with them.
+    pub result: Option<usize>,
+    /// The experiment's own controller and the paper's on the same soaked scenarios.
+    pub baselines: Vec<Marked>,
+}
+
+/// The experiment's constraint on the front's quantity `q` (`None`: it sets none).
 pub fn constraint_of(exp: &Experiment, q: FrontQuantity) -> Option<f64> {
     let a = &exp.config.analysis;
     match q {
@@ -101,12 +154,13 @@ pub fn constraint_of(exp: &Experiment, q: FrontQuantity) -> Option<f64> {
         FrontQuantity::PhaseMarginDeg => Some(a.min_phase_margin_deg),
         FrontQuantity::DiskGainMarginDb => a.min_disk_gain_margin_db,
         FrontQuantity::DiskPhaseMarginDeg => a.min_disk_phase_margin_deg,
-        _ => None,
+        FrontQuantity::PeakDp => exp.config.objective.max_peak_dp_pa,
+        FrontQuantity::Objective | FrontQuantity::Effort => None,
     }
 }
 
-/// The experiment's constraints with margin `q` required to be at least `level` (`None`:
-/// not required at all).
+/// The experiment's constraints with the front's quantity `q` held to `level` (a margin at
+/// least it, the effort or peak ΔP at most it; `None`: not limited at all).
 fn at_level(exp: &Experiment, q: FrontQuantity, level: Option<f64>) -> Constraints {
     let mut c = exp.constraints();
     let off = f64::NEG_INFINITY;
@@ -115,21 +169,38 @@ fn at_level(exp: &Experiment, q: FrontQuantity, level: Option<f64>) -> Constrain
         FrontQuantity::PhaseMarginDeg => c.min_phase_margin_deg = level.unwrap_or(off),
         FrontQuantity::DiskGainMarginDb => c.min_disk_gain_margin_db = level,
         FrontQuantity::DiskPhaseMarginDeg => c.min_disk_phase_margin_deg = level,
-        _ => {}
+        FrontQuantity::PeakDp => c.max_peak_dp_pa = level,
+        FrontQuantity::Effort => c.max_control_effort_v2_s = level,
+        FrontQuantity::Objective => {}
     }
     c
 }
 
-/// The levels in the order the sweep runs them: at or below `own`, downwards; then above it,
-/// upwards (all upwards from the lowest when the experiment sets no constraint).
-fn order(levels: &[f64], own: Option<f64>) -> (Vec<f64>, Vec<f64>) {
+/// Whether value `x` of the front's quantity `q` meets `level` (a margin at least it, the
+/// effort or peak ΔP at most it).
+fn meets(q: FrontQuantity, x: f64, level: f64) -> bool {
+    if q.maximised() {
+        x >= level
+    } else {
+        x <= level
+    }
+}
+
+/// The levels in the order the sweep runs them: first those the experiment's own constraint
+/// `own` meets, from it outwards (relaxing it: a margin downwards, a limit upwards), then
+/// the rest, tightening from `own` (all from the loosest when the experiment sets none).
+fn order(levels: &[f64], own: Option<f64>, q: FrontQuantity) -> (Vec<f64>, Vec<f64>) {
     let mut l: Vec<f64> = levels.to_vec();
     l.sort_by(f64::total_cmp);
     l.dedup();
-    let split = own.unwrap_or(f64::NEG_INFINITY);
-    let down: Vec<f64> = l.iter().rev().copied().filter(|&x| x <= split).collect();
-    let up: Vec<f64> = l.iter().copied().filter(|&x| x > split).collect();
-    (down, up)
+    if !q.maximised() {
+        l.reverse();
+    }
+    // `l` runs from the loosest level to the tightest
+    let relaxes = |x: f64| own.is_some_and(|o| meets(q, o, x));
+    let relax: Vec<f64> = l.iter().rev().copied().filter(|&x| relaxes(x)).collect();
+    let tighten: Vec<f64> = l.iter().copied().filter(|&x| !relaxes(x)).collect();
+    (relax, tighten)
 }
 
 /// Runs the sweep on `problem` from `best` (the search's best row). Ends normally on the
@@ -146,7 +217,7 @@ pub fn sweep(problem: &Problem<'_>, best: &Row) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| q.default_levels());
     let iterations = s.pareto_iterations.unwrap_or(DEFAULT_ITERATIONS);
-    let (down, up) = order(&levels, constraint_of(exp, q));
+    let (down, up) = order(&levels, constraint_of(exp, q), q);
     problem.set_stage(Stage::Front);
     let u_best = unit(&problem.space, &best.values);
     let result = (|| {
@@ -298,32 +369,46 @@ pub fn knee(xy: &[(f64, f64)]) -> Option<usize> {
         .map(|(i, _)| i)
 }
 
-/// The 2-D front of `points` (sorted by the margin): a point stays when no point with at
-/// least its margin has a lower objective. (row, objective, margin), by the margin ascending.
-fn curve(points: &[FrontPoint]) -> Vec<(usize, f64, f64)> {
+/// The 2-D front of `points` (sorted by the front's quantity `q`): a point stays when no
+/// point that meets its value of `q` has a lower objective. (row, objective, quantity), by
+/// the quantity ascending.
+fn curve(points: &[FrontPoint], q: FrontQuantity) -> Vec<(usize, f64, f64)> {
     let mut out = vec![];
     let mut low = f64::INFINITY;
-    for p in points.iter().rev() {
+    let mut keep = |p: &FrontPoint| {
         if p.quantities[0] < low {
             low = p.quantities[0];
             out.push((p.row, p.quantities[0], p.quantities[1]));
         }
+    };
+    if q.maximised() {
+        points.iter().rev().for_each(&mut keep);
+        out.reverse();
+    } else {
+        points.iter().for_each(&mut keep);
     }
-    out.reverse();
     out
 }
 
-/// What relaxations of a constraint are worth asking about, in the margin's unit.
-fn steps(q: FrontQuantity) -> [f64; 3] {
-    match q {
+/// The levels worth asking about when the constraint `own` on `q` is relaxed, each with by
+/// how much, in the quantity's unit: a margin by 1, 2 and 4 dB (5, 10, 20°), a limit by 10,
+/// 20 and 40 %.
+fn relaxations(q: FrontQuantity, own: f64) -> [(f64, f64); 3] {
+    let by = match q {
         FrontQuantity::PhaseMarginDeg | FrontQuantity::DiskPhaseMarginDeg => [5.0, 10.0, 20.0],
+        FrontQuantity::PeakDp | FrontQuantity::Effort => [0.1, 0.2, 0.4].map(|f| f * own.abs()),
         _ => [1.0, 2.0, 4.0],
-    }
+    };
+    by.map(|b| (b, if q.maximised() { own - b } else { own + b }))
 }
 
 /// The front of `problem`'s sweep (`None` without `[search] pareto`), with the baselines
-/// scored on the search's scenarios.
-pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
+/// scored on the search's scenarios, and the front again on soaked scenarios with the run's
+/// result (`result`, best.json's row) among its rows; with the episodes that took.
+pub fn summarise(
+    problem: &Problem<'_>,
+    result: Option<usize>,
+) -> anyhow::Result<Option<(Front, usize)>> {
     let exp = problem.experiment();
     let s = &exp.config.search;
     let Some(qs) = &s.pareto else {
@@ -356,6 +441,42 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
         cloud.push((*row, v[0], v[1]));
         cand.push((*row, v));
     }
+    let points = front_points(&cand, qs);
+    let curve = curve(&points, q);
+    let swept = s
+        .pareto_levels
+        .clone()
+        .unwrap_or_else(|| q.default_levels());
+    let knee = knee_within(&curve, &swept);
+    let own = constraint_of(exp, q);
+    let (relaxed, binding) = price(&points, q, own);
+    let marked = mark_baselines(problem, qs, &ok, None)?;
+    let (down, up) = order(&swept, own, q);
+    let mut front = Front {
+        quantities: qs.clone(),
+        levels: down.into_iter().chain(up).collect(),
+        constraint: own,
+        evaluated: rows.len(),
+        cloud,
+        points,
+        curve,
+        knee,
+        binding,
+        relaxed,
+        baselines: marked,
+        soaked: None,
+    };
+    let mut episodes = 0;
+    if let super::Scorer::Scenarios(_) = &problem.scorer {
+        let (soaked, n) = soak(problem, &front, result, &ok)?;
+        front.soaked = Some(soaked);
+        episodes = n;
+    }
+    Ok(Some((front, episodes)))
+}
+
+/// The non-dominated points of `cand` (row, quantities) over `qs`, by the margin ascending.
+fn front_points(cand: &[(usize, Vec<f64>)], qs: &[FrontQuantity]) -> Vec<FrontPoint> {
     let vals: Vec<Vec<f64>> = cand.iter().map(|c| c.1.clone()).collect();
     let mut points: Vec<FrontPoint> = non_dominated(&vals, qs)
         .into_iter()
@@ -369,13 +490,12 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
             .total_cmp(&b.quantities[1])
             .then(a.row.cmp(&b.row))
     });
-    let curve = curve(&points);
-    // the knee within the levels swept: beyond them the front's ends are whatever the sweep
-    // passed on its way (a cliff there would pull the chord, and the knee, to the end)
-    let swept = s
-        .pareto_levels
-        .clone()
-        .unwrap_or_else(|| q.default_levels());
+    points
+}
+
+/// The knee of `curve` within the levels swept: beyond them the front's ends are whatever
+/// the sweep passed on its way (a cliff there would pull the chord, and the knee, to the end).
+fn knee_within(curve: &[(usize, f64, f64)], swept: &[f64]) -> Option<usize> {
     let (lo, hi) = swept
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
@@ -383,22 +503,27 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
         });
     let inside: Vec<&(usize, f64, f64)> = curve.iter().filter(|c| c.2 >= lo && c.2 <= hi).collect();
     let xy: Vec<(f64, f64)> = inside.iter().map(|c| (c.2, c.1)).collect();
-    let knee = knee(&xy).map(|i| inside[i].0);
-    let own = constraint_of(exp, q);
+    knee(&xy).map(|i| inside[i].0)
+}
+
+/// What relaxing the experiment's constraint `own` on margin `q` buys on the front `points`
+/// (objective first, the margin second), and whether the constraint binds: a point below it
+/// scores lower than the best at it.
+fn price(points: &[FrontPoint], q: FrontQuantity, own: Option<f64>) -> (Vec<Relaxed>, bool) {
     let best_at = |level: f64| {
         points
             .iter()
-            .filter(|p| p.quantities[1] >= level)
+            .filter(|p| meets(q, p.quantities[1], level))
             .min_by(|a, b| a.quantities[0].total_cmp(&b.quantities[0]))
     };
     let relaxed: Vec<Relaxed> = match own {
-        Some(l) => steps(q)
+        Some(l) => relaxations(q, l)
             .into_iter()
-            .map(|by| {
-                let p = best_at(l - by);
+            .map(|(by, level)| {
+                let p = best_at(level);
                 Relaxed {
                     by,
-                    level: l - by,
+                    level,
                     objective: p.map(|p| p.quantities[0]),
                     row: p.map(|p| p.row),
                 }
@@ -410,28 +535,125 @@ pub fn summarise(problem: &Problem<'_>) -> anyhow::Result<Option<Front>> {
         let at = best_at(l).map_or(f64::INFINITY, |p| p.quantities[0]);
         points
             .iter()
-            .any(|p| p.quantities[1] < l && p.quantities[0] < at)
+            .any(|p| !meets(q, p.quantities[1], l) && p.quantities[0] < at)
     });
-    let marked = mark_baselines(problem, qs, &ok)?;
-    let (down, up) = order(
-        &s.pareto_levels
-            .clone()
-            .unwrap_or_else(|| q.default_levels()),
-        own,
-    );
-    Ok(Some(Front {
-        quantities: qs.clone(),
-        levels: down.into_iter().chain(up).collect(),
-        constraint: own,
-        evaluated: rows.len(),
-        cloud,
-        points,
-        curve,
-        knee,
-        binding,
-        relaxed,
-        baselines: marked,
-    }))
+    (relaxed, binding)
+}
+
+/// The best distinct rows of the sweep scored per level of interest on the soaked scenarios.
+const SOAKED_PER_LEVEL: usize = 3;
+
+/// The rows of `front`'s cloud worth soaking: at each level of interest, the
+/// `SOAKED_PER_LEVEL` best (by the search's objective) that meet it and lie the re-ranking's
+/// separation apart; with `result`. In row order.
+fn worth_soaking(
+    problem: &Problem<'_>,
+    front: &Front,
+    result: Option<usize>,
+    separation: f64,
+) -> anyhow::Result<Vec<usize>> {
+    let q = front.quantities[1];
+    let mut levels: Vec<f64> = front.levels.clone();
+    if let Some(l) = front.constraint {
+        levels.push(l);
+        levels.extend(relaxations(q, l).iter().map(|r| r.1));
+    }
+    let rows = problem.rows()?;
+    let unit = |row: usize| rows.get(row).map(|r| problem.space.unit(&r.values));
+    let mut by_objective: Vec<&(usize, f64, f64)> = front.cloud.iter().collect();
+    by_objective.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    let mut chosen: Vec<usize> = result.into_iter().collect();
+    for level in levels {
+        let mut here: Vec<Vec<f64>> = vec![];
+        for c in by_objective.iter().filter(|c| meets(q, c.2, level)) {
+            let Some(u) = unit(c.0) else { continue };
+            let apart = |v: &Vec<f64>| {
+                u.iter()
+                    .zip(v)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+                    > separation
+            };
+            if here.iter().all(apart) {
+                here.push(u);
+                if !chosen.contains(&c.0) {
+                    chosen.push(c.0);
+                }
+                if here.len() == SOAKED_PER_LEVEL {
+                    break;
+                }
+            }
+        }
+    }
+    chosen.sort_unstable();
+    Ok(chosen)
+}
+
+/// The front scored again on soaked scenarios (see [`Soaked`]), with the episodes it took.
+fn soak(
+    problem: &Problem<'_>,
+    front: &Front,
+    result: Option<usize>,
+    ok: &dyn Fn(&CandidateResult) -> bool,
+) -> anyhow::Result<(Soaked, usize)> {
+    let base = problem.experiment();
+    let cfg = base.config.search.rerank.clone().unwrap_or_default();
+    let picked = worth_soaking(problem, front, result, cfg.separation)?;
+    let rows = problem.rows()?;
+    let ctrls: Vec<_> = picked
+        .iter()
+        .filter_map(|&r| rows.get(r))
+        .map(|r| problem.space.controller(&r.values))
+        .collect();
+    let soak_s = base.soak_for(&ctrls);
+    let exp = &base.soaked(soak_s)?;
+    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
+    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
+    let results = evaluate_many(problem.dist(), exp, &ctrls, &scenarios);
+    let q = front.quantities[1];
+    let mut scored: Vec<SoakedPoint> = picked
+        .iter()
+        .zip(&results)
+        .filter_map(|(&row, r)| {
+            let m = r.measured.as_ref()?;
+            Some(SoakedPoint {
+                row,
+                objective: r.raw_objective,
+                margin: finite(quantity(r, q)?),
+                feasible: ok(r),
+                limit_cycle_rate: m.aggregate.limit_cycle_rate,
+                unsettled_rate: m.aggregate.unsettled_rate,
+            })
+        })
+        .collect();
+    scored.sort_by(|a, b| a.margin.total_cmp(&b.margin).then(a.row.cmp(&b.row)));
+    let two = [FrontQuantity::Objective, q];
+    let cand: Vec<(usize, Vec<f64>)> = scored
+        .iter()
+        .filter(|p| p.feasible)
+        .map(|p| (p.row, vec![p.objective, p.margin]))
+        .collect();
+    let points = front_points(&cand, &two);
+    let curve = curve(&points, q);
+    let swept = (base.config.search.pareto_levels.clone()).unwrap_or_else(|| q.default_levels());
+    let (relaxed, binding) = price(&points, q, front.constraint);
+    let marked = mark_baselines(problem, &front.quantities, ok, Some((exp, &scenarios)))?;
+    let episodes = (ctrls.len() + marked.len()) * scenarios.len();
+    Ok((
+        Soaked {
+            scenarios: scenarios.len(),
+            soak_s,
+            seed,
+            knee: knee_within(&curve, &swept),
+            scored,
+            curve,
+            binding,
+            relaxed,
+            result,
+            baselines: marked,
+        },
+        episodes,
+    ))
 }
 
 /// `pareto.csv`: `row`, the free parameters (SI), then each quantity; one line per front
@@ -469,19 +691,21 @@ fn finite(v: f64) -> f64 {
     v.clamp(-1e300, 1e300)
 }
 
-/// The experiment's own controller and the paper's on the search's scenarios.
+/// The experiment's own controller and the paper's on the search's scenarios (or on `on`:
+/// an experiment and its scenarios).
 fn mark_baselines(
     problem: &Problem<'_>,
     qs: &[FrontQuantity],
     ok: &dyn Fn(&CandidateResult) -> bool,
+    on: Option<(&Experiment, &[Scenario])>,
 ) -> anyhow::Result<Vec<Marked>> {
-    let exp = problem.experiment();
     let super::Scorer::Scenarios(s) = &problem.scorer else {
         return Ok(vec![]);
     };
+    let (exp, set) = on.unwrap_or((problem.experiment(), &s.set));
     let base = baselines(exp);
     let ctrls: Vec<_> = base.iter().map(|b| b.1.clone()).collect();
-    let results = evaluate_many(problem.dist(), exp, &ctrls, &s.set);
+    let results = evaluate_many(problem.dist(), exp, &ctrls, set);
     Ok(base
         .iter()
         .zip(&results)
@@ -523,6 +747,41 @@ mod tests {
     }
 
     #[test]
+    fn the_curve_of_a_limit_keeps_what_less_of_it_cannot_beat() {
+        let p = |row: usize, objective: f64, effort: f64| FrontPoint {
+            row,
+            quantities: vec![objective, effort],
+        };
+        // by the effort ascending: more effort buys a lower objective, or it is dropped
+        let pts = [
+            p(0, 5.0, 1.0),
+            p(1, 3.0, 2.0),
+            p(2, 4.0, 3.0),
+            p(3, 1.0, 4.0),
+        ];
+        let c = curve(&pts, FrontQuantity::Effort);
+        assert_eq!(c.iter().map(|c| c.0).collect::<Vec<_>>(), vec![0, 1, 3]);
+        // a margin the other way round: more margin for a higher objective
+        let pts = [
+            p(0, 1.0, 4.0),
+            p(1, 3.0, 6.0),
+            p(2, 2.0, 8.0),
+            p(3, 5.0, 10.0),
+        ];
+        let c = curve(&pts, FrontQuantity::GainMarginDb);
+        assert_eq!(c.iter().map(|c| c.0).collect::<Vec<_>>(), vec![0, 2, 3]);
+        // what relaxing a limit by 10/20/40 % buys, and whether it binds
+        let pts = [p(0, 5.0, 1.0), p(1, 3.0, 2.0), p(3, 1.0, 4.0)];
+        let (relaxed, binding) = price(&pts, FrontQuantity::Effort, Some(2.0));
+        assert!(binding);
+        for (r, level) in relaxed.iter().zip([2.2, 2.4, 2.8]) {
+            assert!((r.level - level).abs() < 1e-12 && r.row == Some(1), "{r:?}");
+        }
+        let (_, binding) = price(&pts, FrontQuantity::Effort, Some(4.0));
+        assert!(!binding);
+    }
+
+    #[test]
     fn the_knee_is_the_corner_of_the_front() {
         let xy = [
             (4.0, 0.4),
@@ -538,11 +797,21 @@ mod tests {
 
     #[test]
     fn levels_run_down_from_the_constraint_then_up() {
-        let (down, up) = order(&[4.0, 14.0, 6.0, 10.0, 8.0, 12.0, 10.0], Some(10.0));
+        let gm = FrontQuantity::GainMarginDb;
+        let (down, up) = order(&[4.0, 14.0, 6.0, 10.0, 8.0, 12.0, 10.0], Some(10.0), gm);
         assert_eq!(down, vec![10.0, 8.0, 6.0, 4.0]);
         assert_eq!(up, vec![12.0, 14.0]);
-        let (down, up) = order(&[6.0, 4.0], None);
+        let (down, up) = order(&[6.0, 4.0], None, gm);
         assert!(down.is_empty());
         assert_eq!(up, vec![4.0, 6.0]);
+        // a limit (peak ΔP) relaxes upwards and tightens downwards
+        let dp = FrontQuantity::PeakDp;
+        let (relax, tighten) = order(&[1e6, 4e6, 2e6, 3e6], Some(2e6), dp);
+        assert_eq!(relax, vec![2e6, 3e6, 4e6]);
+        assert_eq!(tighten, vec![1e6]);
+        // without a limit of the experiment's own, from the loosest to the tightest
+        let (relax, tighten) = order(&[1e6, 3e6, 2e6], None, dp);
+        assert!(relax.is_empty());
+        assert_eq!(tighten, vec![3e6, 2e6, 1e6]);
     }
 }
