@@ -10,8 +10,10 @@ use ehatune_tuner::report::compare::plot;
 /// Arguments of `compare`.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Two or more run folders (tune or sweep).
-    #[arg(required = true, num_args = 2..)]
+    /// Two or more run folders (tune or sweep); RUN_DIR#ROW compares row ROW of the run's
+    /// evaluations.csv (a front point, say) instead of its best, scored on the run's tuning
+    /// and held-out scenarios as best.json scores the best.
+    #[arg(required = true, num_args = 2.., value_name = "RUN_DIR[#ROW]")]
     runs: Vec<PathBuf>,
     /// Also draw the runs' nominal step responses, overlaid, with a ±10 µm zoom, to this SVG.
     #[arg(long, value_name = "FILE.svg")]
@@ -24,7 +26,10 @@ pub struct Args {
 /// Runs `compare`.
 pub fn exec(args: Args) -> anyhow::Result<()> {
     if let Some(p) = &args.plot {
-        let runs: Vec<&std::path::Path> = args.runs.iter().map(PathBuf::as_path).collect();
+        let dirs = (args.runs.iter())
+            .map(|r| ehatune_tuner::report::compare::parse_run(r).map(|d| d.0))
+            .collect::<anyhow::Result<Vec<PathBuf>>>()?;
+        let runs: Vec<&std::path::Path> = dirs.iter().map(PathBuf::as_path).collect();
         super::args::refuse_overwrite("--plot", p, &[], &runs)?;
     }
     let runs = ehatune_tuner::ops::compare(&args.runs)?;
@@ -44,10 +49,11 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
     } else {
         for (l, r) in labels.iter().zip(&runs) {
             say!(
-                "  {l}: {} ({} of `{}`)",
+                "  {l}: {} ({} of `{}`, row {})",
                 r.dir.display(),
                 r.command,
-                r.experiment
+                r.experiment,
+                r.candidate
             );
         }
         say!("");
@@ -71,23 +77,30 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
                     .collect(),
             );
         }
-        let feasible = |r: &ehatune_tuner::report::compare::Compared, x: f64| {
+        // an infeasible one's objective is a penalty: its weighted terms say more
+        let feasible = |r: &ehatune_tuner::report::compare::Compared, x: f64, raw: f64| {
             if r.summary.feasible {
                 format!("{x:.4}")
             } else {
-                format!("✗ {x:.4}")
+                format!("✗ {raw:.4}")
             }
         };
         row(
             "objective",
             runs.iter()
-                .map(|r| feasible(r, r.summary.objective))
+                .map(|r| feasible(r, r.summary.objective, r.summary.raw_objective))
                 .collect(),
         );
         row(
             "held-out objective",
             runs.iter()
-                .map(|r| feasible(r, r.summary.holdout_objective))
+                .map(|r| {
+                    feasible(
+                        r,
+                        r.summary.holdout_objective,
+                        r.summary.holdout_raw_objective,
+                    )
+                })
                 .collect(),
         );
         let num = |x: Option<f64>, scale: f64, digits: usize, unit: &str| {
@@ -136,7 +149,7 @@ pub fn exec(args: Args) -> anyhow::Result<()> {
                 .collect(),
         );
         if runs.iter().any(|r| !r.summary.feasible) {
-            say!("  ✗ violates its experiment's constraints");
+            say!("  ✗ violates its experiment's constraints (shown: its objective without the penalty)");
         }
         if runs.windows(2).any(|w| w[0].experiment != w[1].experiment) {
             say!("  note: the runs come from different experiments: their objectives are on different scenario sets");

@@ -20,6 +20,9 @@ pub struct Compared {
     pub experiment: String,
     /// The command that made it (`tune`, `sweep`, ...).
     pub command: String,
+    /// The row of its evaluations.csv compared (its best unless asked for another:
+    /// `RUN_DIR#ROW`).
+    pub candidate: usize,
     /// The best controller's free parameters, SI.
     pub parameters: std::collections::BTreeMap<String, f64>,
     /// Objective, held-out objective, settling, margins of the best.
@@ -35,12 +38,33 @@ pub struct Compared {
     pub response: Vec<(f64, f64)>,
 }
 
-/// Loads every run and simulates its best controller on its nominal plant over a step (the
-/// experiment's own reference if it steps, else the largest step its scenarios draw, else
-/// 10 mm).
-pub fn compare(dirs: &[PathBuf]) -> anyhow::Result<Vec<Compared>> {
-    let mut out = Vec::with_capacity(dirs.len());
-    for dir in dirs {
+/// A run folder, or `RUN_DIR#ROW` for a row of it other than its best (a front point): the
+/// folder and the row. A folder whose own name holds `#` is taken whole.
+pub fn parse_run(arg: &Path) -> anyhow::Result<(PathBuf, Option<usize>)> {
+    let text = arg.to_string_lossy();
+    match text.rsplit_once('#') {
+        Some((dir, row)) if !arg.exists() => {
+            let n = row.parse::<usize>().map_err(|_| {
+                crate::error::UsageError::new(format!(
+                    "{text}: after `#` comes a row of the run's evaluations.csv (a whole number), not `{row}`"
+                ))
+            })?;
+            Ok((PathBuf::from(dir), Some(n)))
+        }
+        _ => Ok((arg.to_path_buf(), None)),
+    }
+}
+
+/// Loads every run (`RUN_DIR`, or `RUN_DIR#ROW` for one of its rows, see [`parse_run`]) and
+/// simulates its controller on its nominal plant over a step (the experiment's own
+/// reference if it steps, else the largest step its scenarios draw, else 10 mm). A row
+/// asked for by number (the best's too) is scored on the run's tuning and held-out sets,
+/// soaked, as its best.json scores the best.
+pub fn compare(args: &[PathBuf]) -> anyhow::Result<Vec<Compared>> {
+    let mut out = Vec::with_capacity(args.len());
+    for arg in args {
+        let (dir, row) = parse_run(arg)?;
+        let dir = &dir;
         let data = runfolder::load(dir)?;
         if data.manifest.command == runfolder::Mode::Fit {
             return Err(crate::error::UsageError::new(format!(
@@ -50,8 +74,41 @@ pub fn compare(dirs: &[PathBuf]) -> anyhow::Result<Vec<Compared>> {
             .into());
         }
         let exp = &data.exp;
+        let c = &exp.config;
+        let (candidate, parameters, controller, summary) = match row {
+            Some(n) => {
+                if !data.best.calibration_sets.is_empty() {
+                    return Err(crate::error::UsageError::new(format!(
+                        "{}: a calibration's rows are plants, not controllers; compare its best",
+                        dir.display()
+                    ))
+                    .into());
+                }
+                let space = crate::search::SearchSpace::new(&c.search, &c.controller);
+                let values = runfolder::evaluations::candidate_values(
+                    &dir.join(runfolder::EVALUATIONS),
+                    n,
+                    &space.names,
+                )?;
+                let ctrl = space.controller(&values);
+                let summary = crate::run::summary_of(
+                    crate::distribute::Dist::LOCAL,
+                    exp,
+                    &ctrl,
+                    c.scenarios.count,
+                )?;
+                let parameters = space.names.iter().cloned().zip(values).collect();
+                (n, parameters, ctrl, summary)
+            }
+            None => (
+                data.best.index,
+                data.best.parameters.clone(),
+                data.controller().clone(),
+                data.best.summary.clone(),
+            ),
+        };
         let step_m = super::figures::representative_step_m(exp).unwrap_or(0.01);
-        let mut cfg = exp.config.clone();
+        let mut cfg = c.clone();
         if !cfg.reference.steps.iter().any(|s| s.size != 0.0) {
             cfg.reference.steps = vec![ehatune_sim::prelude::Step {
                 time_s: 0.0,
@@ -61,14 +118,15 @@ pub fn compare(dirs: &[PathBuf]) -> anyhow::Result<Vec<Compared>> {
         }
         let step_exp = Experiment::from_config(cfg, &exp.path)?;
         let mut r = Recorder::default();
-        simulate_episode(&step_exp.nominal_setup(), data.controller(), &mut r);
+        simulate_episode(&step_exp.nominal_setup(), &controller, &mut r);
         out.push(Compared {
             dir: dir.clone(),
             experiment: exp.name.clone(),
             command: data.manifest.command.command().to_owned(),
-            parameters: data.best.parameters.clone(),
-            summary: data.best.summary.clone(),
-            percentile: exp.config.objective.percentile,
+            candidate,
+            parameters,
+            summary,
+            percentile: c.objective.percentile,
             step_m,
             target_m: r.samples.last().map_or(0.0, |s| s.x_ref_m),
             response: r.samples.iter().map(|s| (s.t_s, s.x_m)).collect(),

@@ -449,7 +449,7 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     ));
     let levels: Vec<String> = front.levels.iter().map(|l| format!("{l}")).collect();
     doc.push(Block::P(format!(
-        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with {} {} {} {unit} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the black line: their front on the search's episodes (pareto.csv holds the rows non-dominated over all of the front's quantities).{} `export` and `verify` take any of these rows by its number (their candidate option).",
+        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with {} {} {} {unit} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the black line: their front on the search's episodes (pareto.csv holds the rows non-dominated over all of the front's quantities).{} `export` and `verify` take any of these rows by its number (their candidate option), and `compare` as the run folder followed by `#ROW`.",
         if q.maximised() { "the margin" } else { q.name() },
         if q.maximised() { "at least" } else { "at most" },
         levels.join(", "),

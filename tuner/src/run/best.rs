@@ -41,6 +41,31 @@ fn summary(t: &CandidateResult, h: &CandidateResult) -> Summary {
     }
 }
 
+/// The summary best.json would give `ctrl` (a row of the run other than its best): scored on
+/// the run's tuning and held-out sets of `count` scenarios, every episode held on for the
+/// soak of it and the baselines, as [`summarise`] scores the best (no intervals).
+pub fn summary_of(
+    dist: crate::distribute::Dist<'_>,
+    exp: &crate::experiment::Experiment,
+    ctrl: &ControllerConfig,
+    count: usize,
+) -> anyhow::Result<Summary> {
+    let mut ctrls = vec![ctrl.clone()];
+    ctrls.extend(baselines(exp).into_iter().map(|b| b.1));
+    let soak = exp.soak_for(&ctrls);
+    let exp = &exp.soaked(soak)?;
+    let seed = exp.config.seed;
+    let tuning = draw_set(exp, seeds::seed(seed, Stream::Tuning), count)?;
+    let holdout = draw_set(exp, seeds::seed(seed, Stream::Holdout), count)?;
+    let one = std::slice::from_ref(ctrl);
+    let t = evaluate_many(dist, exp, one, &tuning);
+    let h = evaluate_many(dist, exp, one, &holdout);
+    match (t.first(), h.first()) {
+        (Some(t), Some(h)) => Ok(summary(t, h)),
+        _ => Err(anyhow::anyhow!("no candidate to summarise")),
+    }
+}
+
 /// The set-up check for a flat objective, judged on the design's feasible rows (a penalty
 /// makes every infeasible one differ) where it has at least three, else on all of them: most
 /// of them tied with the best.

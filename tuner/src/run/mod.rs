@@ -9,6 +9,7 @@
 //! Progress reaches the caller through the context's [`Progress`]; nothing here prints.
 
 mod best;
+pub use best::summary_of;
 mod fit;
 mod merge;
 pub mod scenario_shards;
