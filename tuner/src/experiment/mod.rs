@@ -28,6 +28,7 @@ pub mod scenarios;
 pub mod schema;
 pub mod search;
 mod soak;
+pub mod stages;
 mod syntax;
 mod tables;
 pub mod template;

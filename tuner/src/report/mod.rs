@@ -8,6 +8,7 @@
 pub mod compare;
 pub mod figures;
 pub mod fit;
+pub mod front;
 pub mod render;
 pub mod sections;
 pub mod verify;
@@ -96,7 +97,7 @@ pub fn write_report(dir: &Path) -> anyhow::Result<PathBuf> {
     figures::settling(&run, &mut doc)?;
     figures::convergence(&run, &mut doc)?;
     figures::pareto(&run, &mut doc)?;
-    figures::margin_front(&run, &mut doc)?;
+    front::margin_front(&run, &mut doc)?;
     figures::bode(&run, &mut doc)?;
     sections::margins(&run, &mut doc);
     sections::firmware(&run, &mut doc);

@@ -26,9 +26,12 @@ use super::problem::{BudgetReached, Problem, ProblemRef, Row, Stage};
 use crate::eval::{baselines, evaluate_many, CandidateResult};
 use crate::experiment::search::FrontQuantity;
 use crate::experiment::Experiment;
-use crate::scenarios::{draw_set, Scenario};
-use crate::seeds::{self, Stream};
+use crate::scenarios::Scenario;
+
+pub mod soak;
 use ehatune_objectives::{Constraints, Metric, Stat};
+use soak::soak;
+pub use soak::Soaked;
 
 /// One row of the front.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -97,53 +100,6 @@ pub struct Front {
     /// run has no scenarios to soak).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soaked: Option<Soaked>,
-}
-
-/// One row of the front scored on the soaked scenarios.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SoakedPoint {
-    /// Its row in evaluations.csv.
-    pub row: usize,
-    /// Its objective there (weighted terms, no penalty).
-    pub objective: f64,
-    /// Its front margin (as on the front: the margins do not depend on the scenarios).
-    pub margin: f64,
-    /// Whether it meets every constraint but the front's margin there.
-    pub feasible: bool,
-    /// Share of those scenarios in which it hunts.
-    pub limit_cycle_rate: f64,
-    /// Share of those scenarios in which it does not settle (or leaves the band again).
-    pub unsettled_rate: f64,
-}
-
-/// The front on soaked scenarios: the search's episodes are too short to show slow hunting
-/// and creep, so the objective they give understates what a margin costs. The best few
-/// distinct rows of the sweep at each level of interest (the levels swept and the
-/// experiment's own constraint relaxed by 1, 2 and 4 units), and the run's result, are scored
-/// on the re-ranking's scenarios (its count and seed), every episode held on for the soak.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Soaked {
-    /// Scenarios each row was scored on.
-    pub scenarios: usize,
-    /// The soak every episode was held on for, s.
-    pub soak_s: f64,
-    /// The seed the scenarios were drawn with.
-    pub seed: u64,
-    /// Every row scored, by the margin ascending.
-    pub scored: Vec<SoakedPoint>,
-    /// The front of the soaked objective against the margin: (row, objective, margin), by
-    /// the margin ascending.
-    pub curve: Vec<(usize, f64, f64)>,
-    /// The knee's row (within the levels swept).
-    pub knee: Option<usize>,
-    /// Whether the constraint binds on the soaked scenarios.
-    pub binding: bool,
-    /// What relaxing the constraint by 1, 2 and 4 units buys there.
-    pub relaxed: Vec<Relaxed>,
-    /// The run's result (best.json's row), scored with them.
-    pub result: Option<usize>,
-    /// The experiment's own controller and the paper's on the same soaked scenarios.
-    pub baselines: Vec<Marked>,
 }
 
 /// The experiment's constraint on the front's quantity `q` (`None`: it sets none).
@@ -540,122 +496,6 @@ fn price(points: &[FrontPoint], q: FrontQuantity, own: Option<f64>) -> (Vec<Rela
     (relaxed, binding)
 }
 
-/// The best distinct rows of the sweep scored per level of interest on the soaked scenarios.
-const SOAKED_PER_LEVEL: usize = 3;
-
-/// The rows of `front`'s cloud worth soaking: at each level of interest, the
-/// `SOAKED_PER_LEVEL` best (by the search's objective) that meet it and lie the re-ranking's
-/// separation apart; with `result`. In row order.
-fn worth_soaking(
-    problem: &Problem<'_>,
-    front: &Front,
-    result: Option<usize>,
-    separation: f64,
-) -> anyhow::Result<Vec<usize>> {
-    let q = front.quantities[1];
-    let mut levels: Vec<f64> = front.levels.clone();
-    if let Some(l) = front.constraint {
-        levels.push(l);
-        levels.extend(relaxations(q, l).iter().map(|r| r.1));
-    }
-    let rows = problem.rows()?;
-    let unit = |row: usize| rows.get(row).map(|r| problem.space.unit(&r.values));
-    let mut by_objective: Vec<&(usize, f64, f64)> = front.cloud.iter().collect();
-    by_objective.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-    let mut chosen: Vec<usize> = result.into_iter().collect();
-    for level in levels {
-        let mut here: Vec<Vec<f64>> = vec![];
-        for c in by_objective.iter().filter(|c| meets(q, c.2, level)) {
-            let Some(u) = unit(c.0) else { continue };
-            let apart = |v: &Vec<f64>| {
-                u.iter()
-                    .zip(v)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max)
-                    > separation
-            };
-            if here.iter().all(apart) {
-                here.push(u);
-                if !chosen.contains(&c.0) {
-                    chosen.push(c.0);
-                }
-                if here.len() == SOAKED_PER_LEVEL {
-                    break;
-                }
-            }
-        }
-    }
-    chosen.sort_unstable();
-    Ok(chosen)
-}
-
-/// The front scored again on soaked scenarios (see [`Soaked`]), with the episodes it took.
-fn soak(
-    problem: &Problem<'_>,
-    front: &Front,
-    result: Option<usize>,
-    ok: &dyn Fn(&CandidateResult) -> bool,
-) -> anyhow::Result<(Soaked, usize)> {
-    let base = problem.experiment();
-    let cfg = base.config.search.rerank.clone().unwrap_or_default();
-    let picked = worth_soaking(problem, front, result, cfg.separation)?;
-    let rows = problem.rows()?;
-    let ctrls: Vec<_> = picked
-        .iter()
-        .filter_map(|&r| rows.get(r))
-        .map(|r| problem.space.controller(&r.values))
-        .collect();
-    let soak_s = base.soak_for(&ctrls);
-    let exp = &base.soaked(soak_s)?;
-    let seed = seeds::seed(exp.config.seed, Stream::Rerank);
-    let scenarios = draw_set(exp, seed, cfg.scenarios)?;
-    let results = evaluate_many(problem.dist(), exp, &ctrls, &scenarios);
-    let q = front.quantities[1];
-    let mut scored: Vec<SoakedPoint> = picked
-        .iter()
-        .zip(&results)
-        .filter_map(|(&row, r)| {
-            let m = r.measured.as_ref()?;
-            Some(SoakedPoint {
-                row,
-                objective: r.raw_objective,
-                margin: finite(quantity(r, q)?),
-                feasible: ok(r),
-                limit_cycle_rate: m.aggregate.limit_cycle_rate,
-                unsettled_rate: m.aggregate.unsettled_rate,
-            })
-        })
-        .collect();
-    scored.sort_by(|a, b| a.margin.total_cmp(&b.margin).then(a.row.cmp(&b.row)));
-    let two = [FrontQuantity::Objective, q];
-    let cand: Vec<(usize, Vec<f64>)> = scored
-        .iter()
-        .filter(|p| p.feasible)
-        .map(|p| (p.row, vec![p.objective, p.margin]))
-        .collect();
-    let points = front_points(&cand, &two);
-    let curve = curve(&points, q);
-    let swept = (base.config.search.pareto_levels.clone()).unwrap_or_else(|| q.default_levels());
-    let (relaxed, binding) = price(&points, q, front.constraint);
-    let marked = mark_baselines(problem, &front.quantities, ok, Some((exp, &scenarios)))?;
-    let episodes = (ctrls.len() + marked.len()) * scenarios.len();
-    Ok((
-        Soaked {
-            scenarios: scenarios.len(),
-            soak_s,
-            seed,
-            knee: knee_within(&curve, &swept),
-            scored,
-            curve,
-            binding,
-            relaxed,
-            result,
-            baselines: marked,
-        },
-        episodes,
-    ))
-}
-
 /// `pareto.csv`: `row`, the free parameters (SI), then each quantity; one line per front
 /// point, by the margin ascending.
 pub fn csv(front: &Front, space: &super::SearchSpace, rows: &[Row]) -> String {
@@ -721,97 +561,4 @@ fn mark_baselines(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const QS: [FrontQuantity; 2] = [FrontQuantity::Objective, FrontQuantity::GainMarginDb];
-
-    #[test]
-    fn non_dominated_keeps_the_trade_off_and_drops_the_rest() {
-        // (objective, GM): lower objective and higher GM are better
-        let pts = vec![
-            vec![1.0, 4.0],  // front
-            vec![1.5, 8.0],  // front
-            vec![1.6, 7.0],  // dominated by [1.5, 8]
-            vec![3.0, 12.0], // front
-            vec![1.5, 8.0],  // a copy of 1: dropped
-            vec![3.0, 11.0], // dominated
-        ];
-        assert_eq!(non_dominated(&pts, &QS), vec![0, 1, 3]);
-        // a quantity minimised the other way round
-        let effort = [FrontQuantity::Objective, FrontQuantity::Effort];
-        assert_eq!(
-            non_dominated(&[vec![1.0, 2.0], vec![2.0, 1.0], vec![2.0, 3.0]], &effort),
-            vec![0, 1]
-        );
-    }
-
-    #[test]
-    fn the_curve_of_a_limit_keeps_what_less_of_it_cannot_beat() {
-        let p = |row: usize, objective: f64, effort: f64| FrontPoint {
-            row,
-            quantities: vec![objective, effort],
-        };
-        // by the effort ascending: more effort buys a lower objective, or it is dropped
-        let pts = [
-            p(0, 5.0, 1.0),
-            p(1, 3.0, 2.0),
-            p(2, 4.0, 3.0),
-            p(3, 1.0, 4.0),
-        ];
-        let c = curve(&pts, FrontQuantity::Effort);
-        assert_eq!(c.iter().map(|c| c.0).collect::<Vec<_>>(), vec![0, 1, 3]);
-        // a margin the other way round: more margin for a higher objective
-        let pts = [
-            p(0, 1.0, 4.0),
-            p(1, 3.0, 6.0),
-            p(2, 2.0, 8.0),
-            p(3, 5.0, 10.0),
-        ];
-        let c = curve(&pts, FrontQuantity::GainMarginDb);
-        assert_eq!(c.iter().map(|c| c.0).collect::<Vec<_>>(), vec![0, 2, 3]);
-        // what relaxing a limit by 10/20/40 % buys, and whether it binds
-        let pts = [p(0, 5.0, 1.0), p(1, 3.0, 2.0), p(3, 1.0, 4.0)];
-        let (relaxed, binding) = price(&pts, FrontQuantity::Effort, Some(2.0));
-        assert!(binding);
-        for (r, level) in relaxed.iter().zip([2.2, 2.4, 2.8]) {
-            assert!((r.level - level).abs() < 1e-12 && r.row == Some(1), "{r:?}");
-        }
-        let (_, binding) = price(&pts, FrontQuantity::Effort, Some(4.0));
-        assert!(!binding);
-    }
-
-    #[test]
-    fn the_knee_is_the_corner_of_the_front() {
-        let xy = [
-            (4.0, 0.4),
-            (6.0, 0.45),
-            (8.0, 0.5),
-            (10.0, 2.0),
-            (12.0, 6.0),
-        ];
-        // the chord runs from (4, 0.4) to (12, 6): the flat part ends at 8 dB
-        assert_eq!(knee(&xy), Some(2));
-        assert_eq!(knee(&xy[..2]), None);
-    }
-
-    #[test]
-    fn levels_run_down_from_the_constraint_then_up() {
-        let gm = FrontQuantity::GainMarginDb;
-        let (down, up) = order(&[4.0, 14.0, 6.0, 10.0, 8.0, 12.0, 10.0], Some(10.0), gm);
-        assert_eq!(down, vec![10.0, 8.0, 6.0, 4.0]);
-        assert_eq!(up, vec![12.0, 14.0]);
-        let (down, up) = order(&[6.0, 4.0], None, gm);
-        assert!(down.is_empty());
-        assert_eq!(up, vec![4.0, 6.0]);
-        // a limit (peak ΔP) relaxes upwards and tightens downwards
-        let dp = FrontQuantity::PeakDp;
-        let (relax, tighten) = order(&[1e6, 4e6, 2e6, 3e6], Some(2e6), dp);
-        assert_eq!(relax, vec![2e6, 3e6, 4e6]);
-        assert_eq!(tighten, vec![1e6]);
-        // without a limit of the experiment's own, from the loosest to the tightest
-        let (relax, tighten) = order(&[1e6, 3e6, 2e6], None, dp);
-        assert!(relax.is_empty());
-        assert_eq!(tighten, vec![3e6, 2e6, 1e6]);
-    }
-}
+mod tests;
