@@ -187,9 +187,14 @@ fn a_front_that_is_not_the_objective_against_a_second_quantity_is_refused() {
             "search.pareto=[\"objective\", \"objective\"]",
             "QUANTITY one of",
         ),
+        // a term counts in the non-dominated set, but the sweep holds a margin or a limit
+        (
+            "search.pareto=[\"objective\", \"settling_time_s\"]",
+            "later entries may also be the metrics and rates",
+        ),
         (
             "search.pareto=[\"objective\", \"margin\"]",
-            "unknown variant",
+            "unknown front quantity `margin`: one of objective, gain_margin_db",
         ),
         ("search.pareto_levels=[]", "non-empty"),
         (
@@ -244,7 +249,7 @@ fn a_front_over_the_peak_pressure_holds_it_at_most_each_level() {
         "--out",
         out.to_str().expect("UTF-8"),
         "--set",
-        "search.pareto=[\"objective\", \"peak_dp\"]",
+        "search.pareto=[\"objective\", \"peak_dp\", \"settling_time_s\"]",
         "--set",
         "search.pareto_levels=[4e5, 6e5, 9e5]",
         "--set",
@@ -280,6 +285,32 @@ fn a_front_over_the_peak_pressure_holds_it_at_most_each_level() {
         let (o0, o1) = (w[0][1].as_f64(), w[1][1].as_f64());
         let (q0, q1) = (w[0][2].as_f64(), w[1][2].as_f64());
         assert!(q1 >= q0 && o1 < o0, "{curve:?}");
+    }
+    // a term of the objective as a third quantity: its column, and no front point beaten in
+    // all three (the objective, the peak pressure and the mean settling time, all minimised)
+    let csv = std::fs::read_to_string(out.join("pareto.csv")).expect("pareto.csv");
+    let mut lines = csv.lines();
+    let head = lines.next().expect("header");
+    assert!(
+        head.ends_with(",objective,peak_dp,settling_time_s"),
+        "{head}"
+    );
+    let pts: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert!(!pts.is_empty(), "{csv}");
+    let n = pts[0].len();
+    for p in &pts {
+        for q in &pts {
+            let no_worse = (n - 3..n).all(|k| q[k] <= p[k]);
+            let better = (n - 3..n).any(|k| q[k] < p[k]);
+            assert!(
+                !(no_worse && better),
+                "row {} dominates row {}:\n{csv}",
+                q[0],
+                p[0]
+            );
+        }
     }
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     assert!(md.contains("## The price of a lower peak pressure"), "{md}");

@@ -1,15 +1,16 @@
 //! `[search] pareto`: the quantities of the front `tune` searches after its search, and
 //! their checks.
 
+use ehatune_objectives::aggregate::Quantity;
 use ehatune_sim::prelude::SimError;
 use serde::{Deserialize, Serialize};
 
 use super::search::SearchConfig;
 
 /// A quantity of the front (`[search] pareto`): each is minimised (the objective, effort,
-/// peak ΔP) or maximised (the margins).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
+/// peak ΔP, a term) or maximised (the margins).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum FrontQuantity {
     /// The objective without penalties (the weighted terms).
     Objective,
@@ -25,6 +26,67 @@ pub enum FrontQuantity {
     Effort,
     /// Worst peak |ΔP| over the scenarios, Pa.
     PeakDp,
+    /// A metric or rate of the objective's terms (by its name: `settling_time_s`,
+    /// `limit_cycle_rate`, ...), at its term's statistic (the mean where no term names it).
+    Term(Quantity),
+}
+
+impl FrontQuantity {
+    /// The quantities with names of their own, in order.
+    pub const NAMED: [FrontQuantity; 7] = [
+        FrontQuantity::Objective,
+        FrontQuantity::GainMarginDb,
+        FrontQuantity::PhaseMarginDeg,
+        FrontQuantity::DiskGainMarginDb,
+        FrontQuantity::DiskPhaseMarginDeg,
+        FrontQuantity::Effort,
+        FrontQuantity::PeakDp,
+    ];
+
+    /// Every name a file may give, the named quantities then the terms' metrics and rates.
+    pub fn names() -> Vec<&'static str> {
+        (Self::NAMED.iter().map(|q| q.name()))
+            .chain(Quantity::all().map(Quantity::name))
+            .collect()
+    }
+}
+
+impl TryFrom<String> for FrontQuantity {
+    type Error = String;
+    fn try_from(name: String) -> Result<Self, String> {
+        (Self::NAMED.into_iter())
+            .find(|q| q.name() == name)
+            .or_else(|| {
+                Quantity::try_from(name.clone())
+                    .ok()
+                    .map(FrontQuantity::Term)
+            })
+            .ok_or_else(|| {
+                format!(
+                    "unknown front quantity `{name}`: one of {}",
+                    Self::names().join(", ")
+                )
+            })
+    }
+}
+
+impl From<FrontQuantity> for String {
+    fn from(q: FrontQuantity) -> String {
+        q.name().to_owned()
+    }
+}
+
+impl schemars::JsonSchema for FrontQuantity {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "FrontQuantity".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "type": "string",
+            "enum": Self::names(),
+            "description": "A quantity of the front: the objective, a worst margin (gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg), the mean control effort (effort), the worst peak ΔP (peak_dp), or a metric or rate of the objective's terms."
+        })
+    }
 }
 
 impl FrontQuantity {
@@ -38,6 +100,7 @@ impl FrontQuantity {
             FrontQuantity::DiskPhaseMarginDeg => "disk_phase_margin_deg",
             FrontQuantity::Effort => "effort",
             FrontQuantity::PeakDp => "peak_dp",
+            FrontQuantity::Term(q) => q.name(),
         }
     }
 
@@ -60,6 +123,7 @@ impl FrontQuantity {
             FrontQuantity::PhaseMarginDeg | FrontQuantity::DiskPhaseMarginDeg => "°",
             FrontQuantity::Effort => "V²·s",
             FrontQuantity::PeakDp => "Pa",
+            FrontQuantity::Term(_) => "",
         }
     }
 
@@ -69,6 +133,7 @@ impl FrontQuantity {
             FrontQuantity::Objective => "objective".into(),
             FrontQuantity::Effort => "mean control effort (V²·s)".into(),
             FrontQuantity::PeakDp => "worst peak ΔP (Pa)".into(),
+            FrontQuantity::Term(q) => q.name().into(),
             q => format!(
                 "worst {} ({})",
                 q.name()
@@ -110,12 +175,12 @@ pub fn validate(s: &SearchConfig) -> Result<(), SimError> {
     };
     if q.first() != Some(&FrontQuantity::Objective)
         || q.len() < 2
-        || q[1] == FrontQuantity::Objective
+        || matches!(q[1], FrontQuantity::Objective | FrontQuantity::Term(_))
     {
         return Err(SimError::invalid(
             "search.pareto",
             format!("[{}]", names(q)),
-            "the front is searched as the objective against a second quantity: [\"objective\", QUANTITY, ...] with QUANTITY one of gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg (held at least each level), effort, peak_dp (held at most each level)",
+            "the front is searched as the objective against a second quantity: [\"objective\", QUANTITY, ...] with QUANTITY one of gain_margin_db, phase_margin_deg, disk_gain_margin_db, disk_phase_margin_deg (held at least each level), effort, peak_dp (held at most each level); later entries may also be the metrics and rates of the objective's terms (settling_time_s, limit_cycle_rate, ...), which count in the non-dominated set",
         ));
     }
     let limit = !q[1].maximised();

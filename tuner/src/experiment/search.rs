@@ -162,9 +162,11 @@ pub struct SearchConfig {
     /// `tune` also searches the front of the objective against a second quantity:
     /// `["objective", QUANTITY, ...]`, QUANTITY a margin (gain_margin_db, phase_margin_deg,
     /// disk_gain_margin_db, disk_phase_margin_deg: worst over the schedule and the uncertain
-    /// plant, as the constraints read them; held at least each level) or a limit (effort: the
-    /// mean control effort ∫u² dt, V²·s; peak_dp: the worst peak |ΔP|, Pa; held at most
-    /// each level). Later entries are recorded and count in the non-dominated set. A
+    /// plant, as the constraints read them; held at least each level) or a limit (effort:
+    /// the mean control effort ∫u² dt; peak_dp: the worst peak |ΔP|; held at most each
+    /// level). Later entries (those, or a metric or rate of the objective's terms such as
+    /// settling_time_s or limit_cycle_rate, at its term's statistic) are recorded and count
+    /// in the non-dominated set. A
     /// constraint sweep: after the search, Nelder-Mead minimises the objective with QUANTITY
     /// held to each of `pareto_levels` in turn, each level from the last one's optimum
     /// (relaxing the experiment's own constraint first, then tightening it), on the search's
@@ -174,9 +176,9 @@ pub struct SearchConfig {
     /// slow hunting makes it. Absent = no front.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pareto: Option<Vec<FrontQuantity>>,
-    /// The levels of the front's quantity the sweep holds it to, in its unit. Default: 4, 6,
-    /// 8, 10, 12, 14 dB for a gain margin; 30, 40, 50, 60, 70° for a phase margin; none for
-    /// effort and peak_dp (required).
+    /// The levels of the front's quantity the sweep holds it to, in its unit (dB or degrees
+    /// for a margin; V²·s for effort and pascal for peak_dp). Default: 4, 6, 8, 10, 12, 14 dB for a gain margin; 30, 40,
+    /// 50, 60, 70° for a phase margin; none for effort and peak_dp (required).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pareto_levels: Option<Vec<f64>>,
     /// Nelder-Mead iterations per level of the front's sweep. Default 30.

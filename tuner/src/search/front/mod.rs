@@ -111,7 +111,7 @@ pub fn constraint_of(exp: &Experiment, q: FrontQuantity) -> Option<f64> {
         FrontQuantity::DiskGainMarginDb => a.min_disk_gain_margin_db,
         FrontQuantity::DiskPhaseMarginDeg => a.min_disk_phase_margin_deg,
         FrontQuantity::PeakDp => exp.config.objective.max_peak_dp_pa,
-        FrontQuantity::Objective | FrontQuantity::Effort => None,
+        FrontQuantity::Objective | FrontQuantity::Effort | FrontQuantity::Term(_) => None,
     }
 }
 
@@ -127,7 +127,7 @@ fn at_level(exp: &Experiment, q: FrontQuantity, level: Option<f64>) -> Constrain
         FrontQuantity::DiskPhaseMarginDeg => c.min_disk_phase_margin_deg = level,
         FrontQuantity::PeakDp => c.max_peak_dp_pa = level,
         FrontQuantity::Effort => c.max_control_effort_v2_s = level,
-        FrontQuantity::Objective => {}
+        FrontQuantity::Objective | FrontQuantity::Term(_) => {}
     }
     c
 }
@@ -256,8 +256,9 @@ fn design_start(
 /// Nelder-Mead iterations per level by default.
 pub const DEFAULT_ITERATIONS: u64 = 30;
 
-/// A candidate's value of `q` (margins: +∞ where infinite; `None`: not measured).
-pub fn quantity(r: &CandidateResult, q: FrontQuantity) -> Option<f64> {
+/// A candidate's value of `q` on `exp` (margins: +∞ where infinite; a term's metric at its
+/// term's statistic, the mean where no term names it; `None`: not measured).
+pub fn quantity(exp: &Experiment, r: &CandidateResult, q: FrontQuantity) -> Option<f64> {
     let m = r.measured.as_ref()?;
     let inf = |v: Option<f64>| v.unwrap_or(f64::INFINITY);
     Some(match q {
@@ -272,6 +273,11 @@ pub fn quantity(r: &CandidateResult, q: FrontQuantity) -> Option<f64> {
             .unwrap_or(f64::NEG_INFINITY),
         FrontQuantity::Effort => m.aggregate.stat(Metric::ControlEffort, Stat::Mean),
         FrontQuantity::PeakDp => m.aggregate.stat(Metric::PeakDp, Stat::Worst),
+        FrontQuantity::Term(t) => {
+            let terms = &exp.config.objective.terms;
+            let stat = (terms.iter().find(|x| x.metric == t)).map_or(Stat::Mean, |x| x.stat);
+            m.aggregate.value(t, stat)
+        }
     })
 }
 
@@ -388,7 +394,7 @@ pub fn summarise(
         }
         let Some(v) = qs
             .iter()
-            .map(|&k| quantity(r, k))
+            .map(|&k| quantity(exp, r, k))
             .collect::<Option<Vec<f64>>>()
         else {
             continue;
@@ -550,7 +556,9 @@ fn mark_baselines(
         .iter()
         .zip(&results)
         .filter_map(|((name, _), r)| {
-            let v: Option<Vec<f64>> = qs.iter().map(|&k| quantity(r, k).map(finite)).collect();
+            let v: Option<Vec<f64>> = (qs.iter())
+                .map(|&k| quantity(exp, r, k).map(finite))
+                .collect();
             Some(Marked {
                 name: (*name).to_owned(),
                 quantities: v?,

@@ -139,7 +139,7 @@ pub(super) fn soak(
             Some(SoakedPoint {
                 row,
                 objective: r.raw_objective,
-                margin: finite(quantity(r, q)?),
+                margin: finite(quantity(exp, r, q)?),
                 feasible: ok(r),
                 limit_cycle_rate: m.aggregate.limit_cycle_rate,
                 unsettled_rate: m.aggregate.unsettled_rate,
