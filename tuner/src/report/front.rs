@@ -70,12 +70,27 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
         }
     }
     // a baseline far above the fronts (the paper's P 585) is drawn on the top edge, its
-    // objective in its label, rather than flattening them
-    let top = (cloud.iter())
-        .chain(fronts.iter().flat_map(|f| &f.1))
-        .map(|p| p.1)
-        .fold(f64::NEG_INFINITY, f64::max);
+    // objective in its label, rather than flattening them; so is a soaked point far above
+    // what the search's episodes gave (a margin that hunts on the soak: the table has it)
+    let max = |pts: &mut dyn Iterator<Item = &(f64, f64)>| {
+        pts.map(|p| p.1).fold(f64::NEG_INFINITY, f64::max)
+    };
+    let short = max(&mut cloud.iter().chain(&fronts[0].1));
+    let top = max(&mut fronts
+        .iter()
+        .flat_map(|f| &f.1)
+        .filter(|p| p.1 <= 3.0 * short.max(0.0)))
+    .max(short);
     let cap = 1.25 * top;
+    let mut clipped = 0;
+    if top.is_finite() && top > 0.0 {
+        for p in fronts.iter_mut().skip(1).flat_map(|f| f.1.iter_mut()) {
+            if p.1 > cap {
+                p.1 = cap;
+                clipped += 1;
+            }
+        }
+    }
     for m in &mut marks {
         if top.is_finite() && top > 0.0 && m.1 .1 > cap {
             m.0 = format!("{} (objective {:.1}, above)", m.0, m.1 .1);
@@ -128,7 +143,16 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     }
     doc.push(Block::Img(
         "front.svg".into(),
-        format!("The objective against {axis}: the sweep's rows and their fronts."),
+        format!(
+            "The objective against {axis}: the sweep's rows and their fronts.{}",
+            if clipped > 0 {
+                format!(
+                    " {clipped} soaked front point(s) above {cap:.2} are drawn on the top edge (the table below gives them)."
+                )
+            } else {
+                String::new()
+            }
+        ),
     ));
     if let Some(s) = soaked {
         let search: std::collections::BTreeMap<usize, f64> =
