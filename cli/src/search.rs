@@ -224,6 +224,8 @@ fn print_after(after: &After) {
             if let Some(why) = refused {
                 eprintln!("warning: no firmware written: {why}; pass --force to export it anyway");
             }
+            // both formats fail the same way (the fixed-point check): each reason once
+            let mut told: Vec<String> = vec![];
             for (format, r) in firmware {
                 match r {
                     // the check is the same for both formats: printed once
@@ -234,7 +236,11 @@ fn print_after(after: &After) {
                     }
                     Ok(r) => print_export(r),
                     Err(err) => {
-                        eprintln!("warning: firmware export skipped: {}", crate::describe(err))
+                        let why = crate::describe(err);
+                        if !told.contains(&why) {
+                            eprintln!("warning: firmware export skipped: {why}");
+                            told.push(why);
+                        }
                     }
                 }
             }
