@@ -6,7 +6,7 @@ use super::render::Block;
 use super::Run;
 use crate::experiment::search::FrontQuantity;
 use crate::runfolder;
-use crate::search::front::Relaxed;
+use crate::search::front::{Front, Relaxed, Soaked};
 
 /// The front of the objective against a margin (`[search] pareto`, from pareto.json): the
 /// sweep's rows, the front on the search's episodes and on soaked ones, its knee, the run's
@@ -18,6 +18,62 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
     let q = front.quantities[1];
     let unit = q.unit();
     let axis = q.axis();
+    let soaked = front.soaked.as_ref();
+    let (clipped, cap) = plot(run, &front, &axis)?;
+    doc.push(Block::H(
+        2,
+        match q {
+            FrontQuantity::Effort => "The price of less control effort".into(),
+            FrontQuantity::PeakDp => "The price of a lower peak pressure".into(),
+            _ => "The price of the margin".into(),
+        },
+    ));
+    let levels: Vec<String> = front.levels.iter().map(|l| format!("{l}")).collect();
+    doc.push(Block::P(format!(
+        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with {} {} {} {unit} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the black line: their front on the search's episodes (pareto.csv holds the rows non-dominated over all of the front's quantities).{} `export` and `verify` take any of these rows by its number (their candidate option), and `compare` as the run folder followed by `#ROW`.",
+        if q.maximised() { "the margin" } else { q.name() },
+        if q.maximised() { "at least" } else { "at most" },
+        levels.join(", "),
+        match soaked {
+            Some(s) => format!(" The red line: the front again on {} fresh scenarios (the re-ranking's), every episode held on for a {} s soak, of the best distinct rows at each level and the run's result; marked on it: the knee, the run's result and the baselines on the same scenarios.", s.scenarios, s.soak_s),
+            None => " Marked: the knee and the baselines on the same scenarios.".into(),
+        }
+    )));
+    if let Some(own) = front.constraint {
+        let short = price_sentence(q, own, &front.relaxed, front.binding, &front.curve);
+        match soaked {
+            Some(s) => {
+                let long = price_sentence(q, own, &s.relaxed, s.binding, &s.curve);
+                doc.push(Block::P(format!(
+                    "**Held on for the soak:** {long} On the search's short episodes the same reads: {short} Where the two differ, the soaked figures are the ones to trust: slow hunting and creep only show after the search's episodes end."
+                )));
+            }
+            None => doc.push(Block::P(crate::words::capitalised(&short))),
+        }
+    }
+    doc.push(Block::Img(
+        "front.svg".into(),
+        format!(
+            "The objective against {axis}: the sweep's rows and their fronts.{}",
+            if clipped > 0 {
+                format!(
+                    " {clipped} soaked front point(s) above {cap:.2} are drawn on the top edge (the table below gives them)."
+                )
+            } else {
+                String::new()
+            }
+        ),
+    ));
+    if let Some(s) = soaked {
+        doc.push(soaked_table(run, &front, s));
+    }
+    Ok(())
+}
+
+/// front.svg: the sweep's rows, the front on the search's episodes and on the soak, the
+/// knee, the run's result and the baselines. With how many soaked points it drew on the top
+/// edge, above which objective.
+fn plot(run: &Run<'_>, front: &Front, axis: &str) -> anyhow::Result<(usize, f64)> {
     let cloud: Vec<(f64, f64)> = front.cloud.iter().map(|c| (c.2, c.1)).collect();
     let xy =
         |c: &[(usize, f64, f64)]| -> Vec<(f64, f64)> { c.iter().map(|c| (c.2, c.1)).collect() };
@@ -103,107 +159,68 @@ pub fn margin_front(run: &Run<'_>, doc: &mut Vec<Block>) -> anyhow::Result<()> {
             "objective against {axis}: {} rows of the sweep",
             front.evaluated
         ),
-        &axis,
+        axis,
         "objective (weighted terms, no penalty)",
         &cloud,
         &[],
         &fronts,
         &marks,
     )?;
-    doc.push(Block::H(
-        2,
-        match q {
-            FrontQuantity::Effort => "The price of less control effort".into(),
-            FrontQuantity::PeakDp => "The price of a lower peak pressure".into(),
-            _ => "The price of the margin".into(),
-        },
-    ));
-    let levels: Vec<String> = front.levels.iter().map(|l| format!("{l}")).collect();
-    doc.push(Block::P(format!(
-        "The front of the objective against {axis}: after the search, Nelder-Mead minimised the objective with {} {} {} {unit} in turn (each level from the previous one's optimum), on the search's scenarios. Dots: every row of that sweep that meets the other constraints; the black line: their front on the search's episodes (pareto.csv holds the rows non-dominated over all of the front's quantities).{} `export` and `verify` take any of these rows by its number (their candidate option), and `compare` as the run folder followed by `#ROW`.",
-        if q.maximised() { "the margin" } else { q.name() },
-        if q.maximised() { "at least" } else { "at most" },
-        levels.join(", "),
-        match soaked {
-            Some(s) => format!(" The red line: the front again on {} fresh scenarios (the re-ranking's), every episode held on for a {} s soak, of the best distinct rows at each level and the run's result; marked on it: the knee, the run's result and the baselines on the same scenarios.", s.scenarios, s.soak_s),
-            None => " Marked: the knee and the baselines on the same scenarios.".into(),
-        }
-    )));
-    if let Some(own) = front.constraint {
-        let short = price_sentence(q, own, &front.relaxed, front.binding, &front.curve);
-        match soaked {
-            Some(s) => {
-                let long = price_sentence(q, own, &s.relaxed, s.binding, &s.curve);
-                doc.push(Block::P(format!(
-                    "**Held on for the soak:** {long} On the search's short episodes the same reads: {short} Where the two differ, the soaked figures are the ones to trust: slow hunting and creep only show after the search's episodes end."
-                )));
-            }
-            None => doc.push(Block::P(crate::words::capitalised(&short))),
-        }
-    }
-    doc.push(Block::Img(
-        "front.svg".into(),
-        format!(
-            "The objective against {axis}: the sweep's rows and their fronts.{}",
-            if clipped > 0 {
-                format!(
-                    " {clipped} soaked front point(s) above {cap:.2} are drawn on the top edge (the table below gives them)."
-                )
-            } else {
-                String::new()
-            }
-        ),
-    ));
-    if let Some(s) = soaked {
-        let search: std::collections::BTreeMap<usize, f64> =
-            front.cloud.iter().map(|c| (c.0, c.1)).collect();
-        let on: Vec<usize> = s.curve.iter().map(|c| c.0).collect();
-        let pct = |x: f64| format!("{:.1} %", 100.0 * x);
-        let rows: Vec<Vec<String>> = s
-            .scored
-            .iter()
-            .map(|p| {
-                vec![
-                    format!(
-                        "{}{}",
-                        p.row,
-                        if Some(p.row) == s.result {
-                            " (result)"
-                        } else {
-                            ""
-                        }
-                    ),
-                    format!("{:.2}", p.margin),
-                    (search.get(&p.row).copied())
-                        .or((p.row == run.best.index).then_some(run.best.objective))
-                        .map_or("–".into(), |o| format!("{o:.4}")),
-                    format!("{:.4}", p.objective),
-                    pct(p.limit_cycle_rate),
-                    pct(p.unsettled_rate),
-                    if !p.feasible {
-                        "infeasible".into()
-                    } else if on.contains(&p.row) {
-                        "yes".into()
-                    } else {
-                        "dominated".into()
-                    },
-                ]
-            })
-            .collect();
-        doc.push(Block::Table(
+    Ok((clipped, cap))
+}
+
+/// The table of the rows scored on the soak: their margin, both objectives, how often they
+/// hunt or fail to settle, and whether they are on the soaked front.
+fn soaked_table(run: &Run<'_>, front: &Front, s: &Soaked) -> Block {
+    let q = front.quantities[1];
+    let unit = q.unit();
+    let search: std::collections::BTreeMap<usize, f64> =
+        front.cloud.iter().map(|c| (c.0, c.1)).collect();
+    let on: Vec<usize> = s.curve.iter().map(|c| c.0).collect();
+    let pct = |x: f64| format!("{:.1} %", 100.0 * x);
+    let rows: Vec<Vec<String>> = s
+        .scored
+        .iter()
+        .map(|p| {
             vec![
-                "row".into(),
-                format!("{} ({unit})", q.name()),
-                "objective (search)".into(),
-                format!("objective (soaked, {} s)", s.soak_s),
-                "limit cycles".into(),
-                "unsettled".into(),
-                "on the soaked front".into(),
-            ],
-            rows,
-        ));
-    }
-    Ok(())
+                format!(
+                    "{}{}",
+                    p.row,
+                    if Some(p.row) == s.result {
+                        " (result)"
+                    } else {
+                        ""
+                    }
+                ),
+                format!("{:.2}", p.margin),
+                (search.get(&p.row).copied())
+                    .or((p.row == run.best.index).then_some(run.best.objective))
+                    .map_or("–".into(), |o| format!("{o:.4}")),
+                format!("{:.4}", p.objective),
+                pct(p.limit_cycle_rate),
+                pct(p.unsettled_rate),
+                if !p.feasible {
+                    "infeasible".into()
+                } else if on.contains(&p.row) {
+                    "yes".into()
+                } else {
+                    "dominated".into()
+                },
+            ]
+        })
+        .collect();
+    Block::Table(
+        vec![
+            "row".into(),
+            format!("{} ({unit})", q.name()),
+            "objective (search)".into(),
+            format!("objective (soaked, {} s)", s.soak_s),
+            "limit cycles".into(),
+            "unsettled".into(),
+            "on the soaked front".into(),
+        ],
+        rows,
+    )
 }
 
 /// A level as prose gives it: to 6 decimals at most, trailing zeros dropped (2.2, not
