@@ -332,20 +332,21 @@ fn kind_and_allowed(r: &Value, defs: &Map<String, Value>) -> (String, Option<Str
         "object" => "table".to_owned(),
         "array" => {
             let items = r.get("items").map(|i| resolve(i, defs));
+            // an array of a choice (a `$ref` to string constants, or strings with an `enum`):
+            // its values
+            if let Some((_, values)) = (items.as_ref())
+                .map(|i| kind_and_allowed(i, defs))
+                .filter(|(k, _)| k == "choice")
+            {
+                return ("array of choice".into(), values);
+            }
             match items
                 .as_ref()
                 .and_then(|i| i.get("type"))
                 .and_then(Value::as_str)
             {
-                Some("object") => "array of tables".into(),
+                Some("object") | None => "array of tables".into(),
                 Some(t) => format!("array of {t}"),
-                // an array of a choice (a `$ref` to string constants): its values
-                None => match items.map(|i| kind_and_allowed(&i, defs)) {
-                    Some((k, values)) if k == "choice" => {
-                        return ("array of choice".into(), values);
-                    }
-                    _ => "array of tables".into(),
-                },
             }
         }
         _ => ty,
