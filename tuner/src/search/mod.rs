@@ -32,6 +32,7 @@
 //!    budget. No solver is ever handed a made-up cost;
 //! 4. name its [`Stage`] with [`Problem::set_stage`] (it is the `stage` column).
 
+mod ahead;
 mod audit;
 pub mod calibration;
 pub mod front;

@@ -5,7 +5,7 @@
 //! [`finish`] tells a normal end (the budget) from a stop.
 
 use argmin::core::{
-    Error, Executor, IterState, Problem as Counted, Solver, State, TerminationReason,
+    CostFunction, Error, Executor, IterState, Problem as Counted, Solver, State, TerminationReason,
     TerminationStatus, KV,
 };
 use argmin::solver::neldermead::NelderMead;
@@ -23,7 +23,7 @@ use crate::seeds::{self, Stream};
 /// Runs the experiment's optimizer on `problem` (after its design).
 pub fn optimize(problem: &Problem<'_>, seed: u64) -> anyhow::Result<()> {
     match problem.experiment().config.search.optimizer {
-        Optimizer::NelderMead => nelder_mead(problem),
+        Optimizer::NelderMead => nelder_mead(problem, true),
         Optimizer::ParticleSwarm => particle_swarm(problem, seed),
         Optimizer::SimulatedAnnealing => annealing(problem, seed),
     }
@@ -43,12 +43,13 @@ fn spent(problem: &Problem<'_>) -> bool {
 }
 
 type Simplex = NelderMead<Vec<f64>, f64>;
-type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
+pub(super) type NmState = IterState<Vec<f64>, (), (), (), (), f64>;
 
 /// Nelder-Mead whose first simplex is scored through the problem before argmin's `init`
 /// (which cannot pass on an error of its cost function): vertex by vertex, one batch each as
 /// argmin would, so a stop or a spent budget there ends the run with its error; `init` then
 /// reads the costs back.
+#[derive(Clone)]
 pub(super) struct Started {
     nm: Simplex,
     vertices: Vec<Vec<f64>>,
@@ -61,6 +62,11 @@ impl Started {
             nm: NelderMead::new(vertices.clone()).with_sd_tolerance(1e-6)?,
             vertices,
         })
+    }
+
+    /// The first simplex.
+    pub(super) fn vertices(&self) -> &[Vec<f64>] {
+        &self.vertices
     }
 }
 
@@ -77,12 +83,12 @@ impl argmin::core::CostFunction for Scored {
     }
 }
 
-impl<'p, 'a> Solver<ProblemRef<'p, 'a>, NmState> for Started {
+impl<P: CostFunction<Param = Vec<f64>, Output = f64>> Solver<P, NmState> for Started {
     const NAME: &'static str = "Nelder-Mead method";
 
     fn init(
         &mut self,
-        problem: &mut Counted<ProblemRef<'p, 'a>>,
+        problem: &mut Counted<P>,
         state: NmState,
     ) -> Result<(NmState, Option<KV>), Error> {
         let mut scored = vec![];
@@ -94,19 +100,20 @@ impl<'p, 'a> Solver<ProblemRef<'p, 'a>, NmState> for Started {
 
     fn next_iter(
         &mut self,
-        problem: &mut Counted<ProblemRef<'p, 'a>>,
+        problem: &mut Counted<P>,
         state: NmState,
     ) -> Result<(NmState, Option<KV>), Error> {
         self.nm.next_iter(problem, state)
     }
 
     fn terminate(&mut self, state: &NmState) -> TerminationStatus {
-        <Simplex as Solver<ProblemRef<'p, 'a>, NmState>>::terminate(&mut self.nm, state)
+        <Simplex as Solver<P, NmState>>::terminate(&mut self.nm, state)
     }
 }
 
-/// Multi-start Nelder-Mead from the best distinct design points, feasible first.
-fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
+/// Multi-start Nelder-Mead from the best distinct design points, feasible first; with
+/// `ahead`, halving's rungs score their starts' candidates side by side.
+pub(super) fn nelder_mead(problem: &Problem<'_>, ahead: bool) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
     problem.set_stage(Stage::NelderMead);
     let mut order: Vec<(bool, f64, Vec<f64>)> = problem
@@ -118,7 +125,7 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
     order.dedup_by(|a, b| a.2 == b.2);
     let starts = order.into_iter().take(cfg.starts).map(|(_, _, u0)| u0);
     if let Some(h) = &cfg.halving {
-        return halving(problem, starts.collect(), h);
+        return halving(problem, starts.collect(), h, ahead);
     }
     for u0 in starts {
         let r = Executor::new(ProblemRef(problem), Started::new(&u0)?)
@@ -133,13 +140,41 @@ fn nelder_mead(problem: &Problem<'_>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One Nelder-Mead start of a halving search: its solver (taken while it runs) and its state
+/// (none before its first run).
+pub(super) type Strand = (Option<Started>, Option<NmState>);
+
+/// Whether a start whose state is `state` runs in a rung of `iterations`: not when it has
+/// converged or is already that far (a rung at 0 iterations: `iterations = 0`).
+pub(super) fn goes_on(state: &Option<NmState>, iterations: u64) -> bool {
+    !state.as_ref().is_some_and(|s| {
+        s.termination_status == TerminationStatus::Terminated(TerminationReason::SolverConverged)
+            || s.get_iter() >= iterations
+    })
+}
+
+/// The state a start runs a rung of `iterations` from: where it stopped (`before`), or
+/// `fresh`.
+pub(super) fn rung_state(before: Option<NmState>, fresh: NmState, iterations: u64) -> NmState {
+    let mut s = before.unwrap_or(fresh);
+    s.termination_status = TerminationStatus::NotTerminated;
+    s.max_iters(iterations)
+}
+
 /// Nelder-Mead's starts raced by successive halving (`[search.halving]`): rung by rung, each
 /// start still in runs on to the rung's iterations from where it stopped (its own simplex and
 /// iteration count, so its path is the one it would take alone), then the `keep` with the
 /// best vertex go on (ties: the earlier start). A start that has converged stays as it is.
-fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow::Result<()> {
+/// With `ahead`, a rung's candidates are scored side by side before it runs
+/// ([`super::ahead`]): the same rows, in fewer, larger batches.
+fn halving(
+    problem: &Problem<'_>,
+    starts: Vec<Vec<f64>>,
+    h: &Halving,
+    ahead: bool,
+) -> anyhow::Result<()> {
     let cfg = &problem.experiment().config.search;
-    let mut runs: Vec<(Option<Started>, Option<NmState>)> = vec![];
+    let mut runs: Vec<Strand> = vec![];
     for u0 in &starts {
         runs.push((Some(Started::new(u0)?), None));
     }
@@ -147,38 +182,13 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
     let rungs = h.after.iter().zip(&h.keep).map(|(&a, &k)| (a, k));
     for (rung, keep) in rungs.chain([(cfg.iterations, 0)]) {
         let iterations = rung.min(cfg.iterations);
-        for &i in &alive {
-            let (solver, state) = &mut runs[i];
-            // converged, or already this far (a rung at 0 iterations: `iterations = 0`)
-            let converged = state.as_ref().is_some_and(|s| {
-                s.termination_status
-                    == TerminationStatus::Terminated(TerminationReason::SolverConverged)
-                    || s.get_iter() >= iterations
-            });
-            if converged {
-                continue;
-            }
-            let Some(nm) = solver.take() else {
-                continue;
-            };
-            let before = state.take();
-            let r = Executor::new(ProblemRef(problem), nm)
-                .configure(|fresh| {
-                    let mut s = before.unwrap_or(fresh);
-                    s.termination_status = TerminationStatus::NotTerminated;
-                    s.max_iters(iterations)
-                })
-                .run();
-            match r {
-                Ok(done) => {
-                    *solver = Some(done.solver);
-                    *state = Some(done.state);
-                }
-                Err(e) => return finish(Err(e)),
-            }
-            if spent(problem) {
-                return Ok(());
-            }
+        if ahead {
+            super::ahead::score_rung_ahead(problem, &runs, &alive, iterations)?;
+        }
+        let ran = run_rung(problem, &mut runs, &alive, iterations);
+        problem.forget_ahead();
+        if ran? {
+            return Ok(());
         }
         let best = |i: &usize| {
             runs[*i]
@@ -190,6 +200,40 @@ fn halving(problem: &Problem<'_>, starts: Vec<Vec<f64>>, h: &Halving) -> anyhow:
         alive.truncate(keep.max(1));
     }
     Ok(())
+}
+
+/// Runs the starts `alive` of `runs` one after the other to `iterations`; true if the search
+/// ended in the rung (its budget is spent).
+fn run_rung(
+    problem: &Problem<'_>,
+    runs: &mut [Strand],
+    alive: &[usize],
+    iterations: u64,
+) -> anyhow::Result<bool> {
+    for &i in alive {
+        let (solver, state) = &mut runs[i];
+        if !goes_on(state, iterations) {
+            continue;
+        }
+        let Some(nm) = solver.take() else {
+            continue;
+        };
+        let before = state.take();
+        let r = Executor::new(ProblemRef(problem), nm)
+            .configure(|fresh| rung_state(before, fresh, iterations))
+            .run();
+        match r {
+            Ok(done) => {
+                *solver = Some(done.solver);
+                *state = Some(done.state);
+            }
+            Err(e) => return finish(Err(e)).map(|()| true),
+        }
+        if spent(problem) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 /// Particle swarm over the whole cube (each generation is one batch).

@@ -1,6 +1,7 @@
 //! The search problem every optimizer drives: points of the unit cube in, objectives out,
 //! every batch evaluated through [`crate::eval`] and reported to an [`Observer`].
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -154,7 +155,7 @@ struct Log<'o> {
 /// The evaluation context shared by the design and the optimizers.
 pub struct Problem<'a> {
     exp: &'a Experiment,
-    ctx: Context<'a>,
+    pub(super) ctx: Context<'a>,
     /// The free parameters.
     pub space: SearchSpace,
     /// What scores its candidates.
@@ -162,14 +163,14 @@ pub struct Problem<'a> {
     log: Mutex<Log<'a>>,
     /// Candidate evaluations allowed, design included.
     pub budget: usize,
-    stage: Mutex<Stage>,
+    pub(super) stage: Mutex<Stage>,
     anneal_rng: Mutex<ChaCha8Rng>,
     cache: Vec<CachedRow>,
     /// Episodes this process ran for the rows (not for the final scoring).
-    episodes: AtomicUsize,
+    pub(super) episodes: AtomicUsize,
     /// While set (the front's sweep), the constraints `batch` scores its objectives under
     /// (the rows keep the experiment's own), and every row's full result is kept.
-    level: Mutex<Option<ehatune_objectives::Constraints>>,
+    pub(super) level: Mutex<Option<ehatune_objectives::Constraints>>,
     /// The rows evaluated under a level, with their results.
     front: Mutex<Vec<(usize, CandidateResult)>>,
     /// Every row's sketch, in row order (evaluated or replayed).
@@ -177,6 +178,8 @@ pub struct Problem<'a> {
     /// The best row replayed from disk so far, to score again once the replay is over
     /// ([`Problem::audit`]).
     pub(super) replayed_best: Mutex<Option<super::audit::Replayed>>,
+    /// Results scored ahead of the batches that will ask for them ([`Problem::score_ahead`]).
+    pub(super) ahead: Mutex<super::ahead::Ahead>,
 }
 
 pub(super) fn poisoned<T>(_: T) -> anyhow::Error {
@@ -215,6 +218,7 @@ impl<'a> Problem<'a> {
             front: Mutex::new(vec![]),
             sketches: Mutex::new(vec![]),
             replayed_best: Mutex::new(None),
+            ahead: Mutex::new(HashMap::new()),
         }
     }
 
@@ -389,8 +393,22 @@ impl<'a> Problem<'a> {
         Ok(log.rows[..end.min(log.rows.len())].to_vec())
     }
 
-    /// The candidates of `points` (rows from `first_row` on) scored by the problem's scorer.
+    /// The candidates of `points` (rows from `first_row` on) scored by the problem's scorer,
+    /// or taken from those it scored ahead ([`Problem::score_ahead`]).
     fn evaluate(
+        &self,
+        points: &[Vec<f64>],
+        first_row: usize,
+        stage: Stage,
+    ) -> anyhow::Result<Vec<CandidateResult>> {
+        match self.taken_ahead(points, first_row, stage)? {
+            Some(results) => Ok(results),
+            None => self.evaluate_now(points, first_row, stage),
+        }
+    }
+
+    /// The candidates of `points` (rows from `first_row` on) scored by the problem's scorer.
+    pub(super) fn evaluate_now(
         &self,
         points: &[Vec<f64>],
         first_row: usize,

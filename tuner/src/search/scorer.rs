@@ -117,6 +117,15 @@ impl Scorer {
         }
     }
 
+    /// Whether a candidate scored at `stage` scores the same whatever its batch, its row and
+    /// the rows before it (it is not raced there).
+    pub fn scores_alone(&self, stage: Stage) -> bool {
+        match self {
+            Scorer::Scenarios(s) => s.racing_at(stage).is_none(),
+            Scorer::PaperTable(_) | Scorer::Traces(_) => true,
+        }
+    }
+
     /// The candidates of `b` scored, in order, and the episodes that took.
     pub fn score(&self, b: &Batch<'_>) -> anyhow::Result<(Vec<CandidateResult>, usize)> {
         match self {
@@ -135,8 +144,7 @@ impl Scorer {
 impl Scenarios {
     fn score(&self, b: &Batch<'_>) -> anyhow::Result<(Vec<CandidateResult>, usize)> {
         let ctrls: Vec<ControllerConfig> = b.points.iter().map(|u| b.space.decode(u)).collect();
-        let racing = (self.racing.as_ref()).filter(|r| !r.design_only || b.stage == Stage::Design);
-        let Some(racing) = racing else {
+        let Some(racing) = self.racing_at(b.stage) else {
             let n = ctrls.len() * self.set.len();
             return Ok((evaluate_many(b.dist, b.exp, &ctrls, &self.set), n));
         };
@@ -152,6 +160,11 @@ impl Scenarios {
             b.first_row,
         );
         Ok((results, n + rebuilt))
+    }
+
+    /// The racing of candidates that `stage` proposes, if they are raced.
+    fn racing_at(&self, stage: Stage) -> Option<&Racing> {
+        (self.racing.as_ref()).filter(|r| !r.design_only || stage == Stage::Design)
     }
 
     /// Makes `inc` the incumbent of the rows before the batch (the best of them, re-scored
