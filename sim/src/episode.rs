@@ -523,26 +523,37 @@ impl StuckRun<'_> {
         obs: &mut O,
     ) -> HoldEnd {
         let plant = &self.setup.plant;
+        let (n, ts) = (self.n, self.ts);
+        // sample j ends the hold (the stretch's guard) from the first j ≥ k with
+        // j·ts + ts + guard ≥ end (increasing in j: found from an estimate)
+        let guard = |j: usize| (j as f64 * ts) + ts + QUIET_GUARD_S >= self.end_s;
+        let mut until = (((self.end_s - ts - QUIET_GUARD_S) / ts).max(0.0) as usize)
+            .max(k)
+            .min(n);
+        while until > k && guard(until - 1) {
+            until -= 1;
+        }
+        while until < n && !guard(until) {
+            until += 1;
+        }
+        // samples k.. report the state and step it, but the episode's last only reports it
+        let steps = until.min(n.saturating_sub(1)).saturating_sub(k);
         let mut peak_dp = 0.0f64;
-        let mut j = k;
-        let held = loop {
-            if j >= self.n {
-                break HoldEnd::Done;
-            }
-            if (j as f64 * self.ts) + self.ts + QUIET_GUARD_S >= self.end_s {
-                break HoldEnd::Until(j);
-            }
-            // sample j reports this state
-            peak_dp = peak_dp.max(st.s[idx::DP].abs());
-            if j + 1 == self.n {
-                j += 1;
-                break HoldEnd::Done;
-            }
-            if !plant.stay_stuck_lean(st, u, self.f, self.q, floor_n) {
-                j += 1;
-                break HoldEnd::Breaks(j - 1);
-            }
+        let taken = plant.hold_stuck(st, (u, self.f, self.q), floor_n, steps, &mut peak_dp);
+        let mut j = k + taken;
+        let held = if taken < steps {
+            // sample j was held, and the load breaks away in it
             j += 1;
+            HoldEnd::Breaks(j - 1)
+        } else if j >= n {
+            HoldEnd::Done
+        } else if until < n && j == until {
+            HoldEnd::Until(j)
+        } else {
+            // the episode's last sample
+            peak_dp = peak_dp.max(st.s[idx::DP].abs());
+            j += 1;
+            HoldEnd::Done
         };
         if j > k {
             let s = Sample {

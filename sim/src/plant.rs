@@ -384,6 +384,77 @@ impl Plant {
         true
     }
 
+    /// Up to `samples` steps of [`Plant::stay_stuck_lean`] under one command, force and
+    /// flow (a hold): the state kept in registers and the command's and flow's part of the
+    /// step worked out once, bit for bit the steps one by one. Before each step `peak_dp_pa`
+    /// takes the largest |ΔP| of the state it starts from. Returns the steps taken: fewer
+    /// than `samples` if the load breaks away in the next one (which leaves `st` as it was).
+    pub fn hold_stuck(
+        &self,
+        st: &mut PlantState,
+        (u, f, q): (f64, f64, f64),
+        floor_n: &mut f64,
+        samples: usize,
+        peak_dp_pa: &mut f64,
+    ) -> usize {
+        if samples == 0 {
+            return 0;
+        }
+        if !st.friction.stuck || self.friction.model.needs_fine_substeps() {
+            *peak_dp_pa = peak_dp_pa.max(st.s[idx::DP].abs());
+            return 0;
+        }
+        let (phi, g) = (&self.stick_sample.phi, &self.stick_sample.gamma);
+        // (`Discrete::apply` adds these products last, in this order)
+        let w = [
+            [g[0][0] * u, g[0][1] * q],
+            [g[1][0] * u, g[1][1] * q],
+            [g[2][0] * u, g[2][1] * q],
+        ];
+        let row = |i: usize, x: &[f64; 3]| {
+            let mut acc = 0.0;
+            acc += phi[i][0] * x[0];
+            acc += phi[i][1] * x[1];
+            acc += phi[i][2] * x[2];
+            acc += w[i][0];
+            acc + w[i][1]
+        };
+        let mut x = [st.s[0], st.s[1], st.s[2]];
+        let (mut dwell, mut fa_last, mut floor) = (st.friction.dwell_s, st.f_friction_n, *floor_n);
+        let mut peak = *peak_dp_pa;
+        let mut taken = 0;
+        while taken < samples {
+            peak = peak.max(x[2].abs());
+            let next = [row(0, &x), row(1, &x), self.relieve(row(2, &x))];
+            let dw = dwell + self.ts;
+            let fa = self.params.area * next[2] + f;
+            // (as in `stay_stuck_lean`)
+            if fa.abs() <= floor {
+            } else {
+                let excess =
+                    friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dw);
+                let level = self.static_level(excess, st.s[idx::X]);
+                if fa.abs() <= level {
+                    if self.friction.full_excess() >= st.friction.excess_at_stick_n {
+                        floor = level * (1.0 - 1e-9);
+                    }
+                } else {
+                    break;
+                }
+            }
+            x = next;
+            dwell = dw;
+            fa_last = fa;
+            taken += 1;
+        }
+        st.s[..3].copy_from_slice(&x);
+        st.friction.dwell_s = dwell;
+        st.f_friction_n = fa_last;
+        *floor_n = floor;
+        *peak_dp_pa = peak;
+        taken
+    }
+
     /// The dwell-slip excess that whole stuck samples up to the current dwell leave (after
     /// [`Plant::stay_stuck_lean`]).
     #[inline]
