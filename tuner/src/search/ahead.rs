@@ -1,6 +1,7 @@
-//! Nelder-Mead's starts side by side. Halving runs a rung's starts one after the other, each
-//! asking for one candidate at a time, so a batch is one candidate's episodes: too few to keep
-//! many cores (or ranks) busy. Before a rung runs, [`score_rung_ahead`] works out every
+//! Nelder-Mead's starts side by side. Nelder-Mead runs its starts one after the other (with
+//! halving, a rung's; without, all of them as one rung), each asking for one candidate at a
+//! time, so a batch is one candidate's episodes: too few to keep many cores (or ranks) busy.
+//! Before a rung runs, [`score_rung_ahead`] works out every
 //! candidate its starts will ask for and scores them together, round by round: each round
 //! replays every start from where the rung begins with the costs known so far, up to the
 //! first candidate it does not know, and scores the unknown ones of all starts as one batch.

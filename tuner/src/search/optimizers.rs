@@ -124,20 +124,17 @@ pub(super) fn nelder_mead(problem: &Problem<'_>, ahead: bool) -> anyhow::Result<
     order.sort_by(|a, b| rank((a.0, a.1), (b.0, b.1)));
     order.dedup_by(|a, b| a.2 == b.2);
     let starts = order.into_iter().take(cfg.starts).map(|(_, _, u0)| u0);
-    if let Some(h) = &cfg.halving {
-        return halving(problem, starts.collect(), h, ahead);
-    }
-    for u0 in starts {
-        let r = Executor::new(ProblemRef(problem), Started::new(&u0)?)
-            .configure(|s| s.max_iters(cfg.iterations))
-            .run()
-            .map(|_| ());
-        finish(r)?;
-        if spent(problem) {
-            break;
-        }
-    }
-    Ok(())
+    // without halving every start runs to the end, one after the other: a single rung
+    let all = Halving {
+        after: vec![],
+        keep: vec![],
+    };
+    halving(
+        problem,
+        starts.collect(),
+        cfg.halving.as_ref().unwrap_or(&all),
+        ahead,
+    )
 }
 
 /// One Nelder-Mead start of a halving search: its solver (taken while it runs) and its state
