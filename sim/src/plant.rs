@@ -364,24 +364,34 @@ impl Plant {
         s3[2] = self.relieve(s3[2]);
         let dwell = st.friction.dwell_s + self.ts;
         let fa = self.params.area * s3[2] + f;
-        // (as in `stay_stuck`, a force that is not a number breaks away)
-        if fa.abs() <= *floor_n {
-        } else {
-            let excess =
-                friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell);
-            let level = self.static_level(excess, st.s[idx::X]);
-            if fa.abs() <= level {
-                if self.friction.full_excess() >= st.friction.excess_at_stick_n {
-                    *floor_n = level * (1.0 - 1e-9);
-                }
-            } else {
-                return false;
-            }
+        if !(fa.abs() <= *floor_n || self.holds_above_floor(st, fa, dwell, floor_n)) {
+            return false;
         }
         st.s[..3].copy_from_slice(&s3);
         st.friction.dwell_s = dwell;
         st.f_friction_n = fa;
         true
+    }
+
+    /// Whether a stuck load held by force `fa_n` (above `floor_n`, or not a number) after a
+    /// dwell of `dwell_s` stays stuck: the force within the breakaway level (a force that is
+    /// not a number breaks away, as in [`Plant::stay_stuck`]). Once the dwell-slip excess is
+    /// full the level no longer grows: `floor_n` becomes it, a little lowered against rounding.
+    #[inline(always)]
+    fn holds_above_floor(
+        &self,
+        st: &PlantState,
+        fa_n: f64,
+        dwell_s: f64,
+        floor_n: &mut f64,
+    ) -> bool {
+        let excess = friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dwell_s);
+        let level = self.static_level(excess, st.s[idx::X]);
+        let stays = fa_n.abs() <= level;
+        if stays && self.friction.full_excess() >= st.friction.excess_at_stick_n {
+            *floor_n = level * (1.0 - 1e-9);
+        }
+        stays
     }
 
     /// Up to `samples` steps of [`Plant::stay_stuck_lean`] under one command, force and
@@ -428,19 +438,8 @@ impl Plant {
             let next = [row(0, &x), row(1, &x), self.relieve(row(2, &x))];
             let dw = dwell + self.ts;
             let fa = self.params.area * next[2] + f;
-            // (as in `stay_stuck_lean`)
-            if fa.abs() <= floor {
-            } else {
-                let excess =
-                    friction::dwell_excess(&self.friction, st.friction.excess_at_stick_n, dw);
-                let level = self.static_level(excess, st.s[idx::X]);
-                if fa.abs() <= level {
-                    if self.friction.full_excess() >= st.friction.excess_at_stick_n {
-                        floor = level * (1.0 - 1e-9);
-                    }
-                } else {
-                    break;
-                }
+            if !(fa.abs() <= floor || self.holds_above_floor(st, fa, dw, &mut floor)) {
+                break;
             }
             x = next;
             dwell = dw;
