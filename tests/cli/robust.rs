@@ -299,7 +299,10 @@ fn resume_refuses_a_header_with_a_foreign_column() {
 
 /// Ctrl-C inside Nelder-Mead (many short starts, so the signal lands mid-solver, where argmin
 /// unwraps a cost error) ends like Ctrl-C in the design: exit 130, an "interrupted" manifest,
-/// and a resume identical to an uninterrupted run. It used to panic (exit 101).
+/// and a resume identical to an uninterrupted run. It used to panic (exit 101). A rung's
+/// candidates are scored side by side before its rows are written (then in a burst), so the
+/// signal is sent once the design's 64 rows are out (it lands while the first rung is scored)
+/// and once the first rung's rows are (while the second is).
 #[test]
 fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
     let args = |dir: &Path| {
@@ -310,7 +313,8 @@ fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
                 "scenarios.count=8",
                 "search.candidates=64",
                 "search.starts=60",
-                "search.iterations=2",
+                "search.iterations=4",
+                "search.halving={after=[2], keep=[30]}",
             ],
         )
     };
@@ -321,7 +325,7 @@ fn sigint_inside_nelder_mead_is_an_interruption_not_a_panic() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for (i, after) in [80, 150].into_iter().enumerate() {
+    for (i, after) in [64, 65].into_iter().enumerate() {
         let d = tmp(&format!("nm-int{i}"));
         let mut child = spawn(&args(&d));
         wait_rows(&mut child, &d, after);
