@@ -338,6 +338,19 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
     for (k, v) in &b.parameters {
         say!("  {k:<20} {v:.6e}");
     }
+    if let Some(p) = b.rerank.as_ref().and_then(|r| r.polish.as_ref()) {
+        say!(
+            "  no re-ranked row met [verify] on the soak; the polish around row {} ({} candidates, search.rerank.polish) {}: limit cycles {:.2} %, unsettled {:.2} %",
+            p.start,
+            p.evaluations,
+            match p.taken {
+                true => "met it and is the result",
+                false => "did not meet it either",
+            },
+            100.0 * p.limit_cycle_rate,
+            100.0 * p.unsettled_rate
+        );
+    }
     for hit in e.config.search.at_bounds(&b.parameters) {
         eprintln!("warning: {}", hit.message());
     }

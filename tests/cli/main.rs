@@ -17,6 +17,7 @@ mod keys;
 mod mpi;
 mod paper;
 mod plan;
+mod polish;
 mod python;
 mod racing;
 mod red_team;

@@ -438,6 +438,13 @@ impl SearchConfig {
                 "must be 1-64",
             ));
         }
+        if r.polish > 10_000 {
+            return Err(SimError::invalid(
+                "search.rerank.polish",
+                r.polish,
+                "must be at most 10000 candidates (0: no polish)",
+            ));
+        }
         if r.scenarios < 2 {
             return Err(SimError::invalid(
                 "search.rerank.scenarios",

@@ -79,6 +79,19 @@ pub struct Rerank {
     /// the rows it ranks first may all hunt (1: `top` rows only). Default 4.
     #[serde(default = "d_rounds")]
     pub rounds: usize,
+    /// When no re-ranked row meets the `[verify]` requirements on the soak (limit cycles and
+    /// unsettled within `limit_cycle_rate` and `unsettled_rate`, with half of each as the
+    /// aim; without them, none at all), at most this many candidates of a compass search
+    /// around the re-ranking's winner, scored on the same soaked scenarios with the
+    /// requirements as constraints: the search's short episodes cannot show the slow
+    /// hunting a slightly gentler integral stops. Its best is the result if it meets them
+    /// (0: no polish). Default 0; `ehatune init` writes 64.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub polish: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn d_rounds() -> usize {
@@ -92,6 +105,7 @@ impl Default for Rerank {
             scenarios: d_rerank_scenarios(),
             separation: d_separation(),
             rounds: d_rounds(),
+            polish: 0,
         }
     }
 }

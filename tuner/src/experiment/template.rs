@@ -245,7 +245,8 @@ fn tune(template: Template) -> String {
          optimizer = \"nelder-mead\"\n\
          starts = {starts}\n\
          iterations = {iterations}\n\
-         rerank = {{ top = 8, scenarios = 128 }}   # the best 8, again on 128 fresh scenarios with the soak\n\n\
+         rerank = {{ top = 8, scenarios = 128, polish = 64 }}   # the best 8, again on 128 fresh scenarios with the soak;\n\
+         # if none meets [verify] there, up to 64 candidates around the winner on that soak (the polish)\n\n\
          # the free parameters of the scheduled controller and their ranges (SI)\n\
          [search.free]\n\
          kp = {{ low = 100.0, high = 5000.0, scale = \"log\" }}              # V/m, coarse gain\n\

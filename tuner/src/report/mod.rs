@@ -10,6 +10,7 @@ pub mod figures;
 pub mod fit;
 pub mod front;
 pub mod render;
+mod rerank;
 pub mod sections;
 pub mod verify;
 

@@ -3,7 +3,6 @@
 use ehatune_sim::prelude::Threshold;
 
 use super::render::Block;
-use super::verify::pct;
 use super::Run;
 use crate::analysis::robust::{describe_at, describe_sides, robust_margins};
 use crate::distribute::Dist;
@@ -367,58 +366,7 @@ fn intervals(run: &Run<'_>, doc: &mut Vec<Block>) {
         ));
     }
     doc.push(Block::P(text));
-    let Some(r) = &b.rerank else {
-        return;
-    };
-    doc.push(Block::P(format!(
-        "The final choice: the {} best candidates of the search (at least {} % of every range apart) scored again on {} fresh scenarios (seed {}); the best there is the result (row {}).",
-        r.candidates.len(),
-        run.exp.config.search.rerank.as_ref().map_or(0.0, |c| c.separation * 100.0),
-        r.scenarios,
-        r.seed,
-        b.index
-    )));
-    if r.rounds > 1 {
-        let top = run.exp.config.search.rerank.as_ref().map_or(0, |c| c.top);
-        let v = &run.exp.config.verify;
-        doc.push(Block::P(format!(
-            "The best of the first {top} hunted or did not settle in more of these soaked scenarios than the requirements allow (limit cycles {}, unsettled {}), so {} more group(s) of the search's next best were scored (`search.rerank.rounds`): its short episodes could not show that hunting.",
-            pct(v.limit_cycle_rate.unwrap_or(0.0)),
-            pct(v.unsettled_rate.unwrap_or(0.0)),
-            r.rounds - 1
-        )));
-    }
-    let rows = r
-        .candidates
-        .iter()
-        .map(|c| {
-            vec![
-                c.index.to_string(),
-                f(c.objective, 4),
-                format!(
-                    "{}{}",
-                    f(c.rerank_objective, 4),
-                    if c.feasible { "" } else { " ✗" }
-                ),
-                ci(c.rerank_ci95),
-                pct(c.limit_cycle_rate),
-                pct(c.unsettled_rate),
-            ]
-        })
-        .collect();
-    doc.push(Block::Table(
-        [
-            "row",
-            "objective (search)",
-            "objective (re-ranking)",
-            "95 % interval",
-            "limit cycles",
-            "unsettled",
-        ]
-        .map(String::from)
-        .to_vec(),
-        rows,
-    ));
+    super::rerank::section(doc, run, b);
 }
 
 /// What the margin columns are: the loop and the plants they are the worst over.

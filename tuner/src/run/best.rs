@@ -107,13 +107,30 @@ pub fn summarise(
         Scorer::Scenarios(s) => Some(&s.set),
         Scorer::PaperTable(_) | Scorer::Traces(_) => None,
     };
-    let (best_row, rerank, mut episodes) = match &exp.config.search.rerank {
+    let (mut best_row, rerank, mut episodes) = match &exp.config.search.rerank {
         Some(cfg) if scenarios.is_some() => {
             let (row, report, n) = rerank(problem, rows, cfg)?;
             (row, Some(report), n)
         }
         _ => (best_row.clone(), None, 0),
     };
+    let mut stage = best_row.stage.name().to_owned();
+    if let (Some(p), Some(set)) = (rerank.as_ref().and_then(|r| r.polish.as_ref()), scenarios) {
+        if p.taken {
+            // the polished candidate, with its objective on the search's own scenarios
+            let values: Vec<f64> = space.names.iter().map(|n| p.parameters[n]).collect();
+            let ctrl = space.controller(&values);
+            let r = evaluate_many(problem.dist(), exp, std::slice::from_ref(&ctrl), set);
+            episodes += set.len();
+            stage = format!("{stage}, polished on the soak");
+            best_row = Row {
+                values,
+                objective: r[0].objective,
+                feasible: r[0].feasible,
+                ..best_row
+            };
+        }
+    }
     let best_ctrl = space.controller(&best_row.values);
     let parameters = space
         .names
@@ -124,7 +141,7 @@ pub fn summarise(
     let mut best = Best {
         experiment: exp.name.clone(),
         index: best_row.index,
-        stage: best_row.stage.name().to_owned(),
+        stage,
         parameters,
         controller: best_ctrl.clone(),
         objective: best_row.objective,
@@ -287,12 +304,24 @@ fn rerank(
     }
     let w = best_of(&scored).ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
     let row = order[w].clone();
+    // none met the requirements: a compass search around the winner, on the same soak
+    let polish = match passes(&scored[w].0) || cfg.polish == 0 {
+        true => None,
+        false => {
+            let exp = &base.soaked(soak)?;
+            let scenarios = draw_set(exp, seed, cfg.scenarios)?;
+            let p = super::polish::polish(problem, exp, &scenarios, &row, allowed, cfg.polish);
+            episodes += p.episodes;
+            Some(p.report)
+        }
+    };
     let report = Rerank {
         scenarios: n,
         soak_s: soak,
         seed,
         candidates: scored.into_iter().map(|(c, _)| c).collect(),
         rounds,
+        polish,
     };
     Ok((row, report, episodes))
 }

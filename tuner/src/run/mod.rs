@@ -12,6 +12,7 @@ mod best;
 pub use best::summary_of;
 mod fit;
 mod merge;
+mod polish;
 pub mod scenario_shards;
 
 pub use merge::merge;

@@ -91,6 +91,34 @@ pub struct Rerank {
     /// failed to settle beyond what `[verify]` allows (`search.rerank.rounds`).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub rounds: usize,
+    /// The polish around the winner (`search.rerank.polish`), when no re-ranked row met the
+    /// requirements.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polish: Option<Polish>,
+}
+
+/// The compass search around the re-ranking's winner on its soaked scenarios, with the
+/// `[verify]` requirements as constraints (`search.rerank.polish`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Polish {
+    /// The row it started from (the re-ranking's winner).
+    pub start: usize,
+    /// Candidates it scored.
+    pub evaluations: usize,
+    /// The limit-cycle and unsettled rates it aimed at (half of what `[verify]` allows).
+    pub aim: (f64, f64),
+    /// Its best candidate's free parameters by name, SI.
+    pub parameters: BTreeMap<String, f64>,
+    /// That candidate's objective on the re-ranking scenarios.
+    pub rerank_objective: f64,
+    /// Whether the constraints hold there.
+    pub feasible: bool,
+    /// Its fraction of those scenarios with a limit cycle.
+    pub limit_cycle_rate: f64,
+    /// Its fraction that did not settle, or left the band in the soak.
+    pub unsettled_rate: f64,
+    /// Whether it meets the requirements there (and so is the result).
+    pub taken: bool,
 }
 
 fn one() -> usize {

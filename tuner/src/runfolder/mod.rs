@@ -362,11 +362,26 @@ pub fn evaluation_rows(dir: &Path) -> usize {
         .unwrap_or(0)
 }
 
-/// best.json must be the row of evaluations.csv it names: its parameters and objective.
+/// best.json must be the row of evaluations.csv it names: its parameters and objective; or,
+/// polished on the soak (`search.rerank.polish`), the polish's best that started there.
 fn check_best(dir: &Path, best: &Best) -> anyhow::Result<()> {
     let names: Vec<String> = best.parameters.keys().cloned().collect();
     let path = dir.join(EVALUATIONS);
-    let values = evaluations::candidate_values(&path, best.index, &names)?;
+    let polished = (best.rerank.as_ref().and_then(|r| r.polish.as_ref())).filter(|p| p.taken);
+    let values = match polished {
+        Some(p) if p.start == best.index && evaluation_rows(dir) > best.index => {
+            let same = p.parameters == best.parameters;
+            return match same {
+                true => Ok(()),
+                false => Err(UsageError::new(format!(
+                    "{}: its parameters are not those its polish found (edited by hand?); the run cannot be trusted",
+                    dir.join(BEST).display()
+                ))
+                .into()),
+            };
+        }
+        _ => evaluations::candidate_values(&path, best.index, &names)?,
+    };
     let mut objective = None;
     let mut row = 0usize;
     evaluations::for_each_row(&path, &["objective"], |c| {

@@ -1,0 +1,162 @@
+//! The polish (`search.rerank.polish`): when no re-ranked row meets the `[verify]`
+//! requirements on the soak, a compass search around the re-ranking's winner on the same
+//! soaked scenarios, with the requirements as constraints.
+//!
+//! The search's episodes are short, so the rows it ranks first can all hunt slowly (an
+//! integral a little too strong for the softest plant of the box); the re-ranking can only
+//! choose among them. A step or two down in the integral gain, or across in its threshold,
+//! often stops the hunting at a small cost in settling, and only soaked episodes show it.
+
+use std::collections::BTreeMap;
+
+use crate::eval::{evaluate_many, CandidateResult};
+use crate::experiment::Experiment;
+use crate::runfolder::best::Polish;
+use crate::scenarios::Scenario;
+use crate::search::{Problem, Row};
+
+/// The first step on the search cube (a fraction of every parameter's range, on its scale).
+const FIRST_STEP: f64 = 0.08;
+/// The step below which the search ends.
+const LAST_STEP: f64 = 0.005;
+/// Objective added per unit of rate above the aim: a requirement outweighs any settling
+/// time the objective can give.
+const RATE_PENALTY: f64 = 1.0e3;
+
+/// What the polish found: its report and the episodes it ran.
+pub(super) struct Polished {
+    pub report: Polish,
+    pub episodes: usize,
+}
+
+/// The requirements' rates, the aim, and the cost of a result against them.
+#[derive(Clone, Copy)]
+struct Requirements {
+    allowed: (f64, f64),
+    aim: (f64, f64),
+}
+
+impl Requirements {
+    fn rates(r: &CandidateResult) -> (f64, f64) {
+        r.measured.as_ref().map_or((0.0, 0.0), |m| {
+            (m.aggregate.limit_cycle_rate, m.aggregate.unsettled_rate)
+        })
+    }
+
+    /// The objective, feasibility first, plus the rates' excess over the aim.
+    fn cost(&self, r: &CandidateResult) -> (bool, f64) {
+        let (lc, un) = Self::rates(r);
+        let excess = (lc - self.aim.0).max(0.0) + (un - self.aim.1).max(0.0);
+        (r.feasible, r.objective + RATE_PENALTY * excess)
+    }
+
+    fn met(&self, r: &CandidateResult) -> bool {
+        let (lc, un) = Self::rates(r);
+        r.feasible && lc <= self.allowed.0 && un <= self.allowed.1
+    }
+}
+
+/// A compass search from `start` on `scenarios` of the soaked `exp`, at most `budget`
+/// candidates: every parameter one step up and down, as one batch; the best of them if it is
+/// better, else half the step. `allowed` holds the limit-cycle and unsettled rates
+/// `[verify]` allows; the search aims at half of each.
+pub(super) fn polish(
+    problem: &Problem<'_>,
+    exp: &Experiment,
+    scenarios: &[Scenario],
+    start: &Row,
+    allowed: (f64, f64),
+    budget: usize,
+) -> Polished {
+    let space = &problem.space;
+    let req = Requirements {
+        allowed,
+        aim: (0.5 * allowed.0, 0.5 * allowed.1),
+    };
+    let score = |pts: &[Vec<f64>]| -> Vec<CandidateResult> {
+        let ctrls: Vec<_> = pts.iter().map(|u| space.decode(u)).collect();
+        evaluate_many(problem.dist(), exp, &ctrls, scenarios)
+    };
+    let mut x = space.unit(&start.values);
+    let mut best = score(std::slice::from_ref(&x)).remove(0);
+    let mut evaluations = 1;
+    let mut step = FIRST_STEP;
+    // (like the re-ranking, not cut short by a stop: its result must not depend on when)
+    while step >= LAST_STEP && evaluations < budget {
+        let mut pts = neighbours(&x, step);
+        pts.truncate(budget - evaluations);
+        if pts.is_empty() {
+            step *= 0.5;
+            continue;
+        }
+        let results = score(&pts);
+        evaluations += pts.len();
+        let mut moved = false;
+        for (p, r) in pts.into_iter().zip(results) {
+            if crate::eval::rank(req.cost(&r), req.cost(&best)) == std::cmp::Ordering::Less {
+                (x, best, moved) = (p, r, true);
+            }
+        }
+        if !moved {
+            step *= 0.5;
+        }
+    }
+    let values = space.values(&x);
+    let (limit_cycle_rate, unsettled_rate) = Requirements::rates(&best);
+    let parameters: BTreeMap<String, f64> = space
+        .names
+        .iter()
+        .cloned()
+        .zip(values.iter().copied())
+        .collect();
+    Polished {
+        report: Polish {
+            start: start.index,
+            evaluations,
+            aim: req.aim,
+            parameters,
+            rerank_objective: best.objective,
+            feasible: best.feasible,
+            limit_cycle_rate,
+            unsettled_rate,
+            taken: req.met(&best),
+        },
+        episodes: evaluations * scenarios.len(),
+    }
+}
+
+/// The points one `step` up and down along each axis of the unit cube from `x`, clamped into
+/// it; those that clamping leaves at `x` are left out.
+fn neighbours(x: &[f64], step: f64) -> Vec<Vec<f64>> {
+    let mut pts = vec![];
+    for i in 0..x.len() {
+        for s in [-step, step] {
+            let mut p = x.to_vec();
+            p[i] = (x[i] + s).clamp(0.0, 1.0);
+            if p[i] != x[i] {
+                pts.push(p);
+            }
+        }
+    }
+    pts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step along every axis, up and down, kept inside the cube; none at a clamped edge.
+    #[test]
+    fn the_neighbours_step_along_every_axis_inside_the_cube() {
+        let pts = neighbours(&[0.5, 1.0, 0.0], 0.1);
+        assert_eq!(
+            pts,
+            vec![
+                vec![0.4, 1.0, 0.0],
+                vec![0.6, 1.0, 0.0],
+                vec![0.5, 0.9, 0.0],
+                vec![0.5, 1.0, 0.1],
+            ]
+        );
+    }
+}
