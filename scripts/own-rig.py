@@ -74,6 +74,39 @@ def record(bin_, truth_path: Path, csv: Path, sets):
     csv.write_text("\n".join(",".join(r.split(",")[i] for i in idx) for r in rows) + "\n")
 
 
+def refit(bin_, truth_path: Path, out: Path, law: str, count: int):
+    """Plan under another friction law, record the plan from the truth, fit it, and put its
+    fitted.toml where tune.toml includes it."""
+    sets = ["--set", f"friction.model={law}", "--set",
+            'fit.free."friction.stribeck_velocity"={ low = 1e-4, high = 2e-2, scale = "log" }']
+    plan = out / "plan"
+    p = run([bin_, "plan", out / "fit.toml", "--count", count, "--out", plan, "--json", *sets])
+    chosen = json.loads(p.stdout)
+    for i, c in enumerate(chosen["chosen"]):
+        r = chosen["recordings"][c]
+        name = r["name"]
+        ref = (plan / "references" / f"{name}.csv").read_text()
+        trace = plan / "data" / f"{name}.csv"
+        dur = f"duration_s={r['duration_s']}"
+        if r["open_loop"]:
+            run([bin_, "simulate", truth_path, "--command", plan / "references" / f"{name}.csv",
+                 "--set", dur, "--set", f"seed={21 + i}", "--trace", trace])
+        else:
+            table = plan / f"{name}-table.csv"
+            table.write_text(ref.replace("t_s,x_ref_m", "t_s,value", 1))
+            run([bin_, "simulate", truth_path, "--set", dur, "--set",
+                 f"reference.csv={json.dumps(str(table))}", "--set", f"seed={21 + i}",
+                 "--trace", trace])
+        rows = trace.read_text().splitlines()
+        head = rows[0].split(",")
+        idx = [head.index(k) for k in KEEP]
+        trace.write_text("\n".join(",".join(x.split(",")[j] for j in idx) for x in rows) + "\n")
+    held = json.dumps(str((out / "data" / "step-5mm.csv").resolve()))
+    return run([bin_, "fit", plan / "fit.toml", "--quiet", "--out", out / "runs" / "refit",
+                "--set", f"fit.holdout=[{{ csv = {held} }}]",
+                "--set", f"fit.write_fitted={json.dumps(str((out / 'fitted.toml').resolve()))}"])
+
+
 def on_truth(bin_, truth_path: Path, lag_sets, controller=None, ctrl_sets=()):
     out = {}
     for name, size in STEPS:
@@ -98,6 +131,13 @@ def main():
     ap.add_argument("truth", type=Path)
     ap.add_argument("out", type=Path)
     ap.add_argument("--bin", default="target/release/ehatune")
+    ap.add_argument("--refit-law", metavar="MODEL",
+                    help="after the first fit, do what its MODEL MISMATCH alarm suggests: plan "
+                         "recordings under friction.model=MODEL with the Stribeck velocity "
+                         "free (`ehatune plan --count N --out plan`), record them from the "
+                         "truth (open-loop ones with `simulate --command`), fit plan/fit.toml "
+                         "and use its fitted.toml for the tune")
+    ap.add_argument("--plan-count", type=int, default=4)
     a = ap.parse_args()
     bin_ = Path(a.bin).resolve()
     truth_path = a.truth.resolve()
@@ -124,6 +164,8 @@ def main():
         '  { csv = "data/step-20um.csv" },\n  { csv = "data/ramp-5mm-s.csv" },\n'))
     runs = a.out / "runs"
     f = run([bin_, "fit", fit, "--quiet", "--out", runs / "fit"])
+    if a.refit_law:
+        f = refit(bin_, truth_path, a.out, a.refit_law, a.plan_count)
     t = run([bin_, "tune", a.out / "tune.toml", "--quiet", "--out", runs / "tune"])
     v = run([bin_, "verify", runs / "tune", "--quiet"])
     fw = runs / "tune" / "firmware" / "controller.json"

@@ -146,3 +146,51 @@ fn a_plan_needs_a_fit_experiment_and_sane_options() {
         assert!(err.contains(says), "{flag}: {err}");
     }
 }
+
+/// A plan made under overrides (another friction law, one more key freed) writes a fit.toml
+/// that fits what it planned for: the overrides are in it, and it plans the same again.
+#[test]
+fn a_plan_made_with_overrides_writes_them_into_its_fit_toml() {
+    let d = TempDir::new("plan-sets");
+    let out = d.join("plan");
+    let sets = [
+        "--set",
+        "friction.model=stick-slip",
+        "--set",
+        "fit.free.\"friction.stribeck_velocity\"={ low = 1e-4, high = 2e-2, scale = \"log\" }",
+    ];
+    let mut args = vec![
+        "plan",
+        "experiments/fit/fit.toml",
+        "--count",
+        "2",
+        "--json",
+        "--out",
+        out.to_str().expect("utf8"),
+    ];
+    args.extend(sets);
+    let o = ehatune(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let planned: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let text = std::fs::read_to_string(out.join("fit.toml")).expect("fit.toml");
+    let t: toml::Table = text.parse().expect("TOML");
+    assert_eq!(
+        t["friction"]["model"].as_str(),
+        Some("stick-slip"),
+        "{text}"
+    );
+    let free = t["fit"]["free"].as_table().expect("[fit.free]");
+    assert!(free.contains_key("friction.stribeck_velocity"), "{text}");
+    // planned again from the written file alone: the same parameters, the same choice
+    let o = ehatune(&[
+        "plan",
+        out.join("fit.toml").to_str().expect("utf8"),
+        "--count",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(again["parameters"], planned["parameters"]);
+    assert_eq!(again["chosen"], planned["chosen"]);
+}

@@ -414,8 +414,10 @@ pub fn plan(exp: &Experiment, opts: &PlanOptions) -> anyhow::Result<Plan> {
 
 /// Writes what the rig must play (`references/<name>.csv`: `t_s,x_ref_m` closed loop,
 /// `t_s,u_v` open loop, for every chosen recording) and `fit.toml`, the experiment with
-/// `[fit] traces` reading the recordings back from `data/<name>.csv`, into `dir`.
-pub fn write(plan: &Plan, exp: &Experiment, dir: &Path) -> anyhow::Result<()> {
+/// `[fit] traces` reading the recordings back from `data/<name>.csv` (and the `--set`
+/// overrides `sets` the plan was made with written into it: the fit must free what the plan
+/// planned for, under the same law), into `dir`.
+pub fn write(plan: &Plan, exp: &Experiment, sets: &[String], dir: &Path) -> anyhow::Result<()> {
     let ts = exp.config.controller.sample_time;
     let u_max = exp.config.plant.u_max;
     let candidates = menu(0.2 * u_max, ts, plan.options.open_loop);
@@ -471,6 +473,10 @@ pub fn write(plan: &Plan, exp: &Experiment, dir: &Path) -> anyhow::Result<()> {
                 *s = base.join(&*s).display().to_string();
             }
         }
+    }
+    for set in sets {
+        crate::experiment::overrides::apply_set(&mut table, set)
+            .map_err(|(key, why)| anyhow::anyhow!("--set {key}: {why}"))?;
     }
     if let Some(toml::Value::Table(fit)) = table.get_mut("fit") {
         fit.insert("traces".into(), toml::Value::Array(traces));

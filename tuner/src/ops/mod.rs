@@ -544,7 +544,7 @@ pub fn plan(
     let exp = src.load()?;
     let p = crate::fit::plan::plan(&exp, opts)?;
     if let Some(dir) = out {
-        crate::fit::plan::write(&p, &exp, dir)?;
+        crate::fit::plan::write(&p, &exp, &src.sets, dir)?;
         let json = serde_json::to_string_pretty(&p)?;
         crate::files::write_atomic(&dir.join("plan.json"), json.as_bytes())?;
     }
