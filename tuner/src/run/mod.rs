@@ -369,7 +369,11 @@ fn finish_run(end: &Ended<'_, '_>) -> anyhow::Result<Outcome> {
     let (best, mut extra) = best::summarise(end.problem, rows, best_row)?;
     if end.writes {
         folder::write_json(&end.dir.join(folder::BEST), &best)?;
-        if let Some((front, n)) = crate::search::front::summarise(end.problem, Some(best.index))? {
+        // (a result polished on the soak is no row of the front: it is not marked there)
+        let polished =
+            (best.rerank.as_ref()).is_some_and(|r| r.polish.as_ref().is_some_and(|p| p.taken));
+        let result = (!polished).then_some(best.index);
+        if let Some((front, n)) = crate::search::front::summarise(end.problem, result)? {
             folder::write_json(&end.dir.join(folder::PARETO_JSON), &front)?;
             let csv = crate::search::front::csv(&front, &end.problem.space, &rows[..]);
             crate::files::write_atomic(&end.dir.join(folder::PARETO_CSV), csv.as_bytes())?;
