@@ -9,13 +9,15 @@ use crate::{ehatune, num, ok};
 /// The main job cut down so that its one re-ranked row hunts on the soak: a design of 8
 /// points with barely any switched gain and a wide integral gain, the best row alone re-ranked
 /// (on 32 scenarios, held 20 s past the episode).
-fn tune(dir: &Path, polish: &str) -> serde_json::Value {
+fn tune(dir: &Path, polish: &str, threads: &str) -> serde_json::Value {
     let rerank = format!("search.rerank={{top=1, scenarios=32, rounds=1, polish={polish}}}");
     let out = ehatune(&[
         "tune",
         "experiments/default.toml",
         "--quiet",
         "--force",
+        "--threads",
+        threads,
         "--out",
         dir.to_str().expect("utf8"),
         "--set",
@@ -49,7 +51,7 @@ fn a_rerank_that_hunts_is_polished_on_the_soak_into_gains_that_meet_verify() {
         crate::TempDir::new("polish-on"),
     );
     // without the polish, the one re-ranked row hunts beyond what [verify] allows (1 %)
-    let off = tune(&plain, "0");
+    let off = tune(&plain, "0", "2");
     let rr = &off["rerank"];
     assert!(rr.get("polish").is_none(), "{rr}");
     let start = &rr["candidates"][0];
@@ -59,7 +61,7 @@ fn a_rerank_that_hunts_is_polished_on_the_soak_into_gains_that_meet_verify() {
     );
     assert_eq!(off["index"], start["index"]);
     // with it: a compass search from that row, within its budget, on the same scenarios
-    let on = tune(&polished, "16");
+    let on = tune(&polished, "16", "2");
     let p = &on["rerank"]["polish"];
     assert_eq!(p["start"], start["index"], "{p}");
     assert_eq!(on["index"], start["index"]);
@@ -134,4 +136,17 @@ fn a_rerank_that_hunts_is_polished_on_the_soak_into_gains_that_meet_verify() {
     assert_eq!(v.status.code(), Some(2));
     let err = String::from_utf8_lossy(&v.stderr);
     assert!(err.contains("not those its polish found"), "{err}");
+}
+
+/// The polish gives the same gains, bit for bit, on one thread as on two.
+#[test]
+fn the_polish_does_not_depend_on_the_thread_count() {
+    let (one, two) = (
+        crate::TempDir::new("polish-1"),
+        crate::TempDir::new("polish-2"),
+    );
+    let (a, b) = (tune(&one, "16", "1"), tune(&two, "16", "2"));
+    assert_eq!(a["rerank"]["polish"], b["rerank"]["polish"]);
+    assert_eq!(a["controller"], b["controller"]);
+    assert_eq!(a["summary"], b["summary"]);
 }
