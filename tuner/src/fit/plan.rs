@@ -476,7 +476,7 @@ pub fn write(plan: &Plan, exp: &Experiment, sets: &[String], dir: &Path) -> anyh
     }
     for set in sets {
         crate::experiment::overrides::apply_set(&mut table, set)
-            .map_err(|(key, why)| anyhow::anyhow!("--set {key}: {why}"))?;
+            .map_err(|(key, why)| anyhow::anyhow!("the override of `{key}`: {why}"))?;
     }
     if let Some(toml::Value::Table(fit)) = table.get_mut("fit") {
         fit.insert("traces".into(), toml::Value::Array(traces));
