@@ -28,7 +28,7 @@ pub(super) fn section(doc: &mut Vec<Block>, run: &Run<'_>, b: &Best) {
         r.seed,
         b.index,
         match r.polish.as_ref().is_some_and(|p| p.taken) {
-            true => ", polished on the soak",
+            true => ", polished on the soak as below",
             false => "",
         }
     )));
