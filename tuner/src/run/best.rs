@@ -115,21 +115,11 @@ pub fn summarise(
         _ => (best_row.clone(), None, 0),
     };
     let mut stage = best_row.stage.name().to_owned();
-    if let (Some(p), Some(set)) = (rerank.as_ref().and_then(|r| r.polish.as_ref()), scenarios) {
-        if p.taken {
-            // the polished candidate, with its objective on the search's own scenarios
-            let values: Vec<f64> = space.names.iter().map(|n| p.parameters[n]).collect();
-            let ctrl = space.controller(&values);
-            let r = evaluate_many(problem.dist(), exp, std::slice::from_ref(&ctrl), set);
-            episodes += set.len();
-            stage = format!("{stage}, polished on the soak");
-            best_row = Row {
-                values,
-                objective: r[0].objective,
-                feasible: r[0].feasible,
-                ..best_row
-            };
-        }
+    let polish = rerank.as_ref().and_then(|r| r.polish.as_ref());
+    if let (Some(p), Some(set)) = (polish.filter(|p| p.taken), scenarios) {
+        best_row = polished_row(problem, p, set, best_row);
+        episodes += set.len();
+        stage = format!("{stage}, polished on the soak");
     }
     let best_ctrl = space.controller(&best_row.values);
     let parameters = space
@@ -225,6 +215,27 @@ pub fn summarise(
     }
     episodes += 2 * ctrls.len() * scenarios.len();
     Ok((best, episodes))
+}
+
+/// The row of the polish's best (`row`, the start, with its values), with its objective on
+/// the search's own scenarios `set`.
+fn polished_row(
+    problem: &Problem<'_>,
+    p: &crate::runfolder::best::Polish,
+    set: &[crate::scenarios::Scenario],
+    row: Row,
+) -> Row {
+    let space = &problem.space;
+    let values: Vec<f64> = space.names.iter().map(|n| p.parameters[n]).collect();
+    let ctrl = space.controller(&values);
+    let exp = problem.experiment();
+    let r = evaluate_many(problem.dist(), exp, std::slice::from_ref(&ctrl), set);
+    Row {
+        values,
+        objective: r[0].objective,
+        feasible: r[0].feasible,
+        ..row
+    }
 }
 
 /// The warning that the result is no better than the experiment's own controller (on the
