@@ -291,6 +291,7 @@ fn rerank(
     let mut scored: Vec<(Reranked, (bool, f64))> = vec![];
     let (mut rounds, mut episodes, mut n) = (0, 0, 0);
     let mut longer: Option<f64> = None;
+    let mut last = None;
     while rounds < groups.len() {
         if let Some(w) = best_of(&scored) {
             if passes(&scored[w].0) {
@@ -306,22 +307,22 @@ fn rerank(
                 rounds = 0;
             }
         }
-        let exp = &base.soaked(soak)?;
-        let scenarios = draw_set(exp, seed, cfg.scenarios)?;
+        let exp = base.soaked(soak)?;
+        let scenarios = draw_set(&exp, seed, cfg.scenarios)?;
         n = scenarios.len();
-        scored.extend(score_group(problem, exp, groups[rounds], &scenarios));
+        scored.extend(score_group(problem, &exp, groups[rounds], &scenarios));
         episodes += groups[rounds].len() * n;
         rounds += 1;
+        last = Some((exp, scenarios));
     }
     let w = best_of(&scored).ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
     let row = order[w].clone();
     // none met the requirements: a compass search around the winner, on the same soak
-    let polish = match passes(&scored[w].0) || cfg.polish == 0 {
-        true => None,
-        false => {
-            let exp = &base.soaked(soak)?;
-            let scenarios = draw_set(exp, seed, cfg.scenarios)?;
-            let p = super::polish::polish(problem, exp, &scenarios, &row, allowed, cfg.polish);
+    // (on the last group's soaked experiment and scenarios: the soak of them all)
+    let polish = match (passes(&scored[w].0) || cfg.polish == 0, &last) {
+        (true, _) | (_, None) => None,
+        (false, Some((exp, scenarios))) => {
+            let p = super::polish::polish(problem, exp, scenarios, &row, allowed, cfg.polish);
             episodes += p.episodes;
             Some(p.report)
         }
