@@ -86,7 +86,8 @@ pub struct FrictionParams {
     /// Coulomb (kinetic) level F_c, N. Default 11.3 (calibrated: see the module docs).
     pub coulomb: f64,
     /// Static level, N: F_s for `stick-slip` and `lugre`, the long-dwell limit F_s∞ for
-    /// `dwell-slip`. Default 29.4 (calibrated to the paper's section 7: see the module docs).
+    /// `dwell-slip`; at least `coulomb` (a scenario whose draws put it below takes it equal
+    /// to `coulomb`). Default 29.4 (calibrated to the paper's section 7: see the module docs).
     #[serde(rename = "static")]
     pub static_level: f64,
     /// Stribeck velocity v_s, m/s (`stick-slip`, `lugre`). Default 1e-3.

@@ -133,6 +133,43 @@ count = 8
     }
 
     #[test]
+    fn a_static_level_drawn_below_the_coulomb_level_is_taken_equal_to_it() {
+        // a rig with little stiction (static 1.2× Coulomb): ±20 % ranges cross
+        let t = "seed = 7\n[friction]\ncoulomb = 10.0\nstatic = 12.0\n\
+                 [scenarios]\ncount = 64\n[scenarios.vary]\n\
+                 \"friction.coulomb\" = { dist = \"uniform\", rel = 0.2 }\n\
+                 \"friction.static\" = { dist = \"uniform\", rel = 0.2 }\n";
+        let e = exp(t);
+        let (mut equal, mut above) = (0, 0);
+        for s in draw_set(&e, 5, 64).unwrap() {
+            let fr = s.setup.plant.friction();
+            let drawn = |k: &str| {
+                let v = &s.draws.iter().find(|(d, _)| d == k).unwrap().1;
+                v.as_float().unwrap()
+            };
+            let (c, st) = (drawn("friction.coulomb"), drawn("friction.static"));
+            assert_eq!(fr.coulomb, c);
+            if st < c {
+                assert_eq!(fr.static_level, c);
+                equal += 1;
+            } else {
+                assert_eq!(fr.static_level, st);
+                above += 1;
+            }
+        }
+        assert!(equal > 0 && above > 0, "{equal} taken equal, {above} above");
+        // fixed levels the wrong way round are still an error
+        let t = "[friction]\ncoulomb = 10.0\nstatic = 8.0\n";
+        let e = Experiment::from_str(t, Path::new("s.toml"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("friction.static") && e.contains("coulomb"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn bad_distribution_and_bad_key_are_named() {
         let t = TEXT.replace("low = 9.0, high = 14.0", "low = 14.0, high = 9.0");
         let e = Experiment::from_str(&t, Path::new("s.toml"), &[])

@@ -328,8 +328,25 @@ impl Experiment {
                 message,
             })?;
         }
-        let config = deserialize(toml::Value::Table(table.clone()), &self.path)
+        let mut config = deserialize(toml::Value::Table(table.clone()), &self.path)
             .map_err(|e| relabel(e, index))?;
+        // a draw of either friction level that puts the static level below the Coulomb
+        // level is a rail without a breakaway peak: static = Coulomb (independent ±20 %
+        // ranges cross wherever the rig's static level is within 1.5× its Coulomb level)
+        let f = &mut config.friction;
+        let levels_drawn = draws
+            .iter()
+            .any(|(k, _)| k == "friction.static" || k == "friction.coulomb");
+        if levels_drawn && f.static_level < f.coulomb {
+            f.static_level = f.coulomb;
+            apply_value(&mut table, "friction.static", toml::Value::Float(f.coulomb)).map_err(
+                |(k, message)| InputError::Key {
+                    path: self.path.clone(),
+                    key: k,
+                    message,
+                },
+            )?;
+        }
         let mut e =
             Experiment::build(config, &self.path, &self.tables).map_err(|e| relabel(e, index))?;
         e.table = table;
