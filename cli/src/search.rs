@@ -202,10 +202,14 @@ fn print_after(after: &After) {
     match after {
         After::Controller {
             verified,
+            undecided_at,
             refused,
             firmware,
             report,
         } => {
+            if let Some(n) = undecided_at {
+                say!("check: undecided on {n} fresh scenarios (an interval straddles a [verify] requirement): checked again on [verify] scenarios");
+            }
             if let Some(v) = verified {
                 say!(
                     "check: {} on {} fresh scenarios held {} s past the episode (the soak): limit cycles {:.2} %, unsettled {:.2} %, settling p90 {:.3} s{}",

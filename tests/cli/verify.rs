@@ -176,3 +176,37 @@ fn verify_refuses_what_it_cannot_sign_off() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--scenarios"));
 }
+
+#[test]
+fn a_tune_whose_check_is_undecided_checks_again_on_the_verify_scenarios() {
+    let rate = |v: &serde_json::Value| {
+        (
+            num(v, "/monte_carlo/limit_cycle/rate"),
+            num(v, "/monte_carlo/limit_cycle/high"),
+        )
+    };
+    // the check on 1024 scenarios (all `[verify]` asks): its limit-cycle rate and upper bound
+    let first = tuned(
+        "check-1024",
+        &["verify.settling_p90_s=20", "verify.scenarios=1024"],
+    );
+    let v = report(&first.join("verify"));
+    assert_eq!(num(&v, "/monte_carlo/scenarios"), 1024.0);
+    let (r, high) = rate(&v);
+    // a limit between the estimate and its upper bound cannot be shown on those 1024, nor
+    // refuted: the tune goes on to the 1536 `[verify]` asks for (the 1024 first among them)
+    let limit = format!("verify.limit_cycle_rate={}", 0.5 * (r + high));
+    let run = tuned(
+        "check-1536",
+        &["verify.settling_p90_s=20", "verify.scenarios=1536", &limit],
+    );
+    let v = report(&run.join("verify"));
+    assert_eq!(num(&v, "/monte_carlo/scenarios"), 1536.0, "{v}");
+    let (_, high_all) = rate(&v);
+    assert!(high_all < high, "{high_all} !< {high}");
+    if v["verdict"] != "fail" {
+        let text = std::fs::read_to_string(run.join("firmware").join("verification.txt"))
+            .expect("verification.txt");
+        assert!(text.contains("on 1536 fresh scenarios"), "{text}");
+    }
+}

@@ -15,7 +15,8 @@ pub const MAX_WORST_CASE_STARTS: usize = 100;
 #[serde(deny_unknown_fields, default)]
 pub struct VerifyConfig {
     /// Monte Carlo scenarios (fresh: a seed other than tuning's and the holdout's; at most
-    /// 1000000). Default 4096.
+    /// 1000000); the check a tune ends with takes the first 1024 of them, and all where
+    /// those leave the verdict undecided. Default 4096.
     pub scenarios: usize,
     /// Confidence level of every interval. Default 0.95.
     pub confidence: f64,

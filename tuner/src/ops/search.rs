@@ -10,6 +10,7 @@ use crate::export::{ExportOptions, ExportOutcome, Format};
 use crate::paper::PaperResult;
 use crate::run::{Outcome, RunOptions, ShardOutcome};
 use crate::runfolder::fit::FitSummary;
+use crate::runfolder::verify::Verdict;
 use crate::runfolder::{self, Status};
 
 /// What to search and where.
@@ -80,6 +81,9 @@ pub enum After {
     Controller {
         /// The verification the run ended with (a tune's).
         verified: Option<Box<crate::runfolder::verify::VerifyReport>>,
+        /// The check's first scenario count, when that left the verdict undecided and the
+        /// check went on to `[verify] scenarios` (the first ones among them).
+        undecided_at: Option<usize>,
         /// Why no firmware was written, when a set-up warning refused it (`force` overrides).
         refused: Option<String>,
         /// Each format's export, or why it was skipped.
@@ -326,24 +330,36 @@ pub(crate) fn after_controller(
     ctx: Context<'_>,
 ) -> anyhow::Result<After> {
     let best = runfolder::load(dir)?.best;
-    let verified = match mode {
-        Mode::Tune if e.calibration_dir().is_none() => {
-            let r = crate::ops::VerifyRequest {
-                run: dir.to_owned(),
-                candidate: None,
-                scenarios: Some(e.config.verify.scenarios.min(CHECK_SCENARIOS)),
-                seed: None,
-                out: None,
-                shard: None,
-                threads: rayon::current_num_threads(),
-            };
-            match super::verify::run(&r, ctx)? {
-                crate::ops::Verified::Report { report, .. } => Some(report),
-                _ => None,
-            }
-        }
-        _ => None,
+    let check = |scenarios: usize| -> anyhow::Result<_> {
+        let r = crate::ops::VerifyRequest {
+            run: dir.to_owned(),
+            candidate: None,
+            scenarios: Some(scenarios),
+            seed: None,
+            out: None,
+            shard: None,
+            threads: rayon::current_num_threads(),
+        };
+        Ok(match super::verify::run(&r, ctx)? {
+            crate::ops::Verified::Report { report, .. } => Some(report),
+            _ => None,
+        })
     };
+    let (mut verified, mut undecided_at) = (None, None);
+    if mode == Mode::Tune && e.calibration_dir().is_none() {
+        let first = e.config.verify.scenarios.min(CHECK_SCENARIOS);
+        verified = check(first)?;
+        // undecided: the intervals straddle a requirement; `[verify] scenarios` narrow them
+        let all = e.config.verify.scenarios;
+        if all > first
+            && verified
+                .as_ref()
+                .is_some_and(|v| v.verdict == Verdict::Undecided)
+        {
+            verified = check(all)?;
+            undecided_at = Some(first);
+        }
+    }
     let refused = match (best.refuses_firmware(), force) {
         (Some(w), false) => Some(w.message.clone()),
         _ => None,
@@ -368,6 +384,7 @@ pub(crate) fn after_controller(
     let report = crate::report::write_report(dir)?;
     Ok(After::Controller {
         verified,
+        undecided_at,
         refused,
         firmware,
         report,
