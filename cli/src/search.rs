@@ -344,7 +344,7 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
     }
     if let Some(p) = b.rerank.as_ref().and_then(|r| r.polish.as_ref()) {
         say!(
-            "  no re-ranked row met [verify] on the soak; the polish around row {} ({} candidates, search.rerank.polish) {}: limit cycles {:.2} %, unsettled {:.2} %",
+            "  no re-ranked row met [verify] on the soak; the polish around row {} ({} candidates, search.rerank.polish) {}: limit cycles {:.2} %, unsettled {:.2} %{}",
             p.start,
             p.evaluations,
             match p.taken {
@@ -352,7 +352,11 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
                 false => "did not meet it either",
             },
             100.0 * p.limit_cycle_rate,
-            100.0 * p.unsettled_rate
+            100.0 * p.unsettled_rate,
+            match p.confirmed_on {
+                Some(n) => format!(" on {n} soaked scenarios (confirmed on fresh ones)"),
+                None => String::new(),
+            }
         );
     }
     for hit in e.config.search.at_bounds(&b.parameters) {

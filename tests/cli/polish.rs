@@ -65,7 +65,9 @@ fn a_rerank_that_hunts_is_polished_on_the_soak_into_gains_that_meet_verify() {
     let p = &on["rerank"]["polish"];
     assert_eq!(p["start"], start["index"], "{p}");
     assert_eq!(on["index"], start["index"]);
-    assert!(num(p, "/evaluations") <= 16.0, "{p}");
+    // (16, and 8 more where the fresh scenarios it is confirmed on show it hunting)
+    assert!(num(p, "/evaluations") <= 24.0, "{p}");
+    assert_eq!(num(p, "/confirmed_on"), 160.0, "{p}");
     assert_eq!(p["taken"], true, "{p}");
     assert!(num(p, "/limit_cycle_rate") <= 0.01, "{p}");
     assert!(num(p, "/unsettled_rate") <= 0.01, "{p}");

@@ -67,7 +67,16 @@ pub fn with_values(
 
 /// Draws scenarios `0..count` (in index order).
 pub fn draw_set(exp: &Experiment, seed: u64, count: usize) -> Result<Vec<Scenario>, InputError> {
-    (0..count).map(|i| draw(exp, seed, i)).collect()
+    draw_range(exp, seed, 0..count)
+}
+
+/// Draws the scenarios of `indices` (in index order).
+pub fn draw_range(
+    exp: &Experiment,
+    seed: u64,
+    indices: std::ops::Range<usize>,
+) -> Result<Vec<Scenario>, InputError> {
+    indices.map(|i| draw(exp, seed, i)).collect()
 }
 
 #[cfg(test)]

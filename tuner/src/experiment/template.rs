@@ -326,7 +326,7 @@ fn fit(template: Template) -> String {
          \"plant.bulk_modulus\" = { low = 5e7, high = 1e9, scale = \"log\" }     # Pa\n\
          # the drive's lag in whole controller samples (a drive or fieldbus delay the nameplate\n\
          # rarely gives; it replays closed loop only, an open-loop trace cannot tell it)\n\
-         \"plant.lag_samples\" = { low = 0, high = 3 }                        # samples\n\
+         \"plant.lag_samples\" = { low = 0, high = 8 }                        # samples\n\
          # the pump's leakage from port to port (not on a nameplate; a worn pump leaks more, and\n\
          # a P controller then stops short of its target by the error that drives the leak)\n\
          \"plant.cross_port_leakage\" = { low = 1e-14, high = 1e-11, scale = \"log\" }  # m³/(s·Pa)\n\n\

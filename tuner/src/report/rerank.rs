@@ -84,8 +84,15 @@ fn polish_sentence(p: &Polish) -> String {
         true => "it meets the requirements there and is the result",
         false => "it does not meet the requirements there either, so the result is the re-ranking's winner: widen the ranges, relax `[verify]` or lengthen `duration_s`",
     };
+    let confirmed = match p.confirmed_on {
+        Some(n) => format!(
+            " Meeting the aim there, it was scored on {} fresh soaked scenarios more (a compass search ends at the edge of the hunting, which a few scenarios place too far out), and searched on from there on all {n} where it missed the requirements over them; the rates below are over those {n}.",
+            n - n / (1 + crate::run::CONFIRM_FACTOR)
+        ),
+        None => String::new(),
+    };
     format!(
-        "None of them met the requirements on these soaked scenarios, so a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}). Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
+        "None of them met the requirements on these soaked scenarios, so a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}).{confirmed} Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
         p.start,
         p.evaluations,
         pct(p.aim.0),

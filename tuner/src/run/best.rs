@@ -322,7 +322,8 @@ fn rerank(
     let polish = match (passes(&scored[w].0) || cfg.polish == 0, &last) {
         (true, _) | (_, None) => None,
         (false, Some((exp, scenarios))) => {
-            let p = super::polish::polish(problem, exp, scenarios, &row, allowed, cfg.polish);
+            let set = (seed, scenarios.as_slice());
+            let p = super::polish::polish(problem, exp, set, &row, allowed, cfg.polish)?;
             episodes += p.episodes;
             Some(p.report)
         }

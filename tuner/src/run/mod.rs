@@ -13,6 +13,7 @@ pub use best::summary_of;
 mod fit;
 mod merge;
 mod polish;
+pub use polish::CONFIRM_FACTOR;
 pub mod scenario_shards;
 
 pub use merge::merge;

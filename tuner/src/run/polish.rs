@@ -56,49 +56,86 @@ impl Requirements {
     }
 }
 
+/// Fresh scenarios the result is confirmed on, per scenario the compass search ran on.
+pub const CONFIRM_FACTOR: usize = 4;
+
 /// A compass search from `start` on `scenarios` of the soaked `exp`, at most `budget`
-/// candidates: every parameter one step up and down, as one batch; the best of them if it is
+/// candidates (and half as many more after a confirmation that misses): every parameter one step up and down, as one batch; the best of them if it is
 /// better, else half the step. `allowed` holds the limit-cycle and unsettled rates
 /// `[verify]` allows; the search aims at half of each.
+///
+/// A compass search that meets the aim ends at the edge of the hunting region, which a few
+/// scenarios place too far out: its result is confirmed on [`CONFIRM_FACTOR`] times as many
+/// more (the next indices of `seed`'s stream), and where it misses `allowed` over them all,
+/// the search goes on from there, on them all, for half the budget again.
 pub(super) fn polish(
     problem: &Problem<'_>,
     exp: &Experiment,
-    scenarios: &[Scenario],
+    (seed, scenarios): (u64, &[Scenario]),
     start: &Row,
     allowed: (f64, f64),
     budget: usize,
-) -> Polished {
+) -> anyhow::Result<Polished> {
     let space = &problem.space;
     let req = Requirements {
         allowed,
         aim: (0.5 * allowed.0, 0.5 * allowed.1),
     };
-    let score = |pts: &[Vec<f64>]| -> Vec<CandidateResult> {
+    let score = |pts: &[Vec<f64>], set: &[Scenario]| -> Vec<CandidateResult> {
         let ctrls: Vec<_> = pts.iter().map(|u| space.decode(u)).collect();
-        evaluate_many(problem.dist(), exp, &ctrls, scenarios)
+        evaluate_many(problem.dist(), exp, &ctrls, set)
     };
+    let mut set = scenarios.to_vec();
     let mut x = space.unit(&start.values);
-    let mut best = score(std::slice::from_ref(&x)).remove(0);
-    let mut evaluations = 1;
-    let mut step = FIRST_STEP;
-    // (like the re-ranking, not cut short by a stop: its result must not depend on when)
-    while step >= LAST_STEP && evaluations < budget {
-        let mut pts = neighbours(&x, step);
-        pts.truncate(budget - evaluations);
-        if pts.is_empty() {
-            step *= 0.5;
-            continue;
-        }
-        let results = score(&pts);
-        evaluations += pts.len();
-        let mut moved = false;
-        for (p, r) in pts.into_iter().zip(results) {
-            if crate::eval::rank(req.cost(&r), req.cost(&best)) == std::cmp::Ordering::Less {
-                (x, best, moved) = (p, r, true);
+    let mut best = score(std::slice::from_ref(&x), &set).remove(0);
+    let (mut evaluations, mut episodes) = (1, set.len());
+    let compass = |x: &mut Vec<f64>,
+                   best: &mut CandidateResult,
+                   set: &[Scenario],
+                   first: f64,
+                   budget: usize| {
+        let mut step = first;
+        let mut used = 0;
+        // (like the re-ranking, not cut short by a stop: its result must not depend on when)
+        while step >= LAST_STEP && used < budget {
+            let mut pts = neighbours(x, step);
+            pts.truncate(budget - used);
+            let results = score(&pts, set);
+            used += pts.len();
+            let mut moved = false;
+            for (p, r) in pts.into_iter().zip(results) {
+                if crate::eval::rank(req.cost(&r), req.cost(best)) == std::cmp::Ordering::Less {
+                    (*x, *best, moved) = (p, r, true);
+                }
+            }
+            if !moved {
+                step *= 0.5;
             }
         }
-        if !moved {
-            step *= 0.5;
+        used
+    };
+    let used = compass(
+        &mut x,
+        &mut best,
+        &set,
+        FIRST_STEP,
+        budget.saturating_sub(1),
+    );
+    evaluations += used;
+    episodes += used * set.len();
+    let mut confirmed_on = None;
+    if req.met(&best) {
+        let n = set.len();
+        let more = crate::scenarios::draw_range(exp, seed, n..n + CONFIRM_FACTOR * n)?;
+        set.extend(more);
+        // (the same candidate on more scenarios: not one more evaluation)
+        best = score(std::slice::from_ref(&x), &set).remove(0);
+        episodes += set.len();
+        confirmed_on = Some(set.len());
+        if !req.met(&best) {
+            let used = compass(&mut x, &mut best, &set, 0.5 * FIRST_STEP, budget / 2);
+            evaluations += used;
+            episodes += used * set.len();
         }
     }
     let values = space.values(&x);
@@ -109,7 +146,7 @@ pub(super) fn polish(
         .cloned()
         .zip(values.iter().copied())
         .collect();
-    Polished {
+    Ok(Polished {
         report: Polish {
             start: start.index,
             evaluations,
@@ -120,9 +157,10 @@ pub(super) fn polish(
             limit_cycle_rate,
             unsettled_rate,
             taken: req.met(&best),
+            confirmed_on,
         },
-        episodes: evaluations * scenarios.len(),
-    }
+        episodes,
+    })
 }
 
 /// The points one `step` up and down along each axis of the unit cube from `x`, clamped into

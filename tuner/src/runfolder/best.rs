@@ -119,6 +119,11 @@ pub struct Polish {
     pub unsettled_rate: f64,
     /// Whether it meets the requirements there (and so is the result).
     pub taken: bool,
+    /// The scenarios the rates above are over, when a result that met the aim was confirmed
+    /// on more of them (the re-ranking's and the fresh ones after them); absent: the
+    /// re-ranking's alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confirmed_on: Option<usize>,
 }
 
 fn one() -> usize {
