@@ -342,9 +342,26 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
     for (k, v) in &b.parameters {
         say!("  {k:<20} {v:.6e}");
     }
-    if let Some(p) = b.rerank.as_ref().and_then(|r| r.polish.as_ref()) {
+    if let Some(c) = b.rerank.as_ref().and_then(|r| r.confirmation.as_ref()) {
         say!(
-            "  no re-ranked row met [verify] on the soak; the polish around row {} ({} candidates, search.rerank.polish) {}: limit cycles {:.2} %, unsettled {:.2} %{}",
+            "  the re-ranking's winner met [verify] on the soak; on {} soaked scenarios (fresh ones added) limit cycles {:.2} %, unsettled {:.2} %: {}",
+            c.scenarios,
+            100.0 * c.limit_cycle_rate,
+            100.0 * c.unsettled_rate,
+            match c.met {
+                true => "within half the allowed rates, confirmed",
+                false => "above half the allowed rates, so polished on them all",
+            }
+        );
+    }
+    if let Some(p) = b.rerank.as_ref().and_then(|r| r.polish.as_ref()) {
+        let confirmed = b.rerank.as_ref().is_some_and(|r| r.confirmation.is_some());
+        say!(
+            "  {}; the polish around row {} ({} candidates, search.rerank.polish) {}: limit cycles {:.2} %, unsettled {:.2} %{}",
+            match confirmed {
+                true => "the winner missed [verify] there",
+                false => "no re-ranked row met [verify] on the soak",
+            },
             p.start,
             p.evaluations,
             match p.taken {

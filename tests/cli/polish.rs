@@ -10,7 +10,13 @@ use crate::{ehatune, num, ok};
 /// points with barely any switched gain and a wide integral gain, the best row alone re-ranked
 /// (on 32 scenarios, held 20 s past the episode).
 fn tune(dir: &Path, polish: &str, threads: &str) -> serde_json::Value {
+    tune_ki(dir, polish, threads, "3000.0")
+}
+
+/// [`tune`] with the integral gain's range up to `ki_high`.
+fn tune_ki(dir: &Path, polish: &str, threads: &str, ki_high: &str) -> serde_json::Value {
     let rerank = format!("search.rerank={{top=1, scenarios=32, rounds=1, polish={polish}}}");
+    let ki = format!("search.free.ki={{low=0.0, high={ki_high}}}");
     let out = ehatune(&[
         "tune",
         "experiments/default.toml",
@@ -31,7 +37,7 @@ fn tune(dir: &Path, polish: &str, threads: &str) -> serde_json::Value {
         "--set",
         &rerank,
         "--set",
-        "search.free.ki={low=0.0, high=3000.0}",
+        &ki,
         "--set",
         "search.free.switched_gain={low=0.0, high=100.0}",
         "--set",
@@ -151,4 +157,35 @@ fn the_polish_does_not_depend_on_the_thread_count() {
     assert_eq!(a["rerank"]["polish"], b["rerank"]["polish"]);
     assert_eq!(a["controller"], b["controller"]);
     assert_eq!(a["summary"], b["summary"]);
+}
+
+/// A re-ranking winner that meets `[verify]` on its 32 scenarios is scored again on 128 fresh
+/// ones more before it is the result; only where it misses there is it polished, on all 160.
+#[test]
+fn a_rerank_winner_that_meets_verify_is_confirmed_on_fresh_scenarios() {
+    let dir = crate::TempDir::new("polish-confirm");
+    // (a gentle integral: the winner does not hunt on the re-ranking's 32)
+    let b = tune_ki(&dir, "16", "2", "300.0");
+    let rr = &b["rerank"];
+    let start = &rr["candidates"][0];
+    assert!(
+        num(start, "/limit_cycle_rate") + num(start, "/unsettled_rate") <= 0.01,
+        "{start}"
+    );
+    let c = &rr["confirmation"];
+    assert_eq!(num(c, "/scenarios"), 160.0, "{rr}");
+    match c["met"].as_bool().expect("met") {
+        true => {
+            assert!(rr.get("polish").is_none(), "{rr}");
+            assert!(num(c, "/limit_cycle_rate") <= 0.005 && num(c, "/unsettled_rate") <= 0.005);
+            assert_eq!(b["index"], start["index"]);
+        }
+        false => {
+            let p = &rr["polish"];
+            assert!(p.get("confirmed_on").is_none(), "{p}");
+            assert!(num(p, "/evaluations") <= 8.0, "{p}");
+        }
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
+    assert!(report.contains("fresh soaked scenarios more"), "{report}");
 }

@@ -42,8 +42,21 @@ pub(super) fn section(doc: &mut Vec<Block>, run: &Run<'_>, b: &Best) {
             r.rounds - 1
         )));
     }
+    if let Some(c) = &r.confirmation {
+        doc.push(Block::P(format!(
+            "The winner met the requirements on these, so it was scored again with {} fresh soaked scenarios more (a few scenarios can place gains at the edge of the hunting on the safe side): over all {}, limit cycles {}, unsettled {}: {}.",
+            c.scenarios - r.scenarios,
+            c.scenarios,
+            pct(c.limit_cycle_rate),
+            pct(c.unsettled_rate),
+            match c.met {
+                true => "within half of what they allow, confirmed",
+                false => "more than half of what they allow, so it was polished on all of them as below",
+            }
+        )));
+    }
     if let Some(p) = &r.polish {
-        doc.push(Block::P(polish_sentence(p)));
+        doc.push(Block::P(polish_sentence(p, r.confirmation.is_some())));
     }
     let rows = r
         .candidates
@@ -79,7 +92,7 @@ pub(super) fn section(doc: &mut Vec<Block>, run: &Run<'_>, b: &Best) {
 }
 
 /// What the polish around the re-ranking's winner found (`search.rerank.polish`).
-fn polish_sentence(p: &Polish) -> String {
+fn polish_sentence(p: &Polish, after_confirmation: bool) -> String {
     let verdict = match p.taken {
         true => "it meets the requirements there and is the result",
         false => "it does not meet the requirements there either, so the result is the re-ranking's winner: widen the ranges, relax `[verify]` or lengthen `duration_s`",
@@ -91,8 +104,12 @@ fn polish_sentence(p: &Polish) -> String {
         ),
         None => String::new(),
     };
+    let why = match after_confirmation {
+        true => "The winner missing them on the confirmation's scenarios,",
+        false => "None of them met the requirements on these soaked scenarios, so",
+    };
     format!(
-        "None of them met the requirements on these soaked scenarios, so a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}).{confirmed} Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
+        "{why} a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}).{confirmed} Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
         p.start,
         p.evaluations,
         pct(p.aim.0),

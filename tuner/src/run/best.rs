@@ -6,7 +6,7 @@ use ehatune_sim::prelude::ControllerConfig;
 
 use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
 use crate::experiment::checks::{flat_share, Warning, WarningKind};
-use crate::runfolder::best::{Difference, Rerank, Reranked};
+use crate::runfolder::best::{Confirmation, Difference, Rerank, Reranked};
 use crate::runfolder::{Best, Summary};
 use crate::scenarios::draw_set;
 use crate::search::{race, Problem, Row, Scorer, Stage};
@@ -318,22 +318,44 @@ fn rerank(
     let w = best_of(&scored).ok_or_else(|| anyhow::anyhow!("no candidate to re-rank"))?;
     let row = order[w].clone();
     // none met the requirements: a compass search around the winner, on the same soak
-    // (on the last group's soaked experiment and scenarios: the soak of them all)
-    let polish = match (passes(&scored[w].0) || cfg.polish == 0, &last) {
-        (true, _) | (_, None) => None,
-        (false, Some((exp, scenarios))) => {
-            let set = (seed, scenarios.as_slice());
-            let p = super::polish::polish(problem, exp, set, &row, allowed, cfg.polish)?;
+    // (on the last group's soaked experiment and scenarios: the soak of them all); one that
+    // did, confirmed on more, and polished on them all where it misses there
+    let (mut polish, mut confirmation) = (None, None);
+    if let (Some((exp, scenarios)), true) = (&last, cfg.polish > 0) {
+        let ctrl = problem.space.controller(&row.values);
+        let (set, budget, confirm) = if passes(&scored[w].0) {
+            let (all, r) = super::polish::confirmation(problem, exp, seed, scenarios, &ctrl)?;
+            episodes += all.len();
+            let (lc, un) = r.measured.as_ref().map_or((0.0, 0.0), |m| {
+                (m.aggregate.limit_cycle_rate, m.aggregate.unsettled_rate)
+            });
+            // (within the polish's aim, half of what `[verify]` allows: 4·n more scenarios
+            // still leave a rate with a wide interval)
+            let met = r.feasible && lc <= 0.5 * allowed.0 && un <= 0.5 * allowed.1;
+            confirmation = Some(Confirmation {
+                scenarios: all.len(),
+                limit_cycle_rate: lc,
+                unsettled_rate: un,
+                met,
+            });
+            (all, cfg.polish / 2, false)
+        } else {
+            (scenarios.clone(), cfg.polish, true)
+        };
+        if !confirmation.as_ref().is_some_and(|c| c.met) {
+            let on = (seed, set.as_slice(), confirm);
+            let p = super::polish::polish(problem, exp, on, &row, allowed, budget)?;
             episodes += p.episodes;
-            Some(p.report)
+            polish = Some(p.report);
         }
-    };
+    }
     let report = Rerank {
         scenarios: n,
         soak_s: soak,
         seed,
         candidates: scored.into_iter().map(|(c, _)| c).collect(),
         rounds,
+        confirmation,
         polish,
     };
     Ok((row, report, episodes))

@@ -50,6 +50,12 @@ impl Requirements {
         (r.feasible, r.objective + RATE_PENALTY * excess)
     }
 
+    /// Whether `r` is feasible with its rates within the aim.
+    fn within_aim(&self, r: &CandidateResult) -> bool {
+        let (lc, un) = Self::rates(r);
+        r.feasible && lc <= self.aim.0 && un <= self.aim.1
+    }
+
     fn met(&self, r: &CandidateResult) -> bool {
         let (lc, un) = Self::rates(r);
         r.feasible && lc <= self.allowed.0 && un <= self.allowed.1
@@ -66,12 +72,12 @@ pub const CONFIRM_FACTOR: usize = 4;
 ///
 /// A compass search that meets the aim ends at the edge of the hunting region, which a few
 /// scenarios place too far out: its result is confirmed on [`CONFIRM_FACTOR`] times as many
-/// more (the next indices of `seed`'s stream), and where it misses `allowed` over them all,
+/// more (the next indices of `seed`'s stream), and where it misses the aim over them all,
 /// the search goes on from there, on them all, for half the budget again.
 pub(super) fn polish(
     problem: &Problem<'_>,
     exp: &Experiment,
-    (seed, scenarios): (u64, &[Scenario]),
+    (seed, scenarios, confirm): (u64, &[Scenario], bool),
     start: &Row,
     allowed: (f64, f64),
     budget: usize,
@@ -124,15 +130,12 @@ pub(super) fn polish(
     evaluations += used;
     episodes += used * set.len();
     let mut confirmed_on = None;
-    if req.met(&best) {
-        let n = set.len();
-        let more = crate::scenarios::draw_range(exp, seed, n..n + CONFIRM_FACTOR * n)?;
-        set.extend(more);
+    if confirm && req.met(&best) {
         // (the same candidate on more scenarios: not one more evaluation)
-        best = score(std::slice::from_ref(&x), &set).remove(0);
+        (set, best) = confirmation(problem, exp, seed, &set, &space.decode(&x))?;
         episodes += set.len();
         confirmed_on = Some(set.len());
-        if !req.met(&best) {
+        if !req.within_aim(&best) {
             let used = compass(&mut x, &mut best, &set, 0.5 * FIRST_STEP, budget / 2);
             evaluations += used;
             episodes += used * set.len();
@@ -161,6 +164,26 @@ pub(super) fn polish(
         },
         episodes,
     })
+}
+
+/// `set` and [`CONFIRM_FACTOR`] times as many fresh scenarios after it (the next indices of
+/// `seed`'s stream), with `ctrl` scored on them all.
+pub(super) fn confirmation(
+    problem: &Problem<'_>,
+    exp: &Experiment,
+    seed: u64,
+    set: &[Scenario],
+    ctrl: &ehatune_sim::prelude::ControllerConfig,
+) -> anyhow::Result<(Vec<Scenario>, CandidateResult)> {
+    let n = set.len();
+    let mut all = set.to_vec();
+    all.extend(crate::scenarios::draw_range(
+        exp,
+        seed,
+        n..n + CONFIRM_FACTOR * n,
+    )?);
+    let r = evaluate_many(problem.dist(), exp, std::slice::from_ref(ctrl), &all).remove(0);
+    Ok((all, r))
 }
 
 /// The points one `step` up and down along each axis of the unit cube from `x`, clamped into

@@ -91,10 +91,30 @@ pub struct Rerank {
     /// failed to settle beyond what `[verify]` allows (`search.rerank.rounds`).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub rounds: usize,
+    /// The winner scored again with 4 times as many fresh soaked scenarios more, when it met
+    /// the requirements on these and `search.rerank.polish` is on: a few scenarios can place
+    /// gains at the edge of the hunting on the safe side.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confirmation: Option<Confirmation>,
     /// The polish around the winner (`search.rerank.polish`), when no re-ranked row met the
-    /// requirements.
+    /// requirements (or the winner missed them in its confirmation: the polish then runs on
+    /// the confirmation's scenarios).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub polish: Option<Polish>,
+}
+
+/// The re-ranking's winner on its scenarios and fresh ones after them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Confirmation {
+    /// Scenarios in all (the re-ranking's first).
+    pub scenarios: usize,
+    /// The winner's fraction of them with a limit cycle.
+    pub limit_cycle_rate: f64,
+    /// Its fraction that did not settle, or left the band in the soak.
+    pub unsettled_rate: f64,
+    /// Whether its rates over them all are within half of what `[verify]` allows (the
+    /// polish's aim).
+    pub met: bool,
 }
 
 /// The compass search around the re-ranking's winner on its soaked scenarios, with the
