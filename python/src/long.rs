@@ -79,12 +79,17 @@ impl Progress for PyProgress<'_> {
     fn start(&self, total: u64) {
         self.update(|s| s.2 = total);
     }
+    // (a stage or phase begins at 0: positions never go back within one)
     fn stage(&self, name: &str) {
-        self.update(|s| s.0 = name.to_owned());
+        self.update(|s| {
+            s.0 = name.to_owned();
+            s.1 = 0;
+        });
     }
     fn phase(&self, name: &str, total: u64, _exact: bool) {
         self.update(|s| {
             s.0 = name.to_owned();
+            s.1 = 0;
             s.2 = total;
         });
     }

@@ -356,6 +356,9 @@ pub(crate) fn after_controller(
                 .as_ref()
                 .is_some_and(|v| v.verdict == Verdict::Undecided)
         {
+            // (a stage of its own: its Monte Carlo counts from 0 again)
+            ctx.progress
+                .stage("check undecided: again on [verify] scenarios");
             verified = check(all)?;
             undecided_at = Some(first);
         }
