@@ -4,6 +4,7 @@
 use ehatune_objectives::Metric;
 use ehatune_sim::prelude::ControllerConfig;
 
+use super::polish::Requirements;
 use crate::eval::{self, baselines, evaluate_many, CandidateResult, RegionMargins};
 use crate::experiment::checks::{flat_share, Warning, WarningKind};
 use crate::runfolder::best::{Confirmation, Difference, Rerank, Reranked};
@@ -326,12 +327,10 @@ fn rerank(
         let (set, budget, confirm) = if passes(&scored[w].0) {
             let (all, r) = super::polish::confirmation(problem, exp, seed, scenarios, &ctrl)?;
             episodes += all.len();
-            let (lc, un) = r.measured.as_ref().map_or((0.0, 0.0), |m| {
-                (m.aggregate.limit_cycle_rate, m.aggregate.unsettled_rate)
-            });
+            let (lc, un) = Requirements::rates(&r);
             // (within the polish's aim, half of what `[verify]` allows: 4·n more scenarios
             // still leave a rate with a wide interval)
-            let met = r.feasible && lc <= 0.5 * allowed.0 && un <= 0.5 * allowed.1;
+            let met = Requirements::new(allowed).within_aim(&r);
             confirmation = Some(Confirmation {
                 scenarios: all.len(),
                 limit_cycle_rate: lc,

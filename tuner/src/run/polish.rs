@@ -31,13 +31,21 @@ pub(super) struct Polished {
 
 /// The requirements' rates, the aim, and the cost of a result against them.
 #[derive(Clone, Copy)]
-struct Requirements {
+pub(super) struct Requirements {
     allowed: (f64, f64),
     aim: (f64, f64),
 }
 
 impl Requirements {
-    fn rates(r: &CandidateResult) -> (f64, f64) {
+    /// The aim for what `[verify]` allows: half of each rate.
+    pub(super) fn new(allowed: (f64, f64)) -> Self {
+        Requirements {
+            allowed,
+            aim: (0.5 * allowed.0, 0.5 * allowed.1),
+        }
+    }
+
+    pub(super) fn rates(r: &CandidateResult) -> (f64, f64) {
         r.measured.as_ref().map_or((0.0, 0.0), |m| {
             (m.aggregate.limit_cycle_rate, m.aggregate.unsettled_rate)
         })
@@ -51,7 +59,7 @@ impl Requirements {
     }
 
     /// Whether `r` is feasible with its rates within the aim.
-    fn within_aim(&self, r: &CandidateResult) -> bool {
+    pub(super) fn within_aim(&self, r: &CandidateResult) -> bool {
         let (lc, un) = Self::rates(r);
         r.feasible && lc <= self.aim.0 && un <= self.aim.1
     }
@@ -83,10 +91,7 @@ pub(super) fn polish(
     budget: usize,
 ) -> anyhow::Result<Polished> {
     let space = &problem.space;
-    let req = Requirements {
-        allowed,
-        aim: (0.5 * allowed.0, 0.5 * allowed.1),
-    };
+    let req = Requirements::new(allowed);
     let score = |pts: &[Vec<f64>], set: &[Scenario]| -> Vec<CandidateResult> {
         let ctrls: Vec<_> = pts.iter().map(|u| space.decode(u)).collect();
         evaluate_many(problem.dist(), exp, &ctrls, set)
