@@ -349,8 +349,8 @@ pub(super) fn print_outcome(o: &Outcome, e: &Experiment) {
             100.0 * c.limit_cycle_rate,
             100.0 * c.unsettled_rate,
             match c.met {
-                true => "within half the allowed rates, confirmed",
-                false => "above half the allowed rates, so polished on them all",
+                true => "within half the allowed rates, their 95 % intervals within them, confirmed",
+                false => "above half the allowed rates or an interval above them, so polished on them all",
             }
         );
     }

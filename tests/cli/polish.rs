@@ -74,6 +74,8 @@ fn a_rerank_that_hunts_is_polished_on_the_soak_into_gains_that_meet_verify() {
     // (16, and 8 more where the fresh scenarios it is confirmed on show it hunting)
     assert!(num(p, "/evaluations") <= 24.0, "{p}");
     assert_eq!(num(p, "/confirmed_on"), 160.0, "{p}");
+    // (on the 160, its rates' intervals aimed within what is allowed too)
+    assert_eq!(p["bounded"], true, "{p}");
     assert_eq!(p["taken"], true, "{p}");
     assert!(num(p, "/limit_cycle_rate") <= 0.01, "{p}");
     assert!(num(p, "/unsettled_rate") <= 0.01, "{p}");
@@ -160,7 +162,8 @@ fn the_polish_does_not_depend_on_the_thread_count() {
 }
 
 /// A re-ranking winner that meets `[verify]` on its 32 scenarios is scored again on 128 fresh
-/// ones more before it is the result; only where it misses there is it polished, on all 160.
+/// ones more before it is the result; where it misses there (its rates above half of what is
+/// allowed, or their intervals above it) it is polished, on all 160.
 #[test]
 fn a_rerank_winner_that_meets_verify_is_confirmed_on_fresh_scenarios() {
     let dir = crate::TempDir::new("polish-confirm");
@@ -174,18 +177,14 @@ fn a_rerank_winner_that_meets_verify_is_confirmed_on_fresh_scenarios() {
     );
     let c = &rr["confirmation"];
     assert_eq!(num(c, "/scenarios"), 160.0, "{rr}");
-    match c["met"].as_bool().expect("met") {
-        true => {
-            assert!(rr.get("polish").is_none(), "{rr}");
-            assert!(num(c, "/limit_cycle_rate") <= 0.005 && num(c, "/unsettled_rate") <= 0.005);
-            assert_eq!(b["index"], start["index"]);
-        }
-        false => {
-            let p = &rr["polish"];
-            assert!(p.get("confirmed_on").is_none(), "{p}");
-            assert!(num(p, "/evaluations") <= 8.0, "{p}");
-        }
-    }
+    // no count of 160 shows 1 % with 95 % confidence (none of them: up to 2.3 %), so the
+    // winner is polished on all 160, aiming at that as well as at half the rates
+    assert_eq!(c["met"], false, "{rr}");
+    let p = &rr["polish"];
+    assert!(p.get("confirmed_on").is_none(), "{p}");
+    assert_eq!(p["bounded"], true, "{p}");
+    assert!(num(p, "/evaluations") <= 8.0, "{p}");
+    assert_eq!(p["start"], start["index"], "{p}");
     let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
     assert!(report.contains("fresh soaked scenarios more"), "{report}");
 }

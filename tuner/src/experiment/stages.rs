@@ -86,9 +86,10 @@ pub struct Rerank {
     /// requirements as constraints: the search's short episodes cannot show the slow
     /// hunting a slightly gentler integral stops. A best that meets the aim, and a winner
     /// of the re-ranking that meets the requirements, is scored again with 4 times as many
-    /// fresh soaked scenarios more, and where it misses the aim over them all, half as many
-    /// candidates more search on from it on them all. Its best is the result if it meets
-    /// them (0: no polish, no confirmation). Default 0; `ehatune init` writes 64.
+    /// fresh soaked scenarios more, and where it misses the aim over them all, or a rate's
+    /// interval there (at `[verify] confidence`) reaches above what is allowed, half as many
+    /// candidates more search on from it on them all, aiming at both. Its best is the result
+    /// if it meets them (0: no polish, no confirmation). Default 0; `ehatune init` writes 64.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub polish: usize,
 }

@@ -253,7 +253,7 @@ fn tune(template: Template) -> String {
          switched_gain = {{ low = 0.0, high = 5000.0 }}                       # V/m, added near the target\n\
          switch_threshold = {{ low = 2e-6, high = 2e-4, scale = \"log\" }}     # m\n\
          ki = {{ low = 0.0, high = 3000.0 }}                                  # V/(m·s), gated integral\n\
-         integral_threshold = {{ low = 1e-6, high = 1e-5 }}                   # m\n\n\
+         integral_threshold = {{ low = 1e-6, high = 2e-5 }}                   # m, past where a sticky load stalls on the gains alone\n\n\
          [objective]\n\
          constraints = \"feasibility-first\"\n\
          terms = [\n  \

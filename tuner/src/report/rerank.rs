@@ -50,8 +50,8 @@ pub(super) fn section(doc: &mut Vec<Block>, run: &Run<'_>, b: &Best) {
             pct(c.limit_cycle_rate),
             pct(c.unsettled_rate),
             match c.met {
-                true => "within half of what they allow, confirmed",
-                false => "more than half of what they allow, so it was polished on all of them as below",
+                true => "within half of what they allow, and each rate's 95 % interval within what it allows (what `verify` would pass on them), confirmed",
+                false => "more than half of what they allow, or a rate's 95 % interval above it, so it was polished on all of them as below",
             }
         )));
     }
@@ -99,7 +99,7 @@ fn polish_sentence(p: &Polish, after_confirmation: bool) -> String {
     };
     let confirmed = match p.confirmed_on {
         Some(n) => format!(
-            " Meeting the aim there, it was scored on {} fresh soaked scenarios more (a compass search ends at the edge of the hunting, which a few scenarios place too far out), and searched on from there on all {n} where it missed the requirements over them; the rates below are over those {n}.",
+            " Meeting the aim there, it was scored on {} fresh soaked scenarios more (a compass search ends at the edge of the hunting, which a few scenarios place too far out), and searched on from there on all {n} where it missed the aim over them or a rate's 95 % interval rose above what is allowed; the rates below are over those {n}.",
             n - n / (1 + crate::run::CONFIRM_FACTOR)
         ),
         None => String::new(),
@@ -109,11 +109,15 @@ fn polish_sentence(p: &Polish, after_confirmation: bool) -> String {
         false => "None of them met the requirements on these soaked scenarios, so",
     };
     format!(
-        "{why} a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}).{confirmed} Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
+        "{why} a compass search around row {} (`search.rerank.polish`) scored {} candidates on the same scenarios, the requirements as constraints (aiming at limit cycles {} and unsettled {}{}).{confirmed} Its best: objective {}{}, limit cycles {}, unsettled {}; {verdict}.",
         p.start,
         p.evaluations,
         pct(p.aim.0),
         pct(p.aim.1),
+        match (p.bounded, after_confirmation) {
+            (true, true) => ", and at 95 % intervals within what is allowed",
+            _ => "",
+        },
         f(p.rerank_objective, 4),
         if p.feasible { "" } else { " ✗" },
         pct(p.limit_cycle_rate),

@@ -281,6 +281,7 @@ fn rerank(
         base.config.verify.limit_cycle_rate.unwrap_or(0.0),
         base.config.verify.unsettled_rate.unwrap_or(0.0),
     );
+    let req = Requirements::new(allowed, base.config.verify.confidence);
     let passes = |c: &Reranked| c.limit_cycle_rate <= allowed.0 && c.unsettled_rate <= allowed.1;
     // every episode held on for the soak: hunting that the search's episodes were too short
     // to show decides here
@@ -328,9 +329,10 @@ fn rerank(
             let (all, r) = super::polish::confirmation(problem, exp, seed, scenarios, &ctrl)?;
             episodes += all.len();
             let (lc, un) = Requirements::rates(&r);
-            // (within the polish's aim, half of what `[verify]` allows: 4·n more scenarios
-            // still leave a rate with a wide interval)
-            let met = Requirements::new(allowed).within_aim(&r);
+            // (within the polish's aim, half of what `[verify]` allows, and with every
+            // rate's interval within what it allows: 4·n more scenarios still leave a
+            // rate with a wide interval)
+            let met = req.bounded().within_aim(&r);
             confirmation = Some(Confirmation {
                 scenarios: all.len(),
                 limit_cycle_rate: lc,
@@ -343,7 +345,8 @@ fn rerank(
         };
         if !confirmation.as_ref().is_some_and(|c| c.met) {
             let on = (seed, set.as_slice(), confirm);
-            let p = super::polish::polish(problem, exp, on, &row, allowed, budget)?;
+            let start = if confirm { req } else { req.bounded() };
+            let p = super::polish::polish(problem, exp, on, &row, start, budget)?;
             episodes += p.episodes;
             polish = Some(p.report);
         }

@@ -34,14 +34,32 @@ pub(super) struct Polished {
 pub(super) struct Requirements {
     allowed: (f64, f64),
     aim: (f64, f64),
+    /// `[verify] confidence`.
+    confidence: f64,
+    /// Whether a rate meets the aim only when the upper end of its interval (at
+    /// `confidence`, over the scenarios it was measured on) is within what is allowed too:
+    /// what `verify` calls a pass on those scenarios. Set on a confirmation's scenarios,
+    /// where a rate just under half the allowed one is a few episodes, and the compass
+    /// search, choosing among many, finds the candidates those few happen to spare.
+    bounded: bool,
 }
 
 impl Requirements {
     /// The aim for what `[verify]` allows: half of each rate.
-    pub(super) fn new(allowed: (f64, f64)) -> Self {
+    pub(super) fn new(allowed: (f64, f64), confidence: f64) -> Self {
         Requirements {
             allowed,
             aim: (0.5 * allowed.0, 0.5 * allowed.1),
+            confidence,
+            bounded: false,
+        }
+    }
+
+    /// The same, with every rate's interval within what is allowed as well.
+    pub(super) fn bounded(self) -> Self {
+        Requirements {
+            bounded: true,
+            ..self
         }
     }
 
@@ -51,17 +69,37 @@ impl Requirements {
         })
     }
 
+    /// How far `r`'s rates are above the aim (0 within it).
+    fn excess(&self, r: &CandidateResult) -> f64 {
+        let n = r.measured.as_ref().map_or(0, |m| m.aggregate.scenarios);
+        self.excess_of(Self::rates(r), n)
+    }
+
+    /// How far the rates `(limit cycles, unsettled)` measured on `n` scenarios are above
+    /// the aim.
+    fn excess_of(&self, (lc, un): (f64, f64), n: usize) -> f64 {
+        let mut excess = (lc - self.aim.0).max(0.0) + (un - self.aim.1).max(0.0);
+        if self.bounded {
+            // (a requirement of 0 no finite count can show: its point rate is the aim)
+            for (rate, allowed) in [(lc, self.allowed.0), (un, self.allowed.1)] {
+                if allowed > 0.0 && n > 0 {
+                    let k = (rate * n as f64).round() as usize;
+                    let high = crate::stats::wilson(k, n, self.confidence).1;
+                    excess += (high - allowed).max(0.0);
+                }
+            }
+        }
+        excess
+    }
+
     /// The objective, feasibility first, plus the rates' excess over the aim.
     fn cost(&self, r: &CandidateResult) -> (bool, f64) {
-        let (lc, un) = Self::rates(r);
-        let excess = (lc - self.aim.0).max(0.0) + (un - self.aim.1).max(0.0);
-        (r.feasible, r.objective + RATE_PENALTY * excess)
+        (r.feasible, r.objective + RATE_PENALTY * self.excess(r))
     }
 
     /// Whether `r` is feasible with its rates within the aim.
     pub(super) fn within_aim(&self, r: &CandidateResult) -> bool {
-        let (lc, un) = Self::rates(r);
-        r.feasible && lc <= self.aim.0 && un <= self.aim.1
+        r.feasible && self.excess(r) == 0.0
     }
 
     fn met(&self, r: &CandidateResult) -> bool {
@@ -80,18 +118,18 @@ pub const CONFIRM_FACTOR: usize = 4;
 ///
 /// A compass search that meets the aim ends at the edge of the hunting region, which a few
 /// scenarios place too far out: its result is confirmed on [`CONFIRM_FACTOR`] times as many
-/// more (the next indices of `seed`'s stream), and where it misses the aim over them all,
-/// the search goes on from there, on them all, for half the budget again.
+/// more (the next indices of `seed`'s stream), and where it misses the aim over them all, or
+/// the upper end of a rate's interval there is above what is allowed, the search goes on
+/// from there, on them all, for half the budget again, aiming at both.
 pub(super) fn polish(
     problem: &Problem<'_>,
     exp: &Experiment,
     (seed, scenarios, confirm): (u64, &[Scenario], bool),
     start: &Row,
-    allowed: (f64, f64),
+    req: Requirements,
     budget: usize,
 ) -> anyhow::Result<Polished> {
     let space = &problem.space;
-    let req = Requirements::new(allowed);
     let score = |pts: &[Vec<f64>], set: &[Scenario]| -> Vec<CandidateResult> {
         let ctrls: Vec<_> = pts.iter().map(|u| space.decode(u)).collect();
         evaluate_many(problem.dist(), exp, &ctrls, set)
@@ -100,7 +138,8 @@ pub(super) fn polish(
     let mut x = space.unit(&start.values);
     let mut best = score(std::slice::from_ref(&x), &set).remove(0);
     let (mut evaluations, mut episodes) = (1, set.len());
-    let compass = |x: &mut Vec<f64>,
+    let compass = |req: Requirements,
+                   x: &mut Vec<f64>,
                    best: &mut CandidateResult,
                    set: &[Scenario],
                    first: f64,
@@ -126,6 +165,7 @@ pub(super) fn polish(
         used
     };
     let used = compass(
+        req,
         &mut x,
         &mut best,
         &set,
@@ -134,14 +174,23 @@ pub(super) fn polish(
     );
     evaluations += used;
     episodes += used * set.len();
-    let mut confirmed_on = None;
+    let (mut confirmed_on, mut bounded) = (None, req.bounded);
     if confirm && req.met(&best) {
         // (the same candidate on more scenarios: not one more evaluation)
         (set, best) = confirmation(problem, exp, seed, &set, &space.decode(&x))?;
         episodes += set.len();
         confirmed_on = Some(set.len());
-        if !req.within_aim(&best) {
-            let used = compass(&mut x, &mut best, &set, 0.5 * FIRST_STEP, budget / 2);
+        let strict = req.bounded();
+        bounded = true;
+        if !strict.within_aim(&best) {
+            let used = compass(
+                strict,
+                &mut x,
+                &mut best,
+                &set,
+                0.5 * FIRST_STEP,
+                budget / 2,
+            );
             evaluations += used;
             episodes += used * set.len();
         }
@@ -159,6 +208,7 @@ pub(super) fn polish(
             start: start.index,
             evaluations,
             aim: req.aim,
+            bounded,
             parameters,
             rerank_objective: best.objective,
             feasible: best.feasible,
@@ -212,6 +262,27 @@ mod tests {
     use super::*;
 
     /// A step along every axis, up and down, kept inside the cube; none at a clamped edge.
+    #[test]
+    fn a_bounded_aim_also_wants_each_rate_s_interval_within_what_is_allowed() {
+        let req = Requirements::new((0.01, 0.01), 0.95);
+        // 3 of 640 unsettled: under half the 1 % allowed, its interval reaching 1.4 %
+        let three = (0.0, 3.0 / 640.0);
+        assert_eq!(req.excess_of(three, 640), 0.0);
+        let high = crate::stats::wilson(3, 640, 0.95).1;
+        assert!(high > 0.01);
+        let bounded = req.bounded();
+        assert!((bounded.excess_of(three, 640) - (high - 0.01)).abs() < 1e-15);
+        // none of 640: the interval ends at 0.6 %, within the 1 %
+        assert_eq!(bounded.excess_of((0.0, 0.0), 640), 0.0);
+        // none of 128 cannot show 1 %: the bound still asks for more
+        assert!(bounded.excess_of((0.0, 0.0), 128) > 0.0);
+        // a rate above half of what is allowed is an excess either way
+        assert!(req.excess_of((0.0, 0.006), 4096) > 0.0);
+        // an allowed rate of 0 keeps its point aim, which no bound could reach
+        let zero = Requirements::new((0.0, 0.01), 0.95).bounded();
+        assert_eq!(zero.excess_of((0.0, 0.0), 640), 0.0);
+    }
+
     #[test]
     fn the_neighbours_step_along_every_axis_inside_the_cube() {
         let pts = neighbours(&[0.5, 1.0, 0.0], 0.1);

@@ -113,7 +113,8 @@ pub struct Confirmation {
     /// Its fraction that did not settle, or left the band in the soak.
     pub unsettled_rate: f64,
     /// Whether its rates over them all are within half of what `[verify]` allows (the
-    /// polish's aim).
+    /// polish's aim), and the upper end of each rate's interval (at `[verify] confidence`)
+    /// within what it allows.
     pub met: bool,
 }
 
@@ -127,6 +128,10 @@ pub struct Polish {
     pub evaluations: usize,
     /// The limit-cycle and unsettled rates it aimed at (half of what `[verify]` allows).
     pub aim: (f64, f64),
+    /// Whether it aimed, on the scenarios of a confirmation, at every rate's interval (at
+    /// `[verify] confidence`) within what `[verify]` allows as well.
+    #[serde(default)]
+    pub bounded: bool,
     /// Its best candidate's free parameters by name, SI.
     pub parameters: BTreeMap<String, f64>,
     /// That candidate's objective on the re-ranking scenarios.
