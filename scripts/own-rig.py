@@ -9,7 +9,8 @@ a transport lag). Only this script reads it, to play the rig: it records the ste
 would record (the rig's own controller, `simulate --trace`, keeping what a rig measures:
 time, target, encoder reading, command, pressure) and, at the end, runs the exported gains on
 it. ehatune itself sees what a user would give it: the nameplate in rig.toml (mass, cylinder,
-chamber, pump, motor, DAC range, encoder), the recordings, and the files `init` wrote.
+chamber, pump, motor, DAC range, the encoder and its noise at standstill), the recordings, and
+the files `init` wrote.
 
 Steps: init -> nameplate into rig.toml -> recordings into data/ -> fit (fitted.toml beside
 tune.toml) -> tune -> verify -> the exported gains, and the rig's own P and NL-P, on the truth
@@ -27,7 +28,7 @@ from pathlib import Path
 
 NAMEPLATE = {
     "plant": ["mass", "area", "volume", "displacement", "motor_num", "motor_den", "u_max"],
-    "encoder": ["resolution"],
+    "encoder": ["resolution", "noise"],
 }
 STEPS = [("10 mm", 0.01), ("1 mm", 1e-3), ("50 um", 50e-6), ("5 um", 5e-6)]
 KEEP = ["t_s", "x_ref_m", "x_meas_m", "u_v", "dp_pa"]

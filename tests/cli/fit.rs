@@ -549,3 +549,35 @@ fn bad_fit_inputs_exit_2_naming_the_fault_and_write_nothing() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("[fit]"));
     assert!(!d.join("nofit").exists());
 }
+
+/// Recordings whose reading flickers a count back and forth, fitted by a model whose encoder
+/// has no noise, raise the alarm naming `encoder.noise`; a noiseless rig's recordings do not.
+#[test]
+fn a_flickering_reading_fitted_without_encoder_noise_raises_the_alarm() {
+    let noise_alarm = |f: &serde_json::Value| -> Vec<String> {
+        let alarms = f["mismatch"].as_array().map_or(vec![], |a| a.clone());
+        (alarms.iter().filter_map(|a| a.as_str()))
+            .filter(|a| a.contains("`encoder.noise` is 0"))
+            .map(str::to_owned)
+            .collect()
+    };
+    // the example rig's 0.3 µm of noise, left out of the model
+    let d = example("fit-noise");
+    let out = d.join("run");
+    let o = fit(&d, &out, &["encoder.noise=0.0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = noise_alarm(&json(&out.join("fit.json")));
+    assert_eq!(said.len(), 1, "{said:?}");
+    assert!(
+        said[0].contains("4 of the 4 recordings flicker"),
+        "{}",
+        said[0]
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("MODEL MISMATCH"));
+    // the same rig without the noise, fitted the same way: no such alarm
+    let quiet = example_of("fit-no-noise", &["encoder.noise=0.0"]);
+    let out = quiet.join("run");
+    let o = fit(&quiet, &out, &["encoder.noise=0.0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(noise_alarm(&json(&out.join("fit.json"))).is_empty());
+}

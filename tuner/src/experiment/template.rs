@@ -138,7 +138,9 @@ fn rig(template: Template) -> String {
     ));
     out.push_str(&section(
         "encoder",
-        "The position sensor the controller reads.",
+        "The position sensor the controller reads. Its noise is the reading's standard deviation \
+         at standstill: measure it before a fit (a fit without it takes the noise for friction, \
+         and says so).",
     ));
     let controller = section(
         "controller",

@@ -82,6 +82,14 @@ pub fn finish(problem: &Problem<'_>, best_row: &Row, dir: Option<&Path>) -> anyh
     if !mismatch.is_empty() && closed_with_command {
         mismatch.push(OPEN_LOOP_HINT.to_owned());
     }
+    // (a noise the model lacks: not a matter of the controller model)
+    let readings = (cfg.traces.iter().chain(&cfg.holdout))
+        .zip(fit.traces.iter().chain(&fit.holdout))
+        .map(|(s, t)| (s.csv.as_str(), t.x_meas_m.as_slice()));
+    mismatch.extend(crate::runfolder::fit::noise_alarm(
+        readings,
+        exp.config.encoder.noise,
+    ));
     let summary = FitSummary {
         loss: best_row.objective,
         parameters,

@@ -84,6 +84,53 @@ pub fn mismatch(traces: &[TraceResult], holdout: &[TraceResult]) -> Vec<String> 
     out
 }
 
+/// A recorded reading that moves a count and comes back at the next sample in more than
+/// this fraction of its samples flickers: encoder noise. (Our noiseless rigs' recordings do
+/// so in none of their samples; with 0.3-0.4 µm of noise on a 1 µm encoder, in 5-21 %.)
+pub const FLICKER_FRACTION: f64 = 0.01;
+
+/// The fraction of the samples of a reading that differ from the sample before and equal
+/// the one before that: a count's flicker.
+pub fn flicker_fraction(x: &[f64]) -> f64 {
+    if x.len() < 3 {
+        return 0.0;
+    }
+    let n = x
+        .windows(3)
+        .filter(|w| w[1] != w[0] && w[2] == w[0])
+        .count();
+    n as f64 / (x.len() - 2) as f64
+}
+
+/// The alarm for recordings whose reading flickers (`readings`: each trace's file and encoder
+/// reading) when the model's encoder has no noise (`noise_m` = 0): its reading cannot, and
+/// the fit takes the rig's noise for friction (0.4 µm of it, left out, fitted a static level
+/// 47 % too high with an interval of ±1 %).
+pub fn noise_alarm<'a>(
+    readings: impl IntoIterator<Item = (&'a str, &'a [f64])>,
+    noise_m: f64,
+) -> Option<String> {
+    if noise_m > 0.0 {
+        return None;
+    }
+    let (mut worst, mut flickering, mut n) = (None::<(&str, f64)>, 0, 0);
+    for (csv, x) in readings {
+        let f = flicker_fraction(x);
+        n += 1;
+        if f > FLICKER_FRACTION {
+            flickering += 1;
+            if worst.is_none_or(|(_, w)| f > w) {
+                worst = Some((csv, f));
+            }
+        }
+    }
+    let (csv, f) = worst?;
+    Some(format!(
+        "{csv}: the encoder reading flickers (a count away and back at the next sample in {:.1} % of its samples; {flickering} of the {n} recordings flicker), but `encoder.noise` is 0, so the model's reading cannot: the fit takes the rig's noise for friction. Measure the reading at standstill (its standard deviation about the mean, m), set `encoder.noise` to it in rig.toml and fit again",
+        100.0 * f
+    ))
+}
+
 /// Writes `fitted.toml`: the fitted keys as an experiment fragment, with a comment saying
 /// where they come from.
 ///
@@ -135,4 +182,33 @@ pub fn write_fitted(
     text.push('\n');
     text.push_str(&toml::to_string(&table)?);
     crate::files::write_atomic(path, text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_count_away_and_back_at_the_next_sample_is_a_flicker() {
+        // 0 1 0 | 0 0 | 1 2 (a move, not back) | 2 1 2
+        let x = [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 2.0, 2.0, 1.0, 2.0];
+        // windows: (0,1,0) yes, (1,0,0), (0,0,0), (0,0,1), (0,1,2), (1,2,2), (2,2,1), (2,1,2) yes
+        assert_eq!(flicker_fraction(&x), 2.0 / 8.0);
+        assert_eq!(flicker_fraction(&[0.0, 1.0]), 0.0);
+    }
+
+    #[test]
+    fn the_noise_alarm_names_the_worst_trace_and_only_without_noise() {
+        let quiet = [0.0; 100];
+        let mut noisy = [0.0; 100];
+        for k in (1..100).step_by(10) {
+            noisy[k] = 1e-6;
+        }
+        let readings = [("a.csv", &quiet[..]), ("b.csv", &noisy[..])];
+        let said = noise_alarm(readings, 0.0).expect("an alarm");
+        assert!(said.starts_with("b.csv:"), "{said}");
+        assert!(said.contains("1 of the 2 recordings"), "{said}");
+        assert!(noise_alarm(readings, 3e-7).is_none());
+        assert!(noise_alarm([("a.csv", &quiet[..])], 0.0).is_none());
+    }
 }
