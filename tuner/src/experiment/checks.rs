@@ -55,7 +55,7 @@ impl Experiment {
             out.push(Warning {
                 kind: WarningKind::ModelMismatch,
                 message: format!(
-                    "the fit that wrote the included fitted values raised a MODEL MISMATCH ({} alarm(s); the first: {first}): the plant this tune runs on is not the rig, so neither are its results; fix the fit first (free `plant.lag_samples` or `plant.cross_port_leakage`, replay open loop, another `friction.model`)",
+                    "the fit that wrote the included fitted values raised a MODEL MISMATCH ({} alarm(s); the first: {first}): the plant this tune runs on is not the rig, so neither are its results; fix the fit first (free `plant.lag_samples` or `plant.cross_port_leakage`, replay open loop, another `friction.model`, or free `friction.segment.*` or `plant.relief_pressure` where the rig has them)",
                     self.config.fitted_mismatch.len()
                 ),
             });

@@ -59,7 +59,7 @@ pub fn mismatch(traces: &[TraceResult], holdout: &[TraceResult]) -> Vec<String> 
         let Some(l) = &t.loss else { continue };
         if l.rms_counts > MISMATCH_RMS_COUNTS && l.residual_lag_correlation > MISMATCH_CORRELATION {
             out.push(format!(
-                "{}: the best fit still misses by {:.1} counts rms, and its residual is smooth (successive residuals correlate {:.2}), not encoder noise: the recording has structure the model class cannot produce (a friction law, a lag or a leak the fit holds fixed or ehatune does not model?)",
+                "{}: the best fit still misses by {:.1} counts rms, and its residual is smooth (successive residuals correlate {:.2}), not encoder noise: the recording has structure the model class cannot produce (a friction law, a lag or a leak the fit holds fixed, a stretch of rail with other friction (`friction.segment.*`), a relief valve (`plant.relief_pressure`), or what ehatune does not model?)",
                 t.csv,
                 l.rms_counts,
                 l.residual_lag_correlation
