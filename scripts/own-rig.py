@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The user's path on a rig of one's own, end to end, against its truth.
 
-    scripts/own-rig.py TRUTH.toml OUT_DIR [--bin target/release/ehatune]
+    scripts/own-rig.py TRUTH.toml OUT_DIR [--bin target/release/ehatune] [--fit-set KEY=VALUE]
 
 TRUTH.toml describes the rig as it is (an experiment file: its plant, friction, encoder,
 controller and whatever it does that the fitted model class does not: another friction law,
@@ -139,6 +139,11 @@ def main():
                          "truth (open-loop ones with `simulate --command`), fit plan/fit.toml "
                          "and use its fitted.toml for the tune")
     ap.add_argument("--plan-count", type=int, default=4)
+    ap.add_argument("--fit-set", metavar="KEY=VALUE", action="append", default=[],
+                    help="a --set for the fit (repeatable): what a user adds to fit.toml after "
+                         "the MODEL MISMATCH alarm, e.g. 'fit.free.\"plant.relief_pressure\"="
+                         "{ low = 1e6, high = 2e7, scale = \"log\" }' and the starting "
+                         "'plant.relief_pressure=8e6'")
     a = ap.parse_args()
     bin_ = Path(a.bin).resolve()
     truth_path = a.truth.resolve()
@@ -164,7 +169,8 @@ def main():
         '  { csv = "data/step-20um.csv" },\n',
         '  { csv = "data/step-20um.csv" },\n  { csv = "data/ramp-5mm-s.csv" },\n'))
     runs = a.out / "runs"
-    f = run([bin_, "fit", fit, "--quiet", "--out", runs / "fit"])
+    fit_sets = [x for kv in a.fit_set for x in ("--set", kv)]
+    f = run([bin_, "fit", fit, "--quiet", "--out", runs / "fit", *fit_sets])
     if a.refit_law:
         f = refit(bin_, truth_path, a.out, a.refit_law, a.plan_count)
     t = run([bin_, "tune", a.out / "tune.toml", "--quiet", "--out", runs / "tune"])

@@ -14,7 +14,7 @@ fn example(name: &str) -> TempDir {
 
 /// [`example`] with `truth` (`--set`s) applied to the hidden rig of every trace: a rig the
 /// fit's model class may not describe.
-fn example_of(name: &str, truth_sets: &[&str]) -> TempDir {
+pub(crate) fn example_of(name: &str, truth_sets: &[&str]) -> TempDir {
     let d = TempDir::new(name);
     std::fs::create_dir_all(d.join("data")).expect("dir");
     for f in ["rig.toml", "truth.toml", "fit.toml"] {
@@ -69,7 +69,7 @@ fn example_of(name: &str, truth_sets: &[&str]) -> TempDir {
     d
 }
 
-fn fit(dir: &Path, out: &Path, sets: &[&str]) -> std::process::Output {
+pub(crate) fn fit(dir: &Path, out: &Path, sets: &[&str]) -> std::process::Output {
     let mut args = vec![
         "fit".to_owned(),
         dir.join("fit.toml").to_str().expect("utf8").to_owned(),
@@ -83,7 +83,7 @@ fn fit(dir: &Path, out: &Path, sets: &[&str]) -> std::process::Output {
     ehatune(&args.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
-fn json(path: &Path) -> serde_json::Value {
+pub(crate) fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json")
 }
 

@@ -132,6 +132,55 @@ pub struct FitConfig {
     /// The intervals: a parametric bootstrap of this many refits (0: the loss slices only).
     #[serde(default)]
     pub intervals: IntervalConfig,
+    /// After the optimizer: scans along each key's whole range, to leave a local minimum.
+    #[serde(default)]
+    pub scan: ScanConfig,
+}
+
+/// `[fit.scan]`: after `[search]`'s optimizer, rounds of a scan along each free key's whole
+/// range from the best point (the other keys held there, `points` values each), then a fresh
+/// Nelder-Mead from the best point the scan found (or from the best, a restart, if it found
+/// none lower); the rounds stop when one lowers the loss by less than 0.1 %. A loss with
+/// thresholds (where a stretch of rail starts and ends, a relief valve, a whole-number lag)
+/// has minima a simplex does not leave; the scan sees past them. Its rows are the `scan`
+/// stage of evaluations.csv.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ScanConfig {
+    /// Values along each key per round (0: no scan). Default 24.
+    #[serde(default = "default_scan_points")]
+    pub points: usize,
+    /// Most rounds. Default 6.
+    #[serde(default = "default_scan_rounds")]
+    pub rounds: usize,
+}
+
+impl ScanConfig {
+    /// The most evaluations its rounds take in a space of `dim` keys, each round's
+    /// Nelder-Mead to `iterations` (for a progress bar).
+    pub fn planned(&self, dim: usize, iterations: usize) -> usize {
+        if self.points == 0 {
+            return 0;
+        }
+        self.rounds * (self.points * dim + iterations * 2 + dim + 1)
+    }
+}
+
+impl Default for ScanConfig {
+    fn default() -> Self {
+        Self {
+            points: default_scan_points(),
+            rounds: default_scan_rounds(),
+        }
+    }
+}
+
+fn default_scan_points() -> usize {
+    24
+}
+
+fn default_scan_rounds() -> usize {
+    6
 }
 
 fn default_tolerance() -> f64 {

@@ -199,6 +199,10 @@ fn planned(exp: &Experiment, mode: Mode, space: &SearchSpace, design: usize) -> 
             (_, Optimizer::ParticleSwarm) => s.particles * (s.iterations as usize + 1),
             (_, Optimizer::SimulatedAnnealing) => s.iterations as usize + 1,
         }
+        + match (mode, &exp.config.fit) {
+            (Mode::Fit, Some(f)) => f.scan.planned(space.dim(), s.iterations as usize),
+            _ => 0,
+        }
 }
 
 /// The rows on disk of a resumed run and a writer appending after them; or a new file.
@@ -287,6 +291,12 @@ fn search(
         let stage = Stage::of(problem.experiment().config.search.optimizer);
         progress.phase(stage.name(), planned.min(problem.budget) as u64, false);
         optimize(problem, seed)?;
+        if let (Mode::Fit, Some(fit)) = (mode, &problem.experiment().config.fit) {
+            let s = &problem.experiment().config.search;
+            let most = fit.scan.planned(problem.space.dim(), s.iterations as usize);
+            progress.phase(Stage::Scan.name(), most as u64, false);
+            crate::search::scan::escape(problem, &fit.scan)?;
+        }
         let s = &problem.experiment().config.search;
         if let (Mode::Tune, Some(_)) = (mode, &s.pareto) {
             let rows = problem.rows()?;

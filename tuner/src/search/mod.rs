@@ -39,6 +39,7 @@ pub mod front;
 pub mod optimizers;
 pub mod problem;
 pub mod race;
+pub mod scan;
 pub mod scorer;
 pub mod space;
 

@@ -137,6 +137,16 @@ pub(super) fn nelder_mead(problem: &Problem<'_>, ahead: bool) -> anyhow::Result<
     )
 }
 
+/// One Nelder-Mead run from `u0` (a fresh simplex), to `[search] iterations`.
+pub(super) fn nelder_mead_from(problem: &Problem<'_>, u0: Vec<f64>) -> anyhow::Result<()> {
+    problem.set_stage(Stage::NelderMead);
+    let all = Halving {
+        after: vec![],
+        keep: vec![],
+    };
+    halving(problem, vec![u0], &all, true)
+}
+
 /// One Nelder-Mead start of a halving search: its solver (taken while it runs) and its state
 /// (none before its first run).
 pub(super) type Strand = (Option<Started>, Option<NmState>);

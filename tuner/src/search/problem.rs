@@ -30,6 +30,8 @@ pub enum Stage {
     Annealing,
     /// The front's constraint sweep (`[search] pareto`).
     Front,
+    /// A fit's scan along each key from the best point ([`super::scan`]).
+    Scan,
 }
 
 impl Stage {
@@ -41,6 +43,7 @@ impl Stage {
             Stage::ParticleSwarm => "particle-swarm",
             Stage::Annealing => "annealing",
             Stage::Front => "front",
+            Stage::Scan => "scan",
         }
     }
 
