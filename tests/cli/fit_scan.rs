@@ -63,6 +63,17 @@ fn the_scan_leaves_the_simplex_s_local_minimum_on_a_worn_rail() {
             .and_then(|p| p["value"].as_f64())
             .expect(key)
     };
+    // these recordings never open the valve: the fit says so, and not that wider bounds
+    // would find it
+    let relief = (f["parameters"].as_array().expect("parameters").iter())
+        .find(|p| p["name"] == "plant.relief_pressure")
+        .and_then(|p| p["warning"].as_str())
+        .expect("a warning on the relief pressure");
+    assert!(
+        !relief.contains("widen the bounds")
+            && (relief.contains("weakly identified") || relief.contains("do not show it")),
+        "{relief}"
+    );
     for (key, truth, tol) in [
         ("friction.segment.start", 2e-3, 0.01),
         ("friction.segment.end", 6e-3, 0.01),

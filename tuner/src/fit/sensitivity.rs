@@ -161,10 +161,16 @@ pub fn slices(
             let span = b.high - b.low;
             // (no lag at a low bound of 0 is at no limit)
             let no_lag = b.integer && b.low == 0.0 && best[j] == 0.0;
-            let warning = if !no_lag
-                && ((best[j] - b.low).abs() <= 0.01 * span
-                    || (b.high - best[j]).abs() <= 0.01 * span)
-            {
+            let at_low = (best[j] - b.low).abs() <= 0.01 * span;
+            let at_high = (b.high - best[j]).abs() <= 0.01 * span;
+            // at a bound with the loss flat inwards: the bound holds nothing back
+            let flat_inwards = (at_low && hi_open) || (at_high && lo_open);
+            let warning = if !no_lag && (at_low || at_high) && flat_inwards && !b.integer {
+                Some(format!(
+                    "at a bound of its search range, but the loss changes less than {:.0} % over 50 % inwards: the traces do not show it (wider bounds will not pin it down; record what excites it)",
+                    (THRESHOLD_FACTOR - 1.0) * 100.0
+                ))
+            } else if !no_lag && (at_low || at_high) {
                 Some("at a bound of its search range: widen the bounds".to_owned())
             } else if lo_open && hi_open && b.integer {
                 Some(format!(
