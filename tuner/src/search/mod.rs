@@ -6,6 +6,8 @@
 //!   points in, objectives out, rows reported to an [`Observer`];
 //! - [`optimizers`]: Nelder-Mead (multi-start), particle swarm, simulated annealing, through
 //!   argmin;
+//! - [`scan`]: a fit's scan along each key's range and fresh simplex after the optimizer,
+//!   out of the minima a loss with thresholds has;
 //! - [`front`]: the front of the objective against a margin (`[search] pareto`), a
 //!   constraint sweep after the search;
 //! - [`scorer`]: what scores a candidate, chosen once per run: the scenarios (raced or not),

@@ -124,27 +124,20 @@ pub(super) fn nelder_mead(problem: &Problem<'_>, ahead: bool) -> anyhow::Result<
     order.sort_by(|a, b| rank((a.0, a.1), (b.0, b.1)));
     order.dedup_by(|a, b| a.2 == b.2);
     let starts = order.into_iter().take(cfg.starts).map(|(_, _, u0)| u0);
-    // without halving every start runs to the end, one after the other: a single rung
-    let all = Halving {
-        after: vec![],
-        keep: vec![],
-    };
-    halving(
-        problem,
-        starts.collect(),
-        cfg.halving.as_ref().unwrap_or(&all),
-        ahead,
-    )
+    let h = cfg.halving.as_ref().unwrap_or(&NO_HALVING);
+    halving(problem, starts.collect(), h, ahead)
 }
+
+/// Without halving every start runs to the end, one after the other: a single rung.
+static NO_HALVING: Halving = Halving {
+    after: Vec::new(),
+    keep: Vec::new(),
+};
 
 /// One Nelder-Mead run from `u0` (a fresh simplex), to `[search] iterations`.
 pub(super) fn nelder_mead_from(problem: &Problem<'_>, u0: Vec<f64>) -> anyhow::Result<()> {
     problem.set_stage(Stage::NelderMead);
-    let all = Halving {
-        after: vec![],
-        keep: vec![],
-    };
-    halving(problem, vec![u0], &all, true)
+    halving(problem, vec![u0], &NO_HALVING, true)
 }
 
 /// One Nelder-Mead start of a halving search: its solver (taken while it runs) and its state
