@@ -5,7 +5,7 @@
                         [--no-dp] [--open-loop] [--fit experiments/fit]
 
 Each rig is the example rig of experiments/fit (its nameplate, rig.toml) with friction and
-bulk modulus drawn inside fit.toml's bounds: Coulomb 8-30 N, static 1.3-2.5 x Coulomb, viscous
+bulk modulus drawn inside fit.toml's bounds: Coulomb 8-30 N, static 1.3-2.5 x Coulomb (and 15-80 N), viscous
 500-3000 N*s/m (log-uniform), bulk modulus 1.0-2.4e8 Pa (log-uniform). Only this script knows
 the draw (OUT_DIR/rig-NN/truth.toml): it records the four traces make-data.sh records
 (`simulate --trace` of the truth with encoder noise, keeping time, target, reading, pressure
@@ -41,7 +41,8 @@ def draw(rng: random.Random) -> dict:
     coulomb = rng.uniform(8.0, 30.0)
     return {
         "friction.coulomb": coulomb,
-        "friction.static": coulomb * rng.uniform(1.3, 2.5),
+        # 1.3-2.5 x Coulomb, inside fit.toml's bounds for static friction (15-80 N)
+        "friction.static": max(15.0, 1.3 * coulomb) + rng.uniform(0.0, 1.0) * (min(80.0, 2.5 * coulomb) - max(15.0, 1.3 * coulomb)),
         "friction.viscous": math.exp(rng.uniform(math.log(500.0), math.log(3000.0))),
         "plant.bulk_modulus": math.exp(rng.uniform(math.log(1.0e8), math.log(2.4e8))),
     }

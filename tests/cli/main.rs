@@ -9,6 +9,7 @@ mod compare;
 mod export;
 mod faults;
 mod fit;
+mod fit_noise;
 mod fit_scan;
 mod fmu;
 mod fmu_plant;

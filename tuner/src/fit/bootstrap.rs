@@ -94,7 +94,14 @@ impl Fit {
             }
             let c = &e.config;
             let ts = c.controller.sample_time;
-            measured.push(measured_features(&t, &c.metrics, ts, c.encoder.resolution));
+            let enc = &c.encoder;
+            measured.push(measured_features(
+                &t,
+                &c.metrics,
+                ts,
+                enc.resolution,
+                enc.noise,
+            ));
             traces.push(t);
         }
         Some(Fit {

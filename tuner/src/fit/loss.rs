@@ -113,12 +113,16 @@ pub fn step_time_s(trace: &Trace) -> f64 {
 }
 
 /// The metrics accumulator for a trace of sample time `ts` (settling into at least
-/// [`SETTLE_BAND_COUNTS`]).
+/// [`SETTLE_BAND_COUNTS`]) read by an encoder of `resolution_m` and reading noise `noise_m`
+/// (standard deviation, m): with noise, the limit-cycle search follows the filtered reading
+/// with the noise's hysteresis, as the episodes' metrics do, so that a load creeping towards
+/// its target under a flickering reading is no cycle (settling tests the unfiltered error).
 fn accumulator(
     trace: &Trace,
     cfg: &MetricsConfig,
     ts: f64,
     resolution_m: f64,
+    noise_m: f64,
 ) -> MetricsAccumulator {
     // cycles are looked for over the second half of the hold after the last reference change
     // (the catch-up at the end of a ramp is not one)
@@ -126,6 +130,9 @@ fn accumulator(
     let cfg = MetricsConfig {
         band_m: cfg.band_m.max(SETTLE_BAND_COUNTS * count_m(resolution_m)),
         cycle_window_s: Some(cfg.cycle_window_s.unwrap_or(hold_s).min(hold_s).max(ts)),
+        // settling needs no filter: its band of SETTLE_BAND_COUNTS keeps a flickering
+        // reading settled, where a filtered error near the band would leave it by chance
+        settle_filter_s: 0.0,
         ..cfg.clone()
     };
     MetricsAccumulator::new(
@@ -136,16 +143,18 @@ fn accumulator(
         &[],
         resolution_m,
     )
+    .with_encoder_noise(noise_m, resolution_m)
 }
 
-/// The measurement's features.
+/// The measurement's features (the encoder's `resolution_m` and reading noise `noise_m`, m).
 pub fn measured_features(
     trace: &Trace,
     cfg: &MetricsConfig,
     ts: f64,
     resolution_m: f64,
+    noise_m: f64,
 ) -> Features {
-    let mut acc = accumulator(trace, cfg, ts, resolution_m);
+    let mut acc = accumulator(trace, cfg, ts, resolution_m, noise_m);
     let c = count_m(resolution_m);
     for k in 0..trace.len() {
         let e = trace.x_ref_m[k] - trace.x_meas_m[k];
@@ -191,12 +200,13 @@ pub struct ReplayObserver<'a> {
 }
 
 impl<'a> ReplayObserver<'a> {
-    /// An observer of a replay of `trace` on a piston of `area_m2` (for the force term).
+    /// An observer of a replay of `trace` on a piston of `area_m2` (for the force term), read
+    /// by an encoder of `resolution_m` and reading noise `noise_m` (m).
     pub fn new(
         trace: &'a Trace,
         cfg: &MetricsConfig,
         ts: f64,
-        resolution_m: f64,
+        (resolution_m, noise_m): (f64, f64),
         area_m2: f64,
     ) -> Self {
         Self {
@@ -213,7 +223,7 @@ impl<'a> ReplayObserver<'a> {
             tail_n: 0,
             area_m2,
             force_sum_sq: 0.0,
-            acc: accumulator(trace, cfg, ts, resolution_m),
+            acc: accumulator(trace, cfg, ts, resolution_m, noise_m),
         }
     }
 
@@ -332,8 +342,8 @@ mod tests {
 
     fn replay(sim: &Trace, measured: &Trace) -> TraceLoss {
         let cfg = MetricsConfig::default();
-        let m = measured_features(measured, &cfg, 1e-3, 1e-6);
-        let mut obs = ReplayObserver::new(measured, &cfg, 1e-3, 1e-6, 5e-4);
+        let m = measured_features(measured, &cfg, 1e-3, 1e-6, 0.0);
+        let mut obs = ReplayObserver::new(measured, &cfg, 1e-3, (1e-6, 0.0), 5e-4);
         for k in 0..sim.len() {
             let e = sim.x_ref_m[k] - sim.x_meas_m[k];
             obs.sample(&Sample {
@@ -376,6 +386,51 @@ mod tests {
         );
         assert!(off.rms_counts <= 2.0 + 1e-9);
         assert!(off.total >= 2.0);
+    }
+
+    /// A 1 mm step whose load creeps the last counts to its target through the cycle window
+    /// (8 µm to 0.2 µm over 1.05-2 s), read by a 1 µm encoder with 0.3 µm of noise.
+    fn creeping() -> Trace {
+        let mut t = trace(0.05, 0.0);
+        let n = 2001;
+        t.t_s = (0..n).map(|k| k as f64 * 1e-3).collect();
+        t.x_ref_m = (0..n).map(|k| if k < 100 { 0.0 } else { 1e-3 }).collect();
+        // xorshift and Box-Muller: a fixed noise realisation
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        t.x_meas_m = (t.t_s.iter().zip(&t.x_ref_m))
+            .map(|(&ts, &r)| {
+                let e = match ts < 0.1 {
+                    true => 0.0,
+                    false => 1e-3 * (-(ts - 0.1) / 0.05).exp() + 8e-6 * (-(ts - 1.05) / 0.25).exp(),
+                };
+                let g = (-2.0 * (1.0 - uniform()).ln()).sqrt()
+                    * (std::f64::consts::TAU * uniform()).cos();
+                ((r - e + 0.3e-6 * g) / 1e-6).round() * 1e-6
+            })
+            .collect();
+        t
+    }
+
+    #[test]
+    fn a_creep_under_a_flickering_reading_is_no_limit_cycle() {
+        let cfg = MetricsConfig::default();
+        let t = creeping();
+        // taken as a noiseless reading, the flicker on the creep reverses often enough to
+        // look like hunting of the creep's size
+        let raw = measured_features(&t, &cfg, 1e-3, 1e-6, 0.0);
+        assert!(raw.cycle_amplitude_counts >= CYCLE_MIN_COUNTS, "{raw:?}");
+        // with the encoder's noise the cycle search follows the filtered reading: no cycle,
+        // and settling into ±3 counts is the unfiltered reading's, as without noise
+        let f = measured_features(&t, &cfg, 1e-3, 1e-6, 0.3e-6);
+        assert_eq!(f.cycle_amplitude_counts, 0.0, "{f:?}");
+        assert_eq!(f.settling_s, raw.settling_s);
+        assert_eq!(f.rise_s, raw.rise_s);
     }
 
     #[test]
