@@ -65,15 +65,25 @@ fn the_scan_leaves_the_simplex_s_local_minimum_on_a_worn_rail() {
     };
     // these recordings never open the valve: the fit says so, and not that wider bounds
     // would find it
-    let relief = (f["parameters"].as_array().expect("parameters").iter())
+    let relief_p = (f["parameters"].as_array().expect("parameters").iter())
         .find(|p| p["name"] == "plant.relief_pressure")
-        .and_then(|p| p["warning"].as_str())
+        .expect("the relief pressure");
+    let relief = relief_p["warning"]
+        .as_str()
         .expect("a warning on the relief pressure");
     assert!(
         !relief.contains("widen the bounds")
             && (relief.contains("weakly identified") || relief.contains("do not show it")),
         "{relief}"
     );
+    // and its interval is not the refits' narrow spread: it spans the flat slice, 50 % in
+    let v = relief_p["value"].as_f64().expect("value");
+    let (lo, hi) = (
+        relief_p["interval_low"].as_f64().expect("lo"),
+        relief_p["interval_high"].as_f64().expect("hi"),
+    );
+    assert!(relief_p["unidentified"] == true, "{relief_p}");
+    assert!(lo <= v && (hi - lo) >= 0.45 * v, "{lo} .. {hi} around {v}");
     for (key, truth, tol) in [
         ("friction.segment.start", 2e-3, 0.01),
         ("friction.segment.end", 6e-3, 0.01),

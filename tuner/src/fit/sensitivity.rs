@@ -64,6 +64,12 @@ pub struct FittedParameter {
     /// whole numbers that replay the traces as well as the fit, and no bootstrap widens it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub integer: bool,
+    /// The slice found the loss flat (within 25 %) over ±50 %, or over 50 % inwards from a
+    /// bound the fit sits at: the traces do not show this value. A bootstrap interval then
+    /// spans at least the slice, since refits that start near the fit and stop where the loss
+    /// stops falling measure the optimiser's reach, not what the traces allow.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unidentified: bool,
 }
 
 impl FittedParameter {
@@ -79,6 +85,10 @@ impl FittedParameter {
             return format!("{}  ({which}){}", self.value, warning.unwrap_or_default());
         }
         let interval = match (self.confidence, self.std_error, self.narrower_than_pct) {
+            (Some(c), Some(se), _) if self.unidentified => format!(
+                "{:.0} % interval {lo:.4e} .. {hi:.4e}, s.e. {se:.2e}: at least the loss slice",
+                100.0 * c
+            ),
             (Some(c), Some(se), narrower) => format!(
                 "{:.0} % interval {lo:.4e} .. {hi:.4e}, s.e. {se:.2e}{}",
                 100.0 * c,
@@ -165,6 +175,8 @@ pub fn slices(
             let at_high = (b.high - best[j]).abs() <= 0.01 * span;
             // at a bound with the loss flat inwards: the bound holds nothing back
             let flat_inwards = (at_low && hi_open) || (at_high && lo_open);
+            let bounded = !no_lag && (at_low || at_high);
+            let unidentified = !b.integer && (bounded && flat_inwards || lo_open && hi_open);
             let warning = if !no_lag && (at_low || at_high) && flat_inwards && !b.integer {
                 Some(format!(
                     "at a bound of its search range, but the loss changes less than {:.0} % over 50 % inwards: the traces do not show it (wider bounds will not pin it down; record what excites it)",
@@ -199,6 +211,7 @@ pub fn slices(
                 slice_low: None,
                 slice_high: None,
                 integer: b.integer,
+                unidentified,
             }
         })
         .collect()
@@ -206,7 +219,8 @@ pub fn slices(
 
 /// Replaces each parameter's slice interval by the bootstrap's at its confidence (the slice
 /// kept as `slice_low` .. `slice_high`): the fit ± t × standard error, within the bounds, at
-/// least ±[`STEPS`]`[0]` wide (then `narrower_than_pct` says so).
+/// least ±[`STEPS`]`[0]` wide (then `narrower_than_pct` says so), and at least the slice for
+/// a value the traces do not show ([`FittedParameter::unidentified`]).
 pub fn with_bootstrap(parameters: &mut [FittedParameter], b: &super::bootstrap::Bootstrap) {
     for (p, &se) in parameters.iter_mut().zip(&b.std_error) {
         if p.integer {
@@ -220,7 +234,69 @@ pub fn with_bootstrap(parameters: &mut [FittedParameter], b: &super::bootstrap::
         p.slice_high = Some(p.interval_high);
         p.interval_low = (p.value - half).max(p.low);
         p.interval_high = (p.value + half).min(p.high);
+        if p.unidentified {
+            p.narrower_than_pct = None;
+            p.interval_low = p.interval_low.min(p.slice_low.unwrap_or(p.interval_low));
+            p.interval_high = p.interval_high.max(p.slice_high.unwrap_or(p.interval_high));
+        }
         p.std_error = Some(se);
         p.confidence = Some(b.confidence);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::bootstrap::Bootstrap;
+
+    fn parameter(unidentified: bool) -> FittedParameter {
+        FittedParameter {
+            name: "plant.relief_pressure".into(),
+            value: 1.01e6,
+            low: 1e6,
+            high: 2e7,
+            interval_low: 1e6,
+            interval_high: 1.515e6,
+            warning: None,
+            narrower_than_pct: None,
+            std_error: None,
+            confidence: None,
+            slice_low: None,
+            slice_high: None,
+            integer: false,
+            unidentified,
+        }
+    }
+
+    #[test]
+    fn a_value_the_traces_do_not_show_keeps_at_least_its_slice() {
+        let b = Bootstrap {
+            replicates: 16,
+            confidence: 0.95,
+            t_quantile: 2.131,
+            refits: vec![],
+            std_error: vec![2e4],
+            bias: vec![0.0],
+            correlation: vec![vec![1.0]],
+            replays: 0,
+        };
+        // identified: the bootstrap's fit ± t·s.e.
+        let mut p = [parameter(false)];
+        with_bootstrap(&mut p, &b);
+        assert_eq!(p[0].interval_low, 1e6);
+        assert!((p[0].interval_high - (1.01e6 + 2.131 * 2e4)).abs() < 1e-6);
+        assert_eq!(
+            (p[0].slice_low, p[0].slice_high),
+            (Some(1e6), Some(1.515e6))
+        );
+        // flat over the slice: the interval spans it, and says so
+        let mut p = [parameter(true)];
+        with_bootstrap(&mut p, &b);
+        assert_eq!((p[0].interval_low, p[0].interval_high), (1e6, 1.515e6));
+        assert!(
+            p[0].describe().contains("at least the loss slice"),
+            "{}",
+            p[0].describe()
+        );
     }
 }
