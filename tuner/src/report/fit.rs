@@ -69,7 +69,7 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
     let slice = "the values that keep the loss within 25 % (+0.1) of the fit's when the parameter alone moves (a slice through the optimum: what the traces tell apart, at no stated confidence)";
     doc.push(Block::P(match &s.bootstrap {
         Some(b) => format!(
-            "Interval: {:.0} % confidence, the fit ± {:.3} standard errors (Student t on {} degrees of freedom). The standard errors are the spread of a parametric bootstrap: {} times, every fitted trace was recorded again from the fitted model with fresh encoder noise and the values refitted ({} replays). Slice: {slice}. `fitted.toml` holds the values as an experiment fragment to `include`.",
+            "Interval: {:.0} % confidence, the fit ± {:.3} standard errors (Student t on {} degrees of freedom). The standard errors are the spread of a parametric bootstrap: {} times, every fitted trace was recorded again from the fitted model with fresh encoder noise and the values refitted ({} replays); where the slice is flat, the interval spans at least the slice. Slice: {slice}. `fitted.toml` holds the values as an experiment fragment to `include`.",
             100.0 * b.confidence,
             b.t_quantile,
             b.replicates - 1,
@@ -111,7 +111,14 @@ fn parameters(s: &FitSummary, doc: &mut Vec<Block>) {
             vec![
                 format!("`{}`", p.name),
                 e4(p.value),
-                range(p.interval_low, p.interval_high, p.narrower_than_pct),
+                match p.unidentified && p.std_error.is_some() {
+                    // the loss is flat there: the interval spans at least the slice
+                    true => format!(
+                        "{} (at least the slice)",
+                        range(p.interval_low, p.interval_high, None)
+                    ),
+                    false => range(p.interval_low, p.interval_high, p.narrower_than_pct),
+                },
                 p.std_error.map_or("—".into(), |se| {
                     format!("{} ({:.1} %)", e4(se), 100.0 * se / p.value.abs())
                 }),
