@@ -12,6 +12,18 @@ fn example(name: &str) -> TempDir {
     example_of(name, &[])
 }
 
+/// [`example_of`] a rig of Coulomb and static friction `fc`, `fs` (N), viscous friction `b`
+/// (N·s/m) and bulk modulus `beta` (Pa).
+pub(crate) fn example_drawn(name: &str, (fc, fs, b, beta): (f64, f64, f64, f64)) -> TempDir {
+    let sets = [
+        format!("friction.coulomb={fc}"),
+        format!("friction.static={fs}"),
+        format!("friction.viscous={b}"),
+        format!("plant.bulk_modulus={beta}"),
+    ];
+    example_of(name, &sets.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
 /// [`example`] with `truth` (`--set`s) applied to the hidden rig of every trace: a rig the
 /// fit's model class may not describe.
 pub(crate) fn example_of(name: &str, truth_sets: &[&str]) -> TempDir {
@@ -248,14 +260,7 @@ fn the_intervals_hold_the_truth_of_rigs_drawn_at_random() {
     let (mut held, mut n) = (0, 0);
     let mut misses = vec![];
     for (i, (fc, fs, b, beta)) in rigs.into_iter().enumerate() {
-        let sets = [
-            format!("friction.coulomb={fc}"),
-            format!("friction.static={fs}"),
-            format!("friction.viscous={b}"),
-            format!("plant.bulk_modulus={beta}"),
-        ];
-        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-        let d = example_of(&format!("fit-coverage-{i}"), &sets);
+        let d = example_drawn(&format!("fit-coverage-{i}"), (fc, fs, b, beta));
         let out = d.join("run");
         let o = fit(&d, &out, &[]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

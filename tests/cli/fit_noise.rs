@@ -1,7 +1,7 @@
 //! The fit's features under encoder noise: a load that creeps its last counts to the target
 //! under a flickering reading is no limit cycle, on the recording or on a replay.
 
-use crate::fit::{example_of, fit, json};
+use crate::fit::{example_drawn, fit, json};
 
 /// A rig whose 5 mm/s ramp ends with the load creeping 7 counts to 1 through its final hold,
 /// recorded without the pressure column (`fit.loss.force = 0`: positions alone). Read raw,
@@ -12,14 +12,7 @@ use crate::fit::{example_of, fit, json};
 #[test]
 fn a_creeping_load_under_encoder_noise_is_no_limit_cycle_and_coulomb_holds() {
     let (fc, fs, b, beta) = (11.80616, 23.12306, 1762.1467, 1.804875e8);
-    let sets = [
-        format!("friction.coulomb={fc}"),
-        format!("friction.static={fs}"),
-        format!("friction.viscous={b}"),
-        format!("plant.bulk_modulus={beta}"),
-    ];
-    let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-    let d = example_of("fit-noise-creep", &sets);
+    let d = example_drawn("fit-noise-creep", (fc, fs, b, beta));
     let out = d.join("run");
     let o = fit(&d, &out, &["fit.loss.force=0"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
