@@ -94,14 +94,7 @@ impl Fit {
             }
             let c = &e.config;
             let ts = c.controller.sample_time;
-            let enc = &c.encoder;
-            measured.push(measured_features(
-                &t,
-                &c.metrics,
-                ts,
-                enc.resolution,
-                enc.noise,
-            ));
+            measured.push(measured_features(&t, &c.metrics, ts, &c.encoder));
             traces.push(t);
         }
         Some(Fit {

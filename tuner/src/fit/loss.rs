@@ -21,6 +21,7 @@
 //! its traces.
 
 use ehatune_objectives::{EpisodeMetrics, MetricsAccumulator, MetricsConfig};
+use ehatune_sim::controller::EncoderParams;
 use ehatune_sim::episode::{Observer, Sample};
 use serde::{Deserialize, Serialize};
 
@@ -113,17 +114,16 @@ pub fn step_time_s(trace: &Trace) -> f64 {
 }
 
 /// The metrics accumulator for a trace of sample time `ts` (settling into at least
-/// [`SETTLE_BAND_COUNTS`]) read by an encoder of `resolution_m` and reading noise `noise_m`
-/// (standard deviation, m): with noise, the limit-cycle search follows the filtered reading
+/// [`SETTLE_BAND_COUNTS`]) read by `encoder`: with reading noise, the limit-cycle search follows the filtered reading
 /// with the noise's hysteresis, as the episodes' metrics do, so that a load creeping towards
 /// its target under a flickering reading is no cycle (settling tests the unfiltered error).
 fn accumulator(
     trace: &Trace,
     cfg: &MetricsConfig,
     ts: f64,
-    resolution_m: f64,
-    noise_m: f64,
+    encoder: &EncoderParams,
 ) -> MetricsAccumulator {
+    let resolution_m = encoder.resolution;
     // cycles are looked for over the second half of the hold after the last reference change
     // (the catch-up at the end of a ramp is not one)
     let hold_s = 0.5 * (trace.duration_s() - step_time_s(trace));
@@ -143,19 +143,18 @@ fn accumulator(
         &[],
         resolution_m,
     )
-    .with_encoder_noise(noise_m, resolution_m)
+    .with_encoder_noise(encoder.noise, resolution_m)
 }
 
-/// The measurement's features (the encoder's `resolution_m` and reading noise `noise_m`, m).
+/// The measurement's features, read by `encoder`.
 pub fn measured_features(
     trace: &Trace,
     cfg: &MetricsConfig,
     ts: f64,
-    resolution_m: f64,
-    noise_m: f64,
+    encoder: &EncoderParams,
 ) -> Features {
-    let mut acc = accumulator(trace, cfg, ts, resolution_m, noise_m);
-    let c = count_m(resolution_m);
+    let mut acc = accumulator(trace, cfg, ts, encoder);
+    let c = count_m(encoder.resolution);
     for k in 0..trace.len() {
         let e = trace.x_ref_m[k] - trace.x_meas_m[k];
         let s = Sample {
@@ -200,20 +199,20 @@ pub struct ReplayObserver<'a> {
 }
 
 impl<'a> ReplayObserver<'a> {
-    /// An observer of a replay of `trace` on a piston of `area_m2` (for the force term), read
-    /// by an encoder of `resolution_m` and reading noise `noise_m` (m).
+    /// An observer of a replay of `trace` read by `encoder` on a piston of `area_m2` (for
+    /// the force term).
     pub fn new(
         trace: &'a Trace,
         cfg: &MetricsConfig,
         ts: f64,
-        (resolution_m, noise_m): (f64, f64),
+        encoder: &EncoderParams,
         area_m2: f64,
     ) -> Self {
         Self {
             trace,
             previous: None,
             sum_lag: 0.0,
-            count_m: count_m(resolution_m),
+            count_m: count_m(encoder.resolution),
             sum_sq: 0.0,
             n_large: 0,
             sum_sq_all: 0.0,
@@ -223,7 +222,7 @@ impl<'a> ReplayObserver<'a> {
             tail_n: 0,
             area_m2,
             force_sum_sq: 0.0,
-            acc: accumulator(trace, cfg, ts, resolution_m, noise_m),
+            acc: accumulator(trace, cfg, ts, encoder),
         }
     }
 
@@ -342,8 +341,9 @@ mod tests {
 
     fn replay(sim: &Trace, measured: &Trace) -> TraceLoss {
         let cfg = MetricsConfig::default();
-        let m = measured_features(measured, &cfg, 1e-3, 1e-6, 0.0);
-        let mut obs = ReplayObserver::new(measured, &cfg, 1e-3, (1e-6, 0.0), 5e-4);
+        let enc = EncoderParams::default();
+        let m = measured_features(measured, &cfg, 1e-3, &enc);
+        let mut obs = ReplayObserver::new(measured, &cfg, 1e-3, &enc, 5e-4);
         for k in 0..sim.len() {
             let e = sim.x_ref_m[k] - sim.x_meas_m[k];
             obs.sample(&Sample {
@@ -423,11 +423,15 @@ mod tests {
         let t = creeping();
         // taken as a noiseless reading, the flicker on the creep reverses often enough to
         // look like hunting of the creep's size
-        let raw = measured_features(&t, &cfg, 1e-3, 1e-6, 0.0);
+        let raw = measured_features(&t, &cfg, 1e-3, &EncoderParams::default());
         assert!(raw.cycle_amplitude_counts >= CYCLE_MIN_COUNTS, "{raw:?}");
         // with the encoder's noise the cycle search follows the filtered reading: no cycle,
         // and settling into ±3 counts is the unfiltered reading's, as without noise
-        let f = measured_features(&t, &cfg, 1e-3, 1e-6, 0.3e-6);
+        let noisy = EncoderParams {
+            resolution: 1e-6,
+            noise: 0.3e-6,
+        };
+        let f = measured_features(&t, &cfg, 1e-3, &noisy);
         assert_eq!(f.cycle_amplitude_counts, 0.0, "{f:?}");
         assert_eq!(f.settling_s, raw.settling_s);
         assert_eq!(f.rise_s, raw.rise_s);

@@ -102,10 +102,9 @@ impl Fit {
         };
         let traces = read(&cfg.traces, "traces")?;
         let holdout = read(&cfg.holdout, "holdout")?;
-        let (res, noise) = (c.encoder.resolution, c.encoder.noise);
         let feats = |ts_: &[(Trace, f64)]| -> Vec<Features> {
             ts_.iter()
-                .map(|(t, ts)| measured_features(t, &c.metrics, *ts, res, noise))
+                .map(|(t, ts)| measured_features(t, &c.metrics, *ts, &c.encoder))
                 .collect()
         };
         let (measured, measured_holdout) = (feats(&traces), feats(&holdout));
@@ -182,7 +181,7 @@ impl Fit {
             trace,
             &c.metrics,
             c.controller.sample_time,
-            (c.encoder.resolution, c.encoder.noise),
+            &c.encoder,
             c.plant.area,
         );
         let out = Self::run_trace(&e, &setup, trace, &mut obs);

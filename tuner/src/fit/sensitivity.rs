@@ -177,12 +177,12 @@ pub fn slices(
             let flat_inwards = (at_low && hi_open) || (at_high && lo_open);
             let bounded = !no_lag && (at_low || at_high);
             let unidentified = !b.integer && (bounded && flat_inwards || lo_open && hi_open);
-            let warning = if !no_lag && (at_low || at_high) && flat_inwards && !b.integer {
+            let warning = if bounded && flat_inwards && !b.integer {
                 Some(format!(
                     "at a bound of its search range, but the loss changes less than {:.0} % over 50 % inwards: the traces do not show it (wider bounds will not pin it down; record what excites it)",
                     (THRESHOLD_FACTOR - 1.0) * 100.0
                 ))
-            } else if !no_lag && (at_low || at_high) {
+            } else if bounded {
                 Some("at a bound of its search range: widen the bounds".to_owned())
             } else if lo_open && hi_open && b.integer {
                 Some(format!(
