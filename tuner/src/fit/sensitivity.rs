@@ -230,14 +230,15 @@ pub fn with_bootstrap(parameters: &mut [FittedParameter], b: &super::bootstrap::
         let half = b.t_quantile * se;
         p.narrower_than_pct = (half < floor).then_some(100.0 * STEPS[0]);
         let half = half.max(floor);
-        p.slice_low = Some(p.interval_low);
-        p.slice_high = Some(p.interval_high);
+        let (slice_lo, slice_hi) = (p.interval_low, p.interval_high);
+        p.slice_low = Some(slice_lo);
+        p.slice_high = Some(slice_hi);
         p.interval_low = (p.value - half).max(p.low);
         p.interval_high = (p.value + half).min(p.high);
         if p.unidentified {
             p.narrower_than_pct = None;
-            p.interval_low = p.interval_low.min(p.slice_low.unwrap_or(p.interval_low));
-            p.interval_high = p.interval_high.max(p.slice_high.unwrap_or(p.interval_high));
+            p.interval_low = p.interval_low.min(slice_lo);
+            p.interval_high = p.interval_high.max(slice_hi);
         }
         p.std_error = Some(se);
         p.confidence = Some(b.confidence);
