@@ -166,7 +166,7 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
             WorstTarget::Objective => format!("{x:.4}"),
         };
         say!(
-            "  {:<24} {} (Monte Carlo worst {}, {} episodes) trace {}",
+            "  {:<24} {} (Monte Carlo worst {}, {} probes) trace {}",
             w.target,
             f(w.value),
             f(w.monte_carlo_worst),

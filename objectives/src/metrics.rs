@@ -600,22 +600,29 @@ impl MetricsAccumulator {
         if outside {
             self.last_outside = Some(last);
         }
+        // each sum added to sample by sample, the sums side by side in one loop (independent
+        // chains of additions: the loop takes about as long as one)
+        let (d, e) = (ae * self.ts, s.u_v * s.u_v * self.ts);
+        let (mut iae, mut itae, mut effort) = (self.iae, self.itae, self.effort);
         if t(a) >= self.duration_s - self.cfg.tail_s - 1e-12 {
-            for _ in a..b {
-                self.tail_sum += ae;
+            let mut tail_sum = self.tail_sum;
+            for i in a..b {
+                iae += d;
+                itae += t(i) * ae * self.ts;
+                effort += e;
+                tail_sum += ae;
             }
+            self.tail_sum = tail_sum;
             self.tail_n += (b - a) as u64;
             self.tail_max = self.tail_max.max(ae);
+        } else {
+            for i in a..b {
+                iae += d;
+                itae += t(i) * ae * self.ts;
+                effort += e;
+            }
         }
-        let d = ae * self.ts;
-        for i in a..b {
-            self.iae += d;
-            self.itae += t(i) * ae * self.ts;
-        }
-        let e = s.u_v * s.u_v * self.ts;
-        for _ in a..b {
-            self.effort += e;
-        }
+        (self.iae, self.itae, self.effort) = (iae, itae, effort);
         self.peak_u = self.peak_u.max(s.u_v.abs());
         self.sat += (b - a) as u64 * s.saturated as u64;
         self.peak_dp = self.peak_dp.max(s.dp_pa.abs());

@@ -441,10 +441,20 @@ impl Plant {
             if !(fa.abs() <= floor || self.holds_above_floor(st, fa, dw, &mut floor)) {
                 break;
             }
+            // a fixed point of the step, its force under the floor: every step left is this
+            // one again, but for the dwell (added to step by step, as the steps would)
+            let fixed = fa.abs() <= floor && next.map(f64::to_bits) == x.map(f64::to_bits);
             x = next;
             dwell = dw;
             fa_last = fa;
             taken += 1;
+            if fixed && taken < samples {
+                peak = peak.max(x[2].abs());
+                while taken < samples {
+                    dwell += self.ts;
+                    taken += 1;
+                }
+            }
         }
         st.s[..3].copy_from_slice(&x);
         st.friction.dwell_s = dwell;
@@ -652,6 +662,58 @@ mod tests {
             ..p.clone()
         };
         assert!(fastest_mode_rad_s(&soft, b) < w * 0.6);
+    }
+
+    /// A stuck load under one command: a 40 s hold (long enough for the motor and the oil to
+    /// reach a fixed point of the step, which the hold then jumps over) leaves bit for bit what
+    /// the steps one by one leave, and so does a hold that ends before the fixed point.
+    #[test]
+    fn a_hold_over_its_fixed_point_is_bit_for_bit_the_steps() {
+        let plant = Plant::new(
+            &PlantParams::default(),
+            &FrictionParams::default(),
+            &Numerics::default(),
+            1e-3,
+        );
+        // a command small enough that the leakage's equilibrium stays under breakaway
+        let (u, f, q) = (1e-3, 0.0, 0.0);
+        let mut start = plant.rest_state(1e-3);
+        start.friction.stuck = true;
+        for samples in [200, 40_000] {
+            let (mut a, mut floor_a, mut peak_a) = (start, 0.0, 0.0);
+            let taken = plant.hold_stuck(&mut a, (u, f, q), &mut floor_a, samples, &mut peak_a);
+            assert_eq!(taken, samples, "the load stays stuck");
+            let (mut b, mut floor_b, mut peak_b) = (start, 0.0, 0.0);
+            let mut fixed_from = None;
+            for k in 0..samples {
+                peak_b = f64::max(peak_b, b.s[idx::DP].abs());
+                let before = b.s;
+                assert!(
+                    plant.stay_stuck_lean(&mut b, u, f, q, &mut floor_b),
+                    "step {k}"
+                );
+                if b.s.map(f64::to_bits) == before.map(f64::to_bits) {
+                    fixed_from.get_or_insert(k);
+                }
+            }
+            let bits = |st: &PlantState| {
+                (
+                    st.s.map(f64::to_bits),
+                    st.friction.dwell_s.to_bits(),
+                    st.f_friction_n.to_bits(),
+                )
+            };
+            assert_eq!(bits(&a), bits(&b), "{samples} samples");
+            assert_eq!(
+                (floor_a.to_bits(), peak_a.to_bits()),
+                (floor_b.to_bits(), peak_b.to_bits())
+            );
+            // the long hold passed a fixed point early on, the short one none
+            match samples {
+                200 => assert_eq!(fixed_from, None),
+                _ => assert!(fixed_from.is_some_and(|k| k < 30_000), "{fixed_from:?}"),
+            }
+        }
     }
 
     /// A dwell-slip slide whose excess decays slowly is taken in whole samples with the

@@ -96,7 +96,7 @@ pub fn section(r: &VerifyReport, best: usize, doc: &mut Vec<Block>) {
             "maximised",
             "found",
             "Monte Carlo worst",
-            "episodes",
+            "probes",
             "scenario",
         ]
         .map(String::from)

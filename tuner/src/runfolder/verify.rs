@@ -173,7 +173,8 @@ pub struct WorstCase {
     pub monte_carlo_worst: f64,
     /// The scenario's values by key (inline TOML).
     pub values: BTreeMap<String, String>,
-    /// Episodes the search simulated.
+    /// Probes the searches from the `worst_case_starts` scenarios evaluated (a probe another
+    /// search or an earlier step already met reuses its episode).
     pub episodes: usize,
     /// Its trace, in the verify folder.
     pub trace: String,

@@ -37,11 +37,11 @@ use crate::experiment::Experiment;
 use crate::plots::{self, Line};
 use crate::runfolder::verify::{
     self as vfile, MonteCarlo, Requirement, Sensitivity, Verdict, VerifyMargins, VerifyReport,
-    WorstCase, WorstTarget,
+    WorstTarget,
 };
 use crate::scenarios::{self, Scenario};
 use crate::seeds::{self, Stream};
-use crate::simulate::{simulate_scenario, write_per_scenario, write_trace};
+use crate::simulate::write_per_scenario;
 
 /// Options of `verify`.
 #[derive(Debug, Clone)]
@@ -169,10 +169,7 @@ fn verify_here(
     };
     let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
     progress.stage("worst case");
-    let worst_cases = WorstTarget::ALL
-        .into_iter()
-        .map(|t| worst_case(&cx, t, &set, &mc, v.worst_case_starts, &o.out))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let worst_cases = worst::worst_cases(&cx, &set, &mc, v.worst_case_starts, &o.out)?;
     progress.stage("sensitivity");
     let sensitivity = if keys.is_empty() {
         None
@@ -251,6 +248,11 @@ fn summarise(
     let count = |f: &dyn Fn(&EpisodeMetrics) -> bool| mc.iter().filter(|m| f(m)).count();
     let settle: Vec<f64> = mc.iter().map(|m| cx.settling(m)).collect();
     let agg = score_episodes(cx.exp, mc, &cx.margins);
+    let quantile = |pct: u8| {
+        let stream = seeds::seed(seed, Stream::Quantile(pct));
+        stats::bootstrap_quantile(&settle, f64::from(pct), conf, resamples, stream)
+    };
+    let (settling_p50_s, settling_p90_s) = rayon::join(|| quantile(50), || quantile(90));
     MonteCarlo {
         seed,
         scenarios: n,
@@ -261,20 +263,8 @@ fn summarise(
             conf,
         ),
         violation: stats::wilson(count(&|m| cx.violated(m)), n, conf),
-        settling_p50_s: stats::bootstrap_quantile(
-            &settle,
-            50.0,
-            conf,
-            resamples,
-            seeds::seed(seed, Stream::Quantile(50)),
-        ),
-        settling_p90_s: stats::bootstrap_quantile(
-            &settle,
-            90.0,
-            conf,
-            resamples,
-            seeds::seed(seed, Stream::Quantile(90)),
-        ),
+        settling_p50_s,
+        settling_p90_s,
         objective: agg.0.raw,
     }
 }
@@ -286,90 +276,6 @@ fn fraction(d: &Distribution, v: &toml::Value) -> f64 {
         (Some((lo, hi)), Some(x)) if hi > lo => ((x - lo) / (hi - lo)).clamp(0.0, 1.0),
         _ => 0.0,
     }
-}
-
-/// The worst scenario for `target`: compass searches from the `starts` worst Monte Carlo
-/// scenarios over the continuous keys; the worst is replayed into `worst-<target>.csv`.
-fn worst_case(
-    cx: &Ctx<'_>,
-    target: WorstTarget,
-    set: &[Scenario],
-    mc: &[EpisodeMetrics],
-    starts: usize,
-    out: &Path,
-) -> anyhow::Result<WorstCase> {
-    let vary = &cx.exp.config.scenarios.vary;
-    let mut order: Vec<(usize, f64)> = mc
-        .iter()
-        .enumerate()
-        .map(|(i, m)| (i, cx.target(target, m)))
-        .collect();
-    order.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    let mc_worst = order.first().map_or(0.0, |x| x.1);
-    let mut best: Option<(f64, Scenario)> = None;
-    let mut episodes = 0;
-    for &(i, f0) in order.iter().take(starts.max(1)) {
-        let start = &set[i];
-        let cont: Vec<usize> = start
-            .draws
-            .iter()
-            .enumerate()
-            .filter(|(_, (k, _))| vary.get(k).is_some_and(|d| !d.is_choice()))
-            .map(|(j, _)| j)
-            .collect();
-        let at = |u: &[f64]| -> anyhow::Result<Scenario> {
-            let mut draws = start.draws.clone();
-            for (&j, &uj) in cont.iter().zip(u) {
-                let d = &vary[&draws[j].0];
-                draws[j].1 = d.at(uj);
-            }
-            Ok(scenarios::with_values(
-                cx.exp,
-                draws,
-                start.setup.noise_seed,
-                start.index,
-            )?)
-        };
-        let f = |us: &[Vec<f64>]| -> anyhow::Result<Vec<f64>> {
-            let batch = us
-                .iter()
-                .map(|u| at(u))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            Ok(cx
-                .run(&batch)?
-                .iter()
-                .map(|m| cx.target(target, m))
-                .collect())
-        };
-        let u0: Vec<f64> = cont
-            .iter()
-            .map(|&j| fraction(&vary[&start.draws[j].0], &start.draws[j].1))
-            .collect();
-        let (u, v, n) = worst::compass_search(&f, u0, f0)?;
-        episodes += n;
-        if best.as_ref().is_none_or(|b| v > b.0) {
-            best = Some((v, at(&u)?));
-        }
-    }
-    let (value, sc) = best.context("no Monte Carlo scenario to start from")?;
-    let exp = cx.exp.clone().with_controller(cx.ctrl.clone())?;
-    let (_, samples) = simulate_scenario(&exp, &sc);
-    let trace = format!("worst-{target}.csv");
-    if cx.ctx.writes() {
-        write_trace(&out.join(&trace), &samples)?;
-    }
-    Ok(WorstCase {
-        target,
-        value,
-        monte_carlo_worst: mc_worst,
-        values: sc
-            .draws
-            .iter()
-            .map(|(k, v)| (k.clone(), v.to_string()))
-            .collect(),
-        episodes,
-        trace,
-    })
 }
 
 /// Sobol indices of one scenario's objective over every varied key.
