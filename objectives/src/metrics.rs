@@ -560,16 +560,22 @@ impl MetricsAccumulator {
             return 0;
         }
         // the stretch ends where the tail or the cycle window starts
+        // (the first sample at or after the nearer of the two ahead: t(i) rises with i, so it
+        // is found from an estimate, as the sample by sample scan would find it)
         let tail = self.duration_s - self.cfg.tail_s - 1e-12;
-        let mut end = to;
-        for i in k..to {
-            let ti = t(i);
-            let crosses_tail = t0 < tail && ti >= tail;
-            let crosses_cycle = searching && t0 < cycle && ti >= cycle;
-            if crosses_tail || crosses_cycle {
-                end = i;
-                break;
-            }
+        let mut ahead = f64::INFINITY;
+        if t0 < tail {
+            ahead = tail;
+        }
+        if searching && t0 < cycle {
+            ahead = ahead.min(cycle);
+        }
+        let mut end = ((ahead / ts).ceil().max(0.0) as usize).clamp(k, to);
+        while end > k && t(end - 1) >= ahead {
+            end -= 1;
+        }
+        while end < to && t(end) < ahead {
+            end += 1;
         }
         // every sample of the run in the same event window
         for j in 0..self.n_events {

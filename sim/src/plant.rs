@@ -443,7 +443,10 @@ impl Plant {
             }
             // a fixed point of the step, its force under the floor: every step left is this
             // one again, but for the dwell (added to step by step, as the steps would)
-            let fixed = fa.abs() <= floor && next.map(f64::to_bits) == x.map(f64::to_bits);
+            // (the pressure, the slowest to settle, compared first: mostly the only test)
+            let fixed = next[2] == x[2]
+                && fa.abs() <= floor
+                && next.map(f64::to_bits) == x.map(f64::to_bits);
             x = next;
             dwell = dw;
             fa_last = fa;
