@@ -610,23 +610,20 @@ impl MetricsAccumulator {
         // chains of additions: the loop takes about as long as one)
         let (d, e) = (ae * self.ts, s.u_v * s.u_v * self.ts);
         let (mut iae, mut itae, mut effort) = (self.iae, self.itae, self.effort);
-        if t(a) >= self.duration_s - self.cfg.tail_s - 1e-12 {
-            let mut tail_sum = self.tail_sum;
-            for i in a..b {
-                iae += d;
-                itae += t(i) * ae * self.ts;
-                effort += e;
+        let in_tail = t(a) >= self.duration_s - self.cfg.tail_s - 1e-12;
+        let mut tail_sum = self.tail_sum;
+        for i in a..b {
+            iae += d;
+            itae += t(i) * ae * self.ts;
+            effort += e;
+            if in_tail {
                 tail_sum += ae;
             }
+        }
+        if in_tail {
             self.tail_sum = tail_sum;
             self.tail_n += (b - a) as u64;
             self.tail_max = self.tail_max.max(ae);
-        } else {
-            for i in a..b {
-                iae += d;
-                itae += t(i) * ae * self.ts;
-                effort += e;
-            }
         }
         (self.iae, self.itae, self.effort) = (iae, itae, effort);
         self.peak_u = self.peak_u.max(s.u_v.abs());
