@@ -142,6 +142,12 @@ impl<'g> Dist<'g> {
         self.rank() != 0
     }
 
+    /// Whether [`Dist::map`] splits its work across ranks (their collectives then come in
+    /// the same order on every rank).
+    pub fn splits(&self) -> bool {
+        self.active().is_some()
+    }
+
     fn active(&self) -> Option<&'g Group> {
         self.group.filter(|_| self.split)
     }

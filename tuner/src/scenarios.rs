@@ -52,16 +52,16 @@ pub fn with_values(
     noise_seed: u64,
     index: usize,
 ) -> Result<Scenario, InputError> {
-    let e = exp.variant(&draws, index)?;
-    let mut setup = e.nominal_setup();
+    let d = exp.drawn(&draws, index)?;
+    let mut setup = d.setup;
     setup.noise_seed = noise_seed;
     Ok(Scenario {
         index,
         draws,
         setup,
-        step_time_s: e.step_time_s(),
-        step_m: e.reference_move_m(),
-        events: e.event_times(),
+        step_time_s: d.step_time_s,
+        step_m: d.step_m,
+        events: d.events,
     })
 }
 

@@ -13,6 +13,7 @@
 pub mod analysis;
 pub mod checks;
 pub mod config;
+mod drawn;
 pub mod error;
 pub mod export;
 mod external;
@@ -40,6 +41,7 @@ use std::path::{Path, PathBuf};
 use ehatune_sim::prelude::*;
 
 pub use config::{CalibrationConfig, Disturbances, ExperimentConfig, PerturbationStat};
+pub use drawn::Drawn;
 pub use error::{deserialize, InputError};
 pub use limits::{
     MAX_CANDIDATES, MAX_DESIGN_SAMPLES, MAX_MODE_STEP, MAX_SAMPLES_PER_EPISODE, MAX_SAMPLE_TIME_S,
@@ -306,11 +308,7 @@ impl Experiment {
 
     /// Disturbance event times (steps, impulse starts, ramp starts of force and flow), sorted.
     pub fn event_times(&self) -> Vec<f64> {
-        let mut t = self.force.event_times();
-        t.extend(self.flow.event_times());
-        t.sort_by(f64::total_cmp);
-        t.dedup();
-        t
+        drawn::event_times(&self.force, &self.flow)
     }
 
     /// The experiment with `draws` (dotted key, value) applied to its table: one scenario of
@@ -330,16 +328,11 @@ impl Experiment {
         }
         let mut config = deserialize(toml::Value::Table(table.clone()), &self.path)
             .map_err(|e| relabel(e, index))?;
-        // a draw of either friction level that puts the static level below the Coulomb
-        // level is a rail without a breakaway peak: static = Coulomb (independent ±20 %
-        // ranges cross wherever the rig's static level is within 1.5× its Coulomb level)
-        let f = &mut config.friction;
-        let levels_drawn = draws
-            .iter()
-            .any(|(k, _)| k == "friction.static" || k == "friction.coulomb");
-        if levels_drawn && f.static_level < f.coulomb {
-            f.static_level = f.coulomb;
-            apply_value(&mut table, "friction.static", toml::Value::Float(f.coulomb)).map_err(
+        let mut f = std::borrow::Cow::Borrowed(&config.friction);
+        if drawn::static_at_least_coulomb(draws, &mut f) {
+            let coulomb = f.coulomb;
+            config.friction.static_level = coulomb;
+            apply_value(&mut table, "friction.static", toml::Value::Float(coulomb)).map_err(
                 |(k, message)| InputError::Key {
                     path: self.path.clone(),
                     key: k,
@@ -412,23 +405,7 @@ fn check(c: &ExperimentConfig) -> Result<(), SimError> {
         ));
     }
     limits::check_sizes(c)?;
-    c.plant.validate()?;
-    c.friction.validate()?;
-    c.encoder.validate()?;
-    c.controller.validate()?;
-    let (delay, lag) = (c.controller.delay_samples, c.plant.lag_samples);
-    let most = ehatune_sim::controller::MAX_DELAY_SAMPLES;
-    if delay + lag > most {
-        return Err(SimError::invalid(
-            "plant.lag_samples",
-            lag,
-            format!("with controller.delay_samples = {delay}, the loop's delay must be at most {most} samples"),
-        ));
-    }
-    c.numerics.validate()?;
-    c.reference.validate("reference")?;
-    c.disturbance.force.validate("disturbance.force")?;
-    c.disturbance.flow.validate("disturbance.flow")?;
+    drawn::check_episode(&drawn::Sections::of(c))?;
     validate_metrics(&c.metrics)?;
     c.analysis.validate()?;
     c.verify.validate()?;

@@ -167,19 +167,34 @@ fn verify_here(
         }
         None => monte_carlo(&cx, seed, n)?,
     };
-    let mc_summary = summarise(&cx, &mc, seed, v.confidence, v.bootstrap);
-    progress.stage("worst case");
-    let worst_cases = worst::worst_cases(&cx, &set, &mc, v.worst_case_starts, &o.out)?;
-    progress.stage("sensitivity");
-    let sensitivity = if keys.is_empty() {
-        None
-    } else {
-        Some(sensitivity(&cx, &keys, seed, sens_n)?)
-    };
+    // the summary, the worst-case searches, the sensitivity and the per-scenario table need
+    // the Monte Carlo alone: side by side, one fills the other's waits (each its own numbers)
+    progress.stage("worst case, sensitivity");
+    let dist = ctx.dist;
+    let ((mc_summary, worst_cases), (sensitivity, per_scenario)) = side_by_side(
+        dist,
+        || {
+            side_by_side(
+                dist,
+                || summarise(&cx, &mc, seed, v.confidence, v.bootstrap),
+                || worst::worst_cases(&cx, &set, &mc, v.worst_case_starts, &o.out),
+            )
+        },
+        || {
+            side_by_side(
+                dist,
+                || (!keys.is_empty()).then(|| sensitivity(&cx, &keys, seed, sens_n)),
+                || match writes {
+                    true => write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc),
+                    false => Ok(()),
+                },
+            )
+        },
+    );
+    let worst_cases = worst_cases?;
+    let sensitivity = sensitivity.transpose()?;
+    per_scenario?;
     progress.finish();
-    if writes {
-        write_per_scenario(&o.out.join(vfile::PER_SCENARIO), &set, &mc)?;
-    }
     let model = exp.config.analysis.margin_model;
     let m = robust_margins(ctx.dist, exp, ctrl, model).summary();
     let margins = VerifyMargins {
@@ -210,12 +225,40 @@ fn verify_here(
     if !writes {
         return Ok(report);
     }
-    plot_worst(&report, &o.out, exp.config.metrics.band_m)?;
-    if let Some(s) = &report.sensitivity {
-        plot_sensitivity(s, &o.out)?;
-    }
-    vfile::write(&o.out, &report)?;
+    let (worst, (sens, json)) = side_by_side(
+        dist,
+        || plot_worst(&report, &o.out, exp.config.metrics.band_m),
+        || {
+            side_by_side(
+                dist,
+                || {
+                    report
+                        .sensitivity
+                        .as_ref()
+                        .map(|s| plot_sensitivity(s, &o.out))
+                },
+                || vfile::write(&o.out, &report),
+            )
+        },
+    );
+    worst?;
+    sens.transpose()?;
+    json?;
     Ok(report)
+}
+
+/// `a` and `b` side by side on this process's threads; one after the other in a run split
+/// across MPI ranks, whose collectives every rank must make in the same order.
+fn side_by_side<A: Send, B: Send>(
+    dist: Dist<'_>,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if dist.splits() {
+        (a(), b())
+    } else {
+        rayon::join(a, b)
+    }
 }
 
 /// The Monte Carlo set and its episodes, in batches of 512 (Ctrl-C between them).
