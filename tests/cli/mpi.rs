@@ -91,4 +91,42 @@ fn mpirun_two_ranks_tune_byte_identical_to_one_process() {
     // only rank 0 printed the outcome
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(stdout.matches("best (row").count(), 1, "{stdout}");
+    // verify on the ranks (its worst cases and sensitivity one after the other there, side by
+    // side in one process) gives the one process's sign-off
+    let verify = |cmd: &mut Command, dir: &Path, what: &str| {
+        let o = cmd
+            .args(["verify", "--scenarios", "256", "--quiet"])
+            .arg(dir)
+            .current_dir(root())
+            .output()
+            .expect("runs");
+        // (exit 1 is a sign-off that fails or is undecided at this size: a sign-off all the same)
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "{what}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let text = std::fs::read_to_string(dir.join("verify/verify.json")).expect("verify.json");
+        let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        v["run"] = serde_json::Value::Null;
+        (
+            v,
+            std::fs::read(dir.join("verify/per-scenario.csv")).expect("csv"),
+        )
+    };
+    let a = verify(
+        &mut Command::new(default_build),
+        &one,
+        "verify, one process",
+    );
+    let b = verify(mpirun(2).arg(&bin), &two, "verify, mpirun -n 2");
+    assert!(
+        a.0 == b.0,
+        "verify.json differs between one process and 2 MPI ranks"
+    );
+    assert!(
+        a.1 == b.1,
+        "per-scenario.csv differs between one process and 2 MPI ranks"
+    );
+    assert!(a.0["worst_cases"].as_array().is_some_and(|w| !w.is_empty()));
 }
