@@ -19,6 +19,7 @@
 //! in which scenarios are built or evaluated.
 
 use ehatune_sim::episode::EpisodeSetup;
+use rayon::prelude::*;
 
 use crate::experiment::{Experiment, InputError};
 
@@ -70,13 +71,18 @@ pub fn draw_set(exp: &Experiment, seed: u64, count: usize) -> Result<Vec<Scenari
     draw_range(exp, seed, 0..count)
 }
 
-/// Draws the scenarios of `indices` (in index order).
+/// Draws the scenarios of `indices` (in index order; built on the caller's threads, each from
+/// its index alone). An error is the first scenario's in index order that has one.
 pub fn draw_range(
     exp: &Experiment,
     seed: u64,
     indices: std::ops::Range<usize>,
 ) -> Result<Vec<Scenario>, InputError> {
-    indices.map(|i| draw(exp, seed, i)).collect()
+    let each: Vec<Result<Scenario, InputError>> = indices
+        .into_par_iter()
+        .map(|i| draw(exp, seed, i))
+        .collect();
+    each.into_iter().collect()
 }
 
 #[cfg(test)]
@@ -103,6 +109,31 @@ count = 8
 
     fn key(s: &[Scenario]) -> Vec<String> {
         s.iter().map(|x| format!("{:?}", x.draws)).collect()
+    }
+
+    /// Scenarios are built side by side, and a set with bad draws reports the first of them in
+    /// index order, as drawing one after the other would.
+    #[test]
+    fn a_set_reports_its_first_bad_draw_by_index() {
+        // (loading checks scenario 0 alone, which draws no blow here)
+        let text = "seed = 1\n[scenarios.vary]\n\"disturbance.force.impulses\" = { dist = \"choice\", values = [[], [{ time_s = 1.0, peak = 200.0, duration_s = -0.002 }]] }\n";
+        let e = exp(text);
+        let one_by_one: Vec<Result<Scenario, InputError>> =
+            (0..64).map(|i| draw(&e, 9, i)).collect();
+        let first = one_by_one
+            .iter()
+            .position(Result::is_err)
+            .expect("a bad draw in 64");
+        assert!(one_by_one[first..].iter().filter(|r| r.is_err()).count() >= 2);
+        let err = draw_set(&e, 9, 64).expect_err("a bad draw").to_string();
+        assert!(err.contains(&format!("scenario {first} ")), "{err}");
+        let good = draw_set(&e, 9, first).expect("the draws before it are good");
+        assert_eq!(
+            key(&good),
+            key(&(0..first)
+                .map(|i| draw(&e, 9, i).expect("good"))
+                .collect::<Vec<_>>())
+        );
     }
 
     #[test]

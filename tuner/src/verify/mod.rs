@@ -169,7 +169,7 @@ fn verify_here(
     };
     // the summary, the worst-case searches, the sensitivity and the per-scenario table need
     // the Monte Carlo alone: side by side, one fills the other's waits (each its own numbers)
-    progress.stage("worst case, sensitivity");
+    progress.stage("worst, Sobol");
     let dist = ctx.dist;
     let ((mc_summary, worst_cases), (sensitivity, per_scenario)) = side_by_side(
         dist,
