@@ -322,6 +322,40 @@ mod tests {
         assert!(!e.plant_box().is_uncertain());
     }
 
+    /// A key of whole numbers varied as a choice of integers (a loop delay the rig may have):
+    /// the box's points between two values are the plant at the nearest, and the margins find
+    /// the longest lag the worst.
+    #[test]
+    fn a_lag_varied_as_a_choice_of_integers_is_a_side_of_the_box() {
+        let e = default_exp(&[
+            "scenarios.vary.\"plant.lag_samples\"={ dist = \"choice\", values = [0, 5] }",
+        ]);
+        let b = e.plant_box();
+        let side = b
+            .parameters
+            .iter()
+            .position(|p| p.key == "plant.lag_samples");
+        let side = side.expect("the lag is a side of the box");
+        assert!(b.parameters[side].integer);
+        let lags: Vec<u32> = b.points.iter().map(|p| p.plant.lag_samples).collect();
+        assert!(
+            lags.contains(&0) && lags.contains(&5) && lags.contains(&1),
+            "{lags:?}"
+        );
+        for p in &b.points[1..] {
+            let at = p.values.as_ref().expect("coordinates")[side];
+            assert_eq!(
+                f64::from(p.plant.lag_samples),
+                at,
+                "a point's coordinate is its lag"
+            );
+        }
+        let r = robust_margins(Dist::LOCAL, &e, &e.config.controller, MarginModel::Sampled);
+        let s = r.summary();
+        let at = &s.gain_margin_at;
+        assert_eq!(at.get("plant.lag_samples"), Some(&5.0), "{at:?}");
+    }
+
     #[test]
     fn the_search_finds_the_minimum_of_a_dense_grid() {
         let e = default_exp(&[]);

@@ -24,6 +24,10 @@ pub struct UncertainParameter {
     pub low: f64,
     /// Highest value the scenarios draw.
     pub high: f64,
+    /// Whether the key takes whole numbers (a choice of integers, e.g. `plant.lag_samples`):
+    /// a point of the box between two of them is the plant at the nearest.
+    #[serde(skip)]
+    pub integer: bool,
 }
 
 /// One plant of the box: its coordinates and its linear-model parameters.
@@ -140,10 +144,13 @@ impl PlantBox {
             if low >= high {
                 continue;
             }
+            let integer = matches!(d, Distribution::Choice { values }
+                if values.iter().all(|v| v.as_integer().is_some()));
             let p = UncertainParameter {
                 key: k.clone(),
                 low,
                 high,
+                integer,
             };
             let one = std::slice::from_ref(&p);
             let lo = Self::plant_at(exp, one, &[low])?;
@@ -202,10 +209,21 @@ impl PlantBox {
         params: &[UncertainParameter],
         values: &[f64],
     ) -> Result<PlantPoint, InputError> {
+        // (a key of whole numbers at the nearest)
+        let whole = |p: &UncertainParameter, v: f64| p.integer && v.abs() < 9.0e15;
+        let values: &[f64] = &(params.iter().zip(values))
+            .map(|(p, &v)| if whole(p, v) { v.round() } else { v })
+            .collect::<Vec<_>>();
         let draws: Vec<(String, toml::Value)> = params
             .iter()
             .zip(values)
-            .map(|(p, v)| (p.key.clone(), toml::Value::Float(*v)))
+            .map(|(p, &v)| {
+                let v = match whole(p, v) {
+                    true => toml::Value::Integer(v as i64),
+                    false => toml::Value::Float(v),
+                };
+                (p.key.clone(), v)
+            })
             .collect();
         let e = exp.variant(&draws, 0).map_err(|e| InputError::Key {
             path: exp.path.clone(),
