@@ -225,9 +225,20 @@ fn verify_here(
     if !writes {
         return Ok(report);
     }
+    write_outputs(dist, &report, &o.out, exp.config.metrics.band_m)?;
+    Ok(report)
+}
+
+/// The plots and verify.json of `report` into `out`, side by side.
+fn write_outputs(
+    dist: Dist<'_>,
+    report: &VerifyReport,
+    out: &Path,
+    band_m: f64,
+) -> anyhow::Result<()> {
     let (worst, (sens, json)) = side_by_side(
         dist,
-        || plot_worst(&report, &o.out, exp.config.metrics.band_m),
+        || plot_worst(report, out, band_m),
         || {
             side_by_side(
                 dist,
@@ -235,16 +246,15 @@ fn verify_here(
                     report
                         .sensitivity
                         .as_ref()
-                        .map(|s| plot_sensitivity(s, &o.out))
+                        .map(|s| plot_sensitivity(s, out))
                 },
-                || vfile::write(&o.out, &report),
+                || vfile::write(out, report),
             )
         },
     );
     worst?;
     sens.transpose()?;
-    json?;
-    Ok(report)
+    json
 }
 
 /// `a` and `b` side by side on this process's threads; one after the other in a run split
