@@ -19,6 +19,15 @@ fn bench_reports_throughput_and_the_fast_path_matches_the_fine_reference() {
     ]);
     assert_eq!(num(&v, "/episodes"), 72.0);
     assert_eq!(num(&v, "/threads"), 2.0);
+    // the episodes timed, for another evaluator to run (examples/python/throughput.py)
+    let w = &v["workload"];
+    assert_eq!(w["candidates"].as_array().map(Vec::len), Some(12), "{v}");
+    assert!(
+        w["experiment_toml"]
+            .as_str()
+            .is_some_and(|t| t.contains("count = 6")),
+        "{v}"
+    );
     for k in [
         "wall_s",
         "episodes_per_s",

@@ -59,6 +59,32 @@ pub struct BenchReport {
     pub samples_per_s_per_thread: f64,
     /// The accuracy comparison (absent with `--no-accuracy`).
     pub accuracy: Option<Accuracy>,
+    /// What was timed, for another evaluator to run the same episodes
+    /// (`examples/python/throughput.py`).
+    pub workload: Workload,
+}
+
+/// The benchmark's episodes: its experiment and candidates.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Workload {
+    /// The experiment file, TOML (its `seed` draws the scenarios).
+    pub experiment_toml: String,
+    /// The gain-scheduled candidates' free gains, in order (the rest is the default
+    /// controller's).
+    pub candidates: Vec<BenchCandidate>,
+}
+
+/// One candidate of the workload: its gains in SI.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchCandidate {
+    /// Coarse gain, V/m.
+    pub kp: f64,
+    /// Switched (fine) gain, V/m.
+    pub switched_gain: f64,
+    /// Switching threshold, m.
+    pub switch_threshold: f64,
+    /// Gated integral gain, V/(m·s).
+    pub ki: f64,
 }
 
 fn workload_text(scenarios: usize, duration: f64, numerics: &str) -> String {
@@ -180,5 +206,52 @@ pub fn bench(n: usize, s: usize, duration: f64, accuracy: bool) -> anyhow::Resul
         episodes_per_s_per_thread: episodes as f64 / wall / threads as f64,
         samples_per_s_per_thread: episodes as f64 * samples / wall / threads as f64,
         accuracy: acc,
+        workload: Workload {
+            experiment_toml: workload_text(s, duration, ""),
+            candidates: (cs.iter())
+                .map(|c| BenchCandidate {
+                    kp: c.kp,
+                    switched_gain: c.switched_gain,
+                    switch_threshold: c.switch_threshold,
+                    ki: c.ki,
+                })
+                .collect(),
+        },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reported_workload_is_the_episodes_bench_times() {
+        let r = bench(3, 2, 0.5, false).expect("bench");
+        let w = &r.workload;
+        assert_eq!(w.candidates.len(), 3);
+        // the experiment and candidates as another evaluator would take them from the JSON
+        let e = Experiment::from_str(&w.experiment_toml, Path::new("bench.toml"), &[])
+            .expect("the workload's experiment loads");
+        let ctrls: Vec<ControllerConfig> = (w.candidates.iter())
+            .map(|c| {
+                let keys = [
+                    ("kp", c.kp),
+                    ("switched_gain", c.switched_gain),
+                    ("switch_threshold", c.switch_threshold),
+                    ("ki", c.ki),
+                ]
+                .map(|(k, v)| (k.to_string(), format!("{v:?}")));
+                crate::ops::candidate_with(&e, &keys).expect("candidate")
+            })
+            .collect();
+        let (exp, sc, cs) = workload(3, 2, 0.5).expect("workload");
+        assert_eq!(ctrls, cs);
+        let theirs = crate::ops::evaluate(&e, &ctrls, Some(2), None).expect("evaluate");
+        let ours = all(&exp, &sc, &cs);
+        for (k, c) in theirs.results.iter().enumerate() {
+            let episodes = &ours[2 * k..2 * k + 2];
+            let again = crate::eval::score_episodes(&exp, episodes, &[]).1;
+            assert_eq!(c.aggregate(), Some(&again), "candidate {k}");
+        }
+    }
 }
