@@ -367,7 +367,9 @@ impl Experiment {
                 .map_err(|m| bad(format!("scenarios.vary.\"{k}\""), m))?;
         }
         let (draws, _) = s.draw_values(self.config.seed, 0);
-        self.variant(&draws, 0).map(|_| ())
+        self.variant(&draws, 0)
+            .map(|_| ())
+            .map_err(|e| scenarios::whole_number_hint(e, &s.vary))
     }
 }
 

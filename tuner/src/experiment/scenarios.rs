@@ -293,3 +293,67 @@ impl ScenarioConfig {
         (draws, rng.next_u64())
     }
 }
+
+/// `e` with a hint where a continuous distribution drew a fraction for a whole-number key
+/// (`plant.lag_samples`, `controller.delay_samples`): such a key is varied as a choice.
+pub(super) fn whole_number_hint(
+    e: super::InputError,
+    vary: &BTreeMap<String, Distribution>,
+) -> super::InputError {
+    let super::InputError::Key { path, key, message } = e else {
+        return e;
+    };
+    let whole = [
+        "expected u32",
+        "expected u64",
+        "expected usize",
+        "expected i64",
+    ];
+    let continuous = (vary.get(&key)).is_some_and(|d| !matches!(d, Distribution::Choice { .. }));
+    let message = if continuous && whole.iter().any(|w| message.contains(w)) {
+        format!(
+            "{message}; a whole-number key is varied as a choice of integers, e.g. \
+             `\"{key}\" = {{ dist = \"choice\", values = [0, 1, 2] }}`"
+        )
+    } else {
+        message
+    };
+    super::InputError::Key { path, key, message }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use crate::experiment::Experiment;
+
+    fn load_error(vary: &str) -> String {
+        let text = format!("duration_s = 1.0\n[scenarios]\ncount = 4\n[scenarios.vary]\n{vary}\n");
+        match Experiment::from_str(&text, Path::new("x.toml"), &[]) {
+            Ok(_) => "loaded".into(),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_fraction_drawn_for_a_whole_number_key_suggests_a_choice() {
+        let e = load_error("\"plant.lag_samples\" = { dist = \"uniform\", low = 0.0, high = 3.0 }");
+        assert!(
+            e.contains("plant.lag_samples") && e.contains("expected u32"),
+            "{e}"
+        );
+        assert!(
+            e.contains("varied as a choice of integers")
+                && e.contains("\"plant.lag_samples\" = { dist = \"choice\""),
+            "{e}"
+        );
+        // a choice of integers loads; a bad value of a real key gets no such hint
+        let ok = load_error("\"plant.lag_samples\" = { dist = \"choice\", values = [0, 2] }");
+        assert_eq!(ok, "loaded");
+        let neg = load_error("\"plant.mass\" = { dist = \"uniform\", low = -2.0, high = -1.0 }");
+        assert!(
+            neg.contains("plant.mass") && !neg.contains("choice"),
+            "{neg}"
+        );
+    }
+}
