@@ -165,6 +165,15 @@ fn print_report(r: &VerifyReport, wall_s: f64) {
             WorstTarget::LimitCycleAmplitude => format!("{:.2} µm", x * 1e6),
             WorstTarget::Objective => format!("{x:.4}"),
         };
+        if w.target == WorstTarget::LimitCycleAmplitude && w.value == 0.0 {
+            // nothing to name: the search's end is any scenario
+            say!(
+                "  {:<24} none: no Monte Carlo scenario cycles, nor any of {} probes from them",
+                w.target,
+                w.episodes
+            );
+            continue;
+        }
         say!(
             "  {:<24} {} (Monte Carlo worst {}, {} probes) trace {}",
             w.target,

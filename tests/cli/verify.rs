@@ -71,6 +71,13 @@ fn verify_reports_intervals_worst_cases_and_sensitivity_and_passes() {
     assert_eq!(worst.len(), 3);
     for w in worst {
         assert!(num(w, "/value") >= num(w, "/monte_carlo_worst"), "{w}");
+        // the console names a worst case's trace, or says that nothing cycles
+        let target = w["target"].as_str().expect("target");
+        let line = match (target, num(w, "/value")) {
+            ("limit_cycle_amplitude_m", v) if v == 0.0 => "none: no Monte Carlo scenario cycles",
+            _ => w["trace"].as_str().expect("trace"),
+        };
+        assert!(stdout.contains(line), "{target}: {line} in {stdout}");
         let trace = dir.join(w["trace"].as_str().expect("trace"));
         assert!(
             std::fs::read_to_string(trace)
