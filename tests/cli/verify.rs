@@ -74,7 +74,7 @@ fn verify_reports_intervals_worst_cases_and_sensitivity_and_passes() {
         // the console names a worst case's trace, or says that nothing cycles
         let target = w["target"].as_str().expect("target");
         let line = match (target, num(w, "/value")) {
-            ("limit_cycle_amplitude_m", v) if v == 0.0 => "none: no Monte Carlo scenario cycles",
+            ("limit_cycle_amplitude_m", 0.0) => "none: no Monte Carlo scenario cycles",
             _ => w["trace"].as_str().expect("trace"),
         };
         assert!(stdout.contains(line), "{target}: {line} in {stdout}");
