@@ -308,31 +308,42 @@ mod tests {
         }
     }
 
-    fn write(name: &str, text: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("ehatune-trace-{}", std::process::id()));
+    /// A folder of one test's trace, removed on drop. One per file name: the tests run in
+    /// parallel in one process, and a folder they shared was removed under another's feet.
+    struct Folder(PathBuf);
+
+    impl Drop for Folder {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn write(name: &str, text: &str) -> Folder {
+        let d = std::env::temp_dir().join(format!(
+            "ehatune-trace-{}-{}",
+            std::process::id(),
+            name.replace('.', "-")
+        ));
         std::fs::create_dir_all(&d).expect("dir");
         std::fs::write(d.join(name), text).expect("write");
-        d
+        Folder(d)
     }
 
     fn err(name: &str, text: &str) -> String {
         let d = write(name, text);
-        let e = read(&d, &spec(name), 1e-3, 1e-3)
+        read(&d.0, &spec(name), 1e-3, 1e-3)
             .expect_err("bad")
-            .to_string();
-        let _ = std::fs::remove_file(d.join(name));
-        e
+            .to_string()
     }
 
     #[test]
     fn a_good_trace_reads_shifted_with_optional_columns() {
         let d = write("good.csv", "t_s,x_ref_m,x_meas_m,u_v,note\n1.000,0,0,0.5,a\n1.001,1e-3,0,1.0,b\n1.002,1e-3,1e-6,1.5,c\n");
-        let t = read(&d, &spec("good.csv"), 1e-3, 1e-3).expect("reads");
+        let t = read(&d.0, &spec("good.csv"), 1e-3, 1e-3).expect("reads");
         assert_eq!(t.len(), 3);
         assert!((t.t_s[2] - 2e-3).abs() < 1e-12);
         assert_eq!(t.u_v.as_deref(), Some(&[0.5, 1.0, 1.5][..]));
         assert!(t.f_dis_n.is_none());
-        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
@@ -372,16 +383,15 @@ mod tests {
         for (a, b) in [("t_s", "time"), ("x_ref_m", "target"), ("x_meas_m", "pos")] {
             s.columns.insert(a.into(), b.into());
         }
-        let t = read(&d, &s, 1e-3, 1e-3).expect("reads");
+        let t = read(&d.0, &s, 1e-3, 1e-3).expect("reads");
         assert_eq!(t.x_meas_m, vec![0.0, 1e-6]);
         // a key that is no standard column is a mistake, not ignored
         s.columns.insert("x_mes_m".into(), "pos".into());
-        let e = read(&d, &s, 1e-3, 1e-3).expect_err("unknown").to_string();
+        let e = read(&d.0, &s, 1e-3, 1e-3).expect_err("unknown").to_string();
         assert!(
             e.contains("x_mes_m") && e.contains("not a standard column"),
             "{e}"
         );
-        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
